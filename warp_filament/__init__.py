@@ -1,0 +1,11 @@
+"""warp_filament: ensembles of elastic filaments buckling in Stokes flow, on Warp (CUDA or CPU).
+
+Data path: scene (``scene``) -> kernel specialisation (``kernels.filament.build``) -> time
+stepping (``engine``, ``schemes``, ``grid``) -> diagnostics (``diagnostics``) -> store (``store``).
+"""
+__version__ = "0.1.0"
+
+from .api import run, run_to_store  # noqa: E402
+from .scene import Scene, SceneError, load_scene  # noqa: E402
+
+__all__ = ["Scene", "SceneError", "load_scene", "run", "run_to_store", "__version__"]

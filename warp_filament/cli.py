@@ -1,0 +1,38 @@
+"""Command line: ``warp-filament run SCENE.toml --out FILE.h5 [--device cpu|cuda]``."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="warp-filament", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="integrate a scene's ensemble and write an HDF5 store")
+    r.add_argument("scene", help="scene TOML file")
+    r.add_argument("--out", required=True, help="HDF5 file to write")
+    r.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
+    r.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    args = p.parse_args(argv)
+
+    from .scene import SceneError, load_scene
+
+    try:
+        scene = load_scene(args.scene)
+        from .api import run_to_store
+
+        result, path = run_to_store(scene, args.out, device=args.device, overwrite=args.overwrite,
+                                    progress=True)
+    except (SceneError, FileExistsError, FileNotFoundError, ValueError) as e:
+        print(f"warp-filament: error: {e}", file=sys.stderr)
+        return 2
+    bad = int(np.count_nonzero(result.status))
+    print(f"{scene.runs} runs x {result.info['steps_total']} steps on {result.device} in {result.wall_s:.2f} s "
+          f"-> {path}" + (f"  ({bad} runs flagged: see /status_message)" if bad else ""))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

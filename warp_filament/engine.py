@@ -1,0 +1,167 @@
+"""Time stepping on the device: allocate a batch, launch the kernels chunk by chunk, collect records.
+
+``simulate`` is the one entry point.  Every run of a batch has its own (Bu, a, C, gamma, t_final)
+and initial state; all share the grid in rescaled time tau = t / t_final.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import warp as wp
+
+from . import schemes
+from .grid import make_grid
+from .kernels import filament as K
+
+STATUS_MESSAGES = {
+    K.STATUS_OK: "ok",
+    K.STATUS_NEWTON: "Newton iteration did not converge (step too large for this run?)",
+    K.STATUS_NONFINITE: "non-finite value in the state",
+    K.STATUS_SINGULAR: "singular system (e.g. an exactly straight filament)",
+}
+
+
+@dataclass
+class BatchResult:
+    """Records of one batch.  Shapes: t (n_times,) in tau units times t_final per run,
+    q (runs, n_times, N+2) = (x_1, y_1, theta_1, alpha_2..alpha_N), forces (runs, n_times, 4) =
+    (f_0x, f_0y, f_Nx, f_Ny), status (runs,) codes, newton_max (runs,) worst Newton count."""
+    tau: np.ndarray
+    t: np.ndarray          # (runs, n_times) physical times
+    q: np.ndarray
+    forces: np.ndarray
+    status: np.ndarray
+    newton_max: np.ndarray
+    grid: np.ndarray
+    wall_s: float
+    device: str
+    info: dict = field(default_factory=dict)
+
+
+def pick_device(device: str | None = None) -> str:
+    wp.init()
+    if device in (None, "", "auto"):
+        return "cuda" if wp.is_cuda_available() else "cpu"
+    if device.startswith("cuda") and not wp.is_cuda_available():
+        raise ValueError(f"--device {device}: no CUDA device is available here (use cpu)")
+    if device not in ("cpu",) and not device.startswith("cuda"):
+        raise ValueError(f"--device must be 'cpu' or 'cuda[:i]', got {device!r}")
+    return device
+
+
+def record_steps(grid: np.ndarray, n_times: int) -> np.ndarray:
+    """Grid indices of n_times record times uniformly spaced in tau (0 and 1 included)."""
+    want = np.linspace(0.0, 1.0, n_times)
+    idx = np.searchsorted(grid, want - 1e-12)
+    idx = np.clip(idx, 0, len(grid) - 1)
+    bad = np.abs(grid[idx] - want) > 1e-9
+    if np.any(bad):
+        raise ValueError(f"output.times = {n_times}: record times must lie on the grid; "
+                         f"choose integrator.steps as a multiple of output.times - 1")
+    return idx
+
+
+def auto_first_step(theta0: np.ndarray, omega0: np.ndarray, t_final: np.ndarray, fraction: float = 1e-3) -> float:
+    """First step (units of t_final): ``fraction`` of the fastest start time scale in the batch.
+
+    At t = 0 the noise is pulled straight by a contact force ~1e11 Bu: the angles change on the
+    time scale max|theta| / max|d theta/dt| (~1e-15 t_final for the paper's noise at N = 30), and
+    the step must start well below it.  theta0, omega0: (runs, N); t_final: (runs,)."""
+    scale = np.max(np.abs(theta0), axis=1) / np.maximum(np.max(np.abs(omega0), axis=1), 1e-300) / t_final
+    scale = scale[np.isfinite(scale) & (scale > 0)]
+    if scale.size == 0:
+        return 1e-16
+    return float(np.clip(fraction * scale.min(), 1e-200, 1e-6))
+
+
+def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *,
+             scheme: str = "bdf3", steps: int = 2000, first_step: float | None = None, growth_m: int | None = None,
+             n_times: int = 11, precision: str = "float64", device: str | None = None,
+             max_newton: int = 12, newton_rtol: float | None = None, clamp_on: bool | None = None,
+             progress=None) -> BatchResult:
+    """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
+    bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
+    compiles the clamp out).  Returns a BatchResult."""
+    theta0 = np.asarray(theta0, dtype=np.float64)
+    runs, n = theta0.shape
+    device = pick_device(device)
+    per_run = {}
+    for name, val in (("bu", bu), ("a", a), ("clamp", clamp), ("gamma", gamma), ("t_final", t_final)):
+        arr = np.broadcast_to(np.asarray(0.0 if val is None else val, dtype=np.float64), (runs,)).copy()
+        per_run[name] = arr
+    if clamp_on is None:
+        clamp_on = bool(np.any(per_run["clamp"] != 0.0))
+    sch = schemes.SCHEMES.get(scheme)
+    if sch is None:
+        raise ValueError(f"integrator.scheme: unknown scheme {scheme!r}; choose one of {sorted(schemes.SCHEMES)}")
+    if newton_rtol is None:
+        newton_rtol = 1e-10 if precision == "float64" else 1e-5
+    npdt = np.float64 if precision == "float64" else np.float32
+
+    k = K.build(n, precision, bool(clamp_on))
+    S = k.scalar
+    M = n + 2
+    with wp.ScopedDevice(device):
+        def arr(x):
+            return wp.array(np.ascontiguousarray(x, dtype=npdt), dtype=S)
+
+        def scratch(*shape):
+            return wp.zeros(shape, dtype=S)
+
+        th = arr(theta0.T)
+        par = {key: arr(v) for key, v in per_run.items()}
+        x1d = arr(np.asarray(x1, dtype=np.float64).T)
+        hist = scratch(K.HISTORY, n, runs)
+        lam = scratch(K.HISTORY, 2, runs)
+        g0 = scratch(2, runs)
+        status = wp.zeros(runs, dtype=int)
+        iters = wp.zeros(runs, dtype=int)
+        om, bvec, cs, sn = scratch(n, runs), scratch(n, runs), scratch(n, runs), scratch(n, runs)
+        fx, fy, tq = scratch(n, runs), scratch(n, runs), scratch(n, runs)
+        dfx, dfy, dtq = scratch(n, runs), scratch(n, runs), scratch(n, runs)
+        res, x = scratch(M, runs), scratch(M, runs)
+        jac = scratch(M, M, runs)
+        piv = wp.zeros((M, runs), dtype=int)
+        q_out = scratch(runs, n_times, M)
+        f_out = scratch(runs, n_times, 4)
+        common_rate = [om, cs, sn, fx, fy, tq, res, x, jac, piv]
+
+        t_start = time.perf_counter()
+        wp.launch(k.init, dim=runs, inputs=[th, par["bu"], par["a"], par["clamp"], par["gamma"], lam, g0,
+                                            hist, status] + common_rate)
+        if first_step is None:
+            first_step = auto_first_step(theta0, om.numpy().T.astype(np.float64), per_run["t_final"])
+        grid = make_grid(steps, first_step, growth_m or sch.growth_m, n_times)
+        cder, cpred, order = schemes.tables(scheme, grid)
+        rec = record_steps(grid, n_times)
+        tau_d, cder_d, cpred_d = arr(grid), arr(cder), arr(cpred)
+        order_d = wp.array(order, dtype=int)
+
+        def do_record(j, step):
+            wp.launch(k.record, dim=runs, inputs=[int(step), int(j), tau_d, par["bu"], par["a"], par["clamp"],
+                                                  par["gamma"], par["t_final"], x1d, hist, status, q_out, f_out,
+                                                  th] + common_rate)
+
+        do_record(0, 0)
+        for j in range(1, n_times):
+            wp.launch(k.advance, dim=runs, inputs=[int(rec[j - 1]), int(rec[j]), tau_d, cder_d, cpred_d, order_d,
+                                                   par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
+                                                   g0, int(max_newton), S(newton_rtol), th, hist, lam, status, iters,
+                                                   om, bvec, cs, sn, fx, fy, tq, dfx, dfy, dtq, res, x, jac, piv])
+            do_record(j, rec[j])
+            if progress is not None:
+                wp.synchronize_device(device)
+                progress(j, n_times - 1)
+        wp.synchronize_device(device)
+        wall = time.perf_counter() - t_start
+        q = q_out.numpy().astype(np.float64)
+        f = f_out.numpy().astype(np.float64)
+        st = status.numpy()
+        nm = iters.numpy()
+    tau = grid[rec]
+    return BatchResult(tau=tau, t=per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
+                       newton_max=nm, grid=grid, wall_s=wall, device=device,
+                       info={"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision,
+                             "first_step": first_step, "growth_m": growth_m or sch.growth_m})

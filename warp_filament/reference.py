@@ -1,0 +1,97 @@
+"""Independent reference: the N+6 system of model.md assembled densely in numpy, integrated by scipy.
+
+This follows ``shared/docs/model.md`` literally (coordinates q = (x_1, y_1, theta_1, alpha_2..alpha_N),
+torque balances of the sub-filaments j..N about x_j) and shares no code with the Warp engine, which
+works in segment angles.  It is slow (O(N^3) per right-hand side) and meant for tests and benchmarks.
+scipy is imported lazily: it is a test/bench dependency, not a runtime one.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+
+def _cross(a, b):
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def geometry(q: np.ndarray, n: int):
+    """Segment angles (n,), tangents (n,2), normals (n,2) and nodes (n+1,2) of one state q (n+2,)."""
+    h = 1.0 / n
+    theta = q[2] + np.concatenate(([0.0], np.cumsum(q[3:])))
+    t = np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+    nrm = np.stack([-np.sin(theta), np.cos(theta)], axis=-1)
+    nodes = np.concatenate([q[None, :2], q[None, :2] + h * np.cumsum(t, axis=0)])
+    return theta, t, nrm, nodes
+
+
+def assemble(q: np.ndarray, n: int, gamma: float, bu: float, a: float, clamp: float):
+    """A (n+6, n+6) and B (n+6,) with A [dq/dt; f0x, f0y, fNx, fNy] = B (model.md, unit time tau)."""
+    h = 1.0 / n
+    theta, t, nrm, nodes = geometry(q, n)
+    m = n + 2
+    # Velocity maps: dq/dt -> (v_i, omega_i) for each segment, as matrices over the m rates.
+    dtheta = np.zeros((n, m))                      # omega_i = theta1' + sum_{k=2..i} alpha_k'
+    for i in range(n):
+        dtheta[i, 2:3 + i] = 1.0
+    v = np.zeros((n, 2, m))                        # v_i = x1' + sum_{k<i} h omega_k n_k
+    v[:, 0, 0] = 1.0
+    v[:, 1, 1] = 1.0
+    acc = np.zeros((2, m))
+    for i in range(n):
+        v[i] += acc
+        acc = acc + h * nrm[i][:, None] * dtheta[i][None, :]
+    vend = v[-1] + h * nrm[-1][:, None] * dtheta[-1][None, :]   # dx_{N+1}/dt
+    vt = np.einsum("ik,ikm->im", t, v)
+    vn = np.einsum("ik,ikm->im", nrm, v)
+    F = -h * (gamma * vt[:, None, :] * t[:, :, None] + vn[:, None, :] * nrm[:, :, None]) \
+        - 0.5 * h**2 * dtheta[:, None, :] * nrm[:, :, None]            # (n, 2, m)
+    tau = -0.5 * h**2 * vn - h**3 / 3.0 * dtheta                      # (n, m), about x_i
+    A = np.zeros((n + 6, n + 6))
+    B = np.zeros(n + 6)
+    A[0:2, :m] = F.sum(axis=0)
+    A[0, m + 0] = A[1, m + 1] = 1.0               # f_0
+    A[0, m + 2] = A[1, m + 3] = 1.0               # f_N
+    for j in range(n):                            # torque balance of segments j..N about x_j
+        arm = nodes[j:n] - nodes[j]               # (n-j, 2)
+        A[2 + j, :m] = (arm[:, 0:1] * F[j:, 1, :] - arm[:, 1:2] * F[j:, 0, :]).sum(axis=0) + tau[j:].sum(axis=0)
+        lever = nodes[n] - nodes[j]
+        A[2 + j, m + 2] = -lever[1]               # lever x f_N
+        A[2 + j, m + 3] = lever[0]
+        B[2 + j] = clamp * q[2] if j == 0 else q[2 + j] / h
+    A[n + 2, 0] = 1.0
+    B[n + 2] = (1.0 - a) * bu
+    A[n + 3, 1] = 1.0
+    A[n + 4, :m] = vend[0]
+    B[n + 4] = -(1.0 + a) * bu
+    A[n + 5, :m] = vend[1]
+    return A, B
+
+
+def rates(q, n, gamma, bu, a, clamp):
+    """(dq/dt (n+2,), f (4,)) at state q, one step of iterative refinement on the dense solve."""
+    A, B = assemble(q, n, gamma, bu, a, clamp)
+    x = np.linalg.solve(A, B)
+    x += np.linalg.solve(A, B - A @ x)
+    return x[: n + 2], x[n + 2:]
+
+
+def solve_reference(q0, n, gamma, bu, a, clamp, t_eval, rtol=1e-10, atol=1e-18, method="LSODA"):
+    """Integrate one filament with scipy's adaptive solver; returns (q (len(t), n+2), f (len(t), 4)).
+
+    LSODA (BDF when stiff) at rtol 1e-10 agrees with rtol 1e-9 to ~1e-8 L in final node positions
+    at Bu = 100 and takes ~30 s; scipy's Radau stalls in the singular start at these tolerances."""
+    from scipy.integrate import solve_ivp
+
+    def rhs(_t, q):
+        return rates(q, n, gamma, bu, a, clamp)[0]
+
+    # Angles start near 1e-7: give them an absolute tolerance far below, positions a plain one.
+    atol_v = np.full(n + 2, atol)
+    atol_v[:2] = max(atol, 1e-12)
+    sol = solve_ivp(rhs, (t_eval[0], t_eval[-1]), q0, method=method, t_eval=t_eval, rtol=rtol,
+                    atol=atol_v, first_step=1e-18 * (t_eval[-1] - t_eval[0]))
+    if not sol.success:
+        raise RuntimeError(f"reference integration failed: {sol.message}")
+    q = sol.y.T
+    f = np.array([rates(qq, n, gamma, bu, a, clamp)[1] for qq in q])
+    return q, f

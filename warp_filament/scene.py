@@ -1,0 +1,199 @@
+"""Scene description: what to simulate.  A dataclass, a TOML loader and validation.
+
+TOML layout (every key optional except drive.bu; unknown tables or keys are errors):
+
+    [filament]   n_segments = 30, gamma = 0.5            # N links; gamma = eta_par / eta_perp
+    [drive]      bu = 1.0, a = 0.0, t_final = 0.9 / bu   # buckling number, end asymmetry in [0, 1]
+    [clamp]      c = 100.0                               # the table's presence turns the clamp on
+    [initial]    noise_variance = 1e-14, seed = 0, file = "q0.npy"   # file: (runs, N+2) states
+    [ensemble]   runs = 1
+    [integrator] scheme = "bdf3", steps = 2000, first_step = (auto), growth_m = 64,
+                 max_newton = 12, precision = "float64"
+    [output]     times = 11, forces = true
+
+Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+import numpy as np
+
+from .schemes import SCHEMES
+
+
+class SceneError(ValueError):
+    """A scene field is missing, unknown or out of range; the message names the field."""
+
+
+@dataclass(frozen=True)
+class Scene:
+    bu: float
+    n_segments: int = 30
+    gamma: float = 0.5
+    a: float = 0.0
+    t_final: float | None = None
+    clamp: float | None = None            # None: clamp off (not compiled); a number: C >= 0
+    noise_variance: float = 1e-14
+    seed: int = 0
+    initial_file: str | None = None
+    runs: int = 1
+    scheme: str = "bdf3"
+    steps: int = 2000
+    first_step: float | None = None       # None: 1e-3 of the fastest start time scale of the batch
+    growth_m: int | None = None           # None: the scheme's default (64: ratio 1 + 1/64)
+    max_newton: int = 12
+    precision: str = "float64"
+    output_times: int = 11
+    output_forces: bool = True
+
+    def __post_init__(self):
+        validate(self)
+
+    @property
+    def t_end(self) -> float:
+        """Final time in units of tau (t_final, default 0.9 / Bu)."""
+        return self.t_final if self.t_final is not None else 0.9 / self.bu
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
+# TOML table.key -> Scene field
+TOML_KEYS = {
+    "filament": {"n_segments": "n_segments", "gamma": "gamma"},
+    "drive": {"bu": "bu", "a": "a", "t_final": "t_final"},
+    "clamp": {"c": "clamp"},
+    "initial": {"noise_variance": "noise_variance", "seed": "seed", "file": "initial_file"},
+    "ensemble": {"runs": "runs"},
+    "integrator": {"scheme": "scheme", "steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
+                   "max_newton": "max_newton", "precision": "precision"},
+    "output": {"times": "output_times", "forces": "output_forces"},
+}
+FIELD_TO_KEY = {f: f"{tab}.{k}" for tab, keys in TOML_KEYS.items() for k, f in keys.items()}
+
+
+def _num(name, value, *, lo=None, hi=None, lo_open=False, integer=False):
+    key = FIELD_TO_KEY.get(name, name)
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise SceneError(f"{key} must be a number, got {value!r}")
+    if integer and int(value) != value:
+        raise SceneError(f"{key} must be an integer, got {value!r}")
+    if not math.isfinite(value):
+        raise SceneError(f"{key} must be finite, got {value!r}")
+    if lo is not None and (value <= lo if lo_open else value < lo):
+        raise SceneError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {value!r}")
+    if hi is not None and value > hi:
+        raise SceneError(f"{key} must be <= {hi}, got {value!r}")
+
+
+def validate(s: Scene) -> None:
+    """Raise SceneError naming the first bad field."""
+    _num("n_segments", s.n_segments, lo=3, integer=True)
+    _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0)
+    _num("bu", s.bu, lo=0.0, lo_open=True)
+    _num("a", s.a, lo=0.0, hi=1.0)
+    if s.t_final is not None:
+        _num("t_final", s.t_final, lo=0.0, lo_open=True)
+    if s.clamp is not None:
+        _num("clamp", s.clamp, lo=0.0)
+    _num("noise_variance", s.noise_variance, lo=0.0)
+    _num("seed", s.seed, lo=0, integer=True)
+    _num("runs", s.runs, lo=1, integer=True)
+    if s.scheme not in SCHEMES:
+        raise SceneError(f"integrator.scheme: unknown scheme {s.scheme!r}; choose one of {sorted(SCHEMES)}")
+    _num("steps", s.steps, lo=1, integer=True)
+    m = SCHEMES[s.scheme].growth_m if s.growth_m is None else s.growth_m
+    _num("growth_m", m, lo=1, hi=4096, integer=True)
+    if s.steps < m + 2:
+        raise SceneError(f"integrator.steps must be >= growth_m + 2 = {m + 2}, got {s.steps}")
+    if s.first_step is not None:
+        _num("first_step", s.first_step, lo=0.0, lo_open=True)
+        if s.first_step >= 1.0 / s.steps:
+            raise SceneError(f"integrator.first_step must be < 1/steps = {1.0 / s.steps:g}, got {s.first_step}")
+    _num("max_newton", s.max_newton, lo=1, hi=1000, integer=True)
+    if s.precision not in ("float64", "float32"):
+        raise SceneError(f"integrator.precision must be 'float64' or 'float32', got {s.precision!r}")
+    _num("output_times", s.output_times, lo=2, integer=True)
+    if (s.output_times - 1) and s.steps % (s.output_times - 1):
+        raise SceneError(f"integrator.steps ({s.steps}) must be a multiple of output.times - 1 "
+                         f"({s.output_times - 1}) so that record times are grid points")
+    if not isinstance(s.output_forces, bool):
+        raise SceneError(f"output.forces must be true or false, got {s.output_forces!r}")
+    if s.initial_file is None and s.noise_variance == 0.0:
+        raise SceneError("initial.noise_variance = 0 gives an exactly straight filament, where the system is "
+                         "singular (the two x-constraints coincide); use a positive variance or initial.file")
+
+
+def scene_from_dict(d: dict) -> Scene:
+    """Build a Scene from the nested TOML dict, rejecting unknown tables and keys."""
+    kw = {}
+    for table, content in d.items():
+        if table not in TOML_KEYS:
+            raise SceneError(f"unknown table [{table}]; allowed: {', '.join(TOML_KEYS)}")
+        if not isinstance(content, dict):
+            raise SceneError(f"[{table}] must be a table")
+        for key, value in content.items():
+            if key not in TOML_KEYS[table]:
+                raise SceneError(f"unknown key {table}.{key}; allowed in [{table}]: {', '.join(TOML_KEYS[table])}")
+            kw[TOML_KEYS[table][key]] = value
+    if "clamp" in d and "clamp" not in kw:
+        raise SceneError("clamp.c is required when the [clamp] table is present")
+    if "bu" not in kw:
+        raise SceneError("drive.bu is required")
+    return Scene(**kw)
+
+
+def load_scene(path: str | Path) -> Scene:
+    """Read and validate a scene TOML file; a relative initial.file is taken from the file's folder."""
+    path = Path(path)
+    try:
+        d = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: not valid TOML: {e}") from None
+    scene = scene_from_dict(d)
+    if scene.initial_file is not None and not Path(scene.initial_file).is_absolute():
+        kw = scene.to_dict()
+        kw["initial_file"] = str(path.parent / scene.initial_file)
+        scene = Scene(**kw)
+    return scene
+
+
+def scene_fields() -> list[str]:
+    return [f.name for f in fields(Scene)]
+
+
+def initial_states(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+    """(theta0 (runs, N) segment angles, x1 (runs, 2)) at t = 0.
+
+    Noise: run i draws (theta_1, alpha_2..alpha_N) ~ Normal(0, noise_variance) from its own stream
+    numpy.random.default_rng([seed, i]), so a run's start does not depend on the batch it is in.
+    File: a .npy array (runs, N+2) of q = (x_1, y_1, theta_1, alpha_2..alpha_N)."""
+    n = scene.n_segments
+    if scene.initial_file is not None:
+        try:
+            q0 = np.load(scene.initial_file)
+        except (OSError, ValueError) as e:
+            raise SceneError(f"initial.file: cannot read {scene.initial_file!r}: {e}") from None
+        q0 = np.asarray(q0, dtype=np.float64)
+        if q0.ndim == 1:
+            q0 = q0[None, :]
+        if q0.shape != (scene.runs, n + 2):
+            raise SceneError(f"initial.file: expected shape (runs, N+2) = ({scene.runs}, {n + 2}), "
+                             f"got {q0.shape}")
+        if not np.all(np.isfinite(q0)):
+            raise SceneError("initial.file: contains NaN or Inf")
+    else:
+        sd = math.sqrt(scene.noise_variance)
+        q0 = np.zeros((scene.runs, n + 2))
+        for i in range(scene.runs):
+            q0[i, 2:] = np.random.default_rng([scene.seed, i]).normal(0.0, sd, n)
+    theta0 = np.cumsum(q0[:, 2:], axis=1)
+    straight = np.all(theta0 == theta0[:, :1], axis=1)
+    if np.any(straight):
+        raise SceneError(f"initial state of run(s) {np.flatnonzero(straight)[:5].tolist()} is exactly straight: "
+                         "the system is singular there; perturb it")
+    return theta0, q0[:, :2].copy()
