@@ -11,23 +11,45 @@ from .scene import Scene, initial_states
 
 
 def _progress_printer(stream=sys.stderr):
+    """Steps done, elapsed and remaining time; redraws one line on a terminal, else every 10 %."""
     t0 = time.perf_counter()
+    tty = stream.isatty()
+    last = [-1]
 
     def show(done, total):
+        decile = 10 * done // total
+        if not tty and decile == last[0] and done != total:
+            return
+        last[0] = decile
         el = time.perf_counter() - t0
         left = el / done * (total - done) if done else float("nan")
-        stream.write(f"\r  {done}/{total} records  {el:6.1f} s elapsed  ~{left:6.1f} s left")
-        if done == total:
+        msg = f"  step {done}/{total}  {el:7.1f} s elapsed  ~{left:7.1f} s left"
+        stream.write(("\r" + msg) if tty else (msg + "\n"))
+        if tty and done == total:
             stream.write("\n")
         stream.flush()
     return show
+
+
+def first_step(scene: Scene) -> float | None:
+    """The scene's first step in units of t_final (None: estimate it from the initial states).
+
+    For noise starts it depends on the scene alone, so that a run's result does not depend on the
+    batch it shares: 1e-4 of the onset time var (N+1) / (8 Bu t_final), the time the ends take to
+    eat the shortening that the noise already holds (h sum theta_i^2 / 2, theta_i a random walk)."""
+    if scene.first_step is not None:
+        return scene.first_step
+    if scene.initial_file is not None:
+        return None
+    onset = scene.noise_variance * (scene.n_segments + 1) / (8.0 * scene.bu * scene.t_end)
+    return float(min(1e-4 * onset, 0.1 / scene.steps))
 
 
 def run(scene: Scene, *, device: str | None = None, progress: bool = False) -> BatchResult:
     """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU)."""
     theta0, x1 = initial_states(scene)
     return simulate(theta0, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end,
-                    scheme=scene.scheme, steps=scene.steps, first_step=scene.first_step,
+                    scheme=scene.scheme, steps=scene.steps, first_step=first_step(scene),
                     growth_m=scene.growth_m, n_times=scene.output_times, precision=scene.precision,
                     device=device, max_newton=scene.max_newton, clamp_on=scene.clamp is not None,
                     progress=_progress_printer() if progress else None)

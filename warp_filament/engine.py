@@ -80,10 +80,11 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              scheme: str = "bdf3", steps: int = 2000, first_step: float | None = None, growth_m: int | None = None,
              n_times: int = 11, precision: str = "float64", device: str | None = None,
              max_newton: int = 12, newton_rtol: float | None = None, clamp_on: bool | None = None,
-             progress=None) -> BatchResult:
+             progress=None, chunk_steps: int = 250) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
-    compiles the clamp out).  Returns a BatchResult."""
+    compiles the clamp out).  progress(done_steps, total_steps) is called after each launch of at
+    most chunk_steps steps.  Returns a BatchResult."""
     theta0 = np.asarray(theta0, dtype=np.float64)
     runs, n = theta0.shape
     device = pick_device(device)
@@ -145,15 +146,21 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
                                                   th] + common_rate)
 
         do_record(0, 0)
+        total = int(rec[-1])
         for j in range(1, n_times):
-            wp.launch(k.advance, dim=runs, inputs=[int(rec[j - 1]), int(rec[j]), tau_d, cder_d, cpred_d, order_d,
-                                                   par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
-                                                   g0, int(max_newton), S(newton_rtol), th, hist, lam, status, iters,
-                                                   om, bvec, cs, sn, fx, fy, tq, dfx, dfy, dtq, res, x, jac, piv])
+            begin = int(rec[j - 1])
+            while begin < rec[j]:
+                end = min(int(rec[j]), begin + chunk_steps)
+                wp.launch(k.advance, dim=runs, inputs=[begin, end, tau_d, cder_d, cpred_d, order_d,
+                                                       par["bu"], par["a"], par["clamp"], par["gamma"],
+                                                       par["t_final"], g0, int(max_newton), S(newton_rtol), th,
+                                                       hist, lam, status, iters, om, bvec, cs, sn, fx, fy, tq,
+                                                       dfx, dfy, dtq, res, x, jac, piv])
+                begin = end
+                if progress is not None:
+                    wp.synchronize_device(device)
+                    progress(end, total)
             do_record(j, rec[j])
-            if progress is not None:
-                wp.synchronize_device(device)
-                progress(j, n_times - 1)
         wp.synchronize_device(device)
         wall = time.perf_counter() - t_start
         q = q_out.numpy().astype(np.float64)

@@ -24,8 +24,9 @@ def geometry(q: np.ndarray, n: int):
     return theta, t, nrm, nodes
 
 
-def assemble(q: np.ndarray, n: int, gamma: float, bu: float, a: float, clamp: float):
-    """A (n+6, n+6) and B (n+6,) with A [dq/dt; f0x, f0y, fNx, fNy] = B (model.md, unit time tau)."""
+def drag_maps(q: np.ndarray, n: int, gamma: float):
+    """Linear maps from dq/dt (m = n+2 rates) to segment drag: F (n, 2, m), tau about x_i (n, m),
+    base velocities v (n, 2, m), omega (n, m) and the distal end velocity (2, m)."""
     h = 1.0 / n
     theta, t, nrm, nodes = geometry(q, n)
     m = n + 2
@@ -46,6 +47,15 @@ def assemble(q: np.ndarray, n: int, gamma: float, bu: float, a: float, clamp: fl
     F = -h * (gamma * vt[:, None, :] * t[:, :, None] + vn[:, None, :] * nrm[:, :, None]) \
         - 0.5 * h**2 * dtheta[:, None, :] * nrm[:, :, None]            # (n, 2, m)
     tau = -0.5 * h**2 * vn - h**3 / 3.0 * dtheta                      # (n, m), about x_i
+    return F, tau, v, dtheta, vend
+
+
+def assemble(q: np.ndarray, n: int, gamma: float, bu: float, a: float, clamp: float):
+    """A (n+6, n+6) and B (n+6,) with A [dq/dt; f0x, f0y, fNx, fNy] = B (model.md, unit time tau)."""
+    h = 1.0 / n
+    nodes = geometry(q, n)[3]
+    m = n + 2
+    F, tau, _, _, vend = drag_maps(q, n, gamma)
     A = np.zeros((n + 6, n + 6))
     B = np.zeros(n + 6)
     A[0:2, :m] = F.sum(axis=0)
@@ -73,6 +83,12 @@ def rates(q, n, gamma, bu, a, clamp):
     x = np.linalg.solve(A, B)
     x += np.linalg.solve(A, B - A @ x)
     return x[: n + 2], x[n + 2:]
+
+
+def dissipation(q: np.ndarray, qdot: np.ndarray, n: int, gamma: float) -> float:
+    """Viscous dissipation -sum_i (F_i . v_i + tau_i omega_i) >= 0 at state q with rates qdot."""
+    F, tau, v, om, _ = drag_maps(q, n, gamma)
+    return -float(np.einsum("ikm,m,ikl,l->", F, qdot, v, qdot) + np.einsum("im,m,il,l->", tau, qdot, om, qdot))
 
 
 def solve_reference(q0, n, gamma, bu, a, clamp, t_eval, rtol=1e-10, atol=1e-18, method="LSODA"):

@@ -1,0 +1,20 @@
+import numpy as np
+import pytest
+import warp as wp
+
+wp.config.quiet = True
+wp.init()
+
+DEVICES = ["cpu"] + (["cuda"] if wp.is_cuda_available() else [])
+
+
+@pytest.fixture(params=DEVICES)
+def device(request):
+    """Every engine test runs on every available Warp device."""
+    return request.param
+
+
+def noise_state(n=30, seed=1, var=1e-14):
+    """(theta0 (1, n), x1 (1, 2)): the paper's noise on (theta_1, alpha_2..alpha_N)."""
+    q = np.random.default_rng(seed).normal(0.0, np.sqrt(var), n)
+    return np.cumsum(q)[None, :], np.zeros((1, 2))

@@ -1,0 +1,104 @@
+"""Physics of the engine: constraints, energy balance, Euler buckling load, linear mode dynamics."""
+import numpy as np
+import pytest
+
+from conftest import noise_state
+from warp_filament.diagnostics import elastic_energy, end_error, nodes
+from warp_filament.engine import simulate
+from warp_filament.reference import dissipation, rates
+
+N = 30
+H = 1.0 / N
+
+
+@pytest.mark.parametrize("bu, a, clamp", [(10.0, 0.5, 1.0), (1.0, 1.0, 0.0), (300.0, 0.0, 100.0)])
+def test_end_positions_follow_the_drive_to_round_off(device, bu, a, clamp):
+    th, x1 = noise_state(seed=3)
+    r = simulate(th, x1, bu, a, clamp, 0.5, 0.9 / bu, steps=500, growth_m=16, n_times=51, device=device)
+    assert r.status[0] == 0
+    err = end_error(r.q[0], r.t[0], bu, a)
+    assert err.max() < 2e-13, err.max()
+
+
+def test_energy_balance_and_contact_forces():
+    """dE/dt = f_0 . v_0 + f_N . v_N - D with D >= 0, checked with an independent assembly:
+    the engine's forces match the dense reference solve at every recorded state, D >= 0 there,
+    and the elastic energy change over the run equals the integrated power balance."""
+    bu, a, clamp, gamma = 10.0, 0.3, 1.0, 0.5
+    th, x1 = noise_state(seed=5)
+    r = simulate(th, x1, bu, a, clamp, gamma, 0.9 / bu, steps=2000, n_times=401, device="cpu")
+    assert r.status[0] == 0
+    q, f, t = r.q[0], r.forces[0], r.t[0]
+    diss = np.empty(len(t))
+    for j in range(len(t)):
+        qdot, fref = rates(q[j], N, gamma, bu, a, clamp)
+        if j > 0:
+            np.testing.assert_allclose(f[j], fref, rtol=1e-7, atol=1e-7 * np.abs(fref).max())
+        diss[j] = dissipation(q[j], qdot, N, gamma)
+    assert diss[1:].min() >= 0.0
+    power = f[:, 0] * (1 - a) * bu - f[:, 2] * (1 + a) * bu      # f_0 . v_0 + f_N . v_N (v_y = 0)
+    e = elastic_energy(q, clamp)
+    lhs = e[-1] - e[20]
+    dt = t[1] - t[0]
+    rhs = np.trapezoid(power[20:] - diss[20:], dx=dt)
+    scale = np.trapezoid(np.abs(power[20:]), dx=dt)
+    assert abs(lhs - rhs) < 2e-3 * scale, (lhs, rhs, scale)
+
+
+def discrete_euler_load(clamp):
+    """Smallest load P with K theta = h P theta on {sum theta = 0} (pinned-pinned ends at y = 0).
+
+    Linearising the torque balances about the straight state under an end load P gives
+    K theta = h P theta + h f_y 1, K the chain's bending stiffness (1/h on the joints, C on theta_1).
+    Continuum limits: pi^2 = 9.8696 (pinned), 20.19 (clamped-pinned); N = 30 gives 9.8606 (C = 0)
+    and 20.42 (C = 100: the rigid first segment stiffens the clamped end)."""
+    k = np.zeros((N, N))
+    for j in range(1, N):
+        k[j, j] += 1 / H
+        k[j - 1, j - 1] += 1 / H
+        k[j, j - 1] -= 1 / H
+        k[j - 1, j] -= 1 / H
+    k[0, 0] += clamp
+    basis = np.linalg.qr(np.concatenate([np.ones((N, 1)), np.eye(N)[:, : N - 1]], axis=1))[0][:, 1:]
+    return np.linalg.eigvalsh(basis.T @ k @ basis).min() / H
+
+
+@pytest.mark.parametrize("clamp", [0.0, 100.0])
+def test_compressive_force_approaches_euler_load_at_low_bu(clamp):
+    pc = discrete_euler_load(clamp)
+    assert abs(pc - (np.pi**2 if clamp == 0 else 20.42)) < (0.02 if clamp == 0 else 0.05)
+    th, x1 = noise_state()
+    excess = []
+    for bu, t_final in [(1e-3, 1.0), (1e-4, 10.0)]:        # same end displacement 2e-3
+        r = simulate(th, x1, bu, 0.0, clamp, 0.5, t_final, steps=400, growth_m=16, n_times=11,
+                     device="cpu", clamp_on=clamp > 0)
+        assert r.status[0] == 0
+        ratio = r.forces[0, -1, 0] / pc
+        excess.append(ratio - 1.0)
+    assert 0.0 < excess[1] < 3e-3           # within 0.3 % of the discrete Euler load, from above
+    assert excess[1] < 0.5 * excess[0]      # and closer as Bu -> 0 (quasi-static limit)
+
+
+def test_small_amplitude_mode_follows_linear_theory():
+    """The antisymmetric sine mode k = 2 of the curvature, not forced by the symmetric mode 1,
+    decays at the linear rate lambda_2 = (2 pi)^2 (P - (2 pi)^2) under the measured load P(t)."""
+    th, x1 = noise_state()
+    r = simulate(th, x1, 1e-3, 0.0, 0.0, 0.5, 0.2, steps=2000, n_times=201, device="cpu")
+    assert r.status[0] == 0
+    t, p = r.t[0], r.forces[0, :, 0]
+    s = np.arange(1, N) * H
+    a2 = np.abs(2.0 * r.q[0, :, 3:] @ np.sin(2 * np.pi * s))
+    i0, i1 = np.searchsorted(t, [0.040 - 1e-9, 0.046 - 1e-9])
+    assert a2[i1] < 1e-2 * a2[i0] and a2[i0] < 1e-4           # small amplitude, strong decay
+    measured = np.log(a2[i1] / a2[i0])
+    k2 = (2 * np.pi) ** 2
+    predicted = np.trapezoid(k2 * (p[i0:i1 + 1] - k2), t[i0:i1 + 1])
+    assert measured == pytest.approx(predicted, rel=0.01)
+
+
+def test_segment_geometry_is_consistent():
+    th, x1 = noise_state()
+    r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.09, steps=200, growth_m=8, n_times=3, device="cpu")
+    x = nodes(r.q[0])
+    seg = np.linalg.norm(np.diff(x, axis=-2), axis=-1)
+    np.testing.assert_allclose(seg, H, rtol=1e-13)

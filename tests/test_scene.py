@@ -1,0 +1,94 @@
+"""Scene validation: every bad field gets a clear error naming it, never a traceback from Warp."""
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from warp_filament.scene import Scene, SceneError, initial_states, load_scene, scene_from_dict
+
+
+@pytest.mark.parametrize("table, key, value, field", [
+    ("filament", "n_segments", 2, "filament.n_segments"),
+    ("filament", "n_segments", 3.5, "filament.n_segments"),
+    ("filament", "gamma", 0.0, "filament.gamma"),
+    ("filament", "gamma", -1.0, "filament.gamma"),
+    ("filament", "gamma", float("nan"), "filament.gamma"),
+    ("drive", "bu", 0.0, "drive.bu"),
+    ("drive", "bu", -3.0, "drive.bu"),
+    ("drive", "a", 1.5, "drive.a"),
+    ("drive", "a", -0.1, "drive.a"),
+    ("drive", "t_final", 0.0, "drive.t_final"),
+    ("clamp", "c", -1.0, "clamp.c"),
+    ("integrator", "scheme", "rk4", "integrator.scheme"),
+    ("integrator", "steps", 0, "integrator.steps"),
+    ("integrator", "precision", "float16", "integrator.precision"),
+    ("ensemble", "runs", 0, "ensemble.runs"),
+    ("output", "times", 1, "output.times"),
+    ("initial", "noise_variance", -1e-14, "initial.noise_variance"),
+])
+def test_bad_field_is_named(table, key, value, field):
+    d = {"drive": {"bu": 1.0}}
+    d.setdefault(table, {})[key] = value
+    with pytest.raises(SceneError, match=field.replace(".", r"\.")):
+        scene_from_dict(d)
+
+
+def test_unknown_keys_and_tables_are_rejected():
+    with pytest.raises(SceneError, match="drive.bux"):
+        scene_from_dict({"drive": {"bux": 1.0}})
+    with pytest.raises(SceneError, match=r"\[drives\]"):
+        scene_from_dict({"drives": {"bu": 1.0}})
+    with pytest.raises(SceneError, match="drive.bu is required"):
+        scene_from_dict({"filament": {"n_segments": 10}})
+
+
+def test_clamp_table_turns_clamp_on():
+    assert scene_from_dict({"drive": {"bu": 1.0}}).clamp is None
+    assert scene_from_dict({"drive": {"bu": 1.0}, "clamp": {"c": 100.0}}).clamp == 100.0
+
+
+def test_straight_start_is_refused():
+    with pytest.raises(SceneError, match="straight"):
+        Scene(bu=1.0, noise_variance=0.0)
+
+
+def test_initial_file_shape_is_checked(tmp_path):
+    np.save(tmp_path / "q0.npy", np.zeros((3, 10)))
+    s = Scene(bu=1.0, runs=2, n_segments=8, initial_file=str(tmp_path / "q0.npy"))
+    with pytest.raises(SceneError, match=r"initial.file: expected shape \(runs, N\+2\) = \(2, 10\)"):
+        initial_states(s)
+
+
+def test_noise_streams_are_per_run():
+    """Run i's start depends on (seed, i) only, not on the ensemble size."""
+    a, _ = initial_states(Scene(bu=1.0, runs=2, seed=7))
+    b, _ = initial_states(Scene(bu=1.0, runs=5, seed=7))
+    c, _ = initial_states(Scene(bu=1.0, runs=2, seed=8))
+    np.testing.assert_array_equal(a, b[:2])
+    assert not np.allclose(a, c)
+    # variance 1e-14 on theta_1 and on each alpha_j
+    big, _ = initial_states(Scene(bu=1.0, runs=400, seed=3))
+    q = np.diff(big, axis=1, prepend=0.0)
+    assert abs(q.var() / 1e-14 - 1.0) < 0.05
+
+
+def test_cli_reports_bad_scene_without_traceback(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(textwrap.dedent("""
+        [filament]
+        n_segments = 2
+        [drive]
+        bu = 1.0
+    """))
+    p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "run", str(bad), "--out", str(tmp_path / "x.h5")],
+                       capture_output=True, text=True)
+    assert p.returncode == 2
+    assert "filament.n_segments" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_load_scene_resolves_relative_initial_file(tmp_path):
+    (tmp_path / "s.toml").write_text('[drive]\nbu = 2.0\n[initial]\nfile = "q0.npy"\n')
+    s = load_scene(tmp_path / "s.toml")
+    assert s.initial_file == str(tmp_path / "q0.npy") and s.t_end == pytest.approx(0.45)

@@ -1,0 +1,80 @@
+"""Store layout, CLI, reproducibility and per-run fault isolation."""
+import subprocess
+import sys
+import textwrap
+
+import h5py
+import numpy as np
+
+from conftest import noise_state
+from warp_filament import Scene, run, store
+from warp_filament.api import run_to_store
+from warp_filament.engine import simulate
+
+SCENE = textwrap.dedent("""
+    [filament]
+    n_segments = 10
+    [drive]
+    bu = 20.0
+    a = 0.25
+    [clamp]
+    c = 1.0
+    [initial]
+    seed = 4
+    [ensemble]
+    runs = 3
+    [integrator]
+    steps = 200
+    growth_m = 8
+    [output]
+    times = 5
+""")
+
+
+def test_cli_writes_the_documented_store(tmp_path):
+    (tmp_path / "s.toml").write_text(SCENE)
+    out = tmp_path / "r.h5"
+    cmd = [sys.executable, "-m", "warp_filament.cli", "run", str(tmp_path / "s.toml"), "--out", str(out),
+           "--device", "cpu"]
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    with h5py.File(out) as f:
+        assert f["t"].shape == (5,) and f["q"].shape == (3, 5, 12) and f["forces"].shape == (3, 5, 4)
+        np.testing.assert_allclose(f["t"][()], np.linspace(0, 0.9 / 20.0, 5), rtol=1e-12)
+        assert list(f["status"][()]) == [0, 0, 0]
+        assert f["scene"].attrs["bu"] == 20.0 and f["scene"].attrs["clamp"] == 1.0
+        assert f.attrs["device"] == "cpu" and f.attrs["scheme"] == "bdf3"
+        q0 = f["initial_q"][()]
+        np.testing.assert_array_equal(f["q"][:, 0, :], q0)
+    # a second run refuses to overwrite and leaves the store alone
+    before = out.read_bytes()
+    p = subprocess.run(cmd, capture_output=True, text=True)
+    assert p.returncode == 2 and "exists" in p.stderr and out.read_bytes() == before
+
+
+def test_runs_are_reproducible_run_by_run():
+    """A run's result depends on (scene, seed, run index), not on the batch size."""
+    base = dict(bu=20.0, n_segments=10, steps=200, growth_m=8, output_times=5, seed=9)
+    r2 = run(Scene(runs=2, **base), device="cpu")
+    r3 = run(Scene(runs=3, **base), device="cpu")
+    np.testing.assert_array_equal(r2.q, r3.q[:2])
+    np.testing.assert_array_equal(r2.forces, r3.forces[:2])
+
+
+def test_a_failing_run_is_flagged_and_does_not_poison_its_neighbours():
+    th, x1 = noise_state(n=10)
+    straight = np.zeros_like(th)
+    kw = dict(steps=200, growth_m=8, n_times=5, first_step=1e-19, device="cpu")
+    both = simulate(np.concatenate([straight, th]), np.zeros((2, 2)), 20.0, 0.0, 0.0, 0.5, 0.045, **kw)
+    alone = simulate(th, x1, 20.0, 0.0, 0.0, 0.5, 0.045, **kw)
+    assert both.status[0] != 0 and both.status[1] == 0
+    assert np.all(np.isnan(both.q[0, 1:]))
+    np.testing.assert_array_equal(both.q[1], alone.q[0])
+
+
+def test_store_roundtrip(tmp_path):
+    sc = Scene(bu=5.0, n_segments=8, runs=2, steps=100, growth_m=4, output_times=3)
+    result, path = run_to_store(sc, tmp_path / "x.h5", device="cpu")
+    d = store.read(path)
+    np.testing.assert_array_equal(d["q"], result.q)
+    assert d["scene"]["n_segments"] == 8 and d["status_message"][0] in (b"ok", "ok")
