@@ -108,10 +108,18 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         def arr(x):
             return wp.array(np.ascontiguousarray(x, dtype=npdt), dtype=S)
 
-        def scratch(*shape):
-            return wp.zeros(shape, dtype=S)
+        run_major = not wp.get_device(device).is_cuda
 
-        th = arr(theta0.T)
+        def scratch(*shape, dtype=S):
+            """Per-run work array indexed [..., run]: run index fastest on the GPU (coalesced
+            across threads), slowest on the CPU (one thread walks one run's data contiguously)."""
+            if not run_major:
+                return wp.zeros(shape, dtype=dtype)
+            a = wp.zeros((shape[-1],) + shape[:-1], dtype=dtype)
+            return a.transpose(tuple(range(1, len(shape))) + (0,))
+
+        th = scratch(n, runs)
+        th.assign(arr(theta0.T))
         par = {key: arr(v) for key, v in per_run.items()}
         x1d = arr(np.asarray(x1, dtype=np.float64).T)
         hist = scratch(K.HISTORY, n, runs)
@@ -124,7 +132,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         dfx, dfy, dtq = scratch(n, runs), scratch(n, runs), scratch(n, runs)
         res, x = scratch(M, runs), scratch(M, runs)
         jac = scratch(M, M, runs)
-        piv = wp.zeros((M, runs), dtype=int)
+        piv = scratch(M, runs, dtype=int)
         q_out = scratch(runs, n_times, M)
         f_out = scratch(runs, n_times, 4)
         common_rate = [om, cs, sn, fx, fy, tq, res, x, jac, piv]
