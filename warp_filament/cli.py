@@ -15,7 +15,13 @@ def main(argv=None) -> int:
     r.add_argument("--out", required=True, help="HDF5 file to write")
     r.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    w = sub.add_parser("sweep", help="run (or resume) a sweep into a folder of batch files + sweep.h5")
+    w.add_argument("sweep", help="sweep TOML file (a scene plus a [sweep] table)")
+    w.add_argument("--out", required=True, help="output folder (resumes what it already holds)")
+    w.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
     args = p.parse_args(argv)
+    if args.cmd == "sweep":
+        return _sweep(args)
 
     from .scene import SceneError, load_scene
 
@@ -31,6 +37,22 @@ def main(argv=None) -> int:
     bad = int(np.count_nonzero(result.status))
     print(f"{scene.runs} runs x {result.info['steps_total']} steps on {result.device} in {result.wall_s:.2f} s "
           f"-> {path}" + (f"  ({bad} runs flagged: see /status_message)" if bad else ""))
+    return 0
+
+
+def _sweep(args) -> int:
+    from .scene import SceneError
+    from .sweep import load_sweep, run_sweep
+
+    try:
+        sw = load_sweep(args.sweep)
+        print(f"sweep: {len(sw.points)} points x {sw.runs_per_point} runs, batches of {sw.batch_runs}",
+              file=sys.stderr)
+        path = run_sweep(sw, args.out, device=args.device)
+    except (SceneError, ValueError, FileNotFoundError) as e:
+        print(f"warp-filament: error: {e}", file=sys.stderr)
+        return 2
+    print(f"-> {path}")
     return 0
 
 

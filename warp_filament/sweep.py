@@ -1,0 +1,264 @@
+"""Sweeps: one scene, axes over its parameters, many runs per point, run in device-sized batches.
+
+A sweep file is a scene file (see ``scene``) plus a ``[sweep]`` table:
+
+    [sweep]
+    runs_per_point = 500          # runs at each parameter point
+    batch_runs = 20000            # runs per kernel batch (GPU-sized; the CPU wants a few hundred)
+    [sweep.axes]                  # any of bu, a, c, gamma, t_final; cartesian product
+    bu = {log = [0.5, 1e4, 40]}   # or {lin = [lo, hi, n]} or a list [v1, v2, ...]
+    a = [0.0]
+
+Run j of every point starts from the same noise stream default_rng([seed, j]) as run j of the
+scene (common random numbers across points).  Every batch is written to its own file
+``DIR/batches/batch_NNNNN.h5`` (temporary name, then renamed), so a killed sweep loses at most
+the batch in flight and resumes where it stopped; ``DIR/sweep.h5`` is assembled (atomically)
+from the batch files once all are there.  The sweep's definition is hashed into every file and a
+resume with a different definition is refused.
+"""
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import math
+import os
+import sys
+import time
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+
+from . import __version__
+from .engine import simulate
+from .scene import Scene, SceneError, scene_from_dict
+
+AXES = {"bu": "bu", "a": "a", "c": "clamp", "gamma": "gamma", "t_final": "t_final"}
+
+
+@dataclass
+class Sweep:
+    scene: Scene                       # base scene (its drive/clamp values are overridden by axes)
+    axes: dict                         # axis name -> 1d array of values
+    runs_per_point: int
+    batch_runs: int
+    definition: dict                   # the parsed file, for hashing and provenance
+
+    @property
+    def names(self) -> list[str]:
+        return list(self.axes)
+
+    @property
+    def points(self) -> np.ndarray:
+        """(P, n_axes) parameter values, the last axis varying fastest."""
+        grids = [self.axes[k] for k in self.names]
+        return np.array(list(itertools.product(*grids)), dtype=np.float64).reshape(-1, len(grids))
+
+    @property
+    def digest(self) -> str:
+        return hashlib.sha256(json.dumps(self.definition, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+    def point_scene(self, p: np.ndarray) -> Scene:
+        kw = self.scene.to_dict()
+        kw["runs"] = self.runs_per_point
+        for name, value in zip(self.names, p):
+            kw[AXES[name]] = float(value)
+        return Scene(**kw)
+
+
+def _axis(name: str, spec) -> np.ndarray:
+    where = f"sweep.axes.{name}"
+    if isinstance(spec, list):
+        vals = np.array(spec, dtype=float)
+    elif isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in ("log", "lin"):
+        kind, args = next(iter(spec.items()))
+        if not (isinstance(args, list) and len(args) == 3 and float(args[2]).is_integer() and args[2] >= 1):
+            raise SceneError(f"{where}: {{{kind} = [lo, hi, n]}} needs two numbers and a count")
+        lo, hi, n = float(args[0]), float(args[1]), int(args[2])
+        if kind == "log":
+            if lo <= 0 or hi <= 0:
+                raise SceneError(f"{where}: log range needs positive bounds, got {lo}, {hi}")
+            vals = np.geomspace(lo, hi, n)
+        else:
+            vals = np.linspace(lo, hi, n)
+    else:
+        raise SceneError(f"{where}: give a list of values or {{log = [lo, hi, n]}} / {{lin = [lo, hi, n]}}")
+    if vals.size == 0 or not np.all(np.isfinite(vals)):
+        raise SceneError(f"{where}: needs at least one finite value")
+    return vals
+
+
+def sweep_from_dict(d: dict) -> Sweep:
+    d = dict(d)
+    sw = d.pop("sweep", None)
+    if not isinstance(sw, dict):
+        raise SceneError("a sweep file needs a [sweep] table")
+    allowed = {"runs_per_point", "batch_runs", "axes"}
+    for k in sw:
+        if k not in allowed:
+            raise SceneError(f"unknown key sweep.{k}; allowed: {', '.join(sorted(allowed))}")
+    axes_spec = sw.get("axes", {})
+    if not isinstance(axes_spec, dict) or not axes_spec:
+        raise SceneError("sweep.axes: give at least one axis (bu, a, c, gamma, t_final)")
+    axes = {}
+    for name, spec in axes_spec.items():
+        if name not in AXES:
+            raise SceneError(f"unknown axis sweep.axes.{name}; allowed: {', '.join(AXES)}")
+        axes[name] = _axis(name, spec)
+    if "c" in axes and "clamp" not in d:
+        d["clamp"] = {"c": float(axes["c"][0])}
+    d.setdefault("drive", {})
+    if "bu" in axes:
+        d["drive"] = {**d["drive"], "bu": float(axes["bu"][0])}
+    base = scene_from_dict(d)
+    rpp = sw.get("runs_per_point", base.runs)
+    bat = sw.get("batch_runs", 20000)
+    for key, v in (("runs_per_point", rpp), ("batch_runs", bat)):
+        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+            raise SceneError(f"sweep.{key} must be a positive integer, got {v!r}")
+    if base.initial_file is not None:
+        raise SceneError("initial.file is not supported in sweeps (each point draws the scene's noise)")
+    sweep = Sweep(base, axes, rpp, bat, definition={"scene": {k: v for k, v in d.items()}, "sweep": sw})
+    for p in sweep.points:          # every point must be a valid scene
+        sweep.point_scene(p)
+    return sweep
+
+
+def load_sweep(path) -> Sweep:
+    path = Path(path)
+    try:
+        d = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: not valid TOML: {e}") from None
+    return sweep_from_dict(d)
+
+
+def _batches(sweep: Sweep):
+    """Yield (batch index, point index array, run index array) over the flattened (point, run) pairs."""
+    total = len(sweep.points) * sweep.runs_per_point
+    for b, start in enumerate(range(0, total, sweep.batch_runs)):
+        flat = np.arange(start, min(start + sweep.batch_runs, total))
+        yield b, flat // sweep.runs_per_point, flat % sweep.runs_per_point
+
+
+def _first_step(sweep: Sweep) -> float:
+    """One first step for the whole sweep (so results do not depend on batching)."""
+    from .api import first_step
+
+    if sweep.scene.first_step is not None:
+        return sweep.scene.first_step
+    return min(first_step(sweep.point_scene(p)) for p in sweep.points)
+
+
+def _initial(scene: Scene, runs: np.ndarray) -> np.ndarray:
+    sd = math.sqrt(scene.noise_variance)
+    q = np.stack([np.random.default_rng([scene.seed, int(j)]).normal(0.0, sd, scene.n_segments) for j in runs])
+    return np.cumsum(q, axis=1)
+
+
+def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.stderr) -> Path:
+    """Run (or resume) a sweep into out_dir; returns the path of the assembled store."""
+    out = Path(out_dir)
+    (out / "batches").mkdir(parents=True, exist_ok=True)
+    final = out / "sweep.h5"
+    batches = list(_batches(sweep))
+    fs = _first_step(sweep)
+    pts = sweep.points
+    total_runs = len(pts) * sweep.runs_per_point
+    done_runs = 0
+    todo = []
+    for b, pi, ri in batches:
+        f = out / "batches" / f"batch_{b:05d}.h5"
+        if f.exists():
+            with h5py.File(f, "r") as h:
+                if h.attrs.get("sweep_digest") != sweep.digest:
+                    raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
+            done_runs += len(pi)
+        else:
+            todo.append((b, pi, ri, f))
+    t0 = time.perf_counter()
+    new_runs = 0
+    base = sweep.scene
+    for b, pi, ri, f in todo:
+        scenes = [sweep.point_scene(pts[p]) for p in pi]
+        theta0 = _initial(base, ri)
+        par = {k: np.array([getattr(s, k) for s in scenes]) for k in ("bu", "a", "gamma")}
+        par["clamp"] = np.array([s.clamp or 0.0 for s in scenes])
+        par["t_final"] = np.array([s.t_end for s in scenes])
+        r = simulate(theta0, np.zeros((len(pi), 2)), par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
+                     scheme=base.scheme, steps=base.steps, first_step=fs, growth_m=base.growth_m,
+                     n_times=base.output_times, precision=base.precision, device=device,
+                     max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
+        tmp = f.with_name(f.name + ".partial")
+        with h5py.File(tmp, "w") as h:
+            h["point"], h["run"] = pi, ri
+            h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
+            h["newton_max"] = r.newton_max
+            h.attrs.update({"sweep_digest": sweep.digest, "device": r.device, "wall_s": r.wall_s,
+                            "steps_total": r.info["steps_total"]})
+        os.replace(tmp, f)
+        new_runs += len(pi)
+        done_runs += len(pi)
+        el = time.perf_counter() - t0
+        rate = new_runs / el
+        left = (total_runs - done_runs) / rate if rate > 0 else float("nan")
+        stream.write(f"  {done_runs}/{total_runs} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left\n")
+        stream.flush()
+    return assemble(sweep, out, fs)
+
+
+def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
+    """Merge the batch files into DIR/sweep.h5 (written to a temporary name, then renamed)."""
+    import warp as wp
+
+    from .engine import STATUS_MESSAGES
+
+    pts = sweep.points
+    P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
+    nt = sweep.scene.output_times
+    q = np.full((P, R, nt, n + 2), np.nan)
+    forces = np.full((P, R, nt, 4), np.nan)
+    status = np.full((P, R), -1, dtype=np.int32)
+    newton = np.zeros((P, R), dtype=np.int32)
+    devices = set()
+    for b, _, _ in _batches(sweep):
+        with h5py.File(out / "batches" / f"batch_{b:05d}.h5", "r") as h:
+            pi, ri = h["point"][()], h["run"][()]
+            q[pi, ri], forces[pi, ri], status[pi, ri] = h["q"][()], h["forces"][()], h["status"][()]
+            newton[pi, ri] = h["newton_max"][()]
+            devices.add(str(h.attrs["device"]))
+    final = out / "sweep.h5"
+    tmp = out / "sweep.h5.partial"
+    with h5py.File(tmp, "w") as h:
+        h["points"] = pts
+        h["points"].attrs["axes"] = json.dumps(sweep.names)
+        for k, v in sweep.axes.items():
+            h[f"axes/{k}"] = v
+        h["tau"] = np.linspace(0.0, 1.0, nt)
+        h["q"], h["forces"], h["status"], h["newton_max"] = q, forces, status, newton
+        h["status"].attrs["codes"] = json.dumps(STATUS_MESSAGES)
+        _classify_into(h, q, status)
+        h.attrs.update({"sweep_digest": sweep.digest, "definition": json.dumps(sweep.definition, default=str),
+                        "warp_filament_version": __version__, "warp_version": wp.config.version,
+                        "devices": json.dumps(sorted(devices)), "first_step": first_step,
+                        "runs_per_point": R})
+    os.replace(tmp, final)
+    return final
+
+
+def _classify_into(h, q, status):
+    """/class (P, R) codes and /features/* when the classifier is available."""
+    try:
+        from .classify import CLASS_CODES, classify
+    except ImportError:
+        return
+    P, R = status.shape
+    tau = np.asarray(h["tau"][()])
+    cls, feats = classify(tau, q.reshape(P * R, *q.shape[2:]), status.reshape(-1))
+    h["class"] = np.asarray(cls).reshape(P, R)
+    h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
+    for k, v in feats.items():
+        h[f"features/{k}"] = np.asarray(v).reshape(P, R)
