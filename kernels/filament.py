@@ -32,11 +32,13 @@ HISTORY = 4            # depth of the theta history ring (enough for BDF3 + its 
 
 
 @functools.lru_cache(maxsize=None)
-def build(n: int, precision: str = "float64", clamp: bool = False):
+def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True):
     """Kernels specialised for ``n`` segments, a precision and the clamp effect.
 
     Returns a namespace with ``init``, ``advance`` and ``record`` kernels.  ``clamp=False``
-    compiles the clamp torque out entirely.
+    compiles the clamp torque out entirely.  ``reuse_jacobian``: simplified Newton, the LU factors
+    of a step's first iterate are kept while successive corrections shrink by at least
+    ``newton_keep`` (refactored otherwise); False refactors on every iteration (full Newton).
     """
     S = wp.float64 if precision == "float64" else wp.float32
     M = n + 2                      # unknowns of a step: N angles + 2 force components
@@ -50,6 +52,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False):
     V2 = wp.vec2d if precision == "float64" else wp.vec2f
     V4 = wp.vec4d if precision == "float64" else wp.vec4f
     CLAMP = clamp
+    REUSE = reuse_jacobian
     H = HISTORY
     OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
 
@@ -338,7 +341,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False):
     def advance(step_begin: int, step_end: int, tau: wp.array(dtype=S),
                 cder: wp.array2d(dtype=S), cpred: wp.array2d(dtype=S), order: wp.array(dtype=int),
                 bu: wp.array(dtype=S), a: wp.array(dtype=S), cc: wp.array(dtype=S), gam: wp.array(dtype=S),
-                tfin: wp.array(dtype=S), g0: wp.array2d(dtype=S), max_newton: int, newton_rtol: S,
+                tfin: wp.array(dtype=S), g0: wp.array2d(dtype=S), max_newton: int, newton_rtol: S, newton_keep: S,
                 th: wp.array2d(dtype=S), hist: wp.array3d(dtype=S), lam: wp.array3d(dtype=S),
                 status: wp.array(dtype=int), iters: wp.array(dtype=int),
                 om: wp.array2d(dtype=S), bvec: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
@@ -383,6 +386,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False):
             ty = g0[1, r]
             converged = bool(False)
             it = int(0)
+            dprev = S(0.0)
+            rate = S(1.0)
             while it < max_newton and not converged:
                 trig(th, cs, sn, r)
                 for i in range(n):
@@ -393,13 +398,16 @@ def build(n: int, precision: str = "float64", clamp: bool = False):
                 gv = constraint(cs, sn, th, r)
                 x[n, r] = gv[0] - tx          # x_{N+1} - x_1 = 1 - shortening: residual sign as G
                 x[n + 1, r] = -(gv[1] - ty)
-                drag_matrix(c0, gm, cs, sn, jac, r)
-                for l in range(n):
-                    drag_dtheta(om, u1x, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
-                add_stiffness(one, ccr, lx, ly, cs, sn, jac, r)
-                if not lu_factor(jac, piv, r):
-                    status[r] = SINGULAR
-                    return
+                # simplified Newton: keep the step's factors while the corrections contract fast
+                # enough (carrying them to the next step was measured slower: more iterations)
+                if it == 0 or rate > newton_keep or not wp.static(REUSE):
+                    drag_matrix(c0, gm, cs, sn, jac, r)
+                    for l in range(n):
+                        drag_dtheta(om, u1x, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
+                    add_stiffness(one, ccr, lx, ly, cs, sn, jac, r)
+                    if not lu_factor(jac, piv, r):
+                        status[r] = SINGULAR
+                        return
                 lu_solve(jac, piv, x, r)
                 dmax = S(0.0)
                 tmax = S(tiny)
@@ -410,6 +418,9 @@ def build(n: int, precision: str = "float64", clamp: bool = False):
                 lx = lx + x[n, r]
                 ly = ly + x[n + 1, r]
                 it = it + 1
+                if it > 1:
+                    rate = dmax / wp.max(dprev, S(tiny))
+                dprev = dmax
                 if dmax <= newton_rtol * tmax:
                     converged = True
                 if not (dmax == dmax) or not (lx == lx):

@@ -8,7 +8,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [initial]    noise_variance = 1e-14, seed = 0, file = "q0.npy"   # file: (runs, N+2) states
     [ensemble]   runs = 1
     [integrator] scheme = "bdf3", steps = 2000, first_step = (auto), growth_m = 64,
-                 max_newton = 12, precision = "float64"
+                 max_newton = 20, precision = "float64"
     [output]     times = 11, forces = true
 
 Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
@@ -45,7 +45,7 @@ class Scene:
     steps: int = 2000
     first_step: float | None = None       # None: 1e-3 of the fastest start time scale of the batch
     growth_m: int | None = None           # None: the scheme's default (64: ratio 1 + 1/64)
-    max_newton: int = 12
+    max_newton: int = 20
     precision: str = "float64"
     output_times: int = 11
     output_forces: bool = True
