@@ -1,35 +1,42 @@
 """Final-shape classification of an ensemble: flip, loop, knot (or unsettled).
 
 A state q has shape (..., N+2) = (x_1, y_1, theta_1, alpha_2..alpha_N) (see ``diagnostics``).
+Class codes: CLASS_CODES = {'flip': 0, 'loop': 1, 'knot': 2, 'unsettled': 3}.
 
-Two criteria are provided so that they can be compared:
+Two criteria are provided so that they can be compared.
 
-``classify`` (geometric, the default): counts the proper self-crossings of the final polyline.
+``classify`` (geometric): proper self-crossings c of the final node polyline, plus the ratio
+u = |theta_N - theta_1| / sum_j |alpha_j| (net over total turning: 1 for one-signed curvature).
 
-    unsettled  status != 0, any non-finite value in the run's records, the crossing count differs
-               between the last two records, or the shape still moves at t_final faster than
-               ``settle_tol`` (see below);
-    loop       exactly one self-crossing;
-    knot       two or more self-crossings, or none but a curvature that changes sign so much that
-               the net turning is less than ``u_ratio`` of the total absolute turning (an S-shape:
-               the paper's "knot" after "partial untangling", whose first Fourier mode a_1 nearly
-               vanishes; u_ratio = 0 turns this off and gives the bare crossing-count rule);
-    flip       no self-crossing and a one-signed, U-shaped (arch) curvature:
-               |theta_N - theta_1| >= u_ratio * sum_j |alpha_j|.
+    unsettled  status != 0; any non-finite value in the run's records; the class by the rules
+               below (or the crossing count) differs between the last two records; or the shape
+               still moves faster than the drive carries it: settle_ratio > settle_tol (below);
+    loop       c == 1;
+    knot       c >= 2, or c == 0 with u < u_ratio: an S-shaped filament whose curvature changes
+               sign, left by a multi-crossing knot that untangled (the paper's "knot ... before
+               partial untangling", whose first Fourier mode a_1 = |theta_N - theta_1| nearly
+               vanishes).  u_ratio = 0 switches this off: the bare crossing-count rule;
+    flip       c == 0 and u >= u_ratio: the U-shape / arch left after the transient loop.
 
-    Codes: CLASS_CODES = {'flip': 0, 'loop': 1, 'knot': 2, 'unsettled': 3}.
+    Defaults, measured on a = 0 ensembles (N = 30, t_final = 0.9 / Bu, Bu = 0.5..1e4, 24 runs per
+    Bu, 11, 101 and 1001 records): flips and loops have u = 1.00, S-shapes u <= 0.13, so
+    U_RATIO = 0.5 sits far from both.
 
-    Settling.  The ends are driven until t_final, so the nodes always move; the imposed end
-    translation is removed by measuring the shape through its segment angles theta_i (invariant
-    under translation).  The settle rate is max_i |theta_i(t_n) - theta_i(t_{n-1})| / (tau_n -
-    tau_{n-1}) between the last two records, tau = t / t_final the rescaled time, in radians per
-    unit rescaled time.  Default settle_tol = 20: runs that follow the drive (flips, loops and
-    S-shapes of the a = 0 ensembles at Bu = 0.5..1e4, N = 30) have rates 4..13 over the last
-    0.01 or 0.1 of the run, from the drive itself tightening the loop or opening the arch; a loop
-    that is unwinding into a flip at t_final, or a knot still untangling, has 30 or more.
+    Settling.  The ends are driven up to t_final, so nodes always move.  The imposed end motion is
+    removed by working relative to the proximal end x_1 and in units of the distal end's imposed
+    motion: settle_ratio = max_j |Delta (x_j - x_1)| / |Delta (x_{N+1} - x_1)| over the last two
+    records (>= 1; the denominator is 2 Bu Delta t, i.e. 2 Bu t_final = 1.8 L per unit rescaled
+    time for the default t_final).  Shapes carried along by the drive (flips, tightening loops,
+    S-shapes) end with ratios 1.0..1.8 at any of those record spacings; a loop snapping open into
+    a flip moves nodes 20..110 times faster than the drive.  SETTLE_TOL = 3: a node moving more
+    than three times as fast as the driven end is in a transition of its own.  The segment-angle
+    rate was rejected as a measure: a tightening loop near t_final reaches 50 rad per unit tau,
+    as fast as a knot untangling.  The previous-record checks depend on the record spacing: with
+    11 records, S-shapes at Bu = 3e3..1e4 that untangled between tau = 0.9 and 1 are unsettled,
+    with 101 records they are knots.
 
 ``fourier_class`` (the paper's Fourier criterion): thresholds on the final a_1 = |theta_N - theta_1|
-(``fourier.dft_amplitudes(q)[..., 0]``), see its docstring.
+(``fourier.dft_amplitudes(q)[..., 0]``) alone, see its docstring.
 """
 from __future__ import annotations
 
@@ -41,8 +48,9 @@ from .fourier import dft_amplitudes, sine_amplitudes
 CLASS_CODES = {"flip": 0, "loop": 1, "knot": 2, "unsettled": 3}
 CLASS_NAMES = tuple(sorted(CLASS_CODES, key=CLASS_CODES.get))
 
-SETTLE_TOL = 20.0     # rad per unit rescaled time (module docstring)
+SETTLE_TOL = 3.0      # node speed relative to x_1, in units of the imposed end speed (module docstring)
 U_RATIO = 0.5         # |net turning| / total |turning| above which a crossing-free shape is a U (flip)
+MOVE_TOL = 1e-12      # node displacement (L) below which nothing moved (round-off of the records)
 TOUCH_TOL = 1e-12     # |orientation| (length^2) at or below which a point counts as on a line
 
 
@@ -112,76 +120,98 @@ def features(q: np.ndarray) -> dict:
     }
 
 
-def settle_rate(t: np.ndarray, q: np.ndarray) -> np.ndarray:
-    """Shape change rate at the end of each run: max_i |Delta theta_i| / Delta tau between the last
-    two records, tau = t / t_final (rad per unit rescaled time).  t: (n_times,) or (runs, n_times);
-    q: (runs, n_times, N+2).  Returns (runs,)."""
-    t = np.asarray(t, dtype=np.float64)
+def settle_ratio(q: np.ndarray) -> np.ndarray:
+    """Shape motion between the last two records, in units of the imposed end motion.
+
+    q: (runs, n_times >= 2, N+2).  Returns (runs,) max_j |Delta (x_j - x_1)| / |Delta (x_{N+1} - x_1)|:
+    the largest node displacement relative to the proximal end, divided by the displacement of the
+    distal end relative to the proximal end, which the drive imposes (2 Bu Delta t; per unit
+    rescaled time tau = t / t_final that is 2 Bu t_final L, 1.8 L for the default t_final = 0.9 / Bu).
+    It is >= 1 (node N+1 is included) and does not depend on Bu, t_final or the record spacing
+    for a shape carried along by the drive.  0 when no node moved by more than ``MOVE_TOL``
+    (1e-12 L, round-off of the records) relative to x_1; inf if nodes moved but the ends did not."""
     q = np.asarray(q, dtype=np.float64)
     if q.ndim != 3 or q.shape[1] < 2:
         raise ValueError(f"q must be (runs, n_times >= 2, N+2), got {q.shape}")
-    t = np.broadcast_to(t, q.shape[:2])
-    dtau = (t[:, -1] - t[:, -2]) / t[:, -1]
-    th = segment_angles(q[:, -2:])
-    return np.max(np.abs(th[:, 1] - th[:, 0]), axis=-1) / dtau
+    x = nodes(q[:, -2:])
+    rel = x - x[:, :, :1, :]
+    move = np.linalg.norm(rel[:, 1] - rel[:, 0], axis=-1)          # (runs, N+1)
+    top, drive = move.max(axis=-1), move[:, -1]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(top <= MOVE_TOL, 0.0, top / drive)
+
+
+def _shape_class(crossings: np.ndarray, ratio: np.ndarray, u_ratio: float) -> np.ndarray:
+    """flip / loop / knot codes from crossing counts and net/total turning ratios (same shapes)."""
+    knot, loop, flip = CLASS_CODES["knot"], CLASS_CODES["loop"], CLASS_CODES["flip"]
+    return np.where(crossings >= 2, knot,
+                    np.where(crossings == 1, loop, np.where(ratio >= u_ratio, flip, knot))).astype(np.int64)
 
 
 def classify(t: np.ndarray, q: np.ndarray, status: np.ndarray | None = None, *,
              settle_tol: float = SETTLE_TOL, u_ratio: float = U_RATIO) -> tuple[np.ndarray, dict]:
-    """Classify the final shape of each run of an ensemble (rule and codes: module docstring).
+    """Classify the final shape of each run of an ensemble (rule, thresholds and codes: module
+    docstring).
 
-    t: (n_times,) or (runs, n_times) record times (t[..., -1] = t_final > 0); q: (runs, n_times,
-    N+2) records, n_times >= 2; status: (runs,) engine codes (0 = ok) or None.
-    Returns (classes (runs,) int codes of CLASS_CODES, features dict): ``features`` of the final
-    states plus 'crossings_prev' (crossings at the previous record), 'settle_rate' (rad per unit
-    rescaled time) and 'finite' (bool)."""
+    t: (n_times,) or (runs, n_times) record times, t[..., -1] = t_final; q: (runs, n_times, N+2)
+    records, n_times >= 2; status: (runs,) engine codes (0 = ok) or None (all ok).
+    Returns (classes, features): classes (runs,) int codes of CLASS_CODES; features: ``features``
+    of the final states (NaN for non-finite runs) plus 'crossings_prev' (crossings at the previous
+    record), 'settle_ratio' (dimensionless, see ``settle_ratio``), 'settle_speed' (the largest node
+    speed relative to x_1, L per unit rescaled time, for information) and 'finite' (bool)."""
     q = np.asarray(q, dtype=np.float64)
     if q.ndim != 3 or q.shape[1] < 2:
         raise ValueError(f"q must be (runs, n_times >= 2, N+2), got {q.shape}")
-    runs = q.shape[0]
+    runs, n_times = q.shape[:2]
+    t = np.broadcast_to(np.asarray(t, dtype=np.float64), (runs, n_times))
     status = np.zeros(runs, dtype=np.int64) if status is None else np.asarray(status).reshape(runs)
     finite = np.all(np.isfinite(q), axis=(1, 2))
-    qf = np.where(finite[:, None, None], q, 0.0)              # keep NaN out of the features
+    qf = np.where(finite[:, None, None], q, 0.0)              # keep NaN out of the geometry
     feat = features(qf[:, -1])
-    feat["crossings_prev"] = self_crossings(nodes(qf[:, -2]))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rate = settle_rate(t, qf)
-    feat["settle_rate"] = np.where(finite, rate, np.nan)
+    prev = features(qf[:, -2])
+    feat["crossings_prev"] = prev["crossings"]
+    ratio = settle_ratio(qf)
+    x = nodes(qf[:, -2:])
+    rel = x - x[:, :, :1, :]
+    dtau = (t[:, -1] - t[:, -2]) / t[:, -1]
+    feat["settle_ratio"] = ratio
+    feat["settle_speed"] = np.linalg.norm(rel[:, 1] - rel[:, 0], axis=-1).max(axis=-1) / dtau
     feat["finite"] = finite
-    for key in feat:
-        if key not in ("crossings", "crossings_prev", "finite"):
-            feat[key] = np.where(finite, feat[key], np.nan)
 
-    c = feat["crossings"]
-    u_shape = feat["u_ratio"] >= u_ratio
-    cls = np.where(c >= 2, CLASS_CODES["knot"],
-                   np.where(c == 1, CLASS_CODES["loop"],
-                            np.where(u_shape, CLASS_CODES["flip"], CLASS_CODES["knot"])))
-    unsettled = ((status != 0) | ~finite | (feat["crossings_prev"] != c)
-                 | ~(np.nan_to_num(rate, nan=np.inf) <= settle_tol))
+    cls = _shape_class(feat["crossings"], feat["u_ratio"], u_ratio)
+    cls_prev = _shape_class(prev["crossings"], prev["u_ratio"], u_ratio)
+    unsettled = ((status != 0) | ~finite | (prev["crossings"] != feat["crossings"]) | (cls_prev != cls)
+                 | ~(ratio <= settle_tol))
     cls = np.where(unsettled, CLASS_CODES["unsettled"], cls).astype(np.int64)
+    for key, val in feat.items():
+        if key != "finite" and val.dtype.kind == "f":
+            feat[key] = np.where(finite, val, np.nan)
+    feat["crossings"] = np.where(finite, feat["crossings"], -1)
+    feat["crossings_prev"] = np.where(finite, feat["crossings_prev"], -1)
     return cls, feat
 
 
-FOURIER_KNOT_A1 = np.pi / 4   # a_1 below this: first mode "nearly vanishing" (knot)
-FOURIER_LOOP_A1 = np.pi       # a_1 from here (one full turn of the tangent, ~2 pi): loop
-FOURIER_MULTI_A1 = 3 * np.pi  # a_1 from here (two or more turns, ~4 pi): knot
+FOURIER_KNOT_A1 = np.pi / 4       # a_1 below: the first mode "nearly vanishes" (knot)
+FOURIER_LOOP_A1 = 1.5 * np.pi     # a_1 from here: a full turn of the tangent (loop, ~2 pi)
+FOURIER_MULTI_A1 = 3.0 * np.pi    # a_1 from here: two or more turns (a multi-loop curl, ~4 pi: knot)
 
 
 def fourier_class(q: np.ndarray, *, knot_a1: float = FOURIER_KNOT_A1, loop_a1: float = FOURIER_LOOP_A1,
                   multi_a1: float = FOURIER_MULTI_A1) -> np.ndarray:
-    """The paper's Fourier criterion on final states q (..., N+2): thresholds on
-    a_1 = |A_1| = |theta_N - theta_1| (``dft_amplitudes(q)[..., 0]``), returning CLASS_CODES (...):
+    """The paper's Fourier criterion: CLASS_CODES (...) from the final states q (..., N+2), by
+    thresholds on a_1 = |A_1| = |theta_N - theta_1| (``dft_amplitudes(q)[..., 0]``) alone:
 
-        a_1 <  knot_a1 (pi/4)          knot   (first mode nearly vanishes: a multi-crossing or
-                                               untangled S-shape with net turning ~ 0)
-        knot_a1 <= a_1 < loop_a1 (pi)  flip   (U / arch: the tangent turns by less than a half turn;
-                                               ~1.82 rad when the ends have crossed by 0.8 L)
-        loop_a1 <= a_1 < multi_a1 (3pi) loop  (one full turn, ~2 pi)
-        a_1 >= multi_a1                knot   (a curl of two or more turns)
-        non-finite                     unsettled
+        a_1 < knot_a1 = pi/4              knot       first mode nearly vanishing (S-shape or
+                                                     figure-eight: net turning ~ 0)
+        knot_a1 <= a_1 < loop_a1 = 3pi/2  flip       U / arch: at most about a half turn
+                                                     (1.82 rad when the ends have crossed by 0.8 L)
+        loop_a1 <= a_1 < multi_a1 = 3pi   loop       one full turn (6.0..6.4 rad measured)
+        a_1 >= multi_a1                   knot       a curl of two or more turns
+        non-finite                        unsettled
 
-    It uses no crossing count, so it can be compared with ``classify``."""
+    The boundaries sit halfway (in turns) between the reference values 0, pi/2..pi, 2 pi, 4 pi.
+    Measured on a = 0 ensembles at t_final = 0.9 / Bu: flips 1.82, loops 6.0..6.4, S-shapes
+    <= 0.48.  No crossing count is used, so it can be compared with ``classify``."""
     a1 = dft_amplitudes(np.asarray(q, dtype=np.float64))[..., 0]
     cls = np.full(a1.shape, CLASS_CODES["unsettled"], dtype=np.int64)
     fin = np.isfinite(a1)

@@ -1,0 +1,75 @@
+"""Class frequencies per sweep point with Wilson intervals, from a sweep store, as JSON + a figure.
+
+    python bench/phase_summary.py out/fig6/sweep.h5 --json out/fig6/summary.json --png out/fig6/classes.png
+"""
+from __future__ import annotations
+
+import argparse
+import json
+
+import h5py
+import numpy as np
+
+from warp_filament.classify import CLASS_NAMES
+from warp_filament.stats import class_frequencies
+
+
+def summarise(path):
+    with h5py.File(path, "r") as f:
+        pts = f["points"][()]
+        axes = json.loads(f["points"].attrs["axes"])
+        cls = f["class"][()]
+        status = f["status"][()]
+        attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
+    fr = class_frequencies(cls, n_classes=len(CLASS_NAMES))
+    rows = []
+    for i, p in enumerate(pts):
+        row = {name: float(v) for name, v in zip(axes, p)}
+        row["runs"] = int(fr.n[i])
+        row["failed"] = int(np.count_nonzero(status[i]))
+        for j, c in enumerate(CLASS_NAMES):
+            row[c] = [int(fr.counts[i, j]), float(fr.fractions[i, j]), float(fr.low[i, j]), float(fr.high[i, j])]
+        rows.append(row)
+    return axes, rows, attrs
+
+
+def plot(axes, rows, png):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    x = np.array([r[axes[0]] for r in rows])
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for c, col in zip(CLASS_NAMES, ("tab:blue", "tab:red", "tab:green", "0.5")):
+        f = np.array([r[c][1] for r in rows])
+        lo = np.array([r[c][2] for r in rows])
+        hi = np.array([r[c][3] for r in rows])
+        ax.plot(x, f, "o-", color=col, label=c, ms=3)
+        ax.fill_between(x, lo, hi, color=col, alpha=0.2)
+    ax.set_xscale("log")
+    ax.set_xlabel(axes[0])
+    ax.set_ylabel("fraction of runs")
+    ax.set_ylim(-0.02, 1.02)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=130)
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("store")
+    p.add_argument("--json", default=None)
+    p.add_argument("--png", default=None)
+    a = p.parse_args()
+    axes, rows, attrs = summarise(a.store)
+    for r in rows:
+        print(" ".join(f"{k}={v}" if not isinstance(v, list) else f"{k}={v[0]}" for k, v in r.items()))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"axes": axes, "rows": rows, "attrs": attrs}, f, indent=1, default=str)
+    if a.png:
+        plot(axes, rows, a.png)
+
+
+if __name__ == "__main__":
+    main()
