@@ -19,9 +19,23 @@ def main(argv=None) -> int:
     w.add_argument("sweep", help="sweep TOML file (a scene plus a [sweep] table)")
     w.add_argument("--out", required=True, help="output folder (resumes what it already holds)")
     w.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
+    g = sub.add_parser("plot", help="draw a figure from a run or sweep store")
+    from .plots import KINDS
+    g.add_argument("kind", choices=KINDS)
+    g.add_argument("store", help="HDF5 store written by run or sweep")
+    g.add_argument("--out", required=True, help="PNG file to write")
     args = p.parse_args(argv)
     if args.cmd == "sweep":
         return _sweep(args)
+    if args.cmd == "plot":
+        from .plots import plot
+        try:
+            plot(args.kind, args.store, args.out)
+        except (ValueError, OSError, KeyError) as e:
+            print(f"warp-filament: error: {e}", file=sys.stderr)
+            return 2
+        print(f"-> {args.out}")
+        return 0
 
     from .scene import SceneError, load_scene
 

@@ -1,0 +1,37 @@
+"""Every plot renders a non-empty PNG from real (small) stores; wrong store kinds get clear errors."""
+import subprocess
+import sys
+
+import pytest
+
+from warp_filament import Scene
+from warp_filament.api import run_to_store
+from warp_filament.plots import KINDS, plot
+from warp_filament.sweep import run_sweep, sweep_from_dict
+
+
+@pytest.fixture(scope="module")
+def stores(tmp_path_factory):
+    d = tmp_path_factory.mktemp("plots")
+    run_to_store(Scene(bu=20.0, n_segments=10, runs=3, steps=200, growth_m=8, output_times=21), d / "run.h5",
+                 device="cpu")
+    sw = sweep_from_dict({"filament": {"n_segments": 10}, "integrator": {"steps": 200, "growth_m": 8},
+                          "output": {"times": 5},
+                          "sweep": {"runs_per_point": 3, "axes": {"bu": {"log": [5.0, 500.0, 3]}}}})
+    return d / "run.h5", run_sweep(sw, d / "sw", device="cpu", stream=open("/dev/null", "w"))
+
+
+@pytest.mark.parametrize("kind", KINDS)
+def test_plot_renders(stores, kind, tmp_path):
+    run_store, sweep_store = stores
+    store = sweep_store if kind in ("classes", "forcemap") else run_store
+    out = tmp_path / f"{kind}.png"
+    plot(kind, store, out)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000
+
+
+def test_plot_cli_rejects_wrong_store(stores, tmp_path):
+    run_store, sweep_store = stores
+    p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "plot", "shapes", str(sweep_store),
+                        "--out", str(tmp_path / "x.png")], capture_output=True, text=True)
+    assert p.returncode == 2 and "sweep store" in p.stderr
