@@ -42,14 +42,14 @@ def first_step(scene: Scene) -> float | None:
     if scene.initial_file is not None:
         return None
     onset = scene.noise_variance * (scene.n_segments + 1) / (8.0 * scene.bu * scene.t_end)
-    return float(min(1e-4 * onset, 0.1 / scene.steps))
+    return float(min(1e-4 * onset, 0.1 / scene.n_steps))
 
 
 def run(scene: Scene, *, device: str | None = None, progress: bool = False) -> BatchResult:
     """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU)."""
     theta0, x1 = initial_states(scene)
     return simulate(theta0, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end,
-                    scheme=scene.scheme, steps=scene.steps, first_step=first_step(scene),
+                    scheme=scene.scheme, steps=scene.n_steps, first_step=first_step(scene),
                     growth_m=scene.growth_m, n_times=scene.output_times, precision=scene.precision,
                     device=device, max_newton=scene.max_newton, clamp_on=scene.clamp is not None,
                     progress=_progress_printer() if progress else None)

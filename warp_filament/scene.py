@@ -7,7 +7,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [clamp]      c = 100.0                               # the table's presence turns the clamp on
     [initial]    noise_variance = 1e-14, seed = 0, file = "q0.npy"   # file: (runs, N+2) states
     [ensemble]   runs = 1
-    [integrator] scheme = "bdf3", steps = 2000, first_step = (auto), growth_m = 64,
+    [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
                  max_newton = 20, precision = "float64"
     [output]     times = 11, forces = true
 
@@ -42,7 +42,7 @@ class Scene:
     initial_file: str | None = None
     runs: int = 1
     scheme: str = "bdf3"
-    steps: int = 2000
+    steps: int | None = None               # None: default_steps(bu, output_times)
     first_step: float | None = None       # None: 1e-3 of the fastest start time scale of the batch
     growth_m: int | None = None           # None: the scheme's default (64: ratio 1 + 1/64)
     max_newton: int = 20
@@ -52,6 +52,11 @@ class Scene:
 
     def __post_init__(self):
         validate(self)
+
+    @property
+    def n_steps(self) -> int:
+        """Uniform steps of the grid: ``steps``, or the default for this Bu."""
+        return self.steps if self.steps is not None else default_steps(self.bu, self.output_times)
 
     @property
     def t_end(self) -> float:
@@ -90,6 +95,15 @@ def _num(name, value, *, lo=None, hi=None, lo_open=False, integer=False):
         raise SceneError(f"{key} must be <= {hi}, got {value!r}")
 
 
+def default_steps(bu: float, output_times: int = 2) -> int:
+    """Default uniform steps: 2000 for Bu >= 2 and 4000 below, where the flip (a snap-through on the
+    elastic time scale, late in the run) needs the finer step: at Bu = 1, 3 of 48 runs fail to
+    converge with 2000 steps and none with 4000.  Rounded up to a multiple of output_times - 1."""
+    base = 2000 if bu >= 2.0 else 4000
+    k = max(output_times - 1, 1)
+    return -(-base // k) * k
+
+
 def validate(s: Scene) -> None:
     """Raise SceneError naming the first bad field."""
     _num("n_segments", s.n_segments, lo=3, integer=True)
@@ -105,21 +119,23 @@ def validate(s: Scene) -> None:
     _num("runs", s.runs, lo=1, integer=True)
     if s.scheme not in SCHEMES:
         raise SceneError(f"integrator.scheme: unknown scheme {s.scheme!r}; choose one of {sorted(SCHEMES)}")
-    _num("steps", s.steps, lo=1, integer=True)
+    _num("output_times", s.output_times, lo=2, integer=True)
+    if s.steps is not None:
+        _num("steps", s.steps, lo=1, integer=True)
+    steps = s.n_steps
     m = SCHEMES[s.scheme].growth_m if s.growth_m is None else s.growth_m
     _num("growth_m", m, lo=1, hi=4096, integer=True)
-    if s.steps < m + 2:
-        raise SceneError(f"integrator.steps must be >= growth_m + 2 = {m + 2}, got {s.steps}")
+    if steps < m + 2:
+        raise SceneError(f"integrator.steps must be >= growth_m + 2 = {m + 2}, got {steps}")
     if s.first_step is not None:
         _num("first_step", s.first_step, lo=0.0, lo_open=True)
-        if s.first_step >= 1.0 / s.steps:
-            raise SceneError(f"integrator.first_step must be < 1/steps = {1.0 / s.steps:g}, got {s.first_step}")
+        if s.first_step >= 1.0 / steps:
+            raise SceneError(f"integrator.first_step must be < 1/steps = {1.0 / steps:g}, got {s.first_step}")
     _num("max_newton", s.max_newton, lo=1, hi=1000, integer=True)
     if s.precision not in ("float64", "float32"):
         raise SceneError(f"integrator.precision must be 'float64' or 'float32', got {s.precision!r}")
-    _num("output_times", s.output_times, lo=2, integer=True)
-    if (s.output_times - 1) and s.steps % (s.output_times - 1):
-        raise SceneError(f"integrator.steps ({s.steps}) must be a multiple of output.times - 1 "
+    if steps % (s.output_times - 1):
+        raise SceneError(f"integrator.steps ({steps}) must be a multiple of output.times - 1 "
                          f"({s.output_times - 1}) so that record times are grid points")
     if not isinstance(s.output_forces, bool):
         raise SceneError(f"output.forces must be true or false, got {s.output_forces!r}")

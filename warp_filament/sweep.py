@@ -167,6 +167,7 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
     batches = list(_batches(sweep))
     fs = _first_step(sweep)
     pts = sweep.points
+    steps = max(sweep.point_scene(p).n_steps for p in pts)      # one grid for the whole sweep
     total_runs = len(pts) * sweep.runs_per_point
     done_runs = 0
     todo = []
@@ -189,7 +190,7 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
         par["clamp"] = np.array([s.clamp or 0.0 for s in scenes])
         par["t_final"] = np.array([s.t_end for s in scenes])
         r = simulate(theta0, np.zeros((len(pi), 2)), par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
-                     scheme=base.scheme, steps=base.steps, first_step=fs, growth_m=base.growth_m,
+                     scheme=base.scheme, steps=steps, first_step=fs, growth_m=base.growth_m,
                      n_times=base.output_times, precision=base.precision, device=device,
                      max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
         tmp = f.with_name(f.name + ".partial")
