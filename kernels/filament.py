@@ -28,17 +28,21 @@ STATUS_NEWTON = 1      # Newton did not converge within max_newton iterations
 STATUS_NONFINITE = 2   # NaN/Inf appeared in the state
 STATUS_SINGULAR = 3    # zero pivot in the Newton or rate system
 
-HISTORY = 4            # depth of the theta history ring (enough for BDF3 + its predictor)
+HISTORY = 6            # depth of the theta history ring (BDF up to order 5 + its predictor)
 
 
 @functools.lru_cache(maxsize=None)
-def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True):
+def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
+          closed_jacobian: bool = True):
     """Kernels specialised for ``n`` segments, a precision and the clamp effect.
 
     Returns a namespace with ``init``, ``advance`` and ``record`` kernels.  ``clamp=False``
     compiles the clamp torque out entirely.  ``reuse_jacobian``: simplified Newton, the LU factors
     of a step's first iterate are kept while successive corrections shrink by at least
     ``newton_keep`` (refactored otherwise); False refactors on every iteration (full Newton).
+    ``closed_jacobian``: the drag Jacobian in one closed-form O(N^2) pass (``drag_jacobian``);
+    False builds its derivative column by column with N tangent passes (``drag_dtheta``, the
+    reference implementation, checked against finite differences).
     """
     S = wp.float64 if precision == "float64" else wp.float32
     M = n + 2                      # unknowns of a step: N angles + 2 force components
@@ -53,6 +57,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     V4 = wp.vec4d if precision == "float64" else wp.vec4f
     CLAMP = clamp
     REUSE = reuse_jacobian
+    CLOSED_D = closed_jacobian
     H = HISTORY
     OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
 
@@ -168,6 +173,84 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                     val = val + half * (nmx * nlx + nmy * nly)
                 jac[m, l, r] = c0 * h3 * val
                 jac[l, m, r] = c0 * h3 * val
+            axx = axx + nmx * nmx
+            axy = axy + nmx * nmy
+            ayy = ayy + nmy * nmy
+
+    @wp.func
+    def drag_jacobian(c0: S, gam: S, om: wp.array2d(dtype=S), u1x: S, u1y: S,
+                      cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
+                      fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S),
+                      vt: wp.array2d(dtype=S), vn: wp.array2d(dtype=S),
+                      fsx: wp.array2d(dtype=S), fsy: wp.array2d(dtype=S),
+                      jac: wp.array3d(dtype=S), r: int):
+        """jac[k, l] = c0 R_kl + D_kl, D = d(R omega + R_x u1)/d theta at fixed omega, in one O(N^2) pass.
+
+        With P_i = gam I + (1 - gam) n_i n_i^T, S_m = sum_{i>m} P_i, F-sums s_k = sum_{i>k} F_i and
+        E_l = h (1 - gam)(t_l vn_l + n_l vt_l) + h^2/2 omega_l t_l:
+        D_kl = -h^2/2 vt_k d_kl + h d_kl t_k.s_k - h^3/2 omega_l n_k.t_l [l<k]
+               - h^3 omega_l n_k^T S_max(k,l) t_l - h n_k.E_l [l>k].
+        Needs fx, fy from ``drag`` at the same omega."""
+        h2 = h * h
+        h3 = h2 * h
+        vx = u1x
+        vy = u1y
+        for i in range(n):
+            c = cs[i, r]
+            s = sn[i, r]
+            vt[i, r] = vx * c + vy * s
+            vn[i, r] = -vx * s + vy * c
+            vx = vx - h * om[i, r] * s
+            vy = vy + h * om[i, r] * c
+        ax = S(0.0)
+        ay = S(0.0)
+        for j in range(n):
+            k = n - 1 - j
+            fsx[k, r] = ax
+            fsy[k, r] = ay
+            ax = ax + fx[k, r]
+            ay = ay + fy[k, r]
+        axx = S(0.0)   # running suffix sums of n_i n_i^T over i > m
+        axy = S(0.0)
+        ayy = S(0.0)
+        g1 = one - gam
+        for j in range(n):
+            m = n - 1 - j
+            cnt = S(n - 1 - m)
+            sxx = gam * cnt + g1 * axx
+            sxy = g1 * axy
+            syy = gam * cnt + g1 * ayy
+            nmx = -sn[m, r]
+            nmy = cs[m, r]
+            tmx = cs[m, r]
+            tmy = sn[m, r]
+            wm = om[m, r]
+            # S_m t_m and E_m
+            stmx = sxx * tmx + sxy * tmy
+            stmy = sxy * tmx + syy * tmy
+            emx = h * g1 * (tmx * vn[m, r] + nmx * vt[m, r]) + half * h2 * wm * tmx
+            emy = h * g1 * (tmy * vn[m, r] + nmy * vt[m, r]) + half * h2 * wm * tmy
+            for l in range(m + 1):
+                nlx = -sn[l, r]
+                nly = cs[l, r]
+                rv = nmx * (sxx * nlx + sxy * nly) + nmy * (sxy * nlx + syy * nly)
+                if l == m:
+                    rv = rv + third
+                    dmm = -half * h2 * vt[m, r] + h * (tmx * fsx[m, r] + tmy * fsy[m, r]) \
+                        - h3 * wm * (nmx * stmx + nmy * stmy)
+                    jac[m, m, r] = c0 * h3 * rv + dmm
+                else:
+                    rv = rv + half * (nmx * nlx + nmy * nly)
+                    tlx = cs[l, r]
+                    tly = sn[l, r]
+                    wl = om[l, r]
+                    # k = m > l: n_m.t_l and n_m^T S_m t_l
+                    dml = -half * h3 * wl * (nmx * tlx + nmy * tly) \
+                        - h3 * wl * (nmx * (sxx * tlx + sxy * tly) + nmy * (sxy * tlx + syy * tly))
+                    # k = l < m: n_l^T S_m t_m and n_l.E_m
+                    dlm = -h3 * wm * (nlx * stmx + nly * stmy) - h * (nlx * emx + nly * emy)
+                    jac[m, l, r] = c0 * h3 * rv + dml
+                    jac[l, m, r] = c0 * h3 * rv + dlm
             axx = axx + nmx * nmx
             axy = axy + nmx * nmy
             ayy = ayy + nmy * nmy
@@ -401,9 +484,12 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 # simplified Newton: keep the step's factors while the corrections contract fast
                 # enough (carrying them to the next step was measured slower: more iterations)
                 if it == 0 or rate > newton_keep or not wp.static(REUSE):
-                    drag_matrix(c0, gm, cs, sn, jac, r)
-                    for l in range(n):
-                        drag_dtheta(om, u1x, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
+                    if wp.static(CLOSED_D):
+                        drag_jacobian(c0, gm, om, u1x, zero, cs, sn, fx, fy, dfx, dfy, tq, dtq, jac, r)
+                    else:
+                        drag_matrix(c0, gm, cs, sn, jac, r)
+                        for l in range(n):
+                            drag_dtheta(om, u1x, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
                     add_stiffness(one, ccr, lx, ly, cs, sn, jac, r)
                     if not lu_factor(jac, piv, r):
                         status[r] = SINGULAR

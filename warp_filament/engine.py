@@ -80,7 +80,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              scheme: str = "bdf3", steps: int = 2000, first_step: float | None = None, growth_m: int | None = None,
              n_times: int = 11, precision: str = "float64", device: str | None = None,
              max_newton: int = 20, newton_rtol: float | None = None, clamp_on: bool | None = None,
-             reuse_jacobian: bool = True, newton_keep: float = 0.05,
+             reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
              progress=None, chunk_steps: int = 250) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
@@ -102,7 +102,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         newton_rtol = 1e-10 if precision == "float64" else 1e-5
     npdt = np.float64 if precision == "float64" else np.float32
 
-    k = K.build(n, precision, bool(clamp_on), bool(reuse_jacobian))
+    k = K.build(n, precision, bool(clamp_on), bool(reuse_jacobian), bool(closed_jacobian))
     S = k.scalar
     M = n + 2
     with wp.ScopedDevice(device):

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 SCHEMES: dict[str, "Scheme"] = {}
-MAX_HISTORY = 4   # kernel history depth (kernels.filament.HISTORY)
+MAX_HISTORY = 6   # kernel history depth (kernels.filament.HISTORY)
 
 
 @dataclass(frozen=True)
@@ -29,6 +29,7 @@ def scheme(name, order, growth_m, doc):
 
 scheme("bdf2", 2, 64, "variable-step BDF2 (A-stable, L-stable); BDF1 on the first step")
 scheme("bdf3", 3, 64, "variable-step BDF3 (A(86 deg)-stable); BDF1, BDF2 on the first steps")
+scheme("bdf4", 4, 32, "variable-step BDF4 (A(73 deg)-stable); lower orders on the first steps")
 scheme("bdf1", 1, 64, "implicit Euler (order 1): a robust baseline for studies")
 
 
