@@ -51,8 +51,10 @@ def pick_device(device: str | None = None) -> str:
     return device
 
 
-def record_steps(grid: np.ndarray, n_times: int) -> np.ndarray:
-    """Grid indices of n_times record times uniformly spaced in tau (0 and 1 included)."""
+def record_steps(grid: np.ndarray, n_times: int, log_times: int = 0, log_from: float = 1e-12) -> np.ndarray:
+    """Grid indices of the records: n_times uniformly spaced in tau (0 and 1 included), plus
+    ``log_times`` grid points spaced about evenly in log tau from ``log_from`` to the end of the
+    geometric start (for the early transient: mode peak times reach 1e-6 tau)."""
     want = np.linspace(0.0, 1.0, n_times)
     idx = np.searchsorted(grid, want - 1e-12)
     idx = np.clip(idx, 0, len(grid) - 1)
@@ -60,6 +62,15 @@ def record_steps(grid: np.ndarray, n_times: int) -> np.ndarray:
     if np.any(bad):
         raise ValueError(f"output.times = {n_times}: record times must lie on the grid; "
                          f"choose integrator.steps as a multiple of output.times - 1")
+    if log_times > 0:
+        steps = np.diff(grid)
+        geo_end = int(np.argmax(steps >= steps.max() * (1 - 1e-9)))     # first full-size step
+        lo = max(log_from, grid[1])
+        hi = grid[geo_end]
+        if hi > lo:
+            targets = np.geomspace(lo, hi, log_times)
+            extra = np.clip(np.searchsorted(grid, targets), 1, geo_end)
+            idx = np.union1d(idx, extra)
     return idx
 
 
@@ -78,7 +89,7 @@ def auto_first_step(theta0: np.ndarray, omega0: np.ndarray, t_final: np.ndarray,
 
 def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *,
              scheme: str = "bdf3", steps: int = 2000, first_step: float | None = None, growth_m: int | None = None,
-             n_times: int = 11, precision: str = "float64", device: str | None = None,
+             n_times: int = 11, log_times: int = 0, precision: str = "float64", device: str | None = None,
              max_newton: int = 20, newton_rtol: float | None = None, clamp_on: bool | None = None,
              reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
              progress=None, chunk_steps: int = 250) -> BatchResult:
@@ -134,8 +145,6 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         res, x = scratch(M, runs), scratch(M, runs)
         jac = scratch(M, M, runs)
         piv = scratch(M, runs, dtype=int)
-        q_out = scratch(runs, n_times, M)
-        f_out = scratch(runs, n_times, 4)
         common_rate = [om, cs, sn, fx, fy, tq, res, x, jac, piv]
 
         t_start = time.perf_counter()
@@ -145,7 +154,10 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
             first_step = auto_first_step(theta0, om.numpy().T.astype(np.float64), per_run["t_final"])
         grid = make_grid(steps, first_step, growth_m or sch.growth_m, n_times)
         cder, cpred, order = schemes.tables(scheme, grid)
-        rec = record_steps(grid, n_times)
+        rec = record_steps(grid, n_times, log_times)
+        n_rec = len(rec)
+        q_out = wp.zeros((runs, n_rec, M), dtype=S)
+        f_out = wp.zeros((runs, n_rec, 4), dtype=S)
         tau_d, cder_d, cpred_d = arr(grid), arr(cder), arr(cpred)
         order_d = wp.array(order, dtype=int)
 
@@ -156,7 +168,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
 
         do_record(0, 0)
         total = int(rec[-1])
-        for j in range(1, n_times):
+        for j in range(1, n_rec):
             begin = int(rec[j - 1])
             while begin < rec[j]:
                 end = min(int(rec[j]), begin + chunk_steps)

@@ -9,7 +9,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [ensemble]   runs = 1
     [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
                  max_newton = 20, precision = "float64"
-    [output]     times = 11, forces = true
+    [output]     times = 11, log_times = 0, forces = true
 
 Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
 """
@@ -48,6 +48,7 @@ class Scene:
     max_newton: int = 20
     precision: str = "float64"
     output_times: int = 11
+    output_log_times: int = 0             # extra records spaced in log time over the start
     output_forces: bool = True
 
     def __post_init__(self):
@@ -76,7 +77,7 @@ TOML_KEYS = {
     "ensemble": {"runs": "runs"},
     "integrator": {"scheme": "scheme", "steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
                    "max_newton": "max_newton", "precision": "precision"},
-    "output": {"times": "output_times", "forces": "output_forces"},
+    "output": {"times": "output_times", "log_times": "output_log_times", "forces": "output_forces"},
 }
 FIELD_TO_KEY = {f: f"{tab}.{k}" for tab, keys in TOML_KEYS.items() for k, f in keys.items()}
 
@@ -137,6 +138,7 @@ def validate(s: Scene) -> None:
     if steps % (s.output_times - 1):
         raise SceneError(f"integrator.steps ({steps}) must be a multiple of output.times - 1 "
                          f"({s.output_times - 1}) so that record times are grid points")
+    _num("output_log_times", s.output_log_times, lo=0, hi=100000, integer=True)
     if not isinstance(s.output_forces, bool):
         raise SceneError(f"output.forces must be true or false, got {s.output_forces!r}")
     if s.initial_file is None and s.noise_variance == 0.0:
