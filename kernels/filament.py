@@ -497,10 +497,12 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 lu_solve(jac, piv, x, r)
                 dmax = S(0.0)
                 tmax = S(tiny)
+                dsum = S(0.0)          # NaN-propagating (wp.max drops a NaN operand)
                 for i in range(n):
                     th[i, r] = th[i, r] + x[i, r]
                     dmax = wp.max(dmax, wp.abs(x[i, r]))
                     tmax = wp.max(tmax, wp.abs(th[i, r]))
+                    dsum = dsum + x[i, r]
                 lx = lx + x[n, r]
                 ly = ly + x[n + 1, r]
                 it = it + 1
@@ -509,7 +511,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 dprev = dmax
                 if dmax <= newton_rtol * tmax:
                     converged = True
-                if not (dmax == dmax) or not (lx == lx):
+                dsum = dsum + x[n, r] + x[n + 1, r]
+                if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
                     status[r] = NONFINITE
                     return
             iters[r] = wp.max(iters[r], it)

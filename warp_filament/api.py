@@ -35,14 +35,15 @@ def first_step(scene: Scene) -> float | None:
     """The scene's first step in units of t_final (None: estimate it from the initial states).
 
     For noise starts it depends on the scene alone, so that a run's result does not depend on the
-    batch it shares: 1e-4 of the onset time var (N+1) / (8 Bu t_final), the time the ends take to
-    eat the shortening that the noise already holds (h sum theta_i^2 / 2, theta_i a random walk)."""
+    batch it shares: 1e-5 of the onset time var (N+1) / (8 Bu t_final), the time the ends take to
+    eat the shortening that the noise holds on average (h sum theta_i^2 / 2, theta_i a random walk);
+    ``engine.auto_first_step`` takes the same fraction of the actual shortening of given states."""
     if scene.first_step is not None:
         return scene.first_step
     if scene.initial_file is not None:
         return None
     onset = scene.noise_variance * (scene.n_segments + 1) / (8.0 * scene.bu * scene.t_end)
-    return float(min(1e-4 * onset, 0.1 / scene.n_steps))
+    return float(min(1e-5 * onset, 0.1 / scene.n_steps))
 
 
 def run(scene: Scene, *, device: str | None = None, progress: bool = False) -> BatchResult:

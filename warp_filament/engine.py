@@ -74,17 +74,20 @@ def record_steps(grid: np.ndarray, n_times: int, log_times: int = 0, log_from: f
     return idx
 
 
-def auto_first_step(theta0: np.ndarray, omega0: np.ndarray, t_final: np.ndarray, fraction: float = 1e-3) -> float:
-    """First step (units of t_final): ``fraction`` of the fastest start time scale in the batch.
+def auto_first_step(theta0: np.ndarray, bu: np.ndarray, t_final: np.ndarray, fraction: float = 1e-5) -> float:
+    """First step (units of t_final): ``fraction`` of the shortest onset time of the batch.
 
-    At t = 0 the noise is pulled straight by a contact force ~1e11 Bu: the angles change on the
-    time scale max|theta| / max|d theta/dt| (~1e-15 t_final for the paper's noise at N = 30), and
-    the step must start well below it.  theta0, omega0: (runs, N); t_final: (runs,)."""
-    scale = np.max(np.abs(theta0), axis=1) / np.maximum(np.max(np.abs(omega0), axis=1), 1e-300) / t_final
-    scale = scale[np.isfinite(scale) & (scale > 0)]
-    if scale.size == 0:
+    The onset time is the time the ends take to consume the shortening that the initial shape
+    already holds, h sum 2 sin^2(theta_i / 2) / (2 Bu t_final); before it the compression force is
+    ~1/amplitude^2 and every mode the discretisation carries can grow at once (a smooth start is
+    no slower than noise: round-off seeds the fast modes).  theta0: (runs, N); bu, t_final: (runs,)."""
+    n = theta0.shape[1]
+    shortening = np.sum(2.0 * np.sin(0.5 * theta0) ** 2, axis=1) / n
+    onset = shortening / (2.0 * bu * t_final)
+    onset = onset[np.isfinite(onset) & (onset > 0)]
+    if onset.size == 0:
         return 1e-16
-    return float(np.clip(fraction * scale.min(), 1e-200, 1e-6))
+    return float(np.clip(fraction * onset.min(), 1e-200, 1e-6))
 
 
 def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *,
@@ -106,6 +109,11 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         per_run[name] = arr
     if clamp_on is None:
         clamp_on = bool(np.any(per_run["clamp"] != 0.0))
+    if growth_m is not None and (int(growth_m) != growth_m or growth_m < 1):
+        raise ValueError(f"integrator.growth_m must be a positive integer, got {growth_m!r}")
+    if np.any(per_run["bu"] * per_run["t_final"] >= 1.0):
+        raise ValueError("drive: Bu * t_final must be < 1: at t = 1/Bu the ends are one length apart "
+                         "on the other side and no inextensible filament can follow the drive further")
     sch = schemes.SCHEMES.get(scheme)
     if sch is None:
         raise ValueError(f"integrator.scheme: unknown scheme {scheme!r}; choose one of {sorted(schemes.SCHEMES)}")
@@ -151,8 +159,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         wp.launch(k.init, dim=runs, inputs=[th, par["bu"], par["a"], par["clamp"], par["gamma"], lam, g0,
                                             hist, status] + common_rate)
         if first_step is None:
-            first_step = auto_first_step(theta0, om.numpy().T.astype(np.float64), per_run["t_final"])
-        grid = make_grid(steps, first_step, growth_m or sch.growth_m, n_times)
+            first_step = auto_first_step(theta0, per_run["bu"], per_run["t_final"])
+        grid = make_grid(steps, first_step, growth_m if growth_m is not None else sch.growth_m, n_times)
         cder, cpred, order = schemes.tables(scheme, grid)
         rec = record_steps(grid, n_times, log_times)
         n_rec = len(rec)
@@ -192,4 +200,4 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     return BatchResult(tau=tau, t=per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
                        newton_max=nm, grid=grid, wall_s=wall, device=device,
                        info={"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision,
-                             "first_step": first_step, "growth_m": growth_m or sch.growth_m})
+                             "first_step": first_step, "growth_m": growth_m if growth_m is not None else sch.growth_m})

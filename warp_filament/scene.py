@@ -113,6 +113,9 @@ def validate(s: Scene) -> None:
     _num("a", s.a, lo=0.0, hi=1.0)
     if s.t_final is not None:
         _num("t_final", s.t_final, lo=0.0, lo_open=True)
+        if s.bu * s.t_final >= 1.0:
+            raise SceneError(f"drive.t_final must be < 1/bu = {1.0 / s.bu:g} (got {s.t_final:g}): at t = 1/Bu the "
+                             "ends are one length apart on the other side and the filament cannot follow")
     if s.clamp is not None:
         _num("clamp", s.clamp, lo=0.0)
     _num("noise_variance", s.noise_variance, lo=0.0)
