@@ -10,12 +10,13 @@ for part in $PARTS; do
   echo "=== $part $(date +%T)"
   case $part in
     info) nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv; python3 -c "import warp as wp; wp.init()" ;;
-    thr)  python3 bench/throughput.py --device cuda --runs 100 1000 10000 100000 --steps 100 --json "$OUT/thr_fp64.json"
-          python3 bench/throughput.py --device cuda --runs 10000 100000 --steps 100 --precision float32 --json "$OUT/thr_fp32.json" ;;
-    cmp)  python3 bench/compare_devices.py --runs 16 | tee "$OUT/compare.jsonl" ;;
+    thr)  python3 bench/throughput.py --device cuda --runs 1000 10000 100000 --steps 50 --json "$OUT/thr_fp64.json"
+          python3 bench/throughput.py --device cuda --runs 10000 100000 --steps 50 --precision float32 --json "$OUT/thr_fp32.json" ;;
+    cmp)  python3 bench/compare_devices.py --runs 8 | tee "$OUT/compare.jsonl" ;;
     test) python3 -m pytest -q -x tests/test_physics.py -k "end_positions" 2>&1 | tail -3 ;;
-    fig6) /usr/bin/time -v python3 -m warp_filament.cli sweep sweeps/paper_fig6_left.toml --out /tmp/fig6 --device cuda 2>&1 | grep -v "^\s*[A-Z].*: 0$" | tail -30
-          python3 bench/phase_summary.py /tmp/fig6/sweep.h5 --json "$OUT/fig6_summary.json" --png "$OUT/fig6_classes.png" ;;
+    fig6) s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left.toml --out /tmp/fig6 --device cuda 2>&1 | tail -5
+          echo "fig6 wall $(( $(date +%s) - s )) s"
+          [ -f /tmp/fig6/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6/sweep.h5 --json "$OUT/fig6_summary.json" --png "$OUT/fig6_classes.png" | tail -45 ;;
   esac
 done
 echo "=== done $(date +%T)"
