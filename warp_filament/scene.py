@@ -86,10 +86,10 @@ def _num(name, value, *, lo=None, hi=None, lo_open=False, integer=False):
     key = FIELD_TO_KEY.get(name, name)
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise SceneError(f"{key} must be a number, got {value!r}")
-    if integer and int(value) != value:
-        raise SceneError(f"{key} must be an integer, got {value!r}")
     if not math.isfinite(value):
         raise SceneError(f"{key} must be finite, got {value!r}")
+    if integer and int(value) != value:
+        raise SceneError(f"{key} must be an integer, got {value!r}")
     if lo is not None and (value <= lo if lo_open else value < lo):
         raise SceneError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {value!r}")
     if hi is not None and value > hi:
@@ -107,6 +107,10 @@ def default_steps(bu: float, output_times: int = 2) -> int:
 
 def validate(s: Scene) -> None:
     """Raise SceneError naming the first bad field."""
+    if not isinstance(s.scheme, str):
+        raise SceneError(f"integrator.scheme must be a string naming a scheme ({sorted(SCHEMES)}), got {s.scheme!r}")
+    if not isinstance(s.precision, str):
+        raise SceneError(f"integrator.precision must be 'float64' or 'float32', got {s.precision!r}")
     _num("n_segments", s.n_segments, lo=3, integer=True)
     _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0)
     _num("bu", s.bu, lo=0.0, lo_open=True)
@@ -144,6 +148,8 @@ def validate(s: Scene) -> None:
     _num("output_log_times", s.output_log_times, lo=0, hi=100000, integer=True)
     if not isinstance(s.output_forces, bool):
         raise SceneError(f"output.forces must be true or false, got {s.output_forces!r}")
+    if s.initial_file is not None and (not isinstance(s.initial_file, str) or not s.initial_file):
+        raise SceneError(f"initial.file must be a path (a non-empty string), got {s.initial_file!r}")
     if s.initial_file is None and s.noise_variance == 0.0:
         raise SceneError("initial.noise_variance = 0 gives an exactly straight filament, where the system is "
                          "singular (the two x-constraints coincide); use a positive variance or initial.file")
