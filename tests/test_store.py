@@ -78,3 +78,14 @@ def test_store_roundtrip(tmp_path):
     d = store.read(path)
     np.testing.assert_array_equal(d["q"], result.q)
     assert d["scene"]["n_segments"] == 8 and d["status_message"][0] in (b"ok", "ok")
+
+
+def test_rerun_reproduces_a_store_from_the_store_alone(tmp_path):
+    sc = Scene(bu=20.0, n_segments=10, runs=2, steps=200, growth_m=8, output_times=5, seed=11, clamp=2.0)
+    _, path = run_to_store(sc, tmp_path / "a.h5", device="cpu")
+    p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "rerun", str(path), "--out",
+                        str(tmp_path / "b.h5"), "--device", "cpu"], capture_output=True, text=True)
+    assert p.returncode == 0 and "identical" in p.stdout, p.stdout + p.stderr
+    a, b = store.read(path), store.read(tmp_path / "b.h5")
+    np.testing.assert_array_equal(a["q"], b["q"])
+    np.testing.assert_array_equal(a["forces"], b["forces"])

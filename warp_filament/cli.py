@@ -19,6 +19,11 @@ def main(argv=None) -> int:
     w.add_argument("sweep", help="sweep TOML file (a scene plus a [sweep] table)")
     w.add_argument("--out", required=True, help="output folder (resumes what it already holds)")
     w.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
+    e = sub.add_parser("rerun", help="run again the scene recorded in a store, from its stored initial states")
+    e.add_argument("store", help="HDF5 run store")
+    e.add_argument("--out", required=True, help="HDF5 file to write")
+    e.add_argument("--device", default=None, help="cpu or cuda (default: the store's device if present)")
+    e.add_argument("--overwrite", action="store_true")
     g = sub.add_parser("plot", help="draw a figure from a run or sweep store")
     from .plots import KINDS
     g.add_argument("kind", choices=KINDS)
@@ -27,6 +32,8 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.cmd == "sweep":
         return _sweep(args)
+    if args.cmd == "rerun":
+        return _rerun(args)
     if args.cmd == "plot":
         from .plots import plot
         try:
@@ -52,6 +59,34 @@ def main(argv=None) -> int:
     print(f"{scene.runs} runs x {result.info['steps_total']} steps on {result.device} in {result.wall_s:.2f} s "
           f"-> {path}" + (f"  ({bad} runs flagged: see /status_message)" if bad else ""))
     return 0
+
+
+def _rerun(args) -> int:
+    """Reproduce a store: same scene, same initial states (kept in /initial_q), same grid."""
+    import tempfile
+    from pathlib import Path
+
+    from . import store
+    from .api import run_to_store
+    from .scene import Scene, SceneError
+
+    try:
+        d = store.read(args.store)
+        scene = store.scene_of(args.store)
+        device = args.device or str(d["attrs"].get("device", "")) or None
+        tmp = Path(tempfile.mkdtemp()) / "q0.npy"
+        np.save(tmp, d["initial_q"])
+        first = scene.first_step
+        if first is None:                     # keep the original grid: its first step is in /grid
+            first = float(d["grid"][1])
+        again = Scene(**{**scene.to_dict(), "initial_file": str(tmp), "first_step": first})
+        result, path = run_to_store(again, args.out, device=device, overwrite=args.overwrite)
+    except (SceneError, FileExistsError, FileNotFoundError, ValueError, KeyError) as e:
+        print(f"warp-filament: error: {e}", file=sys.stderr)
+        return 2
+    same = np.array_equal(result.q, d["q"], equal_nan=True)
+    print(f"-> {path}  ({'identical to' if same else 'differs from'} {args.store})")
+    return 0 if same else 1
 
 
 def _sweep(args) -> int:

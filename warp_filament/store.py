@@ -60,3 +60,21 @@ def read(path) -> dict:
         out["scene"] = {k: (v.item() if hasattr(v, "item") else v) for k, v in f["scene"].attrs.items()}
         out["attrs"] = dict(f.attrs)
     return out
+
+
+def scene_of(path):
+    """The Scene a run store was made from (its /scene attributes; "" stands for None)."""
+    from .scene import Scene, scene_fields
+
+    attrs = read(path)["scene"]
+    kw = {}
+    for k in scene_fields():
+        v = attrs.get(k, None)
+        if isinstance(v, bytes):
+            v = v.decode()
+        if isinstance(v, str) and v == "":
+            v = None
+        if hasattr(v, "item"):
+            v = v.item()
+        kw[k] = v
+    return Scene(**kw)
