@@ -19,6 +19,10 @@ def main(argv=None) -> int:
     w.add_argument("sweep", help="sweep TOML file (a scene plus a [sweep] table)")
     w.add_argument("--out", required=True, help="output folder (resumes what it already holds)")
     w.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
+    mp = sub.add_parser("map", help="locate coexistence zones along Bu by adaptive refinement")
+    mp.add_argument("mapfile", help="TOML: a scene plus a [map] table")
+    mp.add_argument("--out", required=True, help="output folder (map.json, one sweep per round)")
+    mp.add_argument("--device", default=None)
     e = sub.add_parser("rerun", help="run again the scene recorded in a store, from its stored initial states")
     e.add_argument("store", help="HDF5 run store")
     e.add_argument("--out", required=True, help="HDF5 file to write")
@@ -32,6 +36,22 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.cmd == "sweep":
         return _sweep(args)
+    if args.cmd == "map":
+        from .mapping import load_map, run_map
+        from .scene import SceneError
+        try:
+            res = run_map(load_map(args.mapfile), args.out, device=args.device)
+        except (SceneError, ValueError, FileNotFoundError) as err:
+            print(f"warp-filament: error: {err}", file=sys.stderr)
+            return 2
+        names = res["classes"]
+        for b in res["boundaries"]:
+            print(f"{names[str(b['class'])]} {b['event']} at Bu = {b['bu']:.4g} "
+                  f"(bracket {b['bu_lo']:.4g} - {b['bu_hi']:.4g}, +- {b['half_width_log10']:.3f} in log10 Bu)")
+        for z in res["coexistence"]:
+            print(f"coexistence observed from Bu = {z[0]:.4g} to {z[1]:.4g}")
+        print(f"-> {args.out}/map.json" + ("" if res["converged"] else "  (max_points reached: not converged)"))
+        return 0
     if args.cmd == "rerun":
         return _rerun(args)
     if args.cmd == "plot":

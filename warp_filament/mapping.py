@@ -1,0 +1,155 @@
+"""Coexistence-zone mapping along Bu by adaptive refinement.
+
+A map file is a scene file plus a ``[map]`` table:
+
+    [map]
+    bu = [0.5, 1e4]        # range (log-spaced start)
+    start_points = 9       # coarse points
+    runs_per_point = 200
+    p_min = 0.05           # a class is present at a point when its fraction >= p_min
+    tol_log10 = 0.05       # locate boundaries to this width in log10 Bu
+    max_points = 60
+    batch_runs = 20000
+
+Each round evaluates the new points (a sweep of their Bu values, resumable, into DIR/round_NN) and
+then bisects, in log Bu, every interval between neighbours whose sets of present classes differ,
+until every such interval is narrower than tol_log10 (or max_points is reached).  A boundary of a
+class is where it appears or disappears between two neighbours; it is reported as the geometric
+midpoint of the final bracket, +- half its width in log10 Bu.  Coexistence zones are the Bu ranges
+where two or more classes are present.  Every evaluated point is kept in DIR/map.json.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .scene import SceneError
+
+MAP_KEYS = {"bu", "start_points", "runs_per_point", "p_min", "tol_log10", "max_points", "batch_runs"}
+
+
+@dataclass
+class MapSpec:
+    scene: dict                 # the scene tables of the file
+    bu_lo: float
+    bu_hi: float
+    start_points: int = 9
+    runs_per_point: int = 200
+    p_min: float = 0.05
+    tol_log10: float = 0.05
+    max_points: int = 60
+    batch_runs: int = 20000
+
+
+def load_map(path) -> MapSpec:
+    d = tomllib.loads(Path(path).read_text())
+    m = d.pop("map", None)
+    if not isinstance(m, dict):
+        raise SceneError("a map file needs a [map] table")
+    for k in m:
+        if k not in MAP_KEYS:
+            raise SceneError(f"unknown key map.{k}; allowed: {', '.join(sorted(MAP_KEYS))}")
+    bu = m.get("bu")
+    if not (isinstance(bu, list) and len(bu) == 2 and 0 < bu[0] < bu[1]):
+        raise SceneError(f"map.bu must be [lo, hi] with 0 < lo < hi, got {bu!r}")
+    spec = MapSpec(scene=d, bu_lo=float(bu[0]), bu_hi=float(bu[1]),
+                   **{k: m[k] for k in MAP_KEYS - {"bu"} if k in m})
+    if not (0 < spec.p_min < 0.5):
+        raise SceneError(f"map.p_min must be in (0, 0.5), got {spec.p_min}")
+    if not spec.tol_log10 > 0:
+        raise SceneError(f"map.tol_log10 must be > 0, got {spec.tol_log10}")
+    for k in ("start_points", "runs_per_point", "max_points", "batch_runs"):
+        v = getattr(spec, k)
+        if isinstance(v, bool) or not isinstance(v, int) or v < (2 if k == "start_points" else 1):
+            raise SceneError(f"map.{k} must be a positive integer (start_points >= 2), got {v!r}")
+    return spec
+
+
+def present(fractions: np.ndarray, p_min: float) -> frozenset:
+    """Classes (codes) whose fraction is at least p_min; 'unsettled' (code 3) is not a shape."""
+    return frozenset(int(c) for c in np.flatnonzero(fractions[:3] >= p_min))
+
+
+def refine(points: dict, p_min: float, tol_log10: float) -> list[float]:
+    """New Bu values: geometric midpoints of neighbour intervals whose present-class sets differ
+    and that are wider than tol_log10.  points: {bu: fractions (4,)}."""
+    bus = sorted(points)
+    new = []
+    for lo, hi in zip(bus[:-1], bus[1:]):
+        if present(points[lo], p_min) != present(points[hi], p_min) and math.log10(hi / lo) > tol_log10:
+            new.append(math.sqrt(lo * hi))
+    return new
+
+
+def boundaries(points: dict, p_min: float) -> list[dict]:
+    """Where each class appears or disappears along Bu: bracket, midpoint and half width (log10)."""
+    bus = sorted(points)
+    out = []
+    for lo, hi in zip(bus[:-1], bus[1:]):
+        a, b = present(points[lo], p_min), present(points[hi], p_min)
+        for c in sorted(a ^ b):
+            out.append({"class": c, "event": "appears" if c in b else "disappears", "bu_lo": lo, "bu_hi": hi,
+                        "bu": math.sqrt(lo * hi), "half_width_log10": 0.5 * math.log10(hi / lo)})
+    return out
+
+
+def coexistence(points: dict, p_min: float) -> list[list[float]]:
+    """Bu ranges [first, last] of consecutive points where two or more classes are present."""
+    zones, cur = [], None
+    for bu in sorted(points):
+        if len(present(points[bu], p_min)) >= 2:
+            cur = [bu, bu] if cur is None else [cur[0], bu]
+        elif cur is not None:
+            zones.append(cur)
+            cur = None
+    if cur is not None:
+        zones.append(cur)
+    return zones
+
+
+def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=sys.stderr) -> dict:
+    """Adaptive refinement; ``evaluate(bus) -> {bu: fractions (4,)}`` defaults to engine sweeps."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    if evaluate is None:
+        evaluate = _sweep_evaluator(spec, out, device, stream)
+    points: dict = {}
+    todo = list(np.geomspace(spec.bu_lo, spec.bu_hi, spec.start_points))
+    rnd = 0
+    while todo and len(points) < spec.max_points:
+        todo = todo[: spec.max_points - len(points)]
+        points.update(evaluate(todo, rnd))
+        rnd += 1
+        todo = refine(points, spec.p_min, spec.tol_log10)
+        stream.write(f"  map round {rnd}: {len(points)} points, {len(todo)} intervals to refine\n")
+    result = {"points": {f"{bu:.10g}": [float(x) for x in fr] for bu, fr in sorted(points.items())},
+              "boundaries": boundaries(points, spec.p_min), "coexistence": coexistence(points, spec.p_min),
+              "p_min": spec.p_min, "tol_log10": spec.tol_log10, "runs_per_point": spec.runs_per_point,
+              "converged": not todo, "classes": {"0": "flip", "1": "loop", "2": "knot", "3": "unsettled"}}
+    (out / "map.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def _sweep_evaluator(spec: MapSpec, out: Path, device, stream):
+    import h5py
+
+    from .stats import class_frequencies
+    from .sweep import run_sweep, sweep_from_dict
+
+    def evaluate(bus, rnd):
+        d = json.loads(json.dumps(spec.scene))
+        d["sweep"] = {"runs_per_point": spec.runs_per_point, "batch_runs": spec.batch_runs,
+                      "axes": {"bu": [float(b) for b in bus]}}
+        path = run_sweep(sweep_from_dict(d), out / f"round_{rnd:02d}", device=device, stream=stream)
+        with h5py.File(path, "r") as f:
+            pts, cls = f["points"][:, 0], f["class"][()]
+        fr = class_frequencies(cls, n_classes=4).fractions
+        return {float(b): fr[i] for i, b in enumerate(pts)}
+
+    return evaluate
