@@ -102,3 +102,15 @@ def test_segment_geometry_is_consistent():
     x = nodes(r.q[0])
     seg = np.linalg.norm(np.diff(x, axis=-2), axis=-1)
     np.testing.assert_allclose(seg, H, rtol=1e-13)
+
+
+def test_closed_form_jacobian_matches_tangent_passes():
+    """The one-pass closed-form drag Jacobian and the N tangent passes (each checked against finite
+    differences when written) drive Newton to the same trajectories, clamp and asymmetry included."""
+    th, x1 = noise_state(n=12, seed=2)
+    kw = dict(steps=300, growth_m=8, n_times=4, device="cpu", clamp_on=True, reuse_jacobian=False)
+    a = simulate(th, x1, 50.0, 0.3, 1.0, 0.7, 0.018, closed_jacobian=True, **kw)
+    b = simulate(th, x1, 50.0, 0.3, 1.0, 0.7, 0.018, closed_jacobian=False, **kw)
+    assert a.status[0] == 0 and b.status[0] == 0
+    np.testing.assert_array_equal(a.newton_max, b.newton_max)
+    np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-10)
