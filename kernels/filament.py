@@ -554,7 +554,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             q_out[r, slot_out, i + 2] = th[i, r] - th[i - 1, r]
         f, ok = rate_solve(th, bu[r], a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv, r)
         for i in range(4):
-            f_out[r, slot_out, i] = f[i]
+            if ok:
+                f_out[r, slot_out, i] = f[i]
+            else:                          # singular rate system at this state: no force to report
+                f_out[r, slot_out, i] = S(wp.nan)
 
     class Kernels:
         pass
