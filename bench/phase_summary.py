@@ -33,28 +33,6 @@ def summarise(path):
     return axes, rows, attrs
 
 
-def plot(axes, rows, png):
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    x = np.array([r[axes[0]] for r in rows])
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    for c, col in zip(CLASS_NAMES, ("tab:blue", "tab:red", "tab:green", "0.5")):
-        f = np.array([r[c][1] for r in rows])
-        lo = np.array([r[c][2] for r in rows])
-        hi = np.array([r[c][3] for r in rows])
-        ax.plot(x, f, "o-", color=col, label=c, ms=3)
-        ax.fill_between(x, lo, hi, color=col, alpha=0.2)
-    ax.set_xscale("log")
-    ax.set_xlabel(axes[0])
-    ax.set_ylabel("fraction of runs")
-    ax.set_ylim(-0.02, 1.02)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(png, dpi=130)
-
-
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("store")
@@ -68,7 +46,8 @@ def main():
         with open(a.json, "w") as f:
             json.dump({"axes": axes, "rows": rows, "attrs": attrs}, f, indent=1, default=str)
     if a.png:
-        plot(axes, rows, a.png)
+        from warp_filament.plots import classes
+        classes(a.store, a.png)
 
 
 if __name__ == "__main__":

@@ -5,7 +5,7 @@ import sys
 
 import numpy as np
 
-from warp_filament.mapping import MapSpec, boundaries, coexistence, present, run_map
+from warp_filament.mapping import MapSpec, present, run_map
 
 
 def fake(bus, rnd):

@@ -46,9 +46,10 @@ def first_step(scene: Scene) -> float | None:
     return float(min(1e-5 * onset, 0.1 / scene.n_steps))
 
 
-def run(scene: Scene, *, device: str | None = None, progress: bool = False) -> BatchResult:
-    """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU)."""
-    theta0, x1 = initial_states(scene)
+def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult:
+    """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU).
+    states: (theta0, x1) from ``initial_states(scene)`` if already computed."""
+    theta0, x1 = initial_states(scene) if states is None else states
     return simulate(theta0, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end,
                     scheme=scene.scheme, steps=scene.n_steps, first_step=first_step(scene),
                     growth_m=scene.growth_m, n_times=scene.output_times, log_times=scene.output_log_times,
@@ -68,5 +69,5 @@ def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: boo
         raise FileExistsError(f"{out} exists; pass --overwrite to replace it")
     theta0, x1 = initial_states(scene)
     q0 = np.concatenate([x1, theta0[:, :1], np.diff(theta0, axis=1)], axis=1)
-    result = run(scene, device=device, progress=progress)
+    result = run(scene, device=device, progress=progress, states=(theta0, x1))
     return result, store.write(out, scene, result, q0, overwrite=overwrite)

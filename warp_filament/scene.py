@@ -193,6 +193,13 @@ def scene_fields() -> list[str]:
     return [f.name for f in fields(Scene)]
 
 
+def noise(scene: Scene, runs: np.ndarray) -> np.ndarray:
+    """(theta_1, alpha_2..alpha_N) of the given run indices, shape (len(runs), N): run i draws
+    Normal(0, noise_variance) from its own stream numpy.random.default_rng([seed, i])."""
+    sd = math.sqrt(scene.noise_variance)
+    return np.stack([np.random.default_rng([scene.seed, int(i)]).normal(0.0, sd, scene.n_segments) for i in runs])
+
+
 def initial_states(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     """(theta0 (runs, N) segment angles, x1 (runs, 2)) at t = 0.
 
@@ -214,10 +221,8 @@ def initial_states(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
         if not np.all(np.isfinite(q0)):
             raise SceneError("initial.file: contains NaN or Inf")
     else:
-        sd = math.sqrt(scene.noise_variance)
         q0 = np.zeros((scene.runs, n + 2))
-        for i in range(scene.runs):
-            q0[i, 2:] = np.random.default_rng([scene.seed, i]).normal(0.0, sd, n)
+        q0[:, 2:] = noise(scene, np.arange(scene.runs))
     theta0 = np.cumsum(q0[:, 2:], axis=1)
     straight = np.all(theta0 == theta0[:, :1], axis=1)
     if np.any(straight):

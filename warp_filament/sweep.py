@@ -21,7 +21,6 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import math
 import os
 import sys
 import time
@@ -34,7 +33,7 @@ import numpy as np
 
 from . import __version__
 from .engine import simulate
-from .scene import Scene, SceneError, scene_from_dict
+from .scene import Scene, SceneError, noise, scene_from_dict
 
 AXES = {"bu": "bu", "a": "a", "c": "clamp", "gamma": "gamma", "t_final": "t_final"}
 
@@ -153,17 +152,10 @@ def _first_step(sweep: Sweep) -> float:
     return min(first_step(sweep.point_scene(p)) for p in sweep.points)
 
 
-def _initial(scene: Scene, runs: np.ndarray) -> np.ndarray:
-    sd = math.sqrt(scene.noise_variance)
-    q = np.stack([np.random.default_rng([scene.seed, int(j)]).normal(0.0, sd, scene.n_segments) for j in runs])
-    return np.cumsum(q, axis=1)
-
-
 def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.stderr) -> Path:
     """Run (or resume) a sweep into out_dir; returns the path of the assembled store."""
     out = Path(out_dir)
     (out / "batches").mkdir(parents=True, exist_ok=True)
-    final = out / "sweep.h5"
     batches = list(_batches(sweep))
     fs = _first_step(sweep)
     pts = sweep.points
@@ -185,7 +177,7 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
     base = sweep.scene
     for b, pi, ri, f in todo:
         scenes = [sweep.point_scene(pts[p]) for p in pi]
-        theta0 = _initial(base, ri)
+        theta0 = np.cumsum(noise(base, ri), axis=1)
         par = {k: np.array([getattr(s, k) for s in scenes]) for k in ("bu", "a", "gamma")}
         par["clamp"] = np.array([s.clamp or 0.0 for s in scenes])
         par["t_final"] = np.array([s.t_end for s in scenes])
