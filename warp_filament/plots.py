@@ -131,24 +131,36 @@ def classes(path, png):
 
 
 def forcemap(path, png, run=0):
+    """sgn(f)|f|^(1/2) of f_0x (top) and f_0y (bottom) over (t / t_final, Bu), one column per value
+    of the other sweep axes (e.g. the clamp C), run ``run`` of each point.  Needs a 'bu' axis."""
     with h5py.File(path, "r") as f:
         pts = f["points"][()]
+        axes = json.loads(f["points"].attrs["axes"])
         tau = f["tau"][()]
         fo = f["forces"][:, run]                    # (P, n_times, 4)
+    if "bu" not in axes:
+        raise ValueError(f"{path}: a force map needs a 'bu' axis, the sweep has {axes}")
+    ib = axes.index("bu")
+    others = [i for i in range(len(axes)) if i != ib]
+    keys = sorted({tuple(p[others]) for p in pts})
     plt = _plt()
-    order = np.argsort(pts[:, 0])
-    fig, axs = plt.subplots(1, 2, figsize=(10, 3.5))
-    for ax, comp, name in zip(axs, (0, 1), ("$f_{0x}$", "$f_{0y}$")):
-        v = fo[order, 1:, comp]
-        m = ax.pcolormesh(tau[1:], pts[order, 0], np.sign(v) * np.sqrt(np.abs(v)), cmap="coolwarm",
-                          shading="nearest")
-        ax.set_yscale("log")
-        ax.set_xlabel("t / t_final")
-        ax.set_ylabel("Bu")
-        ax.set_title(f"sgn({name}) |{name}|$^{{1/2}}$", fontsize=9)
-        fig.colorbar(m, ax=ax)
+    fig, axs = plt.subplots(2, len(keys), figsize=(4.2 * len(keys), 6), squeeze=False)
+    for col, key in enumerate(keys):
+        sel = np.flatnonzero([tuple(p[others]) == key for p in pts])
+        sel = sel[np.argsort(pts[sel, ib])]
+        label = ", ".join(f"{axes[i]} = {v:g}" for i, v in zip(others, key))
+        for row, (comp, name) in enumerate(((0, "f_{0x}"), (1, "f_{0y}"))):
+            ax = axs[row, col]
+            v = fo[sel, 1:, comp]
+            m = ax.pcolormesh(tau[1:], pts[sel, ib], np.sign(v) * np.sqrt(np.abs(v)), cmap="coolwarm",
+                              shading="nearest")
+            ax.set_yscale("log")
+            ax.set_xlabel("t / t_final")
+            ax.set_ylabel("Bu")
+            ax.set_title(f"sgn(${name}$) |${name}$|$^{{1/2}}$  {label}", fontsize=8)
+            fig.colorbar(m, ax=ax)
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    fig.savefig(png, dpi=110)
     plt.close(fig)
 
 
