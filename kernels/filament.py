@@ -144,6 +144,16 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             dsy = dsy + dfy[k, r]
 
     @wp.func
+    def drag_entry(nmx: S, nmy: S, nlx: S, nly: S, sxx: S, sxy: S, syy: S, diagonal: bool):
+        """R_ml / h^3 = n_m^T S_m n_l + (1/3 if m == l else n_m.n_l / 2), for l <= m."""
+        val = nmx * (sxx * nlx + sxy * nly) + nmy * (sxy * nlx + syy * nly)
+        if diagonal:
+            val = val + third
+        else:
+            val = val + half * (nmx * nlx + nmy * nly)
+        return val
+
+    @wp.func
     def drag_matrix(c0: S, gam: S, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                     jac: wp.array3d(dtype=S), r: int):
         """jac[k, l] = c0 R_kl for k, l < n (closed form of the generalised drag matrix).
@@ -166,11 +176,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             for l in range(m + 1):
                 nlx = -sn[l, r]
                 nly = cs[l, r]
-                val = nmx * (sxx * nlx + sxy * nly) + nmy * (sxy * nlx + syy * nly)
-                if l == m:
-                    val = val + third
-                else:
-                    val = val + half * (nmx * nlx + nmy * nly)
+                val = drag_entry(nmx, nmy, nlx, nly, sxx, sxy, syy, l == m)
                 jac[m, l, r] = c0 * h3 * val
                 jac[l, m, r] = c0 * h3 * val
             axx = axx + nmx * nmx
@@ -233,14 +239,12 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             for l in range(m + 1):
                 nlx = -sn[l, r]
                 nly = cs[l, r]
-                rv = nmx * (sxx * nlx + sxy * nly) + nmy * (sxy * nlx + syy * nly)
+                rv = drag_entry(nmx, nmy, nlx, nly, sxx, sxy, syy, l == m)
                 if l == m:
-                    rv = rv + third
                     dmm = -half * h2 * vt[m, r] + h * (tmx * fsx[m, r] + tmy * fsy[m, r]) \
                         - h3 * wm * (nmx * stmx + nmy * stmy)
                     jac[m, m, r] = c0 * h3 * rv + dmm
                 else:
-                    rv = rv + half * (nmx * nlx + nmy * nly)
                     tlx = cs[l, r]
                     tly = sn[l, r]
                     wl = om[l, r]
