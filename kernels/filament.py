@@ -29,11 +29,17 @@ STATUS_NONFINITE = 2   # NaN/Inf appeared in the state
 STATUS_SINGULAR = 3    # zero pivot in the Newton or rate system
 
 HISTORY = 6            # depth of the theta history ring (BDF up to order 5 + its predictor)
+SOLVERS = ("chain", "dense")
+
+
+def factor_shape(n: int, solver: str) -> tuple:
+    """Shape (without the run axis) of the per-run factor storage ``jac`` of a solver."""
+    return (16, max(n, 4)) if solver == "chain" else (n + 2, n + 2)
 
 
 @functools.lru_cache(maxsize=None)
 def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
-          closed_jacobian: bool = True):
+          closed_jacobian: bool = True, solver: str = "chain"):
     """Kernels specialised for ``n`` segments, a precision and the clamp effect.
 
     Returns a namespace with ``init``, ``advance`` and ``record`` kernels.  ``clamp=False``
@@ -42,8 +48,13 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     ``newton_keep`` (refactored otherwise); False refactors on every iteration (full Newton).
     ``closed_jacobian``: the drag Jacobian in one closed-form O(N^2) pass (``drag_jacobian``);
     False builds its derivative column by column with N tangent passes (``drag_dtheta``, the
-    reference implementation, checked against finite differences).
+    reference implementation, checked against finite differences); both only for the dense solver.
+    ``solver``: "chain" factors the step matrix in O(N) by eliminating the filament link by link
+    (``chain_factor``, 16 x N numbers per run); "dense" assembles it (N+2)^2 and uses LU with
+    partial pivoting (the reference; O(N^3)).
     """
+    if solver not in SOLVERS:
+        raise ValueError(f"integrator.solver: unknown solver {solver!r}; choose one of {SOLVERS}")
     S = wp.float64 if precision == "float64" else wp.float32
     M = n + 2                      # unknowns of a step: N angles + 2 force components
     h = S(1.0 / n)
@@ -58,6 +69,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     CLAMP = clamp
     REUSE = reuse_jacobian
     CLOSED_D = closed_jacobian
+    CHAIN = solver == "chain"
     H = HISTORY
     OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
 
@@ -351,6 +363,196 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             x[i, r] = acc / jac[i, i, r]
 
     @wp.func
+    def chain_factor(c0: S, dcoef: S, kel: S, cc: S, lx: S, ly: S, gam: S, om: wp.array2d(dtype=S),
+                     u1x: S, u1y: S, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
+                     fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S),
+                     vt: wp.array2d(dtype=S), vn: wp.array2d(dtype=S), cf: wp.array3d(dtype=S), r: int):
+        """O(N) factorisation of the step matrix [c0 R + dcoef D + kel K + geometric, -G^T; G, 0].
+
+        The chain is eliminated from the distal end: with e_k = delta theta_k, dV_k the node-velocity
+        increment (dV_1 = 0, dV_{k+1} = dV_k + w_k e_k) and dQ_k the increment of the force carried
+        across node k+1 (distal force sums plus lam; dQ_N = d lam), each stage keeps
+        e_{k+1} = Psi.(dV_{k+1}, e_k) + psi, dQ_k = Phi (dV_{k+1}, e_k) + phi and the tip displacement
+        of the links beyond, so that one scalar pivot per link remains; d lam comes from a 2x2
+        Schur complement.  dcoef = 1: exact Newton Jacobian at (theta, omega, lam) (needs fx, fy
+        from ``drag``); dcoef = 0, kel = 0, c0 = 1: the rate system [R, -G^T; G, 0].  Stores 15
+        numbers per link in cf[:, k] and the 2x2 complement in cf[15, 0:4].  No pivoting: the
+        pivots are those of the (SPD at small steps) drag + elastic part; False on a zero pivot."""
+        h2 = h * h
+        h3 = h2 * h
+        g1 = gam - one
+        kh = kel / h
+        vx = u1x
+        vy = u1y
+        for i in range(n):
+            c = cs[i, r]
+            s = sn[i, r]
+            vt[i, r] = vx * c + vy * s
+            vn[i, r] = -vx * s + vy * c
+            vx = vx - h * om[i, r] * s
+            vy = vy + h * om[i, r] * c
+        qx = lx
+        qy = ly
+        p00 = S(0.0)
+        p01 = S(0.0)
+        p02 = S(0.0)
+        p10 = S(0.0)
+        p11 = S(0.0)
+        p12 = S(0.0)
+        s0 = S(0.0)
+        s1 = S(0.0)
+        s2 = S(0.0)
+        g00 = S(0.0)
+        g01 = S(0.0)
+        g02 = S(0.0)
+        g10 = S(0.0)
+        g11 = S(0.0)
+        g12 = S(0.0)
+        f00 = one
+        f01 = S(0.0)
+        f10 = S(0.0)
+        f11 = one
+        q0 = S(0.0)
+        q1 = S(0.0)
+        c00 = S(0.0)
+        c01 = S(0.0)
+        c10 = S(0.0)
+        c11 = S(0.0)
+        ok = bool(True)
+        for j in range(n):
+            k = n - 1 - j
+            tx = cs[k, r]
+            ty = sn[k, r]
+            nx = -ty
+            ny = tx
+            w = om[k, r]
+            wx = h * (c0 * nx - dcoef * w * tx)
+            wy = h * (c0 * ny - dcoef * w * ty)
+            kd = S(0.0)
+            ku = S(0.0)
+            kl = S(0.0)
+            if k > 0:
+                kd = kd + kh
+                kl = -kh
+            if k < n - 1:
+                kd = kd + kh
+                ku = -kh
+            if wp.static(CLAMP):
+                if k == 0:
+                    kd = kd + kel * cc
+            psim = s0 * wx + s1 * wy + s2
+            pmx = p00 * wx + p01 * wy + p02
+            pmy = p10 * wx + p11 * wy + p12
+            dk = third * h3 * c0 + dcoef * (-half * h2 * vt[k, r] + h * (tx * qx + ty * qy))
+            dd = dk + kd + ku * psim - h * (nx * pmx + ny * pmy)
+            cz0 = half * h2 * nx + ku * s0 - h * (nx * p00 + ny * p10)
+            cz1 = half * h2 * ny + ku * s1 - h * (nx * p01 + ny * p11)
+            if dd == zero:             # a NaN pivot propagates: the caller flags it as non-finite
+                ok = False
+                dd = one
+            idd = one / dd
+            s0 = -cz0 * idd
+            s1 = -cz1 * idd
+            s2 = -kl * idd
+            r0 = -ku * q0 + h * (nx * f00 + ny * f10)
+            r1 = -ku * q1 + h * (nx * f01 + ny * f11)
+            q0 = r0 * idd
+            q1 = r1 * idd
+            vtk = vt[k, r]
+            vnk = vn[k, r]
+            ax = dcoef * (-h * g1 * (vnk * tx + vtk * nx) + half * h2 * w * tx) - half * h2 * c0 * nx
+            ay = dcoef * (-h * g1 * (vnk * ty + vtk * ny) + half * h2 * w * ty) - half * h2 * c0 * ny
+            ux = pmx + ax
+            uy = pmy + ay
+            axx = -h * (gam * tx * tx + nx * nx)
+            axy = -h * g1 * tx * ty
+            ayy = -h * (gam * ty * ty + ny * ny)
+            p00 = p00 + axx + ux * s0
+            p10 = p10 + axy + uy * s0
+            p01 = p01 + axy + ux * s1
+            p11 = p11 + ayy + uy * s1
+            p02 = ux * s2
+            p12 = uy * s2
+            f00 = f00 + ux * q0
+            f01 = f01 + ux * q1
+            f10 = f10 + uy * q0
+            f11 = f11 + uy * q1
+            gvx = h * nx + g00 * wx + g01 * wy + g02
+            gvy = h * ny + g10 * wx + g11 * wy + g12
+            g00 = g00 + gvx * s0
+            g10 = g10 + gvy * s0
+            g01 = g01 + gvx * s1
+            g11 = g11 + gvy * s1
+            g02 = gvx * s2
+            g12 = gvy * s2
+            c00 = c00 + gvx * q0
+            c01 = c01 + gvx * q1
+            c10 = c10 + gvy * q0
+            c11 = c11 + gvy * q1
+            cf[0, k, r] = idd
+            cf[1, k, r] = s0
+            cf[2, k, r] = s1
+            cf[3, k, r] = s2
+            cf[4, k, r] = ux
+            cf[5, k, r] = uy
+            cf[6, k, r] = gvx
+            cf[7, k, r] = gvy
+            cf[8, k, r] = q0
+            cf[9, k, r] = q1
+            cf[10, k, r] = wx
+            cf[11, k, r] = wy
+            cf[12, k, r] = h * nx
+            cf[13, k, r] = h * ny
+            cf[14, k, r] = ku
+            qx = qx + fx[k, r]
+            qy = qy + fy[k, r]
+        cf[15, 0, r] = c00
+        cf[15, 1, r] = c01
+        cf[15, 2, r] = c10
+        cf[15, 3, r] = c11
+        if c00 * c11 - c01 * c10 == zero:
+            ok = False
+        return ok
+
+    @wp.func
+    def chain_solve(cf: wp.array3d(dtype=S), x: wp.array2d(dtype=S), r: int):
+        """x <- step matrix^-1 x with the factors of ``chain_factor`` (O(N), two sweeps)."""
+        phx = S(0.0)
+        phy = S(0.0)
+        ps = S(0.0)
+        gx = S(0.0)
+        gy = S(0.0)
+        for j in range(n):
+            k = n - 1 - j
+            ps = (x[k, r] - cf[14, k, r] * ps + cf[12, k, r] * phx + cf[13, k, r] * phy) * cf[0, k, r]
+            phx = phx + cf[4, k, r] * ps
+            phy = phy + cf[5, k, r] * ps
+            gx = gx + cf[6, k, r] * ps
+            gy = gy + cf[7, k, r] * ps
+            x[k, r] = ps
+        c00 = cf[15, 0, r]
+        c01 = cf[15, 1, r]
+        c10 = cf[15, 2, r]
+        c11 = cf[15, 3, r]
+        bx = x[n, r] - gx
+        by = x[n + 1, r] - gy
+        det = c00 * c11 - c01 * c10
+        dlx = (c11 * bx - c01 * by) / det
+        dly = (c00 * by - c10 * bx) / det
+        dvx = S(0.0)
+        dvy = S(0.0)
+        ep = S(0.0)
+        for k in range(n):
+            e = cf[1, k, r] * dvx + cf[2, k, r] * dvy + cf[3, k, r] * ep + x[k, r] \
+                + cf[8, k, r] * dlx + cf[9, k, r] * dly
+            x[k, r] = e
+            dvx = dvx + cf[10, k, r] * e
+            dvy = dvy + cf[11, k, r] * e
+            ep = e
+        x[n, r] = dlx
+        x[n + 1, r] = dly
+
+    @wp.func
     def constraint(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), th: wp.array2d(dtype=S), r: int):
         """(shortening h sum 2 sin^2(theta/2), lateral offset h sum sin theta)."""
         sx = S(0.0)
@@ -373,13 +575,17 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         refinement with the residual evaluated by the O(N) drag recursion."""
         u1x = (one - a) * bu
         trig(th, cs, sn, r)
-        drag_matrix(one, gam, cs, sn, jac, r)
-        add_stiffness(zero, zero, zero, zero, cs, sn, jac, r)
-        ok = lu_factor(jac, piv, r)
-        lx = S(0.0)
-        ly = S(0.0)
         for k in range(n):
             om[k, r] = zero
+        ok = bool(True)
+        if wp.static(CHAIN):
+            ok = chain_factor(one, zero, zero, zero, zero, zero, gam, om, u1x, zero, cs, sn, fx, fy, tq, res, jac, r)
+        else:
+            drag_matrix(one, gam, cs, sn, jac, r)
+            add_stiffness(zero, zero, zero, zero, cs, sn, jac, r)
+            ok = lu_factor(jac, piv, r)
+        lx = S(0.0)
+        ly = S(0.0)
         for sweep in range(2):
             # residual of the current (omega, lam)
             drag(om, u1x, zero, gam, cs, sn, fx, fy, tq, res, r)
@@ -393,7 +599,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             x[n, r] = -(gxo + two * bu)
             x[n + 1, r] = -gyo
             if ok:
-                lu_solve(jac, piv, x, r)
+                if wp.static(CHAIN):
+                    chain_solve(jac, x, r)
+                else:
+                    lu_solve(jac, piv, x, r)
             for k in range(n):
                 om[k, r] = om[k, r] + x[k, r]
             lx = lx + x[n, r]
@@ -488,17 +697,26 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 # simplified Newton: keep the step's factors while the corrections contract fast
                 # enough (carrying them to the next step was measured slower: more iterations)
                 if it == 0 or rate > newton_keep or not wp.static(REUSE):
-                    if wp.static(CLOSED_D):
+                    if wp.static(CHAIN):
+                        if not chain_factor(c0, one, one, ccr, lx, ly, gm, om, u1x, zero, cs, sn, fx, fy,
+                                            dfx, dfy, jac, r):
+                            status[r] = SINGULAR
+                            return
+                    elif wp.static(CLOSED_D):
                         drag_jacobian(c0, gm, om, u1x, zero, cs, sn, fx, fy, dfx, dfy, tq, dtq, jac, r)
                     else:
                         drag_matrix(c0, gm, cs, sn, jac, r)
                         for l in range(n):
                             drag_dtheta(om, u1x, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
-                    add_stiffness(one, ccr, lx, ly, cs, sn, jac, r)
-                    if not lu_factor(jac, piv, r):
-                        status[r] = SINGULAR
-                        return
-                lu_solve(jac, piv, x, r)
+                    if wp.static(not CHAIN):
+                        add_stiffness(one, ccr, lx, ly, cs, sn, jac, r)
+                        if not lu_factor(jac, piv, r):
+                            status[r] = SINGULAR
+                            return
+                if wp.static(CHAIN):
+                    chain_solve(jac, x, r)
+                else:
+                    lu_solve(jac, piv, x, r)
                 dmax = S(0.0)
                 tmax = S(tiny)
                 dsum = S(0.0)          # NaN-propagating (wp.max drops a NaN operand)

@@ -221,16 +221,26 @@ def test_too_large_steps_hold_or_are_flagged(dev):
 
 
 def test_float32(dev):
-    """Paper noise holds to float32 round-off; a noise (1e-30) or a first step (4e-34) far below
-    float32's reach is flagged (singular / non-finite) or holds, never silently NaN."""
+    """float32 from the paper's noise: the dense LU holds the constraints to float32 round-off;
+    the chain solver flags it singular (the axial tip compliance of a nearly straight filament,
+    O(theta^2) ~ 1e-14, is below float32's resolution) and holds from a buckled start.  A noise
+    (1e-30) or a first step (4e-34) far below float32's reach is flagged or holds, never NaN."""
     th, x1, fs = paper_state()
     th30, x30, fs30 = paper_state(var=1e-30)
     cases = [case("Bu=100", th, x1, 100.0), case("Bu=1e4", th, x1, 1e4),
              case("straight", np.zeros(30), np.zeros(2), 100.0, "flagged")]
-    kw = dict(steps=1000, n_times=201, first_step=fs)
+    kw = dict(steps=1000, n_times=201, first_step=fs, solver="dense")
     r = run_batch(cases, device=dev, precision="float32", **kw)
     check_batch(cases, r, device=dev, precision="float32", **kw)
     assert r.status[0] == 0 and r.status[1] == 0
+    part = simulate(th[None], x1[None], 10.0, 0.0, 0.0, 0.5, 0.027, n_times=2, device=dev, first_step=fs)
+    qb = part.q[0, -1]
+    cases = [case("Bu=100", th, x1, 100.0, "either"),
+             case("buckled, rest 0.7 T", np.cumsum(qb[2:]), qb[:2], 10.0, T=0.063)]
+    kw = dict(steps=1000, n_times=201, first_step=fs, solver="chain")
+    r = run_batch(cases, device=dev, precision="float32", **kw)
+    check_batch(cases, r, device=dev, precision="float32", **kw)
+    assert r.status[1] == 0
     cases = [case("noise var 1e-30", th30, x30, 100.0, "either"), case("Bu=100", th, x1, 100.0, "either")]
     kw = dict(steps=1000, n_times=201, first_step=fs30)
     r = run_batch(cases, device=dev, precision="float32", **kw)

@@ -89,3 +89,17 @@ def test_rerun_reproduces_a_store_from_the_store_alone(tmp_path):
     a, b = store.read(path), store.read(tmp_path / "b.h5")
     np.testing.assert_array_equal(a["q"], b["q"])
     np.testing.assert_array_equal(a["forces"], b["forces"])
+
+
+def test_bench_subcommand_reports_throughput(tmp_path, capsys):
+    """``warp-filament bench`` runs both solvers on a small batch and writes one JSON row each."""
+    import json
+
+    from warp_filament.cli import main
+
+    out = tmp_path / "thr.json"
+    assert main(["bench", "--device", "cpu", "--runs", "4", "--steps", "20", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert [r["solver"] for r in rows] == ["chain", "dense"]
+    for r in rows:
+        assert r["failed"] == 0 and r["steps"] >= 20 and r["filament_steps_per_s"] > 0

@@ -53,7 +53,7 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
     return simulate(theta0, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end,
                     scheme=scene.scheme, steps=scene.n_steps, first_step=first_step(scene),
                     growth_m=scene.growth_m, n_times=scene.output_times, log_times=scene.output_log_times,
-                    precision=scene.precision,
+                    precision=scene.precision, solver=scene.solver,
                     device=device, max_newton=scene.max_newton, clamp_on=scene.clamp is not None,
                     progress=_progress_printer() if progress else None)
 

@@ -33,6 +33,12 @@ def main(argv=None) -> int:
     g.add_argument("kind", choices=KINDS)
     g.add_argument("store", help="HDF5 store written by run or sweep")
     g.add_argument("--out", required=True, help="PNG file to write")
+    sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
+                   add_help=False)
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv[:1] == ["bench"]:
+        from .benchmark import main as bench_main
+        return bench_main(argv[1:])
     args = p.parse_args(argv)
     if args.cmd == "sweep":
         return _sweep(args)

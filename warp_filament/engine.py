@@ -19,7 +19,8 @@ STATUS_MESSAGES = {
     K.STATUS_OK: "ok",
     K.STATUS_NEWTON: "Newton iteration did not converge (step too large for this run?)",
     K.STATUS_NONFINITE: "non-finite value in the state",
-    K.STATUS_SINGULAR: "singular system (e.g. an exactly straight filament)",
+    K.STATUS_SINGULAR: "singular system (an exactly straight filament, or float32 too coarse for a nearly "
+                       "straight one: use float64 or solver = \"dense\")",
 }
 
 
@@ -95,10 +96,12 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              n_times: int = 11, log_times: int = 0, precision: str = "float64", device: str | None = None,
              max_newton: int = 20, newton_rtol: float | None = None, clamp_on: bool | None = None,
              reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
+             solver: str = "chain",
              progress=None, chunk_steps: int = 250) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
-    compiles the clamp out).  progress(done_steps, total_steps) is called after each launch of at
+    compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
+    (LU with pivoting, the reference).  progress(done_steps, total_steps) is called after each launch of at
     most chunk_steps steps.  Returns a BatchResult."""
     theta0 = np.asarray(theta0, dtype=np.float64)
     runs, n = theta0.shape
@@ -121,7 +124,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         newton_rtol = 1e-10 if precision == "float64" else 1e-5
     npdt = np.float64 if precision == "float64" else np.float32
 
-    k = K.build(n, precision, bool(clamp_on), bool(reuse_jacobian), bool(closed_jacobian))
+    k = K.build(n, precision, bool(clamp_on), bool(reuse_jacobian), bool(closed_jacobian), solver)
     S = k.scalar
     M = n + 2
     with wp.ScopedDevice(device):
@@ -151,8 +154,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         fx, fy, tq = scratch(n, runs), scratch(n, runs), scratch(n, runs)
         dfx, dfy, dtq = scratch(n, runs), scratch(n, runs), scratch(n, runs)
         res, x = scratch(M, runs), scratch(M, runs)
-        jac = scratch(M, M, runs)
-        piv = scratch(M, runs, dtype=int)
+        jac = scratch(*K.factor_shape(n, solver), runs)
+        piv = scratch(M if solver == "dense" else 1, runs, dtype=int)
         common_rate = [om, cs, sn, fx, fy, tq, res, x, jac, piv]
 
         t_start = time.perf_counter()
@@ -199,5 +202,5 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     tau = grid[rec]
     return BatchResult(tau=tau, t=per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
                        newton_max=nm, grid=grid, wall_s=wall, device=device,
-                       info={"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision,
+                       info={"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
                              "first_step": first_step, "growth_m": growth_m if growth_m is not None else sch.growth_m})

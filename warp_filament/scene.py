@@ -8,7 +8,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [initial]    noise_variance = 1e-14, seed = 0, file = "q0.npy"   # file: (runs, N+2) states
     [ensemble]   runs = 1
     [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
-                 max_newton = 20, precision = "float64"
+                 max_newton = 20, precision = "float64", solver = "chain"
     [output]     times = 11, log_times = 0, forces = true
 
 Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
@@ -47,6 +47,7 @@ class Scene:
     growth_m: int | None = None           # None: the scheme's default (64: ratio 1 + 1/64)
     max_newton: int = 20
     precision: str = "float64"
+    solver: str = "chain"                 # "chain": O(N) elimination; "dense": LU with pivoting
     output_times: int = 11
     output_log_times: int = 0             # extra records spaced in log time over the start
     output_forces: bool = True
@@ -76,7 +77,8 @@ TOML_KEYS = {
     "initial": {"noise_variance": "noise_variance", "seed": "seed", "file": "initial_file"},
     "ensemble": {"runs": "runs"},
     "integrator": {"scheme": "scheme", "steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
-                   "max_newton": "max_newton", "precision": "precision"},
+                   "max_newton": "max_newton", "precision": "precision",
+                   "solver": "solver"},
     "output": {"times": "output_times", "log_times": "output_log_times", "forces": "output_forces"},
 }
 FIELD_TO_KEY = {f: f"{tab}.{k}" for tab, keys in TOML_KEYS.items() for k, f in keys.items()}
@@ -140,6 +142,8 @@ def validate(s: Scene) -> None:
         if s.first_step >= 1.0 / steps:
             raise SceneError(f"integrator.first_step must be < 1/steps = {1.0 / steps:g}, got {s.first_step}")
     _num("max_newton", s.max_newton, lo=1, hi=1000, integer=True)
+    if s.solver not in ("chain", "dense"):
+        raise SceneError(f"integrator.solver must be 'chain' or 'dense', got {s.solver!r}")
     if s.precision not in ("float64", "float32"):
         raise SceneError(f"integrator.precision must be 'float64' or 'float32', got {s.precision!r}")
     if steps % (s.output_times - 1):

@@ -183,7 +183,7 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
         par["t_final"] = np.array([s.t_end for s in scenes])
         r = simulate(theta0, np.zeros((len(pi), 2)), par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
                      scheme=base.scheme, steps=steps, first_step=fs, growth_m=base.growth_m,
-                     n_times=base.output_times, precision=base.precision, device=device,
+                     n_times=base.output_times, precision=base.precision, solver=base.solver, device=device,
                      max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
         tmp = f.with_name(f.name + ".partial")
         with h5py.File(tmp, "w") as h:

@@ -1,0 +1,103 @@
+"""Throughput benchmark (``warp-filament bench``, ``bench/throughput.py``): filament-steps per
+second on one device, full physics (assembly + Newton solve + a record every 100 steps), over
+solvers, segment counts N and batch sizes.
+
+    warp-filament bench --device cuda --solver chain dense --n 30 --runs 1000 10000 100000 \
+        --steps 200 [--precision float64] [--json out.json]
+
+Each batch starts from a buckled Bu = 10 state (one run integrated to t = 0.009 from the paper's
+noise, then perturbed by 1e-6 per run) and takes uniform steps over the next 0.02 tau, so that every
+step is a typical post-onset step; the first launch of each module (compilation) is excluded.
+Prints one JSON line per (solver, N, batch): wall time, filament-steps/s, Newton iterations.
+Batches whose scratch would exceed --max-gib are skipped (the dense solver holds (N+2)^2 numbers
+per run).  With several N it also prints the fitted exponent of cost per filament-step vs N.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+import warp as wp
+
+from .engine import simulate
+
+
+def state(runs, n, seed=0):
+    q = np.random.default_rng(seed).normal(0.0, 1e-7, (runs, n))
+    return np.cumsum(q, axis=1), np.zeros((runs, 2))
+
+
+def buckled(runs, n, dev, precision, solver):
+    th, x1 = state(1, n)
+    r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.009, steps=200, growth_m=16, n_times=2, device=dev,
+                 solver=solver)
+    theta = np.cumsum(r.q[0, -1, 2:])
+    pert = np.random.default_rng(1).normal(0.0, 1e-6, (runs, n))
+    return theta[None, :] + pert, np.repeat(r.q[0, -1, None, :2], runs, axis=0)
+
+
+def scratch_gib(runs, n, solver, precision):
+    per = (16 * max(n, 4) if solver == "chain" else (n + 2) ** 2) + 30 * (n + 2)
+    return runs * per * (8 if precision == "float64" else 4) / 2**30
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(prog="warp-filament bench", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--device", default=None)
+    p.add_argument("--runs", type=int, nargs="+", default=[1000])
+    p.add_argument("--n", type=int, nargs="+", default=[30])
+    p.add_argument("--solver", nargs="+", default=["chain", "dense"])
+    p.add_argument("--steps", type=int, default=200)
+    p.add_argument("--precision", default="float64")
+    p.add_argument("--max-gib", type=float, default=24.0)
+    p.add_argument("--json", default=None)
+    args = p.parse_args(argv)
+    wp.config.quiet = True
+    wp.init()
+    dev = args.device or ("cuda" if wp.is_cuda_available() else "cpu")
+    name = wp.get_device(dev).name
+    rows = []
+    for solver in args.solver:
+        for n in args.n:
+            th, x1 = state(8, n)
+            simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.09, steps=20, growth_m=2, first_step=1e-3, n_times=2,
+                     device=dev, precision=args.precision, solver=solver)      # compile / load the module
+            start = None
+            for runs in args.runs:
+                if scratch_gib(runs, n, solver, args.precision) > args.max_gib:
+                    print(json.dumps(dict(solver=solver, n=n, runs=runs, skipped="scratch > --max-gib")))
+                    continue
+                if start is None:
+                    start = buckled(1, n, dev, args.precision, solver)
+                th = start[0] + np.random.default_rng(1).normal(0.0, 1e-6, (runs, n))
+                x1 = np.repeat(start[1], runs, axis=0)
+                # first_step large: the grid is (almost) uniform, all steps post-onset
+                t0 = time.perf_counter()
+                r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, steps=args.steps, growth_m=2,
+                             first_step=0.5 / args.steps, n_times=max(2, args.steps // 100 + 1), device=dev,
+                             precision=args.precision, solver=solver)
+                wall = time.perf_counter() - t0
+                steps = r.info["steps_total"]
+                row = dict(device=name, solver=solver, runs=runs, n=n, precision=args.precision, steps=steps,
+                           wall_s=wall, kernel_s=r.wall_s, filament_steps_per_s=runs * steps / r.wall_s,
+                           newton_max=int(r.newton_max.max()), failed=int(np.count_nonzero(r.status)))
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+    for solver in args.solver:
+        big = max(args.runs)
+        pts = [(r["n"], 1.0 / r["filament_steps_per_s"]) for r in rows
+               if r["solver"] == solver and r["runs"] == big]
+        if len(pts) >= 2:
+            slope = np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0]
+            print(json.dumps(dict(solver=solver, runs=big, cost_vs_n_exponent=float(slope))))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(rows, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    main()
