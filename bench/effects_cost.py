@@ -1,9 +1,12 @@
-"""Cost of compiled-in effects: time per filament-step with an effect compiled out, compiled in
-but inactive, and active, side by side in one run.
+"""Cost of each effect: time per filament-step with the effect compiled out, compiled in but
+inactive, and active, side by side in one run (interleaved, best of --repeat).
 
     python bench/effects_cost.py [--device cpu] [--runs 64] [--steps 200]
 
-Effects measured: the clamp torque (compiled in only when a scene has a [clamp] table).
+Effects (warp_filament/effects.py): the clamp torque, a drive protocol (hold with
+protocol_time = 1: the constant drive through the protocol tables, and a ramp), the contact-force
+output (a record every 10 steps here, so that the rate solve at records is visible; the default
+cadence records far less often).  The base row is the kernel with every effect compiled out.
 """
 from __future__ import annotations
 
@@ -26,20 +29,33 @@ def main():
     wp.config.quiet = True
     q = np.random.default_rng(0).normal(0.0, 1e-7, (a.runs, 30))
     th, x1 = np.cumsum(q, axis=1), np.zeros((a.runs, 2))
-    configs = {"clamp compiled out": (0.0, False), "clamp compiled in, C = 0": (0.0, True),
-               "clamp C = 1": (1.0, True)}
-    for c, on in configs.values():                               # compile first
-        simulate(th[:2], x1[:2], 10.0, 0.0, c, 0.5, 0.09, steps=20, growth_m=2, n_times=2, device=a.device,
-                 clamp_on=on)
+    base = dict(clamp=0.0, clamp_on=False, forces=False, protocol="constant", protocol_time=None)
+    configs = {
+        "base (every effect compiled out)": {},
+        "clamp compiled in, C = 0": dict(clamp_on=True),
+        "clamp C = 1": dict(clamp=1.0, clamp_on=True),
+        "protocol tables, hold at tau = 1 (= constant)": dict(protocol="hold", protocol_time=1.0),
+        "protocol ramp over 0.3": dict(protocol="ramp", protocol_time=0.3),
+        "contact forces at every record": dict(forces=True),
+    }
+    n_times = a.steps // 10 + 1
+
+    def go(cfg, runs, steps, growth_m, n_times):
+        kw = {**base, **cfg}
+        c = kw.pop("clamp")
+        return simulate(th[:runs], x1[:runs], 10.0, 0.0, c, 0.5, 0.09, steps=steps, growth_m=growth_m,
+                        n_times=n_times, device=a.device, **kw)
+
+    for cfg in configs.values():                                 # compile first
+        go(cfg, 2, 20, 2, 2)
     best = {k: np.inf for k in configs}
-    for _ in range(a.repeat):                                    # interleaved, best of repeats
-        for name, (c, on) in configs.items():
-            r = simulate(th, x1, 10.0, 0.0, c, 0.5, 0.09, steps=a.steps, growth_m=16, n_times=2,
-                         device=a.device, clamp_on=on)
+    for _ in range(a.repeat):
+        for name, cfg in configs.items():
+            r = go(cfg, a.runs, a.steps, 2, n_times)
             best[name] = min(best[name], r.wall_s / (a.runs * r.info["steps_total"]))
-    base = best["clamp compiled out"]
+    t0 = best["base (every effect compiled out)"]
     for name, t in best.items():
-        print(json.dumps({"config": name, "us_per_filament_step": t * 1e6, "ratio": t / base,
+        print(json.dumps({"config": name, "us_per_filament_step": t * 1e6, "ratio": t / t0,
                           "device": wp.get_device(a.device).name}))
 
 

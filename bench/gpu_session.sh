@@ -19,6 +19,13 @@ for part in $PARTS; do
     fig6) s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left.toml --out /tmp/fig6 --device cuda 2>&1 | tail -5
           echo "fig6 wall $(( $(date +%s) - s )) s"
           [ -f /tmp/fig6/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6/sweep.h5 --json "$OUT/fig6_summary.json" --png "$OUT/fig6_classes.png" | tail -45 ;;
+    stab) timeout 240 python3 -m pytest -q -x tests/test_stability.py -k cuda 2>&1 | tail -3
+          timeout 300 python3 bench/stability.py --device cuda --no-scan --no-n200 --out "$OUT/stability_cuda.md" 2>&1 | tail -3 ;;
+    effects) python3 bench/effects_cost.py --device cuda --runs 100000 --steps 200 | tee "$OUT/effects_cuda.jsonl" ;;
+    fig6_16k) sed 's/^scheme = "bdf3"/scheme = "bdf3"\nsteps = 16000/' sweeps/paper_fig6_left.toml > /tmp/f16.toml
+          s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep /tmp/f16.toml --out /tmp/fig6_16k --device cuda 2>&1 | tail -2
+          echo "fig6_16k wall $(( $(date +%s) - s )) s"
+          [ -f /tmp/fig6_16k/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6_16k/sweep.h5 --json "$OUT/fig6_16k_summary.json" --png "$OUT/fig6_16k_classes.png" | head -8 ;;
   esac
 done
 echo "=== done $(date +%T)"

@@ -6,7 +6,9 @@
 For each scene (Bu x C, a = 0, N = 30, the paper's noise, run 0 of seed 0): the reference is scipy
 LSODA at rtol 1e-10 on the independent dense assembly (cached in --refs); the engine runs a batch of
 --batch copies of the scene for each scheme, resolution (steps, growth_m scaled together) and
-precision; scipy BDF at rtol 1e-6 and 1e-9, one trajectory at a time, are points on the same axes.
+precision (fp64 with the chain solver; fp32 with the dense LU, because the chain flags fp32
+paper-noise starts as singular); scipy BDF at --rtols (default 1e-6 and 1e-8), one trajectory at
+a time, are points on the same axes.
 Errors: final node positions (max distance, L), f_0x over the last 90 % (max error / max |f_0x|),
 and the curvature sine amplitudes b_1..b_5 at the final time (max error / max |b|).
 Time: wall time of the batch / batch size (engine), of one solve (scipy), on --device.
@@ -55,6 +57,7 @@ def main():
     p.add_argument("--csv", default="out/work_precision.csv")
     p.add_argument("--png", default="out/work_precision.png")
     p.add_argument("--no-scipy", action="store_true")
+    p.add_argument("--rtols", type=float, nargs="+", default=[1e-6, 1e-8])
     args = p.parse_args()
     wp.config.quiet = True
     os.makedirs(os.path.dirname(args.csv) or ".", exist_ok=True)
@@ -78,20 +81,22 @@ def main():
             for scheme in ("bdf2", "bdf3"):
                 for prec in ("float64", "float32"):
                     for steps, m in LEVELS:
+                        solver = "chain" if prec == "float64" else "dense"
                         kw = dict(scheme=scheme, steps=steps, growth_m=m, n_times=N_TIMES, precision=prec,
-                                  first_step=api.first_step(sc), device=args.device, clamp_on=c > 0)
+                                  first_step=api.first_step(sc), device=args.device, clamp_on=c > 0,
+                                  solver=solver)
                         simulate(th, x1, bu, 0.0, c, sc.gamma, sc.t_end, **{**kw, "steps": 20, "growth_m": 2})
                         t0 = time.perf_counter()
                         r = simulate(thb, x1b, bu, 0.0, c, sc.gamma, sc.t_end, **kw)
                         wall = (time.perf_counter() - t0) / args.batch
                         ok = r.status[0] == 0
                         e = errors(r.q[0], r.forces[0], qr, fr) if ok else (np.inf,) * 3
-                        rows.append(dict(bu=bu, c=c, solver=f"{scheme}-{prec}", steps=steps, growth_m=m,
+                        rows.append(dict(bu=bu, c=c, solver=f"{scheme}-{prec}-{solver}", steps=steps, growth_m=m,
                                          steps_total=r.info["steps_total"], s_per_filament=wall,
                                          err_pos=e[0], err_f0x=e[1], err_modes=e[2], status=int(r.status[0])))
                         print(rows[-1], flush=True)
             if not args.no_scipy:
-                for rtol in (1e-6, 1e-9):
+                for rtol in args.rtols:
                     t0 = time.perf_counter()
                     try:
                         q, f = solve_reference(q0, 30, sc.gamma, bu, 0.0, c, tt, rtol=rtol, atol=1e-9 * rtol,

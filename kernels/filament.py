@@ -39,7 +39,8 @@ def factor_shape(n: int, solver: str) -> tuple:
 
 @functools.lru_cache(maxsize=None)
 def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
-          closed_jacobian: bool = True, solver: str = "chain"):
+          closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
+          forces: bool = True):
     """Kernels specialised for ``n`` segments, a precision and the clamp effect.
 
     Returns a namespace with ``init``, ``advance`` and ``record`` kernels.  ``clamp=False``
@@ -51,7 +52,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     reference implementation, checked against finite differences); both only for the dense solver.
     ``solver``: "chain" factors the step matrix in O(N) by eliminating the filament link by link
     (``chain_factor``, 16 x N numbers per run); "dense" assembles it (N+2)^2 and uses LU with
-    partial pivoting (the reference; O(N^3)).
+    partial pivoting (the reference; O(N^3)).  ``protocol``: the end speed follows the per-grid-point
+    tables spd (p) and dsp (D = int p) of a drive protocol; False compiles the constant drive
+    (p = 1, D = tau) without them.  ``forces``: the record kernel solves the rate system for the
+    contact forces; False compiles that solve out of it (forces recorded as NaN).
     """
     if solver not in SOLVERS:
         raise ValueError(f"integrator.solver: unknown solver {solver!r}; choose one of {SOLVERS}")
@@ -70,6 +74,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     REUSE = reuse_jacobian
     CLOSED_D = closed_jacobian
     CHAIN = solver == "chain"
+    PROT = protocol
+    FORCES = forces
     H = HISTORY
     OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
 
@@ -611,8 +617,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         return V4(-fs[0] - lx, -fs[1] - ly, lx, ly), ok
 
     @wp.kernel
-    def init(th: wp.array2d(dtype=S), bu: wp.array(dtype=S), a: wp.array(dtype=S), cc: wp.array(dtype=S),
-             gam: wp.array(dtype=S), lam: wp.array3d(dtype=S), g0: wp.array2d(dtype=S),
+    def init(th: wp.array2d(dtype=S), spd: wp.array(dtype=S), bu: wp.array(dtype=S), a: wp.array(dtype=S),
+             cc: wp.array(dtype=S), gam: wp.array(dtype=S), lam: wp.array3d(dtype=S), g0: wp.array2d(dtype=S),
              hist: wp.array3d(dtype=S), status: wp.array(dtype=int),
              om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
              fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
@@ -620,7 +626,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
              jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int)):
         """History slot 0 <- theta(0), lam <- contact force at t = 0, g0 <- constraint at t = 0."""
         r = wp.tid()
-        f, ok = rate_solve(th, bu[r], a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv, r)
+        b = bu[r]
+        if wp.static(PROT):
+            b = b * spd[0]
+        f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv, r)
         for i in range(n):
             hist[0, i, r] = th[i, r]
         for j in range(H):
@@ -634,7 +643,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             status[r] = SINGULAR
 
     @wp.kernel
-    def advance(step_begin: int, step_end: int, tau: wp.array(dtype=S),
+    def advance(step_begin: int, step_end: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S), spd: wp.array(dtype=S),
                 cder: wp.array2d(dtype=S), cpred: wp.array2d(dtype=S), order: wp.array(dtype=int),
                 bu: wp.array(dtype=S), a: wp.array(dtype=S), cc: wp.array(dtype=S), gam: wp.array(dtype=S),
                 tfin: wp.array(dtype=S), g0: wp.array2d(dtype=S), max_newton: int, newton_rtol: S, newton_keep: S,
@@ -679,6 +688,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 lx = lx + cpred[s, j] * lam[slot, 0, r]
                 ly = ly + cpred[s, j] * lam[slot, 1, r]
             tx = g0[0, r] + two * b * T * tau[s + 1]
+            u1s = u1x
+            if wp.static(PROT):
+                tx = g0[0, r] + two * b * T * dsp[s + 1]
+                u1s = u1x * spd[s + 1]
             ty = g0[1, r]
             converged = bool(False)
             it = int(0)
@@ -688,7 +701,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 trig(th, cs, sn, r)
                 for i in range(n):
                     om[i, r] = c0 * th[i, r] + bvec[i, r]
-                drag(om, u1x, zero, gm, cs, sn, fx, fy, tq, res, r)
+                drag(om, u1s, zero, gm, cs, sn, fx, fy, tq, res, r)
                 for i in range(n):
                     x[i, r] = -(res[i, r] + elastic_grad(th, ccr, i, r) - h * (-sn[i, r] * lx + cs[i, r] * ly))
                 gv = constraint(cs, sn, th, r)
@@ -698,16 +711,16 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 # enough (carrying them to the next step was measured slower: more iterations)
                 if it == 0 or rate > newton_keep or not wp.static(REUSE):
                     if wp.static(CHAIN):
-                        if not chain_factor(c0, one, one, ccr, lx, ly, gm, om, u1x, zero, cs, sn, fx, fy,
+                        if not chain_factor(c0, one, one, ccr, lx, ly, gm, om, u1s, zero, cs, sn, fx, fy,
                                             dfx, dfy, jac, r):
                             status[r] = SINGULAR
                             return
                     elif wp.static(CLOSED_D):
-                        drag_jacobian(c0, gm, om, u1x, zero, cs, sn, fx, fy, dfx, dfy, tq, dtq, jac, r)
+                        drag_jacobian(c0, gm, om, u1s, zero, cs, sn, fx, fy, dfx, dfy, tq, dtq, jac, r)
                     else:
                         drag_matrix(c0, gm, cs, sn, jac, r)
                         for l in range(n):
-                            drag_dtheta(om, u1x, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
+                            drag_dtheta(om, u1s, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
                     if wp.static(not CHAIN):
                         add_stiffness(one, ccr, lx, ly, cs, sn, jac, r)
                         if not lu_factor(jac, piv, r):
@@ -748,7 +761,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             lam[slot, 1, r] = ly
 
     @wp.kernel
-    def record(step: int, slot_out: int, tau: wp.array(dtype=S), bu: wp.array(dtype=S), a: wp.array(dtype=S),
+    def record(step: int, slot_out: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S), spd: wp.array(dtype=S),
+               bu: wp.array(dtype=S), a: wp.array(dtype=S),
                cc: wp.array(dtype=S), gam: wp.array(dtype=S), tfin: wp.array(dtype=S), x1: wp.array2d(dtype=S),
                hist: wp.array3d(dtype=S), status: wp.array(dtype=int),
                q_out: wp.array3d(dtype=S), f_out: wp.array3d(dtype=S),
@@ -769,16 +783,24 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         for i in range(n):
             th[i, r] = hist[slot, i, r]
         t = tfin[r] * tau[step]
+        b = bu[r]
+        if wp.static(PROT):
+            t = tfin[r] * dsp[step]        # the proximal end has moved (1 - a) Bu t_final D(tau)
+            b = bu[r] * spd[step]
         q_out[r, slot_out, 0] = x1[0, r] + (one - a[r]) * bu[r] * t
         q_out[r, slot_out, 1] = x1[1, r]
         q_out[r, slot_out, 2] = th[0, r]
         for i in range(1, n):
             q_out[r, slot_out, i + 2] = th[i, r] - th[i - 1, r]
-        f, ok = rate_solve(th, bu[r], a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv, r)
-        for i in range(4):
-            if ok:
-                f_out[r, slot_out, i] = f[i]
-            else:                          # singular rate system at this state: no force to report
+        if wp.static(FORCES):
+            f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv, r)
+            for i in range(4):
+                if ok:
+                    f_out[r, slot_out, i] = f[i]
+                else:                          # singular rate system at this state: no force to report
+                    f_out[r, slot_out, i] = S(wp.nan)
+        else:
+            for i in range(4):
                 f_out[r, slot_out, i] = S(wp.nan)
 
     class Kernels:

@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from .effects import kernel_switches
 from .engine import BatchResult, simulate
 from .scene import Scene, initial_states
 
@@ -50,11 +51,14 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
     """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU).
     states: (theta0, x1) from ``initial_states(scene)`` if already computed."""
     theta0, x1 = initial_states(scene) if states is None else states
+    on = kernel_switches(scene)
     return simulate(theta0, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end,
                     scheme=scene.scheme, steps=scene.n_steps, first_step=first_step(scene),
                     growth_m=scene.growth_m, n_times=scene.output_times, log_times=scene.output_log_times,
                     precision=scene.precision, solver=scene.solver,
-                    device=device, max_newton=scene.max_newton, clamp_on=scene.clamp is not None,
+                    protocol=scene.protocol, protocol_time=scene.protocol_time,
+                    forces=on["forces"],
+                    device=device, max_newton=scene.max_newton, clamp_on=on["clamp"],
                     progress=_progress_printer() if progress else None)
 
 

@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from . import schemes
+from . import drive, schemes
 from .grid import make_grid
 from .kernels import filament as K
 
@@ -96,12 +96,15 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              n_times: int = 11, log_times: int = 0, precision: str = "float64", device: str | None = None,
              max_newton: int = 20, newton_rtol: float | None = None, clamp_on: bool | None = None,
              reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
-             solver: str = "chain",
+             solver: str = "chain", protocol: str = "constant", protocol_time: float | None = None,
+             forces: bool = True,
              progress=None, chunk_steps: int = 250) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
     compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
-    (LU with pivoting, the reference).  progress(done_steps, total_steps) is called after each launch of at
+    (LU with pivoting, the reference).  protocol, protocol_time: the drive's speed profile
+    (``drive.py``; shared by the batch).  forces: False compiles the force solve out of the
+    record kernel (forces NaN).  progress(done_steps, total_steps) is called after each launch of at
     most chunk_steps steps.  Returns a BatchResult."""
     theta0 = np.asarray(theta0, dtype=np.float64)
     runs, n = theta0.shape
@@ -114,8 +117,13 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         clamp_on = bool(np.any(per_run["clamp"] != 0.0))
     if growth_m is not None and (int(growth_m) != growth_m or growth_m < 1):
         raise ValueError(f"integrator.growth_m must be a positive integer, got {growth_m!r}")
-    if np.any(per_run["bu"] * per_run["t_final"] >= 1.0):
-        raise ValueError("drive: Bu * t_final must be < 1: at t = 1/Bu the ends are one length apart "
+    if protocol not in drive.PROTOCOLS:
+        raise ValueError(f"drive.protocol: unknown protocol {protocol!r}; choose one of {drive.PROTOCOLS}")
+    if protocol != "constant" and not (protocol_time is not None and 0.0 < protocol_time <= 1.0):
+        raise ValueError(f"drive.protocol_time must be in (0, 1] for protocol {protocol!r}, got {protocol_time!r}")
+    reach = drive.max_displacement(protocol, protocol_time)
+    if np.any(per_run["bu"] * per_run["t_final"] * reach >= 1.0):
+        raise ValueError("drive: Bu * t_final * max D must be < 1: there the ends are one length apart "
                          "on the other side and no inextensible filament can follow the drive further")
     sch = schemes.SCHEMES.get(scheme)
     if sch is None:
@@ -124,7 +132,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         newton_rtol = 1e-10 if precision == "float64" else 1e-5
     npdt = np.float64 if precision == "float64" else np.float32
 
-    k = K.build(n, precision, bool(clamp_on), bool(reuse_jacobian), bool(closed_jacobian), solver)
+    k = K.build(n, precision, bool(clamp_on), bool(reuse_jacobian), bool(closed_jacobian), solver,
+                protocol != "constant", bool(forces))
     S = k.scalar
     M = n + 2
     with wp.ScopedDevice(device):
@@ -159,7 +168,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         common_rate = [om, cs, sn, fx, fy, tq, res, x, jac, piv]
 
         t_start = time.perf_counter()
-        wp.launch(k.init, dim=runs, inputs=[th, par["bu"], par["a"], par["clamp"], par["gamma"], lam, g0,
+        spd0 = arr(drive.speed(protocol, protocol_time, np.zeros(1)))
+        wp.launch(k.init, dim=runs, inputs=[th, spd0, par["bu"], par["a"], par["clamp"], par["gamma"], lam, g0,
                                             hist, status] + common_rate)
         if first_step is None:
             first_step = auto_first_step(theta0, per_run["bu"], per_run["t_final"])
@@ -170,10 +180,12 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         q_out = wp.zeros((runs, n_rec, M), dtype=S)
         f_out = wp.zeros((runs, n_rec, 4), dtype=S)
         tau_d, cder_d, cpred_d = arr(grid), arr(cder), arr(cpred)
+        dsp_d = arr(drive.displacement(protocol, protocol_time, grid))
+        spd_d = arr(drive.speed(protocol, protocol_time, grid))
         order_d = wp.array(order, dtype=int)
 
         def do_record(j, step):
-            wp.launch(k.record, dim=runs, inputs=[int(step), int(j), tau_d, par["bu"], par["a"], par["clamp"],
+            wp.launch(k.record, dim=runs, inputs=[int(step), int(j), tau_d, dsp_d, spd_d, par["bu"], par["a"], par["clamp"],
                                                   par["gamma"], par["t_final"], x1d, hist, status, q_out, f_out,
                                                   th] + common_rate)
 
@@ -183,7 +195,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
             begin = int(rec[j - 1])
             while begin < rec[j]:
                 end = min(int(rec[j]), begin + chunk_steps)
-                wp.launch(k.advance, dim=runs, inputs=[begin, end, tau_d, cder_d, cpred_d, order_d,
+                wp.launch(k.advance, dim=runs, inputs=[begin, end, tau_d, dsp_d, spd_d, cder_d, cpred_d, order_d,
                                                        par["bu"], par["a"], par["clamp"], par["gamma"],
                                                        par["t_final"], g0, int(max_newton), S(newton_rtol), S(newton_keep), th,
                                                        hist, lam, status, iters, om, bvec, cs, sn, fx, fy, tq,
@@ -202,5 +214,5 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     tau = grid[rec]
     return BatchResult(tau=tau, t=per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
                        newton_max=nm, grid=grid, wall_s=wall, device=device,
-                       info={"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
+                       info={"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver, "protocol": protocol,
                              "first_step": first_step, "growth_m": growth_m if growth_m is not None else sch.growth_m})

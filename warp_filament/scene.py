@@ -4,6 +4,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
 
     [filament]   n_segments = 30, gamma = 0.5            # N links; gamma = eta_par / eta_perp
     [drive]      bu = 1.0, a = 0.0, t_final = 0.9 / bu   # buckling number, end asymmetry in [0, 1]
+                 protocol = "constant", protocol_time = (none)   # end-speed profile: drive.py
     [clamp]      c = 100.0                               # the table's presence turns the clamp on
     [initial]    noise_variance = 1e-14, seed = 0, file = "q0.npy"   # file: (runs, N+2) states
     [ensemble]   runs = 1
@@ -22,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .drive import PROTOCOLS, max_displacement
 from .schemes import SCHEMES
 
 
@@ -37,6 +39,8 @@ class Scene:
     a: float = 0.0
     t_final: float | None = None
     clamp: float | None = None            # None: clamp off (not compiled); a number: C >= 0
+    protocol: str = "constant"            # drive speed profile (drive.py); "constant" compiles no tables
+    protocol_time: float | None = None    # fraction of t_final: ramp time, hold start or period
     noise_variance: float = 1e-14
     seed: int = 0
     initial_file: str | None = None
@@ -72,7 +76,8 @@ class Scene:
 # TOML table.key -> Scene field
 TOML_KEYS = {
     "filament": {"n_segments": "n_segments", "gamma": "gamma"},
-    "drive": {"bu": "bu", "a": "a", "t_final": "t_final"},
+    "drive": {"bu": "bu", "a": "a", "t_final": "t_final", "protocol": "protocol",
+              "protocol_time": "protocol_time"},
     "clamp": {"c": "clamp"},
     "initial": {"noise_variance": "noise_variance", "seed": "seed", "file": "initial_file"},
     "ensemble": {"runs": "runs"},
@@ -117,11 +122,23 @@ def validate(s: Scene) -> None:
     _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0)
     _num("bu", s.bu, lo=0.0, lo_open=True)
     _num("a", s.a, lo=0.0, hi=1.0)
+    if not isinstance(s.protocol, str) or s.protocol not in PROTOCOLS:
+        raise SceneError(f"drive.protocol must be one of {PROTOCOLS}, got {s.protocol!r}")
+    if s.protocol == "constant":
+        if s.protocol_time is not None:
+            raise SceneError("drive.protocol_time is only used by the ramp, hold and oscillate protocols")
+    else:
+        if s.protocol_time is None:
+            raise SceneError(f"drive.protocol_time is required by drive.protocol = {s.protocol!r} "
+                             "(a fraction of t_final in (0, 1])")
+        _num("protocol_time", s.protocol_time, lo=0.0, lo_open=True, hi=1.0)
     if s.t_final is not None:
         _num("t_final", s.t_final, lo=0.0, lo_open=True)
-        if s.bu * s.t_final >= 1.0:
-            raise SceneError(f"drive.t_final must be < 1/bu = {1.0 / s.bu:g} (got {s.t_final:g}): at t = 1/Bu the "
-                             "ends are one length apart on the other side and the filament cannot follow")
+        reach = s.bu * s.t_final * max_displacement(s.protocol, s.protocol_time)
+        if reach >= 1.0:
+            raise SceneError(f"drive.t_final: Bu * t_final * max D = {reach:g} must be < 1 (got t_final = "
+                             f"{s.t_final:g}): at that point the ends are one length apart on the other side "
+                             "and the filament cannot follow")
     if s.clamp is not None:
         _num("clamp", s.clamp, lo=0.0)
     _num("noise_variance", s.noise_variance, lo=0.0)

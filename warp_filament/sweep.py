@@ -184,6 +184,7 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
         r = simulate(theta0, np.zeros((len(pi), 2)), par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
                      scheme=base.scheme, steps=steps, first_step=fs, growth_m=base.growth_m,
                      n_times=base.output_times, precision=base.precision, solver=base.solver, device=device,
+                     protocol=base.protocol, protocol_time=base.protocol_time, forces=base.output_forces,
                      max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
         tmp = f.with_name(f.name + ".partial")
         with h5py.File(tmp, "w") as h:

@@ -1,0 +1,48 @@
+"""Effects: the optional physics and outputs a scene can switch on, and what each compiles in.
+
+Every effect is turned on by its own scene table or key and maps to one compile-time switch of
+``kernels.filament.build``; an effect that is off is not in the kernel at all (``wp.static``
+branches), so it costs nothing.  ``kernel_switches(scene)`` is the one place where a scene
+becomes kernel options; ``enabled(scene)`` names the effects a scene uses.
+
+Not effects (always part of the base model, per-run numbers): Bu, the end asymmetry a, gamma,
+t_final, the record cadence (output.times: kernel launches, not kernel code).  Fourier
+amplitudes, self-crossings and energies are computed on the host from the records
+(``fourier.py``, ``classify.py``, ``diagnostics.py``), not on the device.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Effect:
+    name: str
+    scene_keys: str          # where a scene turns it on
+    switch: str              # keyword of kernels.filament.build
+    what: str
+    test: str                # the test that checks its physics
+
+
+EFFECTS = (
+    Effect("clamp", "[clamp] c", "clamp", "torque -C theta_1 at the proximal end",
+           "tests/test_physics.py::test_compressive_force_approaches_euler_load_at_low_bu"),
+    Effect("drive protocol", "drive.protocol, drive.protocol_time", "protocol",
+           "end speeds (1 -+ a) Bu p(tau): ramp, hold, oscillate (drive.py)",
+           "tests/test_drive.py"),
+    Effect("contact forces", "output.forces", "forces",
+           "record kernel solves the rate system for (f_0, f_N) at every record",
+           "tests/test_physics.py::test_energy_balance_and_contact_forces"),
+)
+
+
+def kernel_switches(scene) -> dict:
+    """Compile-time switches of ``kernels.filament.build`` for a scene (keyword -> value)."""
+    return {"clamp": scene.clamp is not None, "protocol": scene.protocol != "constant",
+            "forces": bool(scene.output_forces)}
+
+
+def enabled(scene) -> list[str]:
+    """Names of the effects the scene compiles in."""
+    on = kernel_switches(scene)
+    return [e.name for e in EFFECTS if on[e.switch]]
