@@ -26,6 +26,9 @@ for part in $PARTS; do
           s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep /tmp/f16.toml --out /tmp/fig6_16k --device cuda 2>&1 | tail -2
           echo "fig6_16k wall $(( $(date +%s) - s )) s"
           [ -f /tmp/fig6_16k/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6_16k/sweep.h5 --json "$OUT/fig6_16k_summary.json" --png "$OUT/fig6_16k_classes.png" | head -8 ;;
+    fig6r) s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_right.toml --out /tmp/fig6r --device cuda 2>&1 | tail -2
+          echo "fig6r wall $(( $(date +%s) - s )) s"
+          [ -f /tmp/fig6r/sweep.h5 ] && python3 -m warp_filament.cli plot regions /tmp/fig6r/sweep.h5 --out "$OUT/fig6_right_regions.png" && python3 bench/phase_summary.py /tmp/fig6r/sweep.h5 --json "$OUT/fig6r_summary.json" > /dev/null ;;
   esac
 done
 echo "=== done $(date +%T)"

@@ -2,6 +2,7 @@
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from warp_filament import Scene
@@ -13,25 +14,44 @@ from warp_filament.sweep import run_sweep, sweep_from_dict
 @pytest.fixture(scope="module")
 def stores(tmp_path_factory):
     d = tmp_path_factory.mktemp("plots")
-    run_to_store(Scene(bu=20.0, n_segments=10, runs=3, steps=200, growth_m=8, output_times=21), d / "run.h5",
-                 device="cpu")
+    run_to_store(Scene(bu=20.0, n_segments=10, runs=3, steps=200, growth_m=8, output_times=21,
+                       output_log_times=40), d / "run.h5", device="cpu")
     sw = sweep_from_dict({"filament": {"n_segments": 10}, "integrator": {"steps": 200, "growth_m": 8},
                           "output": {"times": 5},
                           "sweep": {"runs_per_point": 3, "axes": {"bu": {"log": [5.0, 500.0, 3]}}}})
-    return d / "run.h5", run_sweep(sw, d / "sw", device="cpu", stream=open("/dev/null", "w"))
+    sw2 = sweep_from_dict({"filament": {"n_segments": 10}, "integrator": {"steps": 200, "growth_m": 8},
+                           "output": {"times": 5},
+                           "sweep": {"runs_per_point": 3, "axes": {"bu": {"log": [5.0, 500.0, 3]},
+                                                                   "a": {"lin": [0.0, 1.0, 2]}}}})
+    null = open("/dev/null", "w")
+    return (d / "run.h5", run_sweep(sw, d / "sw", device="cpu", stream=null),
+            run_sweep(sw2, d / "sw2", device="cpu", stream=null))
 
 
 @pytest.mark.parametrize("kind", KINDS)
 def test_plot_renders(stores, kind, tmp_path):
-    run_store, sweep_store = stores
-    store = sweep_store if kind in ("classes", "forcemap") else run_store
+    run_store, sweep_store, map_store = stores
+    store = {"classes": sweep_store, "forcemap": sweep_store, "regions": map_store}.get(kind, run_store)
     out = tmp_path / f"{kind}.png"
     plot(kind, store, out)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000
 
 
+def test_region_labels_name_the_coexisting_classes():
+    from warp_filament.plots import region_labels
+
+    names = ("flip", "loop", "knot", "unsettled")
+    fr = [[1.0, 0.0, 0.0, np.nan], [0.5, 0.5, 0.0, np.nan], [0.0, 0.99, 0.01, np.nan], [0.0, 0.6, 0.4, np.nan]]
+    assert region_labels(np.array(fr), names).tolist() == ["flip", "flip+loop", "loop", "loop+knot"]
+
+
+def test_region_map_refuses_a_one_axis_sweep(stores, tmp_path):
+    with pytest.raises(ValueError, match="exactly"):
+        plot("regions", stores[1], tmp_path / "r.png")
+
+
 def test_plot_cli_rejects_wrong_store(stores, tmp_path):
-    run_store, sweep_store = stores
+    run_store, sweep_store, _ = stores
     p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "plot", "shapes", str(sweep_store),
                         "--out", str(tmp_path / "x.png")], capture_output=True, text=True)
     assert p.returncode == 2 and "sweep store" in p.stderr

@@ -1,9 +1,12 @@
 """Figures from stores (matplotlib, Agg backend): the paper's panels.
 
 Run stores (``warp-filament run``): ``shapes`` (snapshots), ``fourier`` (the (a_1, a_2) paper
-amplitudes along each run), ``modes`` (heatmaps of |b_k| over linear and log time), ``forces``
-(f_0x, f_0y against t).  Sweep stores (``warp-filament sweep``): ``classes`` (class fractions with
-Wilson intervals against the first axis) and ``forcemap`` (sgn(f)|f|^(1/2) over (t, Bu), run 0).
+amplitudes along each run), ``fourier3d`` (a_1, a_2, a_3), ``modes`` (heatmaps of |b_k| over
+linear and log time), ``forces`` (f_0x, f_0y against t), ``peaks`` (peak-time collapse: T_k
+against k^(1/4) with the fit T_k = T0 exp(-beta k^(1/4)); needs output.log_times).  Sweep stores
+(``warp-filament sweep``): ``classes`` (class fractions with Wilson intervals against the first
+axis), ``regions`` (the (Bu, a) region map: which classes coexist at each point) and
+``forcemap`` (sgn(f)|f|^(1/2) over (t, Bu), run 0).
 """
 from __future__ import annotations
 
@@ -15,7 +18,7 @@ import numpy as np
 from .diagnostics import nodes
 from .fourier import dft_amplitudes, sine_amplitudes
 
-KINDS = ("shapes", "fourier", "modes", "forces", "classes", "forcemap")
+KINDS = ("shapes", "fourier", "fourier3d", "modes", "forces", "peaks", "classes", "regions", "forcemap")
 
 
 def _plt():
@@ -64,6 +67,54 @@ def fourier(path, png, runs=20):
         ax.plot(a[r, :, 0], a[r, :, 1], "-", lw=0.4, color="0.6")
     ax.set_xlabel("$a_1$")
     ax.set_ylabel("$a_2$")
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+
+
+def fourier3d(path, png, runs=20):
+    """(a_1, a_2, a_3) paper amplitudes along each run, coloured by t / t_final."""
+    t, q, _ = _run_store(path)
+    plt = _plt()
+    a = dft_amplitudes(q[:runs])
+    fig = plt.figure(figsize=(5, 4.5))
+    ax = fig.add_subplot(projection="3d")
+    for r in range(a.shape[0]):
+        ax.plot(a[r, :, 0], a[r, :, 1], a[r, :, 2], "-", lw=0.5, color="0.6")
+        ax.scatter(a[r, :, 0], a[r, :, 1], a[r, :, 2], c=t / t[-1], cmap="cool", s=3)
+    ax.set_xlabel("$a_1$")
+    ax.set_ylabel("$a_2$")
+    ax.set_zlabel("$a_3$")
+    fig.tight_layout()
+    fig.savefig(png, dpi=120)
+    plt.close(fig)
+
+
+def peaks(path, png, k_fit=tuple(range(4, 13)), kmax=20):
+    """Peak-time collapse: the time T_k of the maximum of a_k during the start (t <= min(t_final/2,
+    0.01)), mean over the store's runs, against k^(1/4) on a log axis, with the fit over k_fit."""
+    from .fourier import fit_peak_law, peak_times
+
+    t, q, _ = _run_store(path)
+    ok = np.all(np.isfinite(q), axis=(1, 2))
+    if not np.any(ok):
+        raise ValueError(f"{path}: no finite run to take peak times from")
+    kmax = min(kmax, q.shape[-1] - 3)               # N - 1 amplitudes
+    k = np.arange(1, kmax + 1)
+    tk = np.mean([peak_times(t, dft_amplitudes(q[i])[:, k - 1], t_max=min(0.5 * t[-1], 0.01))
+                  for i in np.flatnonzero(ok)], axis=0)
+    kf = np.asarray([j for j in k_fit if j <= kmax])
+    if kf.size < 3:
+        raise ValueError(f"{path}: N = {q.shape[-1] - 2} carries too few modes for the peak-time fit")
+    fit = fit_peak_law(kf, tk[kf - 1])
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    ax.semilogy(k ** 0.25, tk, "o", ms=4, label="mean peak time $T_k$")
+    ax.semilogy(kf ** 0.25, fit.T0 * np.exp(-fit.beta * kf ** 0.25), "-",
+                label=f"$T_0 e^{{-\\beta k^{{1/4}}}}$, $\\beta$ = {fit.beta:.2f} $\\pm$ {fit.beta_err:.2f}")
+    ax.set_xlabel("$k^{1/4}$")
+    ax.set_ylabel("$T_k$")
+    ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(png, dpi=120)
     plt.close(fig)
@@ -125,6 +176,60 @@ def classes(path, png):
     ax.set_xlabel(axes[0])
     ax.set_ylabel("fraction of runs (95 % Wilson)")
     ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=130)
+    plt.close(fig)
+
+
+REGION_P_MIN = 0.02       # a class is "present" at a point when at least 2 % of its settled runs have it
+
+
+def region_labels(fractions: np.ndarray, names, p_min: float = REGION_P_MIN) -> np.ndarray:
+    """(points,) labels such as 'flip', 'flip+loop', 'loop+knot': the classes (unsettled excluded)
+    whose fraction is at least p_min.  fractions: (points, n_classes) among settled runs."""
+    labels = []
+    for row in fractions:
+        present = [n for n, f in zip(names, row) if n != "unsettled" and np.isfinite(f) and f >= p_min]
+        labels.append("+".join(present) if present else "none")
+    return np.array(labels)
+
+
+def regions(path, png, p_min: float = REGION_P_MIN):
+    """Region map over (Bu, a): the set of coexisting classes at each sweep point (paper Fig. 6
+    right).  Needs a sweep with exactly the axes bu and a."""
+    from .classify import CLASS_CODES, CLASS_NAMES
+    from .stats import class_frequencies
+
+    with h5py.File(path, "r") as f:
+        if "points" not in f:
+            raise ValueError(f"{path} is a run store; the region map needs a sweep store")
+        pts = f["points"][()]
+        axes = json.loads(f["points"].attrs["axes"])
+        cls = f["class"][()]
+    if sorted(axes) != ["a", "bu"]:
+        raise ValueError(f"the region map needs a sweep over exactly (bu, a); this one has axes {axes}")
+    fr = class_frequencies(cls, n_classes=len(CLASS_NAMES), exclude=(CLASS_CODES["unsettled"],))
+    lab = region_labels(fr.fractions, CLASS_NAMES, p_min)
+    bu, a = pts[:, axes.index("bu")], pts[:, axes.index("a")]
+    ub, ua = np.unique(bu), np.unique(a)
+    kinds = sorted(set(lab), key=lambda s: (s.count("+"), s))
+    grid = np.full((ua.size, ub.size), np.nan)
+    for lb, b, aa in zip(lab, bu, a):
+        grid[np.searchsorted(ua, aa), np.searchsorted(ub, b)] = kinds.index(lb)
+    plt = _plt()
+    from matplotlib.colors import ListedColormap
+    from matplotlib.patches import Patch
+    palette = {"flip": "tab:blue", "loop": "tab:red", "knot": "tab:green", "flip+loop": "tab:purple",
+               "loop+knot": "tab:olive", "flip+knot": "tab:cyan", "flip+loop+knot": "k", "none": "0.8"}
+    cols = [palette.get(k, "0.5") for k in kinds]
+    fig, ax = plt.subplots(figsize=(7, 3.6))
+    ax.pcolormesh(ub, ua, grid, cmap=ListedColormap(cols), vmin=-0.5, vmax=len(kinds) - 0.5, shading="nearest")
+    ax.set_xscale("log")
+    ax.set_xlabel("Bu")
+    ax.set_ylabel("a")
+    ax.legend(handles=[Patch(color=c, label=k) for k, c in zip(kinds, cols)], fontsize=7,
+              loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title(f"classes present (>= {100 * p_min:g} % of settled runs)", fontsize=9)
     fig.tight_layout()
     fig.savefig(png, dpi=130)
     plt.close(fig)
