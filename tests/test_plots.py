@@ -37,6 +37,16 @@ def test_plot_renders(stores, kind, tmp_path):
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000
 
 
+@pytest.mark.parametrize("kind, point", [("shapes", None), ("shapes", 2), ("fourier", 1), ("fourier3d", 0),
+                                         ("modes", 0)])
+def test_run_plots_take_a_sweep_point(stores, kind, point, tmp_path):
+    out = tmp_path / f"{kind}.png"
+    plot(kind, stores[1], out, point=point)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000
+    with pytest.raises(ValueError, match="points 0..2"):
+        plot(kind, stores[1], out, point=3)
+
+
 def test_region_labels_name_the_coexisting_classes():
     from warp_filament.plots import region_labels
 
@@ -52,6 +62,6 @@ def test_region_map_refuses_a_one_axis_sweep(stores, tmp_path):
 
 def test_plot_cli_rejects_wrong_store(stores, tmp_path):
     run_store, sweep_store, _ = stores
-    p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "plot", "shapes", str(sweep_store),
+    p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "plot", "fourier", str(sweep_store),
                         "--out", str(tmp_path / "x.png")], capture_output=True, text=True)
     assert p.returncode == 2 and "sweep store" in p.stderr

@@ -268,3 +268,17 @@ def test_drive_past_full_reversal_is_refused_up_front():
         simulate(th[None], x1[None], 100.0, 0.0, 0.0, 0.5, 0.09, device="cpu")
     with pytest.raises(SceneError, match="drive.t_final"):
         Scene(bu=100.0, t_final=0.09)
+
+
+def test_batch_larger_than_the_memory_budget_runs_in_sub_batches():
+    """A batch that does not fit the device memory budget is split into sub-batches on the same
+    grid; the records are bitwise those of the whole batch (the budget is forced small here)."""
+    from warp_filament.engine import bytes_per_run
+
+    th, x1 = initial_states(Scene(bu=50.0, runs=7))
+    kw = dict(steps=200, growth_m=8, n_times=5, device="cpu")
+    whole = simulate(th, x1, 50.0, 0.2, 0.0, 0.5, 0.018, **kw)
+    split = simulate(th, x1, 50.0, 0.2, 0.0, 0.5, 0.018, max_bytes=3 * bytes_per_run(30, 5), **kw)
+    assert split.info["sub_batches"] == 3 and "sub_batches" not in whole.info
+    for name in ("q", "forces", "status", "newton_max", "grid"):
+        assert np.array_equal(getattr(whole, name), getattr(split, name), equal_nan=True), name

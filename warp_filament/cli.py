@@ -33,6 +33,8 @@ def main(argv=None) -> int:
     g.add_argument("kind", choices=KINDS)
     g.add_argument("store", help="HDF5 store written by run or sweep")
     g.add_argument("--out", required=True, help="PNG file to write")
+    g.add_argument("--point", type=int, default=None,
+                   help="sweep store: draw the runs of this point (shapes: default one row per point)")
     sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
                    add_help=False)
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -63,7 +65,7 @@ def main(argv=None) -> int:
     if args.cmd == "plot":
         from .plots import plot
         try:
-            plot(args.kind, args.store, args.out)
+            plot(args.kind, args.store, args.out, point=args.point)
         except (ValueError, OSError, KeyError) as e:
             print(f"warp-filament: error: {e}", file=sys.stderr)
             return 2

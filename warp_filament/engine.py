@@ -91,20 +91,44 @@ def auto_first_step(theta0: np.ndarray, bu: np.ndarray, t_final: np.ndarray, fra
     return float(np.clip(fraction * onset.min(), 1e-200, 1e-6))
 
 
+def bytes_per_run(n: int, n_records: int, precision: str = "float64", solver: str = "chain") -> int:
+    """Device memory one run of a batch needs (bytes): scratch, factors, history and records."""
+    m = n + 2
+    words = (K.HISTORY + 12) * n + 2 * K.HISTORY + 2 * m + 16 + n_records * (m + 4)
+    words += int(np.prod(K.factor_shape(n, solver)))
+    return words * (8 if precision == "float64" else 4) + (m if solver == "dense" else 1) * 4 + 8
+
+
+def memory_budget(device: str, fraction: float = 0.8) -> int:
+    """Bytes a batch may use on ``device``: ``fraction`` of its free memory (CPU: of MemAvailable)."""
+    if device.startswith("cuda"):
+        return int(fraction * wp.get_device(device).free_memory)
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(fraction * int(line.split()[1]) * 1024)
+    except OSError:
+        pass
+    return 8 << 30
+
+
 def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *,
              scheme: str = "bdf3", steps: int = 2000, first_step: float | None = None, growth_m: int | None = None,
              n_times: int = 11, log_times: int = 0, precision: str = "float64", device: str | None = None,
              max_newton: int = 20, newton_rtol: float | None = None, clamp_on: bool | None = None,
              reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
              solver: str = "chain", protocol: str = "constant", protocol_time: float | None = None,
-             forces: bool = True,
+             forces: bool = True, max_bytes: int | None = None,
              progress=None, chunk_steps: int = 250) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
     compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
     (LU with pivoting, the reference).  protocol, protocol_time: the drive's speed profile
     (``drive.py``; shared by the batch).  forces: False compiles the force solve out of the
-    record kernel (forces NaN).  progress(done_steps, total_steps) is called after each launch of at
+    record kernel (forces NaN).  max_bytes: device memory the batch may use (default: 80 % of the
+    free memory); a larger batch is run as consecutive sub-batches with the same grid, which gives
+    the same numbers (runs are independent).  progress(done_steps, total_steps) is called after each launch of at
     most chunk_steps steps.  Returns a BatchResult."""
     theta0 = np.asarray(theta0, dtype=np.float64)
     runs, n = theta0.shape
@@ -130,6 +154,30 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         raise ValueError(f"integrator.scheme: unknown scheme {scheme!r}; choose one of {sorted(schemes.SCHEMES)}")
     if newton_rtol is None:
         newton_rtol = 1e-10 if precision == "float64" else 1e-5
+    if first_step is None:
+        first_step = auto_first_step(theta0, per_run["bu"], per_run["t_final"])
+    budget = memory_budget(device) if max_bytes is None else int(max_bytes)
+    per = bytes_per_run(n, n_times + log_times, precision, solver)
+    fit = max(1, budget // per)
+    if runs > fit:
+        kw = dict(scheme=scheme, steps=steps, first_step=first_step, growth_m=growth_m, n_times=n_times,
+                  log_times=log_times, precision=precision, device=device, max_newton=max_newton,
+                  newton_rtol=newton_rtol, clamp_on=clamp_on, reuse_jacobian=reuse_jacobian,
+                  newton_keep=newton_keep, closed_jacobian=closed_jacobian, solver=solver, protocol=protocol,
+                  protocol_time=protocol_time, forces=forces, max_bytes=budget, chunk_steps=chunk_steps)
+        parts = []
+        for lo in range(0, runs, fit):
+            sl = slice(lo, min(lo + fit, runs))
+            prog = None if progress is None else (lambda d, t, lo=lo: progress(lo * t + d * (sl.stop - lo), runs * t))
+            parts.append(simulate(theta0[sl], np.asarray(x1)[sl], *(per_run[k][sl] for k in
+                                  ("bu", "a", "clamp", "gamma", "t_final")), progress=prog, **kw))
+        first = parts[0]
+        return BatchResult(tau=first.tau, t=np.concatenate([r.t for r in parts]),
+                           q=np.concatenate([r.q for r in parts]), forces=np.concatenate([r.forces for r in parts]),
+                           status=np.concatenate([r.status for r in parts]),
+                           newton_max=np.concatenate([r.newton_max for r in parts]), grid=first.grid,
+                           wall_s=sum(r.wall_s for r in parts), device=device,
+                           info={**first.info, "sub_batches": len(parts), "runs_per_sub_batch": fit})
     npdt = np.float64 if precision == "float64" else np.float32
 
     k = K.build(n, precision, bool(clamp_on), bool(reuse_jacobian), bool(closed_jacobian), solver,
@@ -171,8 +219,6 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         spd0 = arr(drive.speed(protocol, protocol_time, np.zeros(1)))
         wp.launch(k.init, dim=runs, inputs=[th, spd0, par["bu"], par["a"], par["clamp"], par["gamma"], lam, g0,
                                             hist, status] + common_rate)
-        if first_step is None:
-            first_step = auto_first_step(theta0, per_run["bu"], per_run["t_final"])
         grid = make_grid(steps, first_step, growth_m if growth_m is not None else sch.growth_m, n_times)
         cder, cpred, order = schemes.tables(scheme, grid)
         rec = record_steps(grid, n_times, log_times)

@@ -28,15 +28,41 @@ def _plt():
     return plt
 
 
-def _run_store(path):
+def _run_store(path, point=None):
+    """(t, q, forces) of a run store, or of point ``point`` of a sweep store (t is then tau =
+    t / t_final, the sweep's common time axis)."""
     with h5py.File(path, "r") as f:
         if "points" in f:
-            raise ValueError(f"{path} is a sweep store; this plot needs a run store")
+            if point is None:
+                raise ValueError(f"{path} is a sweep store; this plot needs a run store or --point I")
+            npts = f["points"].shape[0]
+            if not 0 <= point < npts:
+                raise ValueError(f"--point {point}: the sweep has points 0..{npts - 1}")
+            return f["tau"][()], f["q"][point], f["forces"][point]
+        if point is not None:
+            raise ValueError(f"{path} is a run store; --point applies to sweep stores")
         return f["t"][()], f["q"][()], (f["forces"][()] if "forces" in f else None)
 
 
-def shapes(path, png, runs=4, snapshots=6):
-    t, q, _ = _run_store(path)
+def _sweep_rows(path):
+    """(tau, q of run 0 of every point (P, n_times, N+2), row labels) of a sweep store."""
+    with h5py.File(path, "r") as f:
+        axes = json.loads(f["points"].attrs["axes"])
+        labels = [", ".join(f"{a} = {v:.3g}" for a, v in zip(axes, p)) for p in f["points"][()]]
+        return f["tau"][()], f["q"][:, 0], labels
+
+
+def shapes(path, png, runs=4, snapshots=6, point=None):
+    """Snapshots of the first ``runs`` runs (rows); for a sweep store without ``point``, run 0 of
+    every point (rows labelled by the point, as the paper's Fig. 4)."""
+    labels = None
+    with h5py.File(path, "r") as f:
+        whole_sweep = "points" in f and point is None
+    if whole_sweep:
+        t, q, labels = _sweep_rows(path)
+        runs = q.shape[0]
+    else:
+        t, q, _ = _run_store(path, point)
     plt = _plt()
     runs = min(runs, q.shape[0])
     idx = np.linspace(0, len(t) - 1, snapshots).astype(int)
@@ -51,14 +77,16 @@ def shapes(path, png, runs=4, snapshots=6):
             ax.set_xticks([])
             ax.set_yticks([])
             if r == 0:
-                ax.set_title(f"t = {t[i]:.3g}", fontsize=8)
+                ax.set_title(f"{'tau' if labels else 't'} = {t[i]:.3g}", fontsize=8)
+            if labels and j == 0:
+                ax.set_ylabel(labels[r], fontsize=7)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)
 
 
-def fourier(path, png, runs=20):
-    t, q, _ = _run_store(path)
+def fourier(path, png, runs=20, point=None):
+    t, q, _ = _run_store(path, point)
     plt = _plt()
     a = dft_amplitudes(q[:runs])                     # (runs, n_times, N-1); [..., 0] = paper a_1
     fig, ax = plt.subplots(figsize=(4.5, 4))
@@ -72,9 +100,9 @@ def fourier(path, png, runs=20):
     plt.close(fig)
 
 
-def fourier3d(path, png, runs=20):
+def fourier3d(path, png, runs=20, point=None):
     """(a_1, a_2, a_3) paper amplitudes along each run, coloured by t / t_final."""
-    t, q, _ = _run_store(path)
+    t, q, _ = _run_store(path, point)
     plt = _plt()
     a = dft_amplitudes(q[:runs])
     fig = plt.figure(figsize=(5, 4.5))
@@ -120,8 +148,8 @@ def peaks(path, png, k_fit=tuple(range(4, 13)), kmax=20):
     plt.close(fig)
 
 
-def modes(path, png, run=0, kmax=20):
-    t, q, _ = _run_store(path)
+def modes(path, png, run=0, kmax=20, point=None):
+    t, q, _ = _run_store(path, point)
     plt = _plt()
     b = np.abs(sine_amplitudes(q[run], kmax))        # (n_times, kmax)
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.5))
@@ -138,8 +166,8 @@ def modes(path, png, run=0, kmax=20):
     plt.close(fig)
 
 
-def forces(path, png, runs=8):
-    t, _, f = _run_store(path)
+def forces(path, png, runs=8, point=None):
+    t, _, f = _run_store(path, point)
     if f is None:
         raise ValueError(f"{path} holds no forces (output.forces = false)")
     plt = _plt()
@@ -269,7 +297,15 @@ def forcemap(path, png, run=0):
     plt.close(fig)
 
 
-def plot(kind: str, store, png) -> None:
+RUN_KINDS = ("shapes", "fourier", "fourier3d", "modes", "forces")      # also take --point of a sweep
+
+
+def plot(kind: str, store, png, point: int | None = None) -> None:
     if kind not in KINDS:
         raise ValueError(f"unknown plot {kind!r}; choose one of {', '.join(KINDS)}")
-    globals()[kind](store, png)
+    if point is not None and kind not in RUN_KINDS:
+        raise ValueError(f"--point applies to the plots {', '.join(RUN_KINDS)}")
+    if kind in RUN_KINDS:
+        globals()[kind](store, png, point=point)
+    else:
+        globals()[kind](store, png)
