@@ -34,13 +34,13 @@ SOLVERS = ("chain", "dense")
 
 def factor_shape(n: int, solver: str) -> tuple:
     """Shape (without the run axis) of the per-run factor storage ``jac`` of a solver."""
-    return (16, max(n, 4)) if solver == "chain" else (n + 2, n + 2)
+    return (16, max(n, 8)) if solver == "chain" else (n + 2, n + 2)
 
 
 @functools.lru_cache(maxsize=None)
 def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
           closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
-          forces: bool = True):
+          forces: bool = True, free: bool = False, flow: bool = False, thermal: bool = False):
     """Kernels specialised for ``n`` segments, a precision and the clamp effect.
 
     Returns a namespace with ``init``, ``advance`` and ``record`` kernels.  ``clamp=False``
@@ -55,8 +55,14 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     partial pivoting (the reference; O(N^3)).  ``protocol``: the end speed follows the per-grid-point
     tables spd (p) and dsp (D = int p) of a drive protocol; False compiles the constant drive
     (p = 1, D = tau) without them.  ``forces``: the record kernel solves the rate system for the
-    contact forces; False compiles that solve out of it (forces recorded as NaN).
+    contact forces; False compiles that solve out of it (forces recorded as NaN).  Chain solver
+    only: ``free`` (no end constraint: x_1 is an unknown, the total force on the filament vanishes),
+    ``flow`` (a background linear flow u = G x, drag on the relative velocity; G per batch),
+    ``thermal`` (Brownian forces with the RFT drag's covariance, drawn at the start of each step;
+    implicit Euler only).
     """
+    if (free or flow or thermal) and solver != "chain":
+        raise ValueError("free ends, background flow and thermal noise need solver = 'chain'")
     if solver not in SOLVERS:
         raise ValueError(f"integrator.solver: unknown solver {solver!r}; choose one of {SOLVERS}")
     S = wp.float64 if precision == "float64" else wp.float32
@@ -76,6 +82,9 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     CHAIN = solver == "chain"
     PROT = protocol
     FORCES = forces
+    FREE = free
+    FLOW = flow
+    THERMAL = thermal
     H = HISTORY
     OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
 
@@ -89,19 +98,40 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     def drag(om: wp.array2d(dtype=S), u1x: S, u1y: S, gam: S,
              cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
              fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
-             out: wp.array2d(dtype=S), r: int):
-        """out[k] = (R omega + R_x u1)_k, the drag resistance conjugate to theta_k; returns sum F_i."""
+             out: wp.array2d(dtype=S), px: S, py: S, gf: V4, r: int):
+        """out[k] = (R omega + R_x u1)_k, the drag resistance conjugate to theta_k; returns sum F_i.
+
+        With the flow effect the drag acts on the velocity relative to u = G x (gf = G row-major,
+        (px, py) = x_1): W_i = V_i - G x_i at node i, and along segment i the relative velocity
+        W_i + s (omega_i n_i - G t_i) adds h^2/2 D G t to F_i and h^3/3 n.G t to its moment."""
         vx = u1x
         vy = u1y
+        qx = px
+        qy = py
         for i in range(n):
             c = cs[i, r]
             s = sn[i, r]
-            vt = vx * c + vy * s
-            vn = -vx * s + vy * c
+            wx = vx
+            wy = vy
+            if wp.static(FLOW):
+                wx = vx - (gf[0] * qx + gf[1] * qy)
+                wy = vy - (gf[2] * qx + gf[3] * qy)
+            vt = wx * c + wy * s
+            vn = -wx * s + wy * c
             w = om[i, r]
             fx[i, r] = -h * (gam * vt * c - vn * s) + half * h * h * w * s
             fy[i, r] = -h * (gam * vt * s + vn * c) - half * h * h * w * c
             tq[i, r] = -half * h * h * vn - third * h * h * h * w
+            if wp.static(FLOW):
+                gtx = gf[0] * c + gf[1] * s          # G t
+                gty = gf[2] * c + gf[3] * s
+                tgt = c * gtx + s * gty              # t.G t
+                ngt = -s * gtx + c * gty             # n.G t
+                fx[i, r] = fx[i, r] + half * h * h * (gam * tgt * c - ngt * s)
+                fy[i, r] = fy[i, r] + half * h * h * (gam * tgt * s + ngt * c)
+                tq[i, r] = tq[i, r] + third * h * h * h * ngt
+                qx = qx + h * c
+                qy = qy + h * s
             vx = vx - h * w * s
             vy = vy + h * w * c
         sx = S(0.0)
@@ -372,7 +402,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     def chain_factor(c0: S, dcoef: S, kel: S, cc: S, lx: S, ly: S, gam: S, om: wp.array2d(dtype=S),
                      u1x: S, u1y: S, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                      fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S),
-                     vt: wp.array2d(dtype=S), vn: wp.array2d(dtype=S), cf: wp.array3d(dtype=S), r: int):
+                     vt: wp.array2d(dtype=S), vn: wp.array2d(dtype=S), cf: wp.array3d(dtype=S),
+                     px: S, py: S, gf: V4, r: int):
         """O(N) factorisation of the step matrix [c0 R + dcoef D + kel K + geometric, -G^T; G, 0].
 
         The chain is eliminated from the distal end: with e_k = delta theta_k, dV_k the node-velocity
@@ -383,18 +414,30 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         Schur complement.  dcoef = 1: exact Newton Jacobian at (theta, omega, lam) (needs fx, fy
         from ``drag``); dcoef = 0, kel = 0, c0 = 1: the rate system [R, -G^T; G, 0].  Stores 15
         numbers per link in cf[:, k] and the 2x2 complement in cf[15, 0:4].  No pivoting: the
-        pivots are those of the (SPD at small steps) drag + elastic part; False on a zero pivot."""
+        pivots are those of the (SPD at small steps) drag + elastic part; False on a zero pivot.
+        Free ends: no lam (dQ_N = 0) and dW_1 = B dx_1 with B = c0 I - dcoef G; the complement
+        stored is dQ_0 = (Phi_0 B) dx_1 (total force), and B goes to cf[15, 4:8].  Flow: node
+        velocities are relative to u = G x (w_k and the local terms gain the G terms)."""
         h2 = h * h
         h3 = h2 * h
         g1 = gam - one
         kh = kel / h
         vx = u1x
         vy = u1y
+        ppx = px
+        ppy = py
         for i in range(n):
             c = cs[i, r]
             s = sn[i, r]
-            vt[i, r] = vx * c + vy * s
-            vn[i, r] = -vx * s + vy * c
+            wvx = vx
+            wvy = vy
+            if wp.static(FLOW):
+                wvx = vx - (gf[0] * ppx + gf[1] * ppy)
+                wvy = vy - (gf[2] * ppx + gf[3] * ppy)
+                ppx = ppx + h * c
+                ppy = ppy + h * s
+            vt[i, r] = wvx * c + wvy * s
+            vn[i, r] = -wvx * s + wvy * c
             vx = vx - h * om[i, r] * s
             vy = vy + h * om[i, r] * c
         qx = lx
@@ -418,6 +461,9 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         f01 = S(0.0)
         f10 = S(0.0)
         f11 = one
+        if wp.static(FREE):            # no distal force: dQ_N = 0
+            f00 = zero
+            f11 = zero
         q0 = S(0.0)
         q1 = S(0.0)
         c00 = S(0.0)
@@ -434,6 +480,23 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             w = om[k, r]
             wx = h * (c0 * nx - dcoef * w * tx)
             wy = h * (c0 * ny - dcoef * w * ty)
+            ftx = S(0.0)                  # flow: extra local terms of dF_k / d theta_k and d_k
+            fty = S(0.0)
+            fd = S(0.0)
+            if wp.static(FLOW):
+                gnx = gf[0] * nx + gf[1] * ny      # G n
+                gny = gf[2] * nx + gf[3] * ny
+                gtx = gf[0] * tx + gf[1] * ty      # G t
+                gty = gf[2] * tx + gf[3] * ty
+                wx = wx - h * dcoef * gnx
+                wy = wy - h * dcoef * gny
+                tgt = tx * gtx + ty * gty
+                ngt = nx * gtx + ny * gty
+                tgn = tx * gnx + ty * gny
+                ngn = nx * gnx + ny * gny
+                ftx = dcoef * half * h2 * (g1 * (nx * tgt + tx * ngt) + gam * tgn * tx + ngn * nx)
+                fty = dcoef * half * h2 * (g1 * (ny * tgt + ty * ngt) + gam * tgn * ty + ngn * ny)
+                fd = dcoef * third * h3 * (tgt - ngn)
             kd = S(0.0)
             ku = S(0.0)
             kl = S(0.0)
@@ -449,7 +512,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             psim = s0 * wx + s1 * wy + s2
             pmx = p00 * wx + p01 * wy + p02
             pmy = p10 * wx + p11 * wy + p12
-            dk = third * h3 * c0 + dcoef * (-half * h2 * vt[k, r] + h * (tx * qx + ty * qy))
+            dk = third * h3 * c0 + dcoef * (-half * h2 * vt[k, r] + h * (tx * qx + ty * qy)) + fd
             dd = dk + kd + ku * psim - h * (nx * pmx + ny * pmy)
             cz0 = half * h2 * nx + ku * s0 - h * (nx * p00 + ny * p10)
             cz1 = half * h2 * ny + ku * s1 - h * (nx * p01 + ny * p11)
@@ -468,8 +531,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             vnk = vn[k, r]
             ax = dcoef * (-h * g1 * (vnk * tx + vtk * nx) + half * h2 * w * tx) - half * h2 * c0 * nx
             ay = dcoef * (-h * g1 * (vnk * ty + vtk * ny) + half * h2 * w * ty) - half * h2 * c0 * ny
-            ux = pmx + ax
-            uy = pmy + ay
+            ux = pmx + ax + ftx
+            uy = pmy + ay + fty
             axx = -h * (gam * tx * tx + nx * nx)
             axy = -h * g1 * tx * ty
             ayy = -h * (gam * ty * ty + ny * ny)
@@ -512,6 +575,19 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             cf[14, k, r] = ku
             qx = qx + fx[k, r]
             qy = qy + fy[k, r]
+        if wp.static(FREE):
+            b00 = c0 - dcoef * gf[0]
+            b01 = -dcoef * gf[1]
+            b10 = -dcoef * gf[2]
+            b11 = c0 - dcoef * gf[3]
+            c00 = p00 * b00 + p01 * b10
+            c01 = p00 * b01 + p01 * b11
+            c10 = p10 * b00 + p11 * b10
+            c11 = p10 * b01 + p11 * b11
+            cf[15, 4, r] = b00
+            cf[15, 5, r] = b01
+            cf[15, 6, r] = b10
+            cf[15, 7, r] = b11
         cf[15, 0, r] = c00
         cf[15, 1, r] = c01
         cf[15, 2, r] = c10
@@ -542,11 +618,17 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         c11 = cf[15, 3, r]
         bx = x[n, r] - gx
         by = x[n + 1, r] - gy
+        if wp.static(FREE):            # rows n, n+1: total-force balance, unknown dx_1
+            bx = x[n, r] - phx
+            by = x[n + 1, r] - phy
         det = c00 * c11 - c01 * c10
         dlx = (c11 * bx - c01 * by) / det
         dly = (c00 * by - c10 * bx) / det
         dvx = S(0.0)
         dvy = S(0.0)
+        if wp.static(FREE):
+            dvx = cf[15, 4, r] * dlx + cf[15, 5, r] * dly
+            dvy = cf[15, 6, r] * dlx + cf[15, 7, r] * dly
         ep = S(0.0)
         for k in range(n):
             e = cf[1, k, r] * dvx + cf[2, k, r] * dvy + cf[3, k, r] * ep + x[k, r] \
@@ -574,18 +656,23 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                    om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                    fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
                    res: wp.array2d(dtype=S), x: wp.array2d(dtype=S),
-                   jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), r: int):
+                   jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), px: S, py: S, gf: V4, r: int):
         """Instantaneous solve at state theta: om <- d theta/dt, returns (f0x, f0y, fNx, fNy, ok).
 
         [R, -G^T; G, 0] [omega; lam] = [-R_x u1 - grad E; (-2 Bu, 0)], one step of iterative
-        refinement with the residual evaluated by the O(N) drag recursion."""
-        u1x = (one - a) * bu
+        refinement with the residual evaluated by the O(N) drag recursion.  Free ends: the unknowns
+        are omega and the velocity of x_1, the last rows the total-force balance (lam = 0)."""
+        u1x = S((one - a) * bu)
+        u1y = S(0.0)
+        if wp.static(FREE):
+            u1x = zero
         trig(th, cs, sn, r)
         for k in range(n):
             om[k, r] = zero
         ok = bool(True)
         if wp.static(CHAIN):
-            ok = chain_factor(one, zero, zero, zero, zero, zero, gam, om, u1x, zero, cs, sn, fx, fy, tq, res, jac, r)
+            ok = chain_factor(one, zero, zero, zero, zero, zero, gam, om, u1x, u1y, cs, sn, fx, fy, tq, res, jac,
+                              px, py, gf, r)
         else:
             drag_matrix(one, gam, cs, sn, jac, r)
             add_stiffness(zero, zero, zero, zero, cs, sn, jac, r)
@@ -594,16 +681,20 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         ly = S(0.0)
         for sweep in range(2):
             # residual of the current (omega, lam)
-            drag(om, u1x, zero, gam, cs, sn, fx, fy, tq, res, r)
+            fsum = drag(om, u1x, u1y, gam, cs, sn, fx, fy, tq, res, px, py, gf, r)
             for k in range(n):
                 x[k, r] = -(res[k, r] + elastic_grad(th, cc, k, r) - h * (-sn[k, r] * lx + cs[k, r] * ly))
-            gxo = S(0.0)
-            gyo = S(0.0)
-            for k in range(n):
-                gxo = gxo - h * sn[k, r] * om[k, r]
-                gyo = gyo + h * cs[k, r] * om[k, r]
-            x[n, r] = -(gxo + two * bu)
-            x[n + 1, r] = -gyo
+            if wp.static(FREE):
+                x[n, r] = -fsum[0]
+                x[n + 1, r] = -fsum[1]
+            else:
+                gxo = S(0.0)
+                gyo = S(0.0)
+                for k in range(n):
+                    gxo = gxo - h * sn[k, r] * om[k, r]
+                    gyo = gyo + h * cs[k, r] * om[k, r]
+                x[n, r] = -(gxo + two * bu)
+                x[n + 1, r] = -gyo
             if ok:
                 if wp.static(CHAIN):
                     chain_solve(jac, x, r)
@@ -611,13 +702,18 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                     lu_solve(jac, piv, x, r)
             for k in range(n):
                 om[k, r] = om[k, r] + x[k, r]
-            lx = lx + x[n, r]
-            ly = ly + x[n + 1, r]
-        fs = drag(om, u1x, zero, gam, cs, sn, fx, fy, tq, res, r)
+            if wp.static(FREE):
+                u1x = u1x + x[n, r]
+                u1y = u1y + x[n + 1, r]
+            else:
+                lx = lx + x[n, r]
+                ly = ly + x[n + 1, r]
+        fs = drag(om, u1x, u1y, gam, cs, sn, fx, fy, tq, res, px, py, gf, r)
         return V4(-fs[0] - lx, -fs[1] - ly, lx, ly), ok
 
     @wp.kernel
-    def init(th: wp.array2d(dtype=S), spd: wp.array(dtype=S), bu: wp.array(dtype=S), a: wp.array(dtype=S),
+    def init(th: wp.array2d(dtype=S), x1: wp.array2d(dtype=S), xs: wp.array3d(dtype=S), flw: wp.array(dtype=S),
+             spd: wp.array(dtype=S), bu: wp.array(dtype=S), a: wp.array(dtype=S),
              cc: wp.array(dtype=S), gam: wp.array(dtype=S), lam: wp.array3d(dtype=S), g0: wp.array2d(dtype=S),
              hist: wp.array3d(dtype=S), status: wp.array(dtype=int),
              om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
@@ -629,9 +725,13 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         b = bu[r]
         if wp.static(PROT):
             b = b * spd[0]
-        f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv, r)
+        gf = V4(flw[0], flw[1], flw[2], flw[3])
+        f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv,
+                           x1[0, r], x1[1, r], gf, r)
         for i in range(n):
             hist[0, i, r] = th[i, r]
+        xs[0, 0, r] = x1[0, r]
+        xs[0, 1, r] = x1[1, r]
         for j in range(H):
             lam[j, 0, r] = f[2]
             lam[j, 1, r] = f[3]
@@ -644,6 +744,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
 
     @wp.kernel
     def advance(step_begin: int, step_end: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S), spd: wp.array(dtype=S),
+                x1: wp.array2d(dtype=S), xs: wp.array3d(dtype=S), flw: wp.array(dtype=S), kt: S,
+                rseed: wp.array(dtype=int),
                 cder: wp.array2d(dtype=S), cpred: wp.array2d(dtype=S), order: wp.array(dtype=int),
                 bu: wp.array(dtype=S), a: wp.array(dtype=S), cc: wp.array(dtype=S), gam: wp.array(dtype=S),
                 tfin: wp.array(dtype=S), g0: wp.array2d(dtype=S), max_newton: int, newton_rtol: S, newton_keep: S,
@@ -667,6 +769,13 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         gm = gam[r]
         ccr = cc[r]
         u1x = (one - a[r]) * b
+        gf = V4(flw[0], flw[1], flw[2], flw[3])
+        px = S(0.0)
+        py = S(0.0)
+        bxs = S(0.0)
+        bys = S(0.0)
+        srx = S(0.0)
+        sry = S(0.0)
         for s in range(step_begin, step_end):
             k = order[s]
             c0 = cder[s, 0] / T
@@ -693,6 +802,44 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 tx = g0[0, r] + two * b * T * dsp[s + 1]
                 u1s = u1x * spd[s + 1]
             ty = g0[1, r]
+            # node-1 position (flow) and, for free ends, its predictor and history derivative
+            px = x1[0, r] + (one - a[r]) * b * T * tau[s + 1]
+            if wp.static(PROT):
+                px = x1[0, r] + (one - a[r]) * b * T * dsp[s + 1]
+            py = x1[1, r]
+            if wp.static(FREE):
+                px = S(0.0)
+                py = S(0.0)
+                bxs = S(0.0)
+                bys = S(0.0)
+                for j in range(k):
+                    slot = (s - j) % H
+                    px = px + cpred[s, j] * xs[slot, 0, r]
+                    py = py + cpred[s, j] * xs[slot, 1, r]
+                    bxs = bxs + cder[s, j + 1] * xs[slot, 0, r] / T
+                    bys = bys + cder[s, j + 1] * xs[slot, 1, r] / T
+            if wp.static(THERMAL):
+                # Brownian forces of this step, on the orientation at its start (Ito): per segment
+                # F = sqrt(2 kT h / dt) (sqrt(gam) xi_1 t + xi_2 n), moment about its first node
+                # sqrt(2 kT / dt) h^1.5 (xi_2 / 2 + xi_3 / sqrt 12); dtq <- generalised force
+                rng = wp.rand_init(rseed[r], s)
+                dt = T * (tau[s + 1] - tau[s])
+                af = wp.sqrt(two * kt * h / dt)
+                am = wp.sqrt(two * kt / dt) * h * wp.sqrt(h)
+                sg = wp.sqrt(gm)
+                srx = S(0.0)
+                sry = S(0.0)
+                slot0 = s % H
+                for j in range(n):
+                    kk = n - 1 - j
+                    c = wp.cos(hist[slot0, kk, r])
+                    sv = wp.sin(hist[slot0, kk, r])
+                    x1n = S(wp.randn(rng))
+                    x2n = S(wp.randn(rng))
+                    x3n = S(wp.randn(rng))
+                    dtq[kk, r] = am * (half * x2n + x3n / wp.sqrt(S(12.0))) + h * (-sv * srx + c * sry)
+                    srx = srx + af * (sg * x1n * c - x2n * sv)
+                    sry = sry + af * (sg * x1n * sv + x2n * c)
             converged = bool(False)
             it = int(0)
             dprev = S(0.0)
@@ -701,18 +848,29 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 trig(th, cs, sn, r)
                 for i in range(n):
                     om[i, r] = c0 * th[i, r] + bvec[i, r]
-                drag(om, u1s, zero, gm, cs, sn, fx, fy, tq, res, r)
+                v0x = u1s
+                v0y = S(0.0)
+                if wp.static(FREE):
+                    v0x = c0 * px + bxs
+                    v0y = c0 * py + bys
+                fsum = drag(om, v0x, v0y, gm, cs, sn, fx, fy, tq, res, px, py, gf, r)
                 for i in range(n):
                     x[i, r] = -(res[i, r] + elastic_grad(th, ccr, i, r) - h * (-sn[i, r] * lx + cs[i, r] * ly))
-                gv = constraint(cs, sn, th, r)
-                x[n, r] = gv[0] - tx          # x_{N+1} - x_1 = 1 - shortening: residual sign as G
-                x[n + 1, r] = -(gv[1] - ty)
+                    if wp.static(THERMAL):
+                        x[i, r] = x[i, r] + dtq[i, r]
+                if wp.static(FREE):
+                    x[n, r] = -(fsum[0] + srx)    # total force on the filament vanishes
+                    x[n + 1, r] = -(fsum[1] + sry)
+                else:
+                    gv = constraint(cs, sn, th, r)
+                    x[n, r] = gv[0] - tx          # x_{N+1} - x_1 = 1 - shortening: residual sign as G
+                    x[n + 1, r] = -(gv[1] - ty)
                 # simplified Newton: keep the step's factors while the corrections contract fast
                 # enough (carrying them to the next step was measured slower: more iterations)
                 if it == 0 or rate > newton_keep or not wp.static(REUSE):
                     if wp.static(CHAIN):
-                        if not chain_factor(c0, one, one, ccr, lx, ly, gm, om, u1s, zero, cs, sn, fx, fy,
-                                            dfx, dfy, jac, r):
+                        if not chain_factor(c0, one, one, ccr, lx, ly, gm, om, v0x, v0y, cs, sn, fx, fy,
+                                            dfx, dfy, jac, px, py, gf, r):
                             status[r] = SINGULAR
                             return
                     elif wp.static(CLOSED_D):
@@ -738,8 +896,13 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                     dmax = wp.max(dmax, wp.abs(x[i, r]))
                     tmax = wp.max(tmax, wp.abs(th[i, r]))
                     dsum = dsum + x[i, r]
-                lx = lx + x[n, r]
-                ly = ly + x[n + 1, r]
+                if wp.static(FREE):
+                    px = px + x[n, r]
+                    py = py + x[n + 1, r]
+                    dmax = wp.max(dmax, wp.max(wp.abs(x[n, r]), wp.abs(x[n + 1, r])))
+                else:
+                    lx = lx + x[n, r]
+                    ly = ly + x[n + 1, r]
                 it = it + 1
                 if it > 1:
                     rate = dmax / wp.max(dprev, S(tiny))
@@ -747,7 +910,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 if dmax <= newton_rtol * tmax:
                     converged = True
                 dsum = dsum + x[n, r] + x[n + 1, r]
-                if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
+                if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
                     status[r] = NONFINITE
                     return
             iters[r] = wp.max(iters[r], it)
@@ -759,13 +922,16 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 hist[slot, i, r] = th[i, r]
             lam[slot, 0, r] = lx
             lam[slot, 1, r] = ly
+            if wp.static(FREE):
+                xs[slot, 0, r] = px
+                xs[slot, 1, r] = py
 
     @wp.kernel
     def record(step: int, slot_out: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S), spd: wp.array(dtype=S),
                bu: wp.array(dtype=S), a: wp.array(dtype=S),
                cc: wp.array(dtype=S), gam: wp.array(dtype=S), tfin: wp.array(dtype=S), x1: wp.array2d(dtype=S),
-               hist: wp.array3d(dtype=S), status: wp.array(dtype=int),
-               q_out: wp.array3d(dtype=S), f_out: wp.array3d(dtype=S),
+               hist: wp.array3d(dtype=S), status: wp.array(dtype=int), xs: wp.array3d(dtype=S),
+               flw: wp.array(dtype=S), q_out: wp.array3d(dtype=S), f_out: wp.array3d(dtype=S),
                th: wp.array2d(dtype=S), om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
                res: wp.array2d(dtype=S), x: wp.array2d(dtype=S),
@@ -789,11 +955,16 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             b = bu[r] * spd[step]
         q_out[r, slot_out, 0] = x1[0, r] + (one - a[r]) * bu[r] * t
         q_out[r, slot_out, 1] = x1[1, r]
+        if wp.static(FREE):
+            q_out[r, slot_out, 0] = xs[slot, 0, r]
+            q_out[r, slot_out, 1] = xs[slot, 1, r]
+        gf = V4(flw[0], flw[1], flw[2], flw[3])
         q_out[r, slot_out, 2] = th[0, r]
         for i in range(1, n):
             q_out[r, slot_out, i + 2] = th[i, r] - th[i - 1, r]
         if wp.static(FORCES):
-            f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv, r)
+            f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv,
+                               q_out[r, slot_out, 0], q_out[r, slot_out, 1], gf, r)
             for i in range(4):
                 if ok:
                     f_out[r, slot_out, i] = f[i]

@@ -41,10 +41,18 @@ def first_step(scene: Scene) -> float | None:
     ``engine.auto_first_step`` takes the same fraction of the actual shortening of given states."""
     if scene.first_step is not None:
         return scene.first_step
+    if scene.ends == "free":                 # no drive, no singular start: a plain uniform grid
+        return 0.5 / scene.n_steps
     if scene.initial_file is not None:
         return None
     onset = scene.noise_variance * (scene.n_segments + 1) / (8.0 * scene.bu * scene.t_end)
     return float(min(1e-5 * onset, 0.1 / scene.n_steps))
+
+
+def noise_seeds(scene: Scene, runs: np.ndarray) -> np.ndarray:
+    """(len(runs),) seeds of the Brownian-force streams: run i draws from its own seed, a function of
+    (initial.seed, i) only, so a run's noise does not depend on its batch."""
+    return np.array([np.random.default_rng([scene.seed, int(i), 7]).integers(2**31 - 1) for i in runs])
 
 
 def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult:
@@ -57,7 +65,8 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
                     growth_m=scene.growth_m, n_times=scene.output_times, log_times=scene.output_log_times,
                     precision=scene.precision, solver=scene.solver,
                     protocol=scene.protocol, protocol_time=scene.protocol_time,
-                    forces=on["forces"],
+                    forces=on["forces"], ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt or 0.0,
+                    noise_seeds=noise_seeds(scene, np.arange(scene.runs)),
                     device=device, max_newton=scene.max_newton, clamp_on=on["clamp"],
                     progress=_progress_printer() if progress else None)
 

@@ -33,13 +33,23 @@ EFFECTS = (
     Effect("contact forces", "output.forces", "forces",
            "record kernel solves the rate system for (f_0, f_N) at every record",
            "tests/test_physics.py::test_energy_balance_and_contact_forces"),
+    Effect("free ends", "drive.ends = 'free'", "free",
+           "no end constraint and no drive: x_1 integrated, total force zero",
+           "tests/test_flow_thermal.py"),
+    Effect("background flow", "[flow] shear, extension", "flow",
+           "drag on the velocity relative to u = G x", "tests/test_flow_thermal.py::test_rigid_rod"),
+    Effect("thermal noise", "[thermal] kt", "thermal",
+           "Brownian forces with the RFT drag's covariance (implicit Euler)",
+           "tests/test_flow_thermal.py::test_equipartition"),
 )
 
 
 def kernel_switches(scene) -> dict:
     """Compile-time switches of ``kernels.filament.build`` for a scene (keyword -> value)."""
     return {"clamp": scene.clamp is not None, "protocol": scene.protocol != "constant",
-            "forces": bool(scene.output_forces)}
+            "forces": bool(scene.output_forces), "free": scene.ends == "free",
+            "flow": scene.flow_gradient is not None and any(v != 0.0 for row in scene.flow_gradient for v in row),
+            "thermal": scene.kt is not None}
 
 
 def enabled(scene) -> list[str]:

@@ -119,14 +119,18 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              max_newton: int = 20, newton_rtol: float | None = None, clamp_on: bool | None = None,
              reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
              solver: str = "chain", protocol: str = "constant", protocol_time: float | None = None,
-             forces: bool = True, max_bytes: int | None = None,
+             forces: bool = True, ends: str = "driven", flow=None, kt: float = 0.0, noise_seeds=None,
+             max_bytes: int | None = None,
              progress=None, chunk_steps: int = 250) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
     compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
     (LU with pivoting, the reference).  protocol, protocol_time: the drive's speed profile
     (``drive.py``; shared by the batch).  forces: False compiles the force solve out of the
-    record kernel (forces NaN).  max_bytes: device memory the batch may use (default: 80 % of the
+    record kernel (forces NaN).  ends: "driven" (the paper) or "free" (no end constraint, no
+    drive; x_1 is integrated).  flow: velocity gradient G = ((gxx, gxy), (gyx, gyy)) of a background
+    flow u = G x (None: off).  kt: temperature of the Brownian forces (0: off; bdf1 only);
+    noise_seeds: (runs,) int seeds of each run's random stream.  max_bytes: device memory the batch may use (default: 80 % of the
     free memory); a larger batch is run as consecutive sub-batches with the same grid, which gives
     the same numbers (runs are independent).  progress(done_steps, total_steps) is called after each launch of at
     most chunk_steps steps.  Returns a BatchResult."""
@@ -154,6 +158,20 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         raise ValueError(f"integrator.scheme: unknown scheme {scheme!r}; choose one of {sorted(schemes.SCHEMES)}")
     if newton_rtol is None:
         newton_rtol = 1e-10 if precision == "float64" else 1e-5
+    if ends not in ("driven", "free"):
+        raise ValueError(f"drive.ends must be 'driven' or 'free', got {ends!r}")
+    free = ends == "free"
+    gflow = np.zeros(4) if flow is None else np.asarray(flow, dtype=np.float64).reshape(4)
+    flow_on = flow is not None and bool(np.any(gflow != 0.0))
+    thermal = bool(kt and kt > 0.0)
+    if thermal and scheme != "bdf1":
+        raise ValueError("thermal noise needs integrator.scheme = 'bdf1' (the Brownian increments are "
+                         "those of implicit Euler)")
+    if (free or flow_on or thermal) and solver != "chain":
+        raise ValueError("free ends, background flow and thermal noise need integrator.solver = 'chain'")
+    if noise_seeds is None:
+        noise_seeds = np.arange(runs)
+    noise_seeds = np.asarray(noise_seeds, dtype=np.int64) % (2**31 - 1)
     if first_step is None:
         first_step = auto_first_step(theta0, per_run["bu"], per_run["t_final"])
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)
@@ -164,13 +182,15 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
                   log_times=log_times, precision=precision, device=device, max_newton=max_newton,
                   newton_rtol=newton_rtol, clamp_on=clamp_on, reuse_jacobian=reuse_jacobian,
                   newton_keep=newton_keep, closed_jacobian=closed_jacobian, solver=solver, protocol=protocol,
-                  protocol_time=protocol_time, forces=forces, max_bytes=budget, chunk_steps=chunk_steps)
+                  protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
+                  max_bytes=budget, chunk_steps=chunk_steps)
         parts = []
         for lo in range(0, runs, fit):
             sl = slice(lo, min(lo + fit, runs))
             prog = None if progress is None else (lambda d, t, lo=lo: progress(lo * t + d * (sl.stop - lo), runs * t))
             parts.append(simulate(theta0[sl], np.asarray(x1)[sl], *(per_run[k][sl] for k in
-                                  ("bu", "a", "clamp", "gamma", "t_final")), progress=prog, **kw))
+                                  ("bu", "a", "clamp", "gamma", "t_final")), progress=prog,
+                                  noise_seeds=noise_seeds[sl], **kw))
         first = parts[0]
         return BatchResult(tau=first.tau, t=np.concatenate([r.t for r in parts]),
                            q=np.concatenate([r.q for r in parts]), forces=np.concatenate([r.forces for r in parts]),
@@ -181,7 +201,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     npdt = np.float64 if precision == "float64" else np.float32
 
     k = K.build(n, precision, bool(clamp_on), bool(reuse_jacobian), bool(closed_jacobian), solver,
-                protocol != "constant", bool(forces))
+                protocol != "constant", bool(forces), free, flow_on, thermal)
     S = k.scalar
     M = n + 2
     with wp.ScopedDevice(device):
@@ -217,7 +237,10 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
 
         t_start = time.perf_counter()
         spd0 = arr(drive.speed(protocol, protocol_time, np.zeros(1)))
-        wp.launch(k.init, dim=runs, inputs=[th, spd0, par["bu"], par["a"], par["clamp"], par["gamma"], lam, g0,
+        xs = scratch(K.HISTORY, 2, runs)
+        flw_d = arr(gflow)
+        seeds_d = wp.array(noise_seeds.astype(np.int32), dtype=int)
+        wp.launch(k.init, dim=runs, inputs=[th, x1d, xs, flw_d, spd0, par["bu"], par["a"], par["clamp"], par["gamma"], lam, g0,
                                             hist, status] + common_rate)
         grid = make_grid(steps, first_step, growth_m if growth_m is not None else sch.growth_m, n_times)
         cder, cpred, order = schemes.tables(scheme, grid)
@@ -232,7 +255,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
 
         def do_record(j, step):
             wp.launch(k.record, dim=runs, inputs=[int(step), int(j), tau_d, dsp_d, spd_d, par["bu"], par["a"], par["clamp"],
-                                                  par["gamma"], par["t_final"], x1d, hist, status, q_out, f_out,
+                                                  par["gamma"], par["t_final"], x1d, hist, status, xs, flw_d, q_out, f_out,
                                                   th] + common_rate)
 
         do_record(0, 0)
@@ -241,7 +264,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
             begin = int(rec[j - 1])
             while begin < rec[j]:
                 end = min(int(rec[j]), begin + chunk_steps)
-                wp.launch(k.advance, dim=runs, inputs=[begin, end, tau_d, dsp_d, spd_d, cder_d, cpred_d, order_d,
+                wp.launch(k.advance, dim=runs, inputs=[begin, end, tau_d, dsp_d, spd_d, x1d, xs, flw_d, S(kt),
+                                                       seeds_d, cder_d, cpred_d, order_d,
                                                        par["bu"], par["a"], par["clamp"], par["gamma"],
                                                        par["t_final"], g0, int(max_newton), S(newton_rtol), S(newton_keep), th,
                                                        hist, lam, status, iters, om, bvec, cs, sn, fx, fy, tq,
@@ -260,5 +284,5 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     tau = grid[rec]
     return BatchResult(tau=tau, t=per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
                        newton_max=nm, grid=grid, wall_s=wall, device=device,
-                       info={"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver, "protocol": protocol,
+                       info={"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver, "protocol": protocol, "ends": ends,
                              "first_step": first_step, "growth_m": growth_m if growth_m is not None else sch.growth_m})

@@ -5,7 +5,10 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [filament]   n_segments = 30, gamma = 0.5            # N links; gamma = eta_par / eta_perp
     [drive]      bu = 1.0, a = 0.0, t_final = 0.9 / bu   # buckling number, end asymmetry in [0, 1]
                  protocol = "constant", protocol_time = (none)   # end-speed profile: drive.py
+                 ends = "driven"                                 # or "free": no end constraint, no drive
     [clamp]      c = 100.0                               # the table's presence turns the clamp on
+    [flow]       shear = 0.0, extension = 0.0            # u = (extension x + shear y, -extension y)
+    [thermal]    kt = 1e-3                               # Brownian forces, kT L / E_b (bdf1 only)
     [initial]    noise_variance = 1e-14, seed = 0, file = "q0.npy"   # file: (runs, N+2) states
     [ensemble]   runs = 1
     [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
@@ -41,6 +44,10 @@ class Scene:
     clamp: float | None = None            # None: clamp off (not compiled); a number: C >= 0
     protocol: str = "constant"            # drive speed profile (drive.py); "constant" compiles no tables
     protocol_time: float | None = None    # fraction of t_final: ramp time, hold start or period
+    ends: str = "driven"                  # "free": no end constraint and no drive (bu = 0)
+    shear: float | None = None            # [flow] shear rate (1/tau): u_x += shear * y
+    extension: float | None = None        # [flow] extension rate: u += extension * (x, -y)
+    kt: float | None = None               # [thermal] temperature kT L / E_b; None: off (not compiled)
     noise_variance: float = 1e-14
     seed: int = 0
     initial_file: str | None = None
@@ -69,6 +76,14 @@ class Scene:
         """Final time in units of tau (t_final, default 0.9 / Bu)."""
         return self.t_final if self.t_final is not None else 0.9 / self.bu
 
+    @property
+    def flow_gradient(self):
+        """((gxx, gxy), (gyx, gyy)) of the background flow u = G x, or None when there is none."""
+        if self.shear is None and self.extension is None:
+            return None
+        e, g = self.extension or 0.0, self.shear or 0.0
+        return ((e, g), (0.0, -e))
+
     def to_dict(self) -> dict:
         return asdict(self)
 
@@ -77,7 +92,9 @@ class Scene:
 TOML_KEYS = {
     "filament": {"n_segments": "n_segments", "gamma": "gamma"},
     "drive": {"bu": "bu", "a": "a", "t_final": "t_final", "protocol": "protocol",
-              "protocol_time": "protocol_time"},
+              "protocol_time": "protocol_time", "ends": "ends"},
+    "flow": {"shear": "shear", "extension": "extension"},
+    "thermal": {"kt": "kt"},
     "clamp": {"c": "clamp"},
     "initial": {"noise_variance": "noise_variance", "seed": "seed", "file": "initial_file"},
     "ensemble": {"runs": "runs"},
@@ -120,7 +137,31 @@ def validate(s: Scene) -> None:
         raise SceneError(f"integrator.precision must be 'float64' or 'float32', got {s.precision!r}")
     _num("n_segments", s.n_segments, lo=3, integer=True)
     _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0)
-    _num("bu", s.bu, lo=0.0, lo_open=True)
+    if s.ends not in ("driven", "free"):
+        raise SceneError(f"drive.ends must be 'driven' or 'free', got {s.ends!r}")
+    if s.ends == "free":
+        _num("bu", s.bu)
+        if s.bu != 0.0:
+            raise SceneError(f"drive.ends = 'free' has no drive: drive.bu must be 0 or absent, got {s.bu!r}")
+        if s.t_final is None:
+            raise SceneError("drive.t_final is required with drive.ends = 'free' (there is no drive to set it)")
+        if s.a != 0.0 or s.protocol != "constant" or s.clamp is not None:
+            raise SceneError("drive.ends = 'free' takes no drive.a, drive.protocol or [clamp]")
+    else:
+        _num("bu", s.bu, lo=0.0, lo_open=True)
+    for name in ("shear", "extension"):
+        if getattr(s, name) is not None:
+            _num(name, getattr(s, name))
+    if s.kt is not None:
+        _num("kt", s.kt, lo=0.0, lo_open=True)
+        if s.scheme != "bdf1":
+            raise SceneError("thermal.kt: [thermal] needs integrator.scheme = 'bdf1' (Brownian increments of "
+                             "implicit Euler)")
+    if s.solver != "chain":
+        for on, key in ((s.ends == "free", "drive.ends = 'free'"), (s.shear is not None, "flow.shear"),
+                        (s.extension is not None, "flow.extension"), (s.kt is not None, "thermal.kt")):
+            if on:
+                raise SceneError(f"{key} needs integrator.solver = 'chain'")
     _num("a", s.a, lo=0.0, hi=1.0)
     if not isinstance(s.protocol, str) or s.protocol not in PROTOCOLS:
         raise SceneError(f"drive.protocol must be one of {PROTOCOLS}, got {s.protocol!r}")
@@ -171,7 +212,7 @@ def validate(s: Scene) -> None:
         raise SceneError(f"output.forces must be true or false, got {s.output_forces!r}")
     if s.initial_file is not None and (not isinstance(s.initial_file, str) or not s.initial_file):
         raise SceneError(f"initial.file must be a path (a non-empty string), got {s.initial_file!r}")
-    if s.initial_file is None and s.noise_variance == 0.0:
+    if s.initial_file is None and s.noise_variance == 0.0 and s.ends != "free":
         raise SceneError("initial.noise_variance = 0 gives an exactly straight filament, where the system is "
                          "singular (the two x-constraints coincide); use a positive variance or initial.file")
 
@@ -191,7 +232,10 @@ def scene_from_dict(d: dict) -> Scene:
     if "clamp" in d and "clamp" not in kw:
         raise SceneError("clamp.c is required when the [clamp] table is present")
     if "bu" not in kw:
-        raise SceneError("drive.bu is required")
+        if kw.get("ends") == "free":
+            kw["bu"] = 0.0
+        else:
+            raise SceneError("drive.bu is required")
     return Scene(**kw)
 
 
@@ -246,7 +290,7 @@ def initial_states(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
         q0[:, 2:] = noise(scene, np.arange(scene.runs))
     theta0 = np.cumsum(q0[:, 2:], axis=1)
     straight = np.all(theta0 == theta0[:, :1], axis=1)
-    if np.any(straight):
+    if np.any(straight) and scene.ends != "free":
         raise SceneError(f"initial state of run(s) {np.flatnonzero(straight)[:5].tolist()} is exactly straight: "
                          "the system is singular there; perturb it")
     return theta0, q0[:, :2].copy()
