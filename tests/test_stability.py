@@ -264,7 +264,7 @@ def test_drive_past_full_reversal_is_refused_up_front():
     from warp_filament.scene import SceneError
 
     th, x1, _ = paper_state()
-    with pytest.raises(ValueError, match="Bu \\* t_final must be < 1"):
+    with pytest.raises(ValueError, match="Bu \\* t_final \\* max D must be < 1"):
         simulate(th[None], x1[None], 100.0, 0.0, 0.0, 0.5, 0.09, device="cpu")
     with pytest.raises(SceneError, match="drive.t_final"):
         Scene(bu=100.0, t_final=0.09)
