@@ -95,6 +95,17 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             sn[i, r] = wp.sin(th[i, r])
 
     @wp.func
+    def rel_tn(vx: S, vy: S, qx: S, qy: S, c: S, s: S, gf: V4):
+        """(t, n) components of a node's velocity (vx, vy), relative to the flow u = G x at the node
+        position (qx, qy) when the flow effect is compiled in."""
+        wx = vx
+        wy = vy
+        if wp.static(FLOW):
+            wx = vx - (gf[0] * qx + gf[1] * qy)
+            wy = vy - (gf[2] * qx + gf[3] * qy)
+        return V2(wx * c + wy * s, -wx * s + wy * c)
+
+    @wp.func
     def drag(om: wp.array2d(dtype=S), u1x: S, u1y: S, gam: S,
              cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
              fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
@@ -111,13 +122,9 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         for i in range(n):
             c = cs[i, r]
             s = sn[i, r]
-            wx = vx
-            wy = vy
-            if wp.static(FLOW):
-                wx = vx - (gf[0] * qx + gf[1] * qy)
-                wy = vy - (gf[2] * qx + gf[3] * qy)
-            vt = wx * c + wy * s
-            vn = -wx * s + wy * c
+            rv = rel_tn(vx, vy, qx, qy, c, s, gf)
+            vt = rv[0]
+            vn = rv[1]
             w = om[i, r]
             fx[i, r] = -h * (gam * vt * c - vn * s) + half * h * h * w * s
             fy[i, r] = -h * (gam * vt * s + vn * c) - half * h * h * w * c
@@ -429,15 +436,12 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         for i in range(n):
             c = cs[i, r]
             s = sn[i, r]
-            wvx = vx
-            wvy = vy
+            rv = rel_tn(vx, vy, ppx, ppy, c, s, gf)
+            vt[i, r] = rv[0]
+            vn[i, r] = rv[1]
             if wp.static(FLOW):
-                wvx = vx - (gf[0] * ppx + gf[1] * ppy)
-                wvy = vy - (gf[2] * ppx + gf[3] * ppy)
                 ppx = ppx + h * c
                 ppy = ppy + h * s
-            vt[i, r] = wvx * c + wvy * s
-            vn[i, r] = -wvx * s + wvy * c
             vx = vx - h * om[i, r] * s
             vy = vy + h * om[i, r] * c
         qx = lx
