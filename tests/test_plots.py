@@ -53,6 +53,8 @@ def test_region_labels_name_the_coexisting_classes():
     names = ("flip", "loop", "knot", "unsettled")
     fr = [[1.0, 0.0, 0.0, np.nan], [0.5, 0.5, 0.0, np.nan], [0.0, 0.99, 0.01, np.nan], [0.0, 0.6, 0.4, np.nan]]
     assert region_labels(np.array(fr), names).tolist() == ["flip", "flip+loop", "loop", "loop+knot"]
+    assert region_labels(np.array(fr), names, unsettled=[0.0, 0.6, 0.5, 0.0]).tolist() == \
+        ["flip", "mostly unsettled", "loop", "loop+knot"]
 
 
 def test_region_map_refuses_a_one_axis_sweep(stores, tmp_path):

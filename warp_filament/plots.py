@@ -212,13 +212,18 @@ def classes(path, png):
 REGION_P_MIN = 0.02       # a class is "present" at a point when at least 2 % of its settled runs have it
 
 
-def region_labels(fractions: np.ndarray, names, p_min: float = REGION_P_MIN) -> np.ndarray:
+def region_labels(fractions: np.ndarray, names, p_min: float = REGION_P_MIN, unsettled=None) -> np.ndarray:
     """(points,) labels such as 'flip', 'flip+loop', 'loop+knot': the classes (unsettled excluded)
-    whose fraction is at least p_min.  fractions: (points, n_classes) among settled runs."""
+    whose fraction is at least p_min.  fractions: (points, n_classes) among settled runs;
+    unsettled: (points,) fraction of all runs that are unsettled: above one half the point is
+    labelled 'mostly unsettled' (too few settled runs to say which classes are present)."""
     labels = []
-    for row in fractions:
+    for i, row in enumerate(fractions):
         present = [n for n, f in zip(names, row) if n != "unsettled" and np.isfinite(f) and f >= p_min]
-        labels.append("+".join(present) if present else "none")
+        label = "+".join(present) if present else "none"
+        if unsettled is not None and unsettled[i] > 0.5:
+            label = "mostly unsettled"
+        labels.append(label)
     return np.array(labels)
 
 
@@ -237,7 +242,8 @@ def regions(path, png, p_min: float = REGION_P_MIN):
     if sorted(axes) != ["a", "bu"]:
         raise ValueError(f"the region map needs a sweep over exactly (bu, a); this one has axes {axes}")
     fr = class_frequencies(cls, n_classes=len(CLASS_NAMES), exclude=(CLASS_CODES["unsettled"],))
-    lab = region_labels(fr.fractions, CLASS_NAMES, p_min)
+    uns = fr.counts[:, CLASS_CODES["unsettled"]] / np.maximum(fr.counts.sum(axis=1), 1)
+    lab = region_labels(fr.fractions, CLASS_NAMES, p_min, uns)
     bu, a = pts[:, axes.index("bu")], pts[:, axes.index("a")]
     ub, ua = np.unique(bu), np.unique(a)
     kinds = sorted(set(lab), key=lambda s: (s.count("+"), s))
@@ -248,7 +254,8 @@ def regions(path, png, p_min: float = REGION_P_MIN):
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
     palette = {"flip": "tab:blue", "loop": "tab:red", "knot": "tab:green", "flip+loop": "tab:purple",
-               "loop+knot": "tab:olive", "flip+knot": "tab:cyan", "flip+loop+knot": "k", "none": "0.8"}
+               "loop+knot": "tab:olive", "flip+knot": "tab:cyan", "flip+loop+knot": "k", "none": "0.8",
+               "mostly unsettled": "0.5"}
     cols = [palette.get(k, "0.5") for k in kinds]
     fig, ax = plt.subplots(figsize=(7, 3.6))
     ax.pcolormesh(ub, ua, grid, cmap=ListedColormap(cols), vmin=-0.5, vmax=len(kinds) - 0.5, shading="nearest")
