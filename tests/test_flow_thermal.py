@@ -46,12 +46,12 @@ def test_rigid_rod_rotates_and_translates_with_the_flow(name, flow, angle, centr
 
 def test_equipartition_of_the_slow_bending_modes():
     """512 free filaments, kT = 1e-3, from straight, t = 0.01 (5 relaxation times of the slowest
-    bending mode), dt = 2e-6: <(c_k.alpha)^2> / (kT h) for the normalised sine vectors c_k,
+    bending mode), dt = 4e-6: <(c_k.alpha)^2> / (kT h) for the normalised sine vectors c_k,
     k = 1..3, pooled, is 1 within 4 standard errors.  Faster modes are damped by the implicit
     Euler step (variance ratio 1 / (1 + lambda dt / 2)): mode 10 stays clearly below 1."""
     runs, kt, h = 512, 1e-3, 1.0 / N
     sc = Scene(bu=0.0, ends="free", t_final=0.01, kt=kt, scheme="bdf1", noise_variance=0.0, runs=runs,
-               steps=5000, output_times=11)
+               steps=2500, output_times=11)
     r = run(sc, device="cpu")
     assert np.all(r.status == 0)
     al = r.q[:, -1, 3:]

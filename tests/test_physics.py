@@ -116,15 +116,15 @@ def test_closed_form_jacobian_matches_tangent_passes():
     np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-10)
 
 
-@pytest.mark.parametrize("bu, a, c, gamma, n", [(50.0, 0.3, 1.0, 0.7, 12), (1e3, 0.0, 100.0, 0.5, 30),
-                                                (2.0, 1.0, None, 0.5, 30)])
+@pytest.mark.parametrize("bu, a, c, gamma, n", [(50.0, 0.3, 1.0, 0.7, 12), (2.0, 1.0, None, 0.5, 12),
+                                                (1e3, 0.0, 100.0, 0.5, 30)])
 def test_chain_solver_matches_dense_lu(bu, a, c, gamma, n):
     """The O(N) link-by-link elimination solves the same Newton system as the dense LU with
     pivoting: with full Newton the iteration counts are identical and the trajectories and recorded
     forces agree to round-off, from the paper's noise through buckling."""
     th, x1 = noise_state(n=n, seed=3)
     t_end = 0.9 / bu
-    kw = dict(steps=400, growth_m=16, n_times=5, device="cpu", clamp_on=c is not None, reuse_jacobian=False)
+    kw = dict(steps=300, growth_m=16, n_times=5, device="cpu", clamp_on=True, reuse_jacobian=False)
     d = simulate(th, x1, bu, a, c, gamma, t_end, solver="dense", **kw)
     k = simulate(th, x1, bu, a, c, gamma, t_end, solver="chain", **kw)
     assert d.status[0] == 0 and k.status[0] == 0

@@ -92,14 +92,15 @@ def test_rerun_reproduces_a_store_from_the_store_alone(tmp_path):
 
 
 def test_bench_subcommand_reports_throughput(tmp_path, capsys):
-    """``warp-filament bench`` runs both solvers on a small batch and writes one JSON row each."""
+    """``warp-filament bench`` runs a small batch and writes one JSON row per (solver, N, batch)."""
     import json
 
     from warp_filament.cli import main
 
     out = tmp_path / "thr.json"
-    assert main(["bench", "--device", "cpu", "--runs", "4", "--steps", "20", "--json", str(out)]) == 0
+    assert main(["bench", "--device", "cpu", "--solver", "chain", "--runs", "2", "4", "--steps", "20",
+                 "--json", str(out)]) == 0
     rows = json.loads(out.read_text())
-    assert [r["solver"] for r in rows] == ["chain", "dense"]
+    assert [(r["solver"], r["runs"]) for r in rows] == [("chain", 2), ("chain", 4)]
     for r in rows:
         assert r["failed"] == 0 and r["steps"] >= 20 and r["filament_steps_per_s"] > 0
