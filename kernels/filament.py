@@ -74,6 +74,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     one = S(1.0)
     two = S(2.0)
     tiny = S(1e-300) if precision == "float64" else S(1e-30)
+    isq12 = S(1.0 / 12.0 ** 0.5)
     V2 = wp.vec2d if precision == "float64" else wp.vec2f
     V4 = wp.vec4d if precision == "float64" else wp.vec4f
     CLAMP = clamp
@@ -806,11 +807,13 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 tx = g0[0, r] + two * b * T * dsp[s + 1]
                 u1s = u1x * spd[s + 1]
             ty = g0[1, r]
-            # node-1 position (flow) and, for free ends, its predictor and history derivative
-            px = x1[0, r] + (one - a[r]) * b * T * tau[s + 1]
-            if wp.static(PROT):
-                px = x1[0, r] + (one - a[r]) * b * T * dsp[s + 1]
-            py = x1[1, r]
+            # node-1 position (needed by the flow) and, for free ends, its predictor and history
+            # derivative
+            if wp.static(FLOW and not FREE):
+                px = x1[0, r] + (one - a[r]) * b * T * tau[s + 1]
+                if wp.static(PROT):
+                    px = x1[0, r] + (one - a[r]) * b * T * dsp[s + 1]
+                py = x1[1, r]
             if wp.static(FREE):
                 px = S(0.0)
                 py = S(0.0)
@@ -841,7 +844,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                     x1n = S(wp.randn(rng))
                     x2n = S(wp.randn(rng))
                     x3n = S(wp.randn(rng))
-                    dtq[kk, r] = am * (half * x2n + x3n / wp.sqrt(S(12.0))) + h * (-sv * srx + c * sry)
+                    dtq[kk, r] = am * (half * x2n + isq12 * x3n) + h * (-sv * srx + c * sry)
                     srx = srx + af * (sg * x1n * c - x2n * sv)
                     sry = sry + af * (sg * x1n * sv + x2n * c)
             converged = bool(False)

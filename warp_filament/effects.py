@@ -2,8 +2,8 @@
 
 Every effect is turned on by its own scene table or key and maps to one compile-time switch of
 ``kernels.filament.build``; an effect that is off is not in the kernel at all (``wp.static``
-branches), so it costs nothing.  ``kernel_switches(scene)`` is the one place where a scene
-becomes kernel options; ``enabled(scene)`` names the effects a scene uses.
+branches), so it costs nothing.  ``engine.kernel_switches`` decides the switches of a batch;
+``kernel_switches(scene)`` applies it to a scene and ``enabled(scene)`` names what it compiles in.
 
 Not effects (always part of the base model, per-run numbers): Bu, the end asymmetry a, gamma,
 t_final, the record cadence (output.times: kernel launches, not kernel code).  Fourier
@@ -45,11 +45,12 @@ EFFECTS = (
 
 
 def kernel_switches(scene) -> dict:
-    """Compile-time switches of ``kernels.filament.build`` for a scene (keyword -> value)."""
-    return {"clamp": scene.clamp is not None, "protocol": scene.protocol != "constant",
-            "forces": bool(scene.output_forces), "free": scene.ends == "free",
-            "flow": scene.flow_gradient is not None and any(v != 0.0 for row in scene.flow_gradient for v in row),
-            "thermal": scene.kt is not None}
+    """Compile-time switches of ``kernels.filament.build`` for a scene (keyword -> value), the
+    same ``engine.kernel_switches`` that decides them for every batch."""
+    from .engine import kernel_switches as switches
+
+    return switches(clamp_on=scene.clamp is not None, protocol=scene.protocol, forces=scene.output_forces,
+                    ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt)
 
 
 def enabled(scene) -> list[str]:

@@ -91,6 +91,14 @@ def auto_first_step(theta0: np.ndarray, bu: np.ndarray, t_final: np.ndarray, fra
     return float(np.clip(fraction * onset.min(), 1e-200, 1e-6))
 
 
+def kernel_switches(*, clamp_on, protocol="constant", forces=True, ends="driven", flow=None, kt=0.0) -> dict:
+    """Compile-time effect switches of ``kernels.filament.build`` (keyword -> bool): what a batch
+    compiles in.  flow: velocity gradient (2x2 or None); kt: temperature (0 / None: off)."""
+    return {"clamp": bool(clamp_on), "protocol": protocol != "constant", "forces": bool(forces),
+            "free": ends == "free", "flow": flow is not None and bool(np.any(np.asarray(flow, dtype=float) != 0.0)),
+            "thermal": bool(kt) and kt > 0.0}
+
+
 def bytes_per_run(n: int, n_records: int, precision: str = "float64", solver: str = "chain") -> int:
     """Device memory one run of a batch needs (bytes): scratch, factors, history and records."""
     m = n + 2
@@ -160,50 +168,55 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         newton_rtol = 1e-10 if precision == "float64" else 1e-5
     if ends not in ("driven", "free"):
         raise ValueError(f"drive.ends must be 'driven' or 'free', got {ends!r}")
-    free = ends == "free"
     gflow = np.zeros(4) if flow is None else np.asarray(flow, dtype=np.float64).reshape(4)
-    flow_on = flow is not None and bool(np.any(gflow != 0.0))
-    thermal = bool(kt and kt > 0.0)
-    if thermal and scheme != "bdf1":
+    switches = kernel_switches(clamp_on=clamp_on, protocol=protocol, forces=forces, ends=ends, flow=flow, kt=kt)
+    if switches["thermal"] and scheme != "bdf1":
         raise ValueError("thermal noise needs integrator.scheme = 'bdf1' (the Brownian increments are "
                          "those of implicit Euler)")
-    if (free or flow_on or thermal) and solver != "chain":
+    if (switches["free"] or switches["flow"] or switches["thermal"]) and solver != "chain":
         raise ValueError("free ends, background flow and thermal noise need integrator.solver = 'chain'")
     if noise_seeds is None:
         noise_seeds = np.arange(runs)
     noise_seeds = np.asarray(noise_seeds, dtype=np.int64) % (2**31 - 1)
     if first_step is None:
         first_step = auto_first_step(theta0, per_run["bu"], per_run["t_final"])
+    m = growth_m if growth_m is not None else sch.growth_m
+    grid = make_grid(steps, first_step, m, n_times)
+    cder, cpred, order = schemes.tables(scheme, grid)
+    rec = record_steps(grid, n_times, log_times)
+    k = K.build(n, precision, reuse_jacobian=bool(reuse_jacobian), closed_jacobian=bool(closed_jacobian),
+                solver=solver, **switches)
+    tables = dict(grid=grid, cder=cder, cpred=cpred, order=order, rec=rec,
+                  dsp=drive.displacement(protocol, protocol_time, grid), spd=drive.speed(protocol, protocol_time, grid),
+                  flow=gflow, kt=kt, max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep)
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)
-    per = bytes_per_run(n, n_times + log_times, precision, solver)
-    fit = max(1, budget // per)
-    if runs > fit:
-        kw = dict(scheme=scheme, steps=steps, first_step=first_step, growth_m=growth_m, n_times=n_times,
-                  log_times=log_times, precision=precision, device=device, max_newton=max_newton,
-                  newton_rtol=newton_rtol, clamp_on=clamp_on, reuse_jacobian=reuse_jacobian,
-                  newton_keep=newton_keep, closed_jacobian=closed_jacobian, solver=solver, protocol=protocol,
-                  protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
-                  max_bytes=budget, chunk_steps=chunk_steps)
-        parts = []
-        for lo in range(0, runs, fit):
-            sl = slice(lo, min(lo + fit, runs))
-            prog = None if progress is None else (lambda d, t, lo=lo: progress(lo * t + d * (sl.stop - lo), runs * t))
-            parts.append(simulate(theta0[sl], np.asarray(x1)[sl], *(per_run[k][sl] for k in
-                                  ("bu", "a", "clamp", "gamma", "t_final")), progress=prog,
-                                  noise_seeds=noise_seeds[sl], **kw))
-        first = parts[0]
-        return BatchResult(tau=first.tau, t=np.concatenate([r.t for r in parts]),
-                           q=np.concatenate([r.q for r in parts]), forces=np.concatenate([r.forces for r in parts]),
-                           status=np.concatenate([r.status for r in parts]),
-                           newton_max=np.concatenate([r.newton_max for r in parts]), grid=first.grid,
-                           wall_s=sum(r.wall_s for r in parts), device=device,
-                           info={**first.info, "sub_batches": len(parts), "runs_per_sub_batch": fit})
-    npdt = np.float64 if precision == "float64" else np.float32
+    fit = max(1, budget // bytes_per_run(n, len(rec), precision, solver))
+    x1 = np.asarray(x1, dtype=np.float64)
+    parts = []
+    for lo in range(0, runs, fit):
+        sl = slice(lo, min(lo + fit, runs))
+        prog = None if progress is None else (lambda d, t, sl=sl: progress(sl.start * t + d * (sl.stop - sl.start),
+                                                                           runs * t))
+        parts.append(_run_batch(k, device, precision, solver, tables, theta0[sl], x1[sl],
+                                {key: v[sl] for key, v in per_run.items()}, noise_seeds[sl], prog, chunk_steps))
+    tau = grid[rec]
+    info = {"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
+            "protocol": protocol, "ends": ends, "first_step": first_step, "growth_m": m}
+    if len(parts) > 1:
+        info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
+    q, f, st, nm = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    return BatchResult(tau=tau, t=per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
+                       newton_max=nm, grid=grid, wall_s=sum(p[4] for p in parts), device=device, info=info)
 
-    k = K.build(n, precision, bool(clamp_on), bool(reuse_jacobian), bool(closed_jacobian), solver,
-                protocol != "constant", bool(forces), free, flow_on, thermal)
+
+def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seeds, progress, chunk_steps):
+    """One device batch on the kernels ``k`` and the host tables ``tb`` of ``simulate``.
+    Returns (q, forces, status, newton_max, wall_s) as numpy arrays (float64 records)."""
+    runs, n = theta0.shape
+    npdt = np.float64 if precision == "float64" else np.float32
     S = k.scalar
     M = n + 2
+    rec = tb["rec"]
     with wp.ScopedDevice(device):
         def arr(x):
             return wp.array(np.ascontiguousarray(x, dtype=npdt), dtype=S)
@@ -221,8 +234,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         th = scratch(n, runs)
         th.assign(arr(theta0.T))
         par = {key: arr(v) for key, v in per_run.items()}
-        x1d = arr(np.asarray(x1, dtype=np.float64).T)
+        x1d = arr(x1.T)
         hist = scratch(K.HISTORY, n, runs)
+        xs = scratch(K.HISTORY, 2, runs)
         lam = scratch(K.HISTORY, 2, runs)
         g0 = scratch(2, runs)
         status = wp.zeros(runs, dtype=int)
@@ -234,24 +248,16 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         jac = scratch(*K.factor_shape(n, solver), runs)
         piv = scratch(M if solver == "dense" else 1, runs, dtype=int)
         common_rate = [om, cs, sn, fx, fy, tq, res, x, jac, piv]
+        q_out = wp.zeros((runs, len(rec), M), dtype=S)
+        f_out = wp.zeros((runs, len(rec), 4), dtype=S)
+        tau_d, cder_d, cpred_d = arr(tb["grid"]), arr(tb["cder"]), arr(tb["cpred"])
+        dsp_d, spd_d, flw_d = arr(tb["dsp"]), arr(tb["spd"]), arr(tb["flow"])
+        order_d = wp.array(tb["order"], dtype=int)
+        seeds_d = wp.array(noise_seeds.astype(np.int32), dtype=int)
 
         t_start = time.perf_counter()
-        spd0 = arr(drive.speed(protocol, protocol_time, np.zeros(1)))
-        xs = scratch(K.HISTORY, 2, runs)
-        flw_d = arr(gflow)
-        seeds_d = wp.array(noise_seeds.astype(np.int32), dtype=int)
-        wp.launch(k.init, dim=runs, inputs=[th, x1d, xs, flw_d, spd0, par["bu"], par["a"], par["clamp"], par["gamma"], lam, g0,
-                                            hist, status] + common_rate)
-        grid = make_grid(steps, first_step, growth_m if growth_m is not None else sch.growth_m, n_times)
-        cder, cpred, order = schemes.tables(scheme, grid)
-        rec = record_steps(grid, n_times, log_times)
-        n_rec = len(rec)
-        q_out = wp.zeros((runs, n_rec, M), dtype=S)
-        f_out = wp.zeros((runs, n_rec, 4), dtype=S)
-        tau_d, cder_d, cpred_d = arr(grid), arr(cder), arr(cpred)
-        dsp_d = arr(drive.displacement(protocol, protocol_time, grid))
-        spd_d = arr(drive.speed(protocol, protocol_time, grid))
-        order_d = wp.array(order, dtype=int)
+        wp.launch(k.init, dim=runs, inputs=[th, x1d, xs, flw_d, spd_d, par["bu"], par["a"], par["clamp"],
+                                            par["gamma"], lam, g0, hist, status] + common_rate)
 
         def do_record(j, step):
             wp.launch(k.record, dim=runs, inputs=[int(step), int(j), tau_d, dsp_d, spd_d, par["bu"], par["a"], par["clamp"],
@@ -260,16 +266,16 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
 
         do_record(0, 0)
         total = int(rec[-1])
-        for j in range(1, n_rec):
+        for j in range(1, len(rec)):
             begin = int(rec[j - 1])
             while begin < rec[j]:
                 end = min(int(rec[j]), begin + chunk_steps)
-                wp.launch(k.advance, dim=runs, inputs=[begin, end, tau_d, dsp_d, spd_d, x1d, xs, flw_d, S(kt),
+                wp.launch(k.advance, dim=runs, inputs=[begin, end, tau_d, dsp_d, spd_d, x1d, xs, flw_d, S(tb["kt"]),
                                                        seeds_d, cder_d, cpred_d, order_d,
                                                        par["bu"], par["a"], par["clamp"], par["gamma"],
-                                                       par["t_final"], g0, int(max_newton), S(newton_rtol), S(newton_keep), th,
-                                                       hist, lam, status, iters, om, bvec, cs, sn, fx, fy, tq,
-                                                       dfx, dfy, dtq, res, x, jac, piv])
+                                                       par["t_final"], g0, int(tb["max_newton"]), S(tb["newton_rtol"]),
+                                                       S(tb["newton_keep"]), th, hist, lam, status, iters, om, bvec,
+                                                       cs, sn, fx, fy, tq, dfx, dfy, dtq, res, x, jac, piv])
                 begin = end
                 if progress is not None:
                     wp.synchronize_device(device)
@@ -277,12 +283,5 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
             do_record(j, rec[j])
         wp.synchronize_device(device)
         wall = time.perf_counter() - t_start
-        q = q_out.numpy().astype(np.float64)
-        f = f_out.numpy().astype(np.float64)
-        st = status.numpy()
-        nm = iters.numpy()
-    tau = grid[rec]
-    return BatchResult(tau=tau, t=per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
-                       newton_max=nm, grid=grid, wall_s=wall, device=device,
-                       info={"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver, "protocol": protocol, "ends": ends,
-                             "first_step": first_step, "growth_m": growth_m if growth_m is not None else sch.growth_m})
+        return (q_out.numpy().astype(np.float64), f_out.numpy().astype(np.float64), status.numpy(),
+                iters.numpy(), wall)
