@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # One batched GPU session (device machine): throughput, CPU-vs-CUDA agreement, CUDA tests, Fig. 6 sweep.
 # Usage there: export PYTHONPATH=/tmp/site:$PWD; bash bench/gpu_session.sh "$OUT" [parts...]
+# (part wp needs out/wp_refs.npz from bench/work_precision.py on the CPU, carried along)
 set -u
 OUT=${1:-out}; shift || true
 PARTS=${*:-"info thr cmp test thrn thrb thr32 fig6"}
@@ -21,6 +22,8 @@ for part in $PARTS; do
           [ -f /tmp/fig6/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6/sweep.h5 --json "$OUT/fig6_summary.json" --png "$OUT/fig6_classes.png" | tail -45 ;;
     stab) timeout 240 python3 -m pytest -q -x tests/test_stability.py -k cuda 2>&1 | tail -3
           timeout 300 python3 bench/stability.py --device cuda --no-scan --no-n200 --out "$OUT/stability_cuda.md" 2>&1 | tail -3 ;;
+    wp)   timeout ${WP_LIMIT:-420} python3 bench/work_precision.py --device cuda --batch 4096 --no-scipy --refs out/wp_refs.npz --csv "$OUT/wp_gpu.csv" --png "$OUT/wp_gpu.png" 2>&1 | tail -3 ;;
+    stat) timeout ${STAT_LIMIT:-240} python3 bench/statistics_accuracy.py --device cuda --json "$OUT/stat_gpu.json" 2>&1 | tail -40 ;;
     effects) python3 bench/effects_cost.py --device cuda --runs 100000 --steps 200 | tee "$OUT/effects_cuda.jsonl" ;;
     fig6_16k) sed 's/^scheme = "bdf3"/scheme = "bdf3"\nsteps = 16000/' sweeps/paper_fig6_left.toml > /tmp/f16.toml
           s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep /tmp/f16.toml --out /tmp/fig6_16k --device cuda 2>&1 | tail -2
