@@ -27,6 +27,7 @@ STATUS_OK = 0
 STATUS_NEWTON = 1      # Newton did not converge within max_newton iterations
 STATUS_NONFINITE = 2   # NaN/Inf appeared in the state
 STATUS_SINGULAR = 3    # zero pivot in the Newton or rate system
+STATUS_CROSSED = 4     # steric contact on, yet two interior segments crossed within one step
 
 HISTORY = 6            # depth of the theta history ring (BDF up to order 5 + its predictor)
 SOLVERS = ("chain", "dense")
@@ -40,7 +41,8 @@ def factor_shape(n: int, solver: str) -> tuple:
 @functools.lru_cache(maxsize=None)
 def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
           closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
-          forces: bool = True, free: bool = False, flow: bool = False, thermal: bool = False):
+          forces: bool = True, free: bool = False, flow: bool = False, thermal: bool = False,
+          contact: bool = False):
     """Kernels specialised for ``n`` segments, a precision and the clamp effect.
 
     Returns a namespace with ``init``, ``advance`` and ``record`` kernels.  ``clamp=False``
@@ -59,10 +61,16 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     only: ``free`` (no end constraint: x_1 is an unknown, the total force on the filament vanishes),
     ``flow`` (a background linear flow u = G x, drag on the relative velocity; G per batch),
     ``thermal`` (Brownian forces with the RFT drag's covariance, drawn at the start of each step;
-    implicit Euler only).
+    implicit Euler only).  Dense solver only: ``contact`` (steric repulsion between every interior
+    node and every segment more than one link away, U = eps sum (delta/d - 1)^2 for d < delta, in
+    the residual, its Gauss-Newton Hessian in the Newton matrix; a step after which two interior
+    segments cross is flagged STATUS_CROSSED).
     """
     if (free or flow or thermal) and solver != "chain":
         raise ValueError("free ends, background flow and thermal noise need solver = 'chain'")
+    if contact and solver != "dense":
+        raise ValueError("steric contact needs solver = 'dense' (it couples distant links, which the chain "
+                         "elimination cannot take)")
     if solver not in SOLVERS:
         raise ValueError(f"integrator.solver: unknown solver {solver!r}; choose one of {SOLVERS}")
     S = wp.float64 if precision == "float64" else wp.float32
@@ -86,8 +94,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     FREE = free
     FLOW = flow
     THERMAL = thermal
+    CONTACT = contact
     H = HISTORY
     OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
+    CROSSED = STATUS_CROSSED
 
     @wp.func
     def trig(th: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), r: int):
@@ -646,6 +656,174 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         x[n + 1, r] = dly
 
     @wp.func
+    def node_positions(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S), r: int):
+        """ctc[0:2, j] <- node j relative to node 0 (j = 0..N)."""
+        px = S(0.0)
+        py = S(0.0)
+        ctc[0, 0, r] = px
+        ctc[1, 0, r] = py
+        for i in range(n):
+            px = px + h * cs[i, r]
+            py = py + h * sn[i, r]
+            ctc[0, i + 1, r] = px
+            ctc[1, i + 1, r] = py
+
+    @wp.func
+    def pair_gap(ctc: wp.array3d(dtype=S), p: int, i: int, reach: S, r: int):
+        """(d, s, dx, dy): distance of node p from segment i (nodes i, i+1), the closest point's
+        fraction s along it and the vector from that point to the node; d = reach when farther."""
+        ax = ctc[0, i, r]
+        ay = ctc[1, i, r]
+        wx = ctc[0, p, r] - ax
+        wy = ctc[1, p, r] - ay
+        out = V4(reach, zero, zero, zero)
+        if wx * wx + wy * wy < (reach + h) * (reach + h):
+            bx = ctc[0, i + 1, r] - ax
+            by = ctc[1, i + 1, r] - ay
+            sf = wp.clamp((wx * bx + wy * by) / (bx * bx + by * by), zero, one)
+            dx = wx - sf * bx
+            dy = wy - sf * by
+            out = V4(wp.sqrt(dx * dx + dy * dy), sf, dx, dy)
+        return out
+
+    @wp.func
+    def contact_gradient(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S),
+                         cpar: wp.array(dtype=S), r: int):
+        """ctc[4, k] <- dU/d theta_k of the steric energy U = eps sum (delta / d - 1)^2 (d < delta)
+        over interior nodes p (1..N-1) and interior segments i (1..N-2: the end links ride on the drive
+        guides, which pass each other as the drive requires) with p not in {i-1, .., i+2}; returns U.
+        The pair force -dU/dd e (e from the segment's closest point to the node) acts on node p and,
+        split (1 - s, s), oppositely on the segment's nodes; dU/d theta_k = -h n_k . sum_{j>k} F_j."""
+        dl = cpar[0]
+        ep = cpar[1]
+        node_positions(cs, sn, ctc, r)
+        for j in range(n + 1):
+            ctc[2, j, r] = zero
+            ctc[3, j, r] = zero
+        u = S(0.0)
+        for p in range(1, n):
+            for i in range(1, n - 1):
+                if p < i - 1 or p > i + 2:
+                    gp = pair_gap(ctc, p, i, dl, r)
+                    if gp[0] < dl:
+                        rho = gp[0] / dl
+                        iv = one / rho - one
+                        u = u + ep * iv * iv
+                        g = -two * ep * iv / (rho * rho * dl * gp[0])     # dU/dd / d
+                        ex = gp[2] * g
+                        ey = gp[3] * g
+                        ctc[2, p, r] = ctc[2, p, r] - ex
+                        ctc[3, p, r] = ctc[3, p, r] - ey
+                        ctc[2, i, r] = ctc[2, i, r] + (one - gp[1]) * ex
+                        ctc[3, i, r] = ctc[3, i, r] + (one - gp[1]) * ey
+                        ctc[2, i + 1, r] = ctc[2, i + 1, r] + gp[1] * ex
+                        ctc[3, i + 1, r] = ctc[3, i + 1, r] + gp[1] * ey
+        sx = S(0.0)
+        sy = S(0.0)
+        for j in range(n):
+            k = n - 1 - j
+            sx = sx + ctc[2, k + 1, r]
+            sy = sy + ctc[3, k + 1, r]
+            ctc[4, k, r] = -h * (-sn[k, r] * sx + cs[k, r] * sy)
+        return u
+
+    @wp.func
+    def add_contact_hessian(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S),
+                            cpar: wp.array(dtype=S), jac: wp.array3d(dtype=S), r: int):
+        """jac[k, l] += d^2 U / d theta_k d theta_l of the steric energy: U'' grad d grad d^T + U' Hess d
+        per touching pair, node positions from the ``contact_gradient`` call at the same state.
+        grad d_k = h e.n_k w_k with w = (1 - s at k = i, 1 for i < k < p) or (-1 for p <= k < i, -s at
+        k = i).  Hess d: closest point inside the segment (distance to its line, d = (x_p - x_i).e):
+        -h (t_k.e) c_k on the diagonal, -(e.n_i) h c_k n_k.t_i in row and column i and -d at (i, i),
+        c_k = [k < p] - [k < i]; at an end of the segment (distance between two nodes, c = w):
+        -h (t_k.e) c_k on the diagonal plus (h (t.e) c)(h (t.e) c)^T / d."""
+        dl = cpar[0]
+        ep = cpar[1]
+        for p in range(1, n):
+            for i in range(1, n - 1):
+                if p < i - 1 or p > i + 2:
+                    gp = pair_gap(ctc, p, i, dl, r)
+                    if gp[0] < dl:
+                        d = gp[0]
+                        sf = gp[1]
+                        rho = d / dl
+                        iv = one / rho - one
+                        kp = ep * (S(6.0) / (rho * rho * rho * rho) - S(4.0) / (rho * rho * rho)) / (dl * dl)
+                        fp = -two * ep * iv / (rho * rho * dl)          # dU/dd
+                        ex = gp[2] / d
+                        ey = gp[3] / d
+                        line = sf > zero and sf < one
+                        sg = -ex * sn[i, r] + ey * cs[i, r]              # e.n_i
+                        lo = i
+                        hi = p - 1
+                        if p < i:
+                            lo = p
+                            hi = i
+                        if line:
+                            jac[i, i, r] = jac[i, i, r] - fp * d
+                        for k in range(lo, hi + 1):
+                            wk = one
+                            if k == i:
+                                wk = one - sf
+                                if p < i:
+                                    wk = -sf
+                            elif p < i:
+                                wk = -one
+                            ck = h * (-ex * sn[k, r] + ey * cs[k, r]) * wk
+                            ak = ex * cs[k, r] + ey * sn[k, r]           # t_k.e
+                            c2 = wk
+                            if line and k == i:
+                                c2 = zero
+                                if p > i:
+                                    c2 = one
+                            jac[k, k, r] = jac[k, k, r] - fp * h * ak * c2
+                            if line:
+                                v = -fp * sg * h * c2 * (-sn[k, r] * cs[i, r] + cs[k, r] * sn[i, r])
+                                jac[k, i, r] = jac[k, i, r] + v
+                                jac[i, k, r] = jac[i, k, r] + v
+                            for l in range(lo, hi + 1):
+                                wl = one
+                                if l == i:
+                                    wl = one - sf
+                                    if p < i:
+                                        wl = -sf
+                                elif p < i:
+                                    wl = -one
+                                cl = h * (-ex * sn[l, r] + ey * cs[l, r]) * wl
+                                hkl = kp * ck * cl
+                                if not line:
+                                    al = ex * cs[l, r] + ey * sn[l, r]
+                                    hkl = hkl + fp * h * h * ak * wk * al * wl / d
+                                jac[k, l, r] = jac[k, l, r] + hkl
+
+    @wp.func
+    def interior_crossing(th: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
+                          ctc: wp.array3d(dtype=S), r: int):
+        """True if two non-adjacent segments, neither holding a driven end node, intersect at theta."""
+        trig(th, cs, sn, r)
+        node_positions(cs, sn, ctc, r)
+        hit = bool(False)
+        for a_ in range(1, n - 1):
+            ax = ctc[0, a_, r]
+            ay = ctc[1, a_, r]
+            bx = ctc[0, a_ + 1, r] - ax
+            by = ctc[1, a_ + 1, r] - ay
+            for b_ in range(a_ + 2, n - 1):
+                cx = ctc[0, b_, r]
+                cy = ctc[1, b_, r]
+                dx = ctc[0, b_ + 1, r]
+                dy = ctc[1, b_ + 1, r]
+                o1 = bx * (cy - ay) - by * (cx - ax)
+                o2 = bx * (dy - ay) - by * (dx - ax)
+                ux = dx - cx
+                uy = dy - cy
+                o3 = ux * (ay - cy) - uy * (ax - cx)
+                o4 = ux * (ay + by - cy) - uy * (ax + bx - cx)
+                if o1 * o2 < zero and o3 * o4 < zero:
+                    hit = True
+        return hit
+
+    @wp.func
     def constraint(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), th: wp.array2d(dtype=S), r: int):
         """(shortening h sum 2 sin^2(theta/2), lateral offset h sum sin theta)."""
         sx = S(0.0)
@@ -661,7 +839,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                    om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                    fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
                    res: wp.array2d(dtype=S), x: wp.array2d(dtype=S),
-                   jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), px: S, py: S, gf: V4, r: int):
+                   jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), px: S, py: S, gf: V4,
+                   ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S), r: int):
         """Instantaneous solve at state theta: om <- d theta/dt, returns (f0x, f0y, fNx, fNy, ok).
 
         [R, -G^T; G, 0] [omega; lam] = [-R_x u1 - grad E; (-2 Bu, 0)], one step of iterative
@@ -672,6 +851,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         if wp.static(FREE):
             u1x = zero
         trig(th, cs, sn, r)
+        if wp.static(CONTACT):
+            contact_gradient(cs, sn, ctc, cpar, r)
         for k in range(n):
             om[k, r] = zero
         ok = bool(True)
@@ -689,6 +870,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             fsum = drag(om, u1x, u1y, gam, cs, sn, fx, fy, tq, res, px, py, gf, r)
             for k in range(n):
                 x[k, r] = -(res[k, r] + elastic_grad(th, cc, k, r) - h * (-sn[k, r] * lx + cs[k, r] * ly))
+                if wp.static(CONTACT):
+                    x[k, r] = x[k, r] - ctc[4, k, r]
             if wp.static(FREE):
                 x[n, r] = -fsum[0]
                 x[n + 1, r] = -fsum[1]
@@ -724,7 +907,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
              om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
              fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
              res: wp.array2d(dtype=S), x: wp.array2d(dtype=S),
-             jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int)):
+             jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S)):
         """History slot 0 <- theta(0), lam <- contact force at t = 0, g0 <- constraint at t = 0."""
         r = wp.tid()
         b = bu[r]
@@ -732,7 +915,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             b = b * spd[0]
         gf = V4(flw[0], flw[1], flw[2], flw[3])
         f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv,
-                           x1[0, r], x1[1, r], gf, r)
+                           x1[0, r], x1[1, r], gf, ctc, cpar, r)
         for i in range(n):
             hist[0, i, r] = th[i, r]
         xs[0, 0, r] = x1[0, r]
@@ -760,7 +943,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
                 dfx: wp.array2d(dtype=S), dfy: wp.array2d(dtype=S), dtq: wp.array2d(dtype=S),
                 res: wp.array2d(dtype=S), x: wp.array2d(dtype=S),
-                jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int)):
+                jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), ctc: wp.array3d(dtype=S),
+                cpar: wp.array(dtype=S)):
         """Advance every live run from grid point step_begin to step_end (BDF-k + Newton).
 
         Step s goes from tau[s] to tau[s+1]; cder[s, j] are the BDF derivative weights on
@@ -861,10 +1045,14 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                     v0x = c0 * px + bxs
                     v0y = c0 * py + bys
                 fsum = drag(om, v0x, v0y, gm, cs, sn, fx, fy, tq, res, px, py, gf, r)
+                if wp.static(CONTACT):
+                    contact_gradient(cs, sn, ctc, cpar, r)
                 for i in range(n):
                     x[i, r] = -(res[i, r] + elastic_grad(th, ccr, i, r) - h * (-sn[i, r] * lx + cs[i, r] * ly))
                     if wp.static(THERMAL):
                         x[i, r] = x[i, r] + dtq[i, r]
+                    if wp.static(CONTACT):
+                        x[i, r] = x[i, r] - ctc[4, i, r]
                 if wp.static(FREE):
                     x[n, r] = -(fsum[0] + srx)    # total force on the filament vanishes
                     x[n + 1, r] = -(fsum[1] + sry)
@@ -888,6 +1076,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                             drag_dtheta(om, u1s, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
                     if wp.static(not CHAIN):
                         add_stiffness(one, ccr, lx, ly, cs, sn, jac, r)
+                        if wp.static(CONTACT):
+                            add_contact_hessian(cs, sn, ctc, cpar, jac, r)
                         if not lu_factor(jac, piv, r):
                             status[r] = SINGULAR
                             return
@@ -924,6 +1114,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             if not converged:
                 status[r] = NEWTON
                 return
+            if wp.static(CONTACT):
+                if interior_crossing(th, cs, sn, ctc, r):
+                    status[r] = CROSSED
+                    return
             slot = (s + 1) % H
             for i in range(n):
                 hist[slot, i, r] = th[i, r]
@@ -942,7 +1136,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                th: wp.array2d(dtype=S), om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
                res: wp.array2d(dtype=S), x: wp.array2d(dtype=S),
-               jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int)):
+               jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), ctc: wp.array3d(dtype=S),
+               cpar: wp.array(dtype=S)):
         """q_out[r, slot_out] <- (x_1, y_1, theta_1, alpha_2..alpha_N) at grid point ``step``; f_out <- forces."""
         r = wp.tid()
         if status[r] != OK:
@@ -971,7 +1166,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             q_out[r, slot_out, i + 2] = th[i, r] - th[i - 1, r]
         if wp.static(FORCES):
             f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv,
-                               q_out[r, slot_out, 0], q_out[r, slot_out, 1], gf, r)
+                               q_out[r, slot_out, 0], q_out[r, slot_out, 1], gf, ctc, cpar, r)
             for i in range(4):
                 if ok:
                     f_out[r, slot_out, i] = f[i]
@@ -985,5 +1180,5 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         pass
 
     k = Kernels()
-    k.init, k.advance, k.record, k.scalar, k.n = init, advance, record, S, n
+    k.init, k.advance, k.record, k.scalar, k.n, k.contact = init, advance, record, S, n, CONTACT
     return k

@@ -66,7 +66,7 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
                     precision=scene.precision, solver=scene.solver,
                     protocol=scene.protocol, protocol_time=scene.protocol_time,
                     forces=on["forces"], ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt or 0.0,
-                    noise_seeds=noise_seeds(scene, np.arange(scene.runs)),
+                    noise_seeds=noise_seeds(scene, np.arange(scene.runs)), contact=scene.contact,
                     device=device, max_newton=scene.max_newton, clamp_on=on["clamp"],
                     progress=_progress_printer() if progress else None)
 

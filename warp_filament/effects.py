@@ -41,6 +41,9 @@ EFFECTS = (
     Effect("thermal noise", "[thermal] kt", "thermal",
            "Brownian forces with the RFT drag's covariance (implicit Euler)",
            "tests/test_flow_thermal.py::test_equipartition"),
+    Effect("steric contact", "[contact] range, strength", "contact",
+           "repulsion between interior nodes and segments more than one link away (dense solver)",
+           "tests/test_contact.py"),
 )
 
 
@@ -50,7 +53,7 @@ def kernel_switches(scene) -> dict:
     from .engine import kernel_switches as switches
 
     return switches(clamp_on=scene.clamp is not None, protocol=scene.protocol, forces=scene.output_forces,
-                    ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt)
+                    ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt, contact=scene.contact)
 
 
 def enabled(scene) -> list[str]:

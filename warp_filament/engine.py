@@ -21,6 +21,8 @@ STATUS_MESSAGES = {
     K.STATUS_NONFINITE: "non-finite value in the state",
     K.STATUS_SINGULAR: "singular system (an exactly straight filament, or float32 too coarse for a nearly "
                        "straight one: use float64 or solver = \"dense\")",
+    K.STATUS_CROSSED: "two segments crossed within one step despite the steric contact (the step is too "
+                      "large for the approach speed: use more steps, a larger contact range or strength)",
 }
 
 
@@ -91,18 +93,21 @@ def auto_first_step(theta0: np.ndarray, bu: np.ndarray, t_final: np.ndarray, fra
     return float(np.clip(fraction * onset.min(), 1e-200, 1e-6))
 
 
-def kernel_switches(*, clamp_on, protocol="constant", forces=True, ends="driven", flow=None, kt=0.0) -> dict:
+def kernel_switches(*, clamp_on, protocol="constant", forces=True, ends="driven", flow=None, kt=0.0,
+                    contact=None) -> dict:
     """Compile-time effect switches of ``kernels.filament.build`` (keyword -> bool): what a batch
-    compiles in.  flow: velocity gradient (2x2 or None); kt: temperature (0 / None: off)."""
+    compiles in.  flow: velocity gradient (2x2 or None); kt: temperature (0 / None: off);
+    contact: (range, strength) of the steric repulsion or None."""
     return {"clamp": bool(clamp_on), "protocol": protocol != "constant", "forces": bool(forces),
             "free": ends == "free", "flow": flow is not None and bool(np.any(np.asarray(flow, dtype=float) != 0.0)),
-            "thermal": bool(kt) and kt > 0.0}
+            "thermal": bool(kt) and kt > 0.0, "contact": contact is not None}
 
 
-def bytes_per_run(n: int, n_records: int, precision: str = "float64", solver: str = "chain") -> int:
+def bytes_per_run(n: int, n_records: int, precision: str = "float64", solver: str = "chain",
+                  contact: bool = False) -> int:
     """Device memory one run of a batch needs (bytes): scratch, factors, history and records."""
     m = n + 2
-    words = (K.HISTORY + 12) * n + 2 * K.HISTORY + 2 * m + 16 + n_records * (m + 4)
+    words = (K.HISTORY + 12) * n + 2 * K.HISTORY + 2 * m + 16 + n_records * (m + 4) + (5 * (n + 1) if contact else 0)
     words += int(np.prod(K.factor_shape(n, solver)))
     return words * (8 if precision == "float64" else 4) + (m if solver == "dense" else 1) * 4 + 8
 
@@ -128,7 +133,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
              solver: str = "chain", protocol: str = "constant", protocol_time: float | None = None,
              forces: bool = True, ends: str = "driven", flow=None, kt: float = 0.0, noise_seeds=None,
-             max_bytes: int | None = None,
+             contact=None, max_bytes: int | None = None,
              progress=None, chunk_steps: int = 250) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
@@ -138,7 +143,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     record kernel (forces NaN).  ends: "driven" (the paper) or "free" (no end constraint, no
     drive; x_1 is integrated).  flow: velocity gradient G = ((gxx, gxy), (gyx, gyy)) of a background
     flow u = G x (None: off).  kt: temperature of the Brownian forces (0: off; bdf1 only);
-    noise_seeds: (runs,) int seeds of each run's random stream.  max_bytes: device memory the batch may use (default: 80 % of the
+    noise_seeds: (runs,) int seeds of each run's random stream.  contact: (range, strength) of the
+    steric repulsion U = strength sum (range / d - 1)^2 between interior nodes and segments more than
+    one link away (None: off; dense solver only).  max_bytes: device memory the batch may use (default: 80 % of the
     free memory); a larger batch is run as consecutive sub-batches with the same grid, which gives
     the same numbers (runs are independent).  progress(done_steps, total_steps) is called after each launch of at
     most chunk_steps steps.  Returns a BatchResult."""
@@ -169,12 +176,22 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     if ends not in ("driven", "free"):
         raise ValueError(f"drive.ends must be 'driven' or 'free', got {ends!r}")
     gflow = np.zeros(4) if flow is None else np.asarray(flow, dtype=np.float64).reshape(4)
-    switches = kernel_switches(clamp_on=clamp_on, protocol=protocol, forces=forces, ends=ends, flow=flow, kt=kt)
+    switches = kernel_switches(clamp_on=clamp_on, protocol=protocol, forces=forces, ends=ends, flow=flow, kt=kt,
+                               contact=contact)
     if switches["thermal"] and scheme != "bdf1":
         raise ValueError("thermal noise needs integrator.scheme = 'bdf1' (the Brownian increments are "
                          "those of implicit Euler)")
     if (switches["free"] or switches["flow"] or switches["thermal"]) and solver != "chain":
         raise ValueError("free ends, background flow and thermal noise need integrator.solver = 'chain'")
+    if contact is not None:
+        c_range, c_strength = (float(v) for v in contact)
+        if not (0.0 < c_range <= 1.0 / n and c_strength > 0.0):
+            raise ValueError(f"contact: range must be in (0, 1/N = {1.0 / n:g}] and strength > 0, got {contact!r}")
+        if solver != "dense":
+            raise ValueError("contact needs integrator.solver = 'dense' (the steric forces couple distant links, "
+                             "which the chain elimination cannot take)")
+        if switches["free"] or switches["flow"] or switches["thermal"]:
+            raise ValueError("contact cannot be combined with free ends, flow or thermal noise (chain-only effects)")
     if noise_seeds is None:
         noise_seeds = np.arange(runs)
     noise_seeds = np.asarray(noise_seeds, dtype=np.int64) % (2**31 - 1)
@@ -188,9 +205,10 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
                 solver=solver, **switches)
     tables = dict(grid=grid, cder=cder, cpred=cpred, order=order, rec=rec,
                   dsp=drive.displacement(protocol, protocol_time, grid), spd=drive.speed(protocol, protocol_time, grid),
-                  flow=gflow, kt=kt, max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep)
+                  flow=gflow, kt=kt, contact=np.zeros(2) if contact is None else np.asarray(contact, dtype=np.float64),
+                  max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep)
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)
-    fit = max(1, budget // bytes_per_run(n, len(rec), precision, solver))
+    fit = max(1, budget // bytes_per_run(n, len(rec), precision, solver, switches["contact"]))
     x1 = np.asarray(x1, dtype=np.float64)
     parts = []
     for lo in range(0, runs, fit):
@@ -201,7 +219,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
                                 {key: v[sl] for key, v in per_run.items()}, noise_seeds[sl], prog, chunk_steps))
     tau = grid[rec]
     info = {"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
-            "protocol": protocol, "ends": ends, "first_step": first_step, "growth_m": m}
+            "protocol": protocol, "ends": ends, "first_step": first_step, "growth_m": m,
+            "contact": None if contact is None else [float(v) for v in contact]}
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
     q, f, st, nm = (np.concatenate([p[i] for p in parts]) for i in range(4))
@@ -247,7 +266,9 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
         res, x = scratch(M, runs), scratch(M, runs)
         jac = scratch(*K.factor_shape(n, solver), runs)
         piv = scratch(M if solver == "dense" else 1, runs, dtype=int)
-        common_rate = [om, cs, sn, fx, fy, tq, res, x, jac, piv]
+        ctc = scratch(5, n + 1, runs) if k.contact else scratch(1, 1, 1)
+        cpar_d = arr(tb["contact"])
+        common_rate = [om, cs, sn, fx, fy, tq, res, x, jac, piv, ctc, cpar_d]
         q_out = wp.zeros((runs, len(rec), M), dtype=S)
         f_out = wp.zeros((runs, len(rec), 4), dtype=S)
         tau_d, cder_d, cpred_d = arr(tb["grid"]), arr(tb["cder"]), arr(tb["cpred"])
@@ -275,7 +296,8 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
                                                        par["bu"], par["a"], par["clamp"], par["gamma"],
                                                        par["t_final"], g0, int(tb["max_newton"]), S(tb["newton_rtol"]),
                                                        S(tb["newton_keep"]), th, hist, lam, status, iters, om, bvec,
-                                                       cs, sn, fx, fy, tq, dfx, dfy, dtq, res, x, jac, piv])
+                                                       cs, sn, fx, fy, tq, dfx, dfy, dtq, res, x, jac, piv, ctc,
+                                                       cpar_d])
                 begin = end
                 if progress is not None:
                     wp.synchronize_device(device)

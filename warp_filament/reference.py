@@ -50,10 +50,43 @@ def drag_maps(q: np.ndarray, n: int, gamma: float):
     return F, tau, v, dtheta, vend
 
 
-def assemble(q: np.ndarray, n: int, gamma: float, bu: float, a: float, clamp: float):
-    """A (n+6, n+6) and B (n+6,) with A [dq/dt; f0x, f0y, fNx, fNy] = B (model.md, unit time tau)."""
+def contact_pairs(n: int):
+    """(p, i) index arrays of the steric pairs: interior node p (1..n-1, 0-based) and interior
+    segment i (1..n-2, nodes i, i+1) with p not in {i-1, i, i+1, i+2}."""
+    p, i = np.meshgrid(np.arange(1, n), np.arange(1, n - 1), indexing="ij")
+    keep = (p < i - 1) | (p > i + 2)
+    return p[keep], i[keep]
+
+
+def steric(nodes: np.ndarray, reach: float, strength: float):
+    """Steric energy U = strength sum (reach / d - 1)^2 over pairs closer than reach, and the node
+    forces -dU/dx (n+1, 2): nodes (n+1, 2)."""
+    n = len(nodes) - 1
+    p, i = contact_pairs(n)
+    a, b = nodes[i], nodes[i + 1]
+    w = nodes[p] - a
+    seg = b - a
+    s = np.clip(np.einsum("kj,kj->k", w, seg) / np.einsum("kj,kj->k", seg, seg), 0.0, 1.0)
+    gap = w - s[:, None] * seg
+    d = np.linalg.norm(gap, axis=1)
+    on = d < reach
+    rho = d[on] / reach
+    energy = float(strength * np.sum((1.0 / rho - 1.0) ** 2))
+    dudd = -2.0 * strength * (1.0 / rho - 1.0) / (rho**2 * reach)
+    push = -(dudd / d[on])[:, None] * gap[on]          # force on the node, along the gap
+    f = np.zeros_like(nodes)
+    np.add.at(f, p[on], push)
+    np.add.at(f, i[on], -(1.0 - s[on])[:, None] * push)
+    np.add.at(f, i[on] + 1, -s[on][:, None] * push)
+    return energy, f
+
+
+def assemble(q: np.ndarray, n: int, gamma: float, bu: float, a: float, clamp: float, contact=None):
+    """A (n+6, n+6) and B (n+6,) with A [dq/dt; f0x, f0y, fNx, fNy] = B (model.md, unit time tau).
+    contact: (range, strength) of the steric node forces (``steric``), or None."""
     h = 1.0 / n
     nodes = geometry(q, n)[3]
+    fc = np.zeros_like(nodes) if contact is None else steric(nodes, *contact)[1]
     m = n + 2
     F, tau, _, _, vend = drag_maps(q, n, gamma)
     A = np.zeros((n + 6, n + 6))
@@ -68,6 +101,7 @@ def assemble(q: np.ndarray, n: int, gamma: float, bu: float, a: float, clamp: fl
         A[2 + j, m + 2] = -lever[1]               # lever x f_N
         A[2 + j, m + 3] = lever[0]
         B[2 + j] = clamp * q[2] if j == 0 else q[2 + j] / h
+        B[2 + j] -= np.sum(_cross(nodes[j + 1:] - nodes[j], fc[j + 1:]))   # steric torque about x_j
     A[n + 2, 0] = 1.0
     B[n + 2] = (1.0 - a) * bu
     A[n + 3, 1] = 1.0
@@ -77,9 +111,9 @@ def assemble(q: np.ndarray, n: int, gamma: float, bu: float, a: float, clamp: fl
     return A, B
 
 
-def rates(q, n, gamma, bu, a, clamp):
+def rates(q, n, gamma, bu, a, clamp, contact=None):
     """(dq/dt (n+2,), f (4,)) at state q, one step of iterative refinement on the dense solve."""
-    A, B = assemble(q, n, gamma, bu, a, clamp)
+    A, B = assemble(q, n, gamma, bu, a, clamp, contact)
     x = np.linalg.solve(A, B)
     x += np.linalg.solve(A, B - A @ x)
     return x[: n + 2], x[n + 2:]

@@ -9,6 +9,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [clamp]      c = 100.0                               # the table's presence turns the clamp on
     [flow]       shear = 0.0, extension = 0.0            # u = (extension x + shear y, -extension y)
     [thermal]    kt = 1e-3                               # Brownian forces, kT L / E_b (bdf1 only)
+    [contact]    range = 0.5 / N, strength = 1.0         # steric repulsion (dense solver only)
     [initial]    noise_variance = 1e-14, seed = 0, file = "q0.npy"   # file: (runs, N+2) states
     [ensemble]   runs = 1
     [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
@@ -48,6 +49,8 @@ class Scene:
     shear: float | None = None            # [flow] shear rate (1/tau): u_x += shear * y
     extension: float | None = None        # [flow] extension rate: u += extension * (x, -y)
     kt: float | None = None               # [thermal] temperature kT L / E_b; None: off (not compiled)
+    contact_range: float | None = None    # [contact] range delta (L) of the steric repulsion, <= 1/N
+    contact_strength: float | None = None  # [contact] strength eps (E_b / L): U = eps (delta / d - 1)^2
     noise_variance: float = 1e-14
     seed: int = 0
     initial_file: str | None = None
@@ -84,6 +87,14 @@ class Scene:
         e, g = self.extension or 0.0, self.shear or 0.0
         return ((e, g), (0.0, -e))
 
+    @property
+    def contact(self):
+        """(range, strength) of the steric repulsion (defaults 0.5 / N and 1), or None when off."""
+        if self.contact_range is None and self.contact_strength is None:
+            return None
+        return (0.5 / self.n_segments if self.contact_range is None else self.contact_range,
+                1.0 if self.contact_strength is None else self.contact_strength)
+
     def to_dict(self) -> dict:
         return asdict(self)
 
@@ -95,6 +106,7 @@ TOML_KEYS = {
               "protocol_time": "protocol_time", "ends": "ends"},
     "flow": {"shear": "shear", "extension": "extension"},
     "thermal": {"kt": "kt"},
+    "contact": {"range": "contact_range", "strength": "contact_strength"},
     "clamp": {"c": "clamp"},
     "initial": {"noise_variance": "noise_variance", "seed": "seed", "file": "initial_file"},
     "ensemble": {"runs": "runs"},
@@ -157,6 +169,14 @@ def validate(s: Scene) -> None:
         if s.scheme != "bdf1":
             raise SceneError("thermal.kt: [thermal] needs integrator.scheme = 'bdf1' (Brownian increments of "
                              "implicit Euler)")
+    if s.contact is not None:
+        if s.contact_range is not None:
+            _num("contact_range", s.contact_range, lo=0.0, lo_open=True, hi=1.0 / s.n_segments)
+        if s.contact_strength is not None:
+            _num("contact_strength", s.contact_strength, lo=0.0, lo_open=True)
+        if s.solver != "dense":
+            raise SceneError("[contact] needs integrator.solver = 'dense' (the steric forces couple distant "
+                             "links, which the chain elimination cannot take)")
     if s.solver != "chain":
         for on, key in ((s.ends == "free", "drive.ends = 'free'"), (s.shear is not None, "flow.shear"),
                         (s.extension is not None, "flow.extension"), (s.kt is not None, "thermal.kt")):
@@ -231,6 +251,8 @@ def scene_from_dict(d: dict) -> Scene:
             kw[TOML_KEYS[table][key]] = value
     if "clamp" in d and "clamp" not in kw:
         raise SceneError("clamp.c is required when the [clamp] table is present")
+    if "contact" in d and "contact_strength" not in kw:
+        kw["contact_strength"] = 1.0           # the table's presence turns the contact on
     if "bu" not in kw:
         if kw.get("ends") == "free":
             kw["bu"] = 0.0

@@ -187,6 +187,7 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
                      n_times=base.output_times, precision=base.precision, solver=base.solver, device=device,
                      protocol=base.protocol, protocol_time=base.protocol_time, forces=base.output_forces,
                      ends=base.ends, flow=base.flow_gradient, kt=base.kt or 0.0, noise_seeds=noise_seeds(base, ri),
+                     contact=base.contact,
                      max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
         tmp = f.with_name(f.name + ".partial")
         with h5py.File(tmp, "w") as h:
