@@ -6,7 +6,9 @@ inactive, and active, side by side in one run (interleaved, best of --repeat).
 Effects (warp_filament/effects.py): the clamp torque, a drive protocol (hold with
 protocol_time = 1: the constant drive through the protocol tables, and a ramp), the contact-force
 output (a record every 10 steps here, so that the rate solve at records is visible; the default
-cadence records far less often).  The base row is the kernel with every effect compiled out.
+cadence records far less often), steric contact (dense solver only, so against the dense base; the
+noise start has no touching pair, so this is the cost of the pair search; touching pairs add their
+Hessian, see bench/contact_classes.py).  The base row is the kernel with every effect compiled out.
 """
 from __future__ import annotations
 
@@ -37,6 +39,8 @@ def main():
         "protocol tables, hold at tau = 1 (= constant)": dict(protocol="hold", protocol_time=1.0),
         "protocol ramp over 0.3": dict(protocol="ramp", protocol_time=0.3),
         "contact forces at every record": dict(forces=True),
+        "dense solver, every effect compiled out": dict(solver="dense"),
+        "dense + steric contact compiled in (no pair touching)": dict(solver="dense", contact=(1 / 60, 1.0)),
     }
     n_times = a.steps // 10 + 1
 

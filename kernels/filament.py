@@ -728,6 +728,19 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         return u
 
     @wp.func
+    def arc_weight(k: int, i: int, p: int, sf: S):
+        """w_k of dd/dtheta_k = h e.n_k w_k for node p and segment i (closest point at fraction sf):
+        1 - sf at k = i and 1 between them when p > i; -1 between them and -sf at k = i when p < i."""
+        w = one
+        if k == i:
+            w = one - sf
+            if p < i:
+                w = -sf
+        elif p < i:
+            w = -one
+        return w
+
+    @wp.func
     def add_contact_hessian(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S),
                             cpar: wp.array(dtype=S), jac: wp.array3d(dtype=S), r: int):
         """jac[k, l] += d^2 U / d theta_k d theta_l of the steric energy: U'' grad d grad d^T + U' Hess d
@@ -762,13 +775,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                         if line:
                             jac[i, i, r] = jac[i, i, r] - fp * d
                         for k in range(lo, hi + 1):
-                            wk = one
-                            if k == i:
-                                wk = one - sf
-                                if p < i:
-                                    wk = -sf
-                            elif p < i:
-                                wk = -one
+                            wk = arc_weight(k, i, p, sf)
                             ck = h * (-ex * sn[k, r] + ey * cs[k, r]) * wk
                             ak = ex * cs[k, r] + ey * sn[k, r]           # t_k.e
                             c2 = wk
@@ -782,13 +789,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                                 jac[k, i, r] = jac[k, i, r] + v
                                 jac[i, k, r] = jac[i, k, r] + v
                             for l in range(lo, hi + 1):
-                                wl = one
-                                if l == i:
-                                    wl = one - sf
-                                    if p < i:
-                                        wl = -sf
-                                elif p < i:
-                                    wl = -one
+                                wl = arc_weight(l, i, p, sf)
                                 cl = h * (-ex * sn[l, r] + ey * cs[l, r]) * wl
                                 hkl = kp * ck * cl
                                 if not line:
