@@ -175,8 +175,9 @@ def validate(s: Scene) -> None:
         if s.contact_strength is not None:
             _num("contact_strength", s.contact_strength, lo=0.0, lo_open=True)
         if s.solver != "dense":
-            raise SceneError("[contact] needs integrator.solver = 'dense' (the steric forces couple distant "
-                             "links, which the chain elimination cannot take)")
+            key = "contact.range" if s.contact_range is not None else "contact.strength"
+            raise SceneError(f"{key}: [contact] needs integrator.solver = 'dense' (the steric forces couple "
+                             "distant links, which the chain elimination cannot take)")
     if s.solver != "chain":
         for on, key in ((s.ends == "free", "drive.ends = 'free'"), (s.shear is not None, "flow.shear"),
                         (s.extension is not None, "flow.extension"), (s.kt is not None, "thermal.kt")):
