@@ -7,14 +7,19 @@ OUT=${1:-out}; shift || true
 PARTS=${*:-"info thr cmp test thrn thrb thr32 fig6"}
 mkdir -p "$OUT"
 export WARP_CACHE_PATH=/tmp/warpcache
+# kernels compiled ahead of time on a CPU machine (bench/aot_cache.sh), carried as aot.tar.xz
+for f in /tmp/wz/aot.tar.xz .device/aot.tar.xz; do
+  [ -f "$f" ] && [ ! -f /tmp/warpcache/.aot ] && mkdir -p /tmp/warpcache && tar -xJf "$f" -C /tmp/warpcache && touch /tmp/warpcache/.aot && echo "kernel cache from $f"
+done
 for part in $PARTS; do
   echo "=== $part $(date +%T)"
   case $part in
     info) nvidia-smi --query-gpu=name,memory.total,clocks.max.sm --format=csv; python3 -c "import warp as wp; wp.init()" ;;
-    thr)  python3 bench/throughput.py --device cuda --solver chain dense --runs 10000 100000 --steps 200 --json "$OUT/thr_fp64.json" ;;
+    thr)  python3 bench/throughput.py --device cuda --solver chain chain-unfused dense --runs 10000 100000 --steps 200 --json "$OUT/thr_fp64.json" ;;
     thrn) python3 bench/throughput.py --device cuda --solver chain --n 10 30 100 200 --runs 100000 --steps 200 --json "$OUT/thr_n.json" ;;
     thrb) python3 bench/throughput.py --device cuda --solver chain --runs 1 100 1000 10000 100000 1000000 --steps 200 --json "$OUT/thr_batch.json" ;;
-    thr32) python3 bench/throughput.py --device cuda --solver chain dense --runs 10000 100000 --steps 200 --precision float32 --json "$OUT/thr_fp32.json" ;;
+    thr32) python3 bench/throughput.py --device cuda --solver chain chain-unfused dense --runs 10000 100000 --steps 200 --precision float32 --json "$OUT/thr_fp32.json" ;;
+    demo) python3 -m warp_filament.cli run sweeps/demo.toml --out "$OUT/demo_cuda.h5" --device cuda 2>&1 | tail -1 ;;
     cmp)  python3 bench/compare_devices.py --runs 8 | tee "$OUT/compare.jsonl" ;;
     test) python3 -m pytest -q -x tests/test_physics.py -k "end_positions" 2>&1 | tail -3 ;;
     fig6) s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left.toml --out /tmp/fig6 --device cuda 2>&1 | tail -5

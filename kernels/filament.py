@@ -42,7 +42,7 @@ def factor_shape(n: int, solver: str) -> tuple:
 def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
           closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
           forces: bool = True, free: bool = False, flow: bool = False, thermal: bool = False,
-          contact: bool = False):
+          contact: bool = False, fused: bool = False):
     """Kernels specialised for ``n`` segments, a precision and the clamp effect.
 
     Returns a namespace with ``init``, ``advance`` and ``record`` kernels.  ``clamp=False``
@@ -63,8 +63,11 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     ``thermal`` (Brownian forces with the RFT drag's covariance, drawn at the start of each step;
     implicit Euler only).  Dense solver only: ``contact`` (steric repulsion between every interior
     node and every segment more than one link away, U = eps sum (delta/d - 1)^2 for d < delta, in
-    the residual, its Gauss-Newton Hessian in the Newton matrix; a step after which two interior
-    segments cross is flagged STATUS_CROSSED).
+    the residual, its Hessian in the Newton matrix; a step after which two interior segments cross
+    is flagged STATUS_CROSSED).  ``fused`` (chain solver without free ends, flow or noise): each
+    Newton iteration is one ``newton_sweep`` (three passes over the links, nothing stored but the
+    factors and the back-substitution vector) instead of trig + drag + residual + constraint +
+    chain_factor + chain_solve + update (about half the memory traffic, some more transcendentals).
     """
     if (free or flow or thermal) and solver != "chain":
         raise ValueError("free ends, background flow and thermal noise need solver = 'chain'")
@@ -98,6 +101,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     H = HISTORY
     OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
     CROSSED = STATUS_CROSSED
+    FUSED = fused and CHAIN and not (FREE or FLOW or THERMAL)   # three-pass Newton iteration (newton_sweep)
 
     @wp.func
     def trig(th: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), r: int):
@@ -416,6 +420,200 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 acc = acc - jac[i, j, r] * x[j, r]
             x[i, r] = acc / jac[i, i, r]
 
+    @wp.struct
+    class Chain:
+        """Running state of the distal-end elimination (``eliminate_link``) and the last link's
+        pivot inverse and coupling numbers (idd, ux, uy, gvx, gvy)."""
+        p00: S
+        p01: S
+        p02: S
+        p10: S
+        p11: S
+        p12: S
+        s0: S
+        s1: S
+        s2: S
+        g00: S
+        g01: S
+        g02: S
+        g10: S
+        g11: S
+        g12: S
+        f00: S
+        f01: S
+        f10: S
+        f11: S
+        q0: S
+        q1: S
+        c00: S
+        c01: S
+        c10: S
+        c11: S
+        idd: S
+        ux: S
+        uy: S
+        gvx: S
+        gvy: S
+        ok: int
+
+    @wp.func
+    def chain_start():
+        """Elimination state beyond the distal end: dQ_N = d lam (free ends: 0)."""
+        st = Chain()
+        st.f00 = one
+        st.f11 = one
+        if wp.static(FREE):            # no distal force: dQ_N = 0
+            st.f00 = zero
+            st.f11 = zero
+        st.ok = 1
+        return st
+
+    @wp.func
+    def eliminate_link(st: Chain, k: int, tx: S, ty: S, w: S, vtk: S, vnk: S, qx: S, qy: S,
+                       c0: S, dcoef: S, kh: S, kcc: S, gam: S, gf: V4, cf: wp.array3d(dtype=S), r: int):
+        """One link of ``chain_factor``: link k's factor numbers into cf[:, k]; returns the state for
+        link k-1.  (tx, ty): its tangent, w its angular rate, (vtk, vnk) the velocity of node k
+        relative to the flow in (t, n), (qx, qy) lam plus the drag forces of the links beyond k;
+        kh = kel / h, kcc = kel * C."""
+        h2 = h * h
+        h3 = h2 * h
+        g1 = gam - one
+        nx = -ty
+        ny = tx
+        wx = h * (c0 * nx - dcoef * w * tx)
+        wy = h * (c0 * ny - dcoef * w * ty)
+        ftx = S(0.0)                  # flow: extra local terms of dF_k / d theta_k and d_k
+        fty = S(0.0)
+        fd = S(0.0)
+        if wp.static(FLOW):
+            gnx = gf[0] * nx + gf[1] * ny      # G n
+            gny = gf[2] * nx + gf[3] * ny
+            gtx = gf[0] * tx + gf[1] * ty      # G t
+            gty = gf[2] * tx + gf[3] * ty
+            wx = wx - h * dcoef * gnx
+            wy = wy - h * dcoef * gny
+            tgt = tx * gtx + ty * gty
+            ngt = nx * gtx + ny * gty
+            tgn = tx * gnx + ty * gny
+            ngn = nx * gnx + ny * gny
+            ftx = dcoef * half * h2 * (g1 * (nx * tgt + tx * ngt) + gam * tgn * tx + ngn * nx)
+            fty = dcoef * half * h2 * (g1 * (ny * tgt + ty * ngt) + gam * tgn * ty + ngn * ny)
+            fd = dcoef * third * h3 * (tgt - ngn)
+        kd = S(0.0)
+        ku = S(0.0)
+        kl = S(0.0)
+        if k > 0:
+            kd = kd + kh
+            kl = -kh
+        if k < n - 1:
+            kd = kd + kh
+            ku = -kh
+        if wp.static(CLAMP):
+            if k == 0:
+                kd = kd + kcc
+        psim = st.s0 * wx + st.s1 * wy + st.s2
+        pmx = st.p00 * wx + st.p01 * wy + st.p02
+        pmy = st.p10 * wx + st.p11 * wy + st.p12
+        dk = third * h3 * c0 + dcoef * (-half * h2 * vtk + h * (tx * qx + ty * qy)) + fd
+        dd = dk + kd + ku * psim - h * (nx * pmx + ny * pmy)
+        cz0 = half * h2 * nx + ku * st.s0 - h * (nx * st.p00 + ny * st.p10)
+        cz1 = half * h2 * ny + ku * st.s1 - h * (nx * st.p01 + ny * st.p11)
+        if dd == zero:             # a NaN pivot propagates: the caller flags it as non-finite
+            st.ok = 0
+            dd = one
+        idd = one / dd
+        s0 = -cz0 * idd
+        s1 = -cz1 * idd
+        s2 = -kl * idd
+        r0 = -ku * st.q0 + h * (nx * st.f00 + ny * st.f10)
+        r1 = -ku * st.q1 + h * (nx * st.f01 + ny * st.f11)
+        q0 = r0 * idd
+        q1 = r1 * idd
+        ax = dcoef * (-h * g1 * (vnk * tx + vtk * nx) + half * h2 * w * tx) - half * h2 * c0 * nx
+        ay = dcoef * (-h * g1 * (vnk * ty + vtk * ny) + half * h2 * w * ty) - half * h2 * c0 * ny
+        ux = pmx + ax + ftx
+        uy = pmy + ay + fty
+        axx = -h * (gam * tx * tx + nx * nx)
+        axy = -h * g1 * tx * ty
+        ayy = -h * (gam * ty * ty + ny * ny)
+        gvx = h * nx + st.g00 * wx + st.g01 * wy + st.g02
+        gvy = h * ny + st.g10 * wx + st.g11 * wy + st.g12
+        out = Chain()
+        out.p00 = st.p00 + axx + ux * s0
+        out.p10 = st.p10 + axy + uy * s0
+        out.p01 = st.p01 + axy + ux * s1
+        out.p11 = st.p11 + ayy + uy * s1
+        out.p02 = ux * s2
+        out.p12 = uy * s2
+        out.f00 = st.f00 + ux * q0
+        out.f01 = st.f01 + ux * q1
+        out.f10 = st.f10 + uy * q0
+        out.f11 = st.f11 + uy * q1
+        out.g00 = st.g00 + gvx * s0
+        out.g10 = st.g10 + gvy * s0
+        out.g01 = st.g01 + gvx * s1
+        out.g11 = st.g11 + gvy * s1
+        out.g02 = gvx * s2
+        out.g12 = gvy * s2
+        out.c00 = st.c00 + gvx * q0
+        out.c01 = st.c01 + gvx * q1
+        out.c10 = st.c10 + gvy * q0
+        out.c11 = st.c11 + gvy * q1
+        out.s0 = s0
+        out.s1 = s1
+        out.s2 = s2
+        out.q0 = q0
+        out.q1 = q1
+        out.idd = idd
+        out.ux = ux
+        out.uy = uy
+        out.gvx = gvx
+        out.gvy = gvy
+        out.ok = st.ok
+        cf[0, k, r] = idd
+        cf[1, k, r] = s0
+        cf[2, k, r] = s1
+        cf[3, k, r] = s2
+        cf[4, k, r] = ux
+        cf[5, k, r] = uy
+        cf[6, k, r] = gvx
+        cf[7, k, r] = gvy
+        cf[8, k, r] = q0
+        cf[9, k, r] = q1
+        cf[10, k, r] = wx
+        cf[11, k, r] = wy
+        cf[12, k, r] = h * nx
+        cf[13, k, r] = h * ny
+        cf[14, k, r] = ku
+        return out
+
+    @wp.func
+    def chain_finish(st: Chain, c0: S, dcoef: S, gf: V4, cf: wp.array3d(dtype=S), r: int):
+        """Stores the 2x2 complement of the eliminated chain (free ends: of dQ_0 = (Phi_0 B) dx_1,
+        B in cf[15, 4:8]); returns False on a zero pivot or a singular complement."""
+        c00 = st.c00
+        c01 = st.c01
+        c10 = st.c10
+        c11 = st.c11
+        if wp.static(FREE):
+            b00 = c0 - dcoef * gf[0]
+            b01 = -dcoef * gf[1]
+            b10 = -dcoef * gf[2]
+            b11 = c0 - dcoef * gf[3]
+            c00 = st.p00 * b00 + st.p01 * b10
+            c01 = st.p00 * b01 + st.p01 * b11
+            c10 = st.p10 * b00 + st.p11 * b10
+            c11 = st.p10 * b01 + st.p11 * b11
+            cf[15, 4, r] = b00
+            cf[15, 5, r] = b01
+            cf[15, 6, r] = b10
+            cf[15, 7, r] = b11
+        cf[15, 0, r] = c00
+        cf[15, 1, r] = c01
+        cf[15, 2, r] = c10
+        cf[15, 3, r] = c11
+        return st.ok == 1 and c00 * c11 - c01 * c10 != zero
+
     @wp.func
     def chain_factor(c0: S, dcoef: S, kel: S, cc: S, lx: S, ly: S, gam: S, om: wp.array2d(dtype=S),
                      u1x: S, u1y: S, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
@@ -436,10 +634,6 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         Free ends: no lam (dQ_N = 0) and dW_1 = B dx_1 with B = c0 I - dcoef G; the complement
         stored is dQ_0 = (Phi_0 B) dx_1 (total force), and B goes to cf[15, 4:8].  Flow: node
         velocities are relative to u = G x (w_k and the local terms gain the G terms)."""
-        h2 = h * h
-        h3 = h2 * h
-        g1 = gam - one
-        kh = kel / h
         vx = u1x
         vy = u1y
         ppx = px
@@ -457,159 +651,14 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             vy = vy + h * om[i, r] * c
         qx = lx
         qy = ly
-        p00 = S(0.0)
-        p01 = S(0.0)
-        p02 = S(0.0)
-        p10 = S(0.0)
-        p11 = S(0.0)
-        p12 = S(0.0)
-        s0 = S(0.0)
-        s1 = S(0.0)
-        s2 = S(0.0)
-        g00 = S(0.0)
-        g01 = S(0.0)
-        g02 = S(0.0)
-        g10 = S(0.0)
-        g11 = S(0.0)
-        g12 = S(0.0)
-        f00 = one
-        f01 = S(0.0)
-        f10 = S(0.0)
-        f11 = one
-        if wp.static(FREE):            # no distal force: dQ_N = 0
-            f00 = zero
-            f11 = zero
-        q0 = S(0.0)
-        q1 = S(0.0)
-        c00 = S(0.0)
-        c01 = S(0.0)
-        c10 = S(0.0)
-        c11 = S(0.0)
-        ok = bool(True)
+        st = chain_start()
         for j in range(n):
             k = n - 1 - j
-            tx = cs[k, r]
-            ty = sn[k, r]
-            nx = -ty
-            ny = tx
-            w = om[k, r]
-            wx = h * (c0 * nx - dcoef * w * tx)
-            wy = h * (c0 * ny - dcoef * w * ty)
-            ftx = S(0.0)                  # flow: extra local terms of dF_k / d theta_k and d_k
-            fty = S(0.0)
-            fd = S(0.0)
-            if wp.static(FLOW):
-                gnx = gf[0] * nx + gf[1] * ny      # G n
-                gny = gf[2] * nx + gf[3] * ny
-                gtx = gf[0] * tx + gf[1] * ty      # G t
-                gty = gf[2] * tx + gf[3] * ty
-                wx = wx - h * dcoef * gnx
-                wy = wy - h * dcoef * gny
-                tgt = tx * gtx + ty * gty
-                ngt = nx * gtx + ny * gty
-                tgn = tx * gnx + ty * gny
-                ngn = nx * gnx + ny * gny
-                ftx = dcoef * half * h2 * (g1 * (nx * tgt + tx * ngt) + gam * tgn * tx + ngn * nx)
-                fty = dcoef * half * h2 * (g1 * (ny * tgt + ty * ngt) + gam * tgn * ty + ngn * ny)
-                fd = dcoef * third * h3 * (tgt - ngn)
-            kd = S(0.0)
-            ku = S(0.0)
-            kl = S(0.0)
-            if k > 0:
-                kd = kd + kh
-                kl = -kh
-            if k < n - 1:
-                kd = kd + kh
-                ku = -kh
-            if wp.static(CLAMP):
-                if k == 0:
-                    kd = kd + kel * cc
-            psim = s0 * wx + s1 * wy + s2
-            pmx = p00 * wx + p01 * wy + p02
-            pmy = p10 * wx + p11 * wy + p12
-            dk = third * h3 * c0 + dcoef * (-half * h2 * vt[k, r] + h * (tx * qx + ty * qy)) + fd
-            dd = dk + kd + ku * psim - h * (nx * pmx + ny * pmy)
-            cz0 = half * h2 * nx + ku * s0 - h * (nx * p00 + ny * p10)
-            cz1 = half * h2 * ny + ku * s1 - h * (nx * p01 + ny * p11)
-            if dd == zero:             # a NaN pivot propagates: the caller flags it as non-finite
-                ok = False
-                dd = one
-            idd = one / dd
-            s0 = -cz0 * idd
-            s1 = -cz1 * idd
-            s2 = -kl * idd
-            r0 = -ku * q0 + h * (nx * f00 + ny * f10)
-            r1 = -ku * q1 + h * (nx * f01 + ny * f11)
-            q0 = r0 * idd
-            q1 = r1 * idd
-            vtk = vt[k, r]
-            vnk = vn[k, r]
-            ax = dcoef * (-h * g1 * (vnk * tx + vtk * nx) + half * h2 * w * tx) - half * h2 * c0 * nx
-            ay = dcoef * (-h * g1 * (vnk * ty + vtk * ny) + half * h2 * w * ty) - half * h2 * c0 * ny
-            ux = pmx + ax + ftx
-            uy = pmy + ay + fty
-            axx = -h * (gam * tx * tx + nx * nx)
-            axy = -h * g1 * tx * ty
-            ayy = -h * (gam * ty * ty + ny * ny)
-            p00 = p00 + axx + ux * s0
-            p10 = p10 + axy + uy * s0
-            p01 = p01 + axy + ux * s1
-            p11 = p11 + ayy + uy * s1
-            p02 = ux * s2
-            p12 = uy * s2
-            f00 = f00 + ux * q0
-            f01 = f01 + ux * q1
-            f10 = f10 + uy * q0
-            f11 = f11 + uy * q1
-            gvx = h * nx + g00 * wx + g01 * wy + g02
-            gvy = h * ny + g10 * wx + g11 * wy + g12
-            g00 = g00 + gvx * s0
-            g10 = g10 + gvy * s0
-            g01 = g01 + gvx * s1
-            g11 = g11 + gvy * s1
-            g02 = gvx * s2
-            g12 = gvy * s2
-            c00 = c00 + gvx * q0
-            c01 = c01 + gvx * q1
-            c10 = c10 + gvy * q0
-            c11 = c11 + gvy * q1
-            cf[0, k, r] = idd
-            cf[1, k, r] = s0
-            cf[2, k, r] = s1
-            cf[3, k, r] = s2
-            cf[4, k, r] = ux
-            cf[5, k, r] = uy
-            cf[6, k, r] = gvx
-            cf[7, k, r] = gvy
-            cf[8, k, r] = q0
-            cf[9, k, r] = q1
-            cf[10, k, r] = wx
-            cf[11, k, r] = wy
-            cf[12, k, r] = h * nx
-            cf[13, k, r] = h * ny
-            cf[14, k, r] = ku
+            st = eliminate_link(st, k, cs[k, r], sn[k, r], om[k, r], vt[k, r], vn[k, r], qx, qy, c0, dcoef,
+                                kel / h, kel * cc, gam, gf, cf, r)
             qx = qx + fx[k, r]
             qy = qy + fy[k, r]
-        if wp.static(FREE):
-            b00 = c0 - dcoef * gf[0]
-            b01 = -dcoef * gf[1]
-            b10 = -dcoef * gf[2]
-            b11 = c0 - dcoef * gf[3]
-            c00 = p00 * b00 + p01 * b10
-            c01 = p00 * b01 + p01 * b11
-            c10 = p10 * b00 + p11 * b10
-            c11 = p10 * b01 + p11 * b11
-            cf[15, 4, r] = b00
-            cf[15, 5, r] = b01
-            cf[15, 6, r] = b10
-            cf[15, 7, r] = b11
-        cf[15, 0, r] = c00
-        cf[15, 1, r] = c01
-        cf[15, 2, r] = c10
-        cf[15, 3, r] = c11
-        if c00 * c11 - c01 * c10 == zero:
-            ok = False
-        return ok
+        return chain_finish(st, c0, dcoef, gf, cf, r)
 
     @wp.func
     def chain_solve(cf: wp.array3d(dtype=S), x: wp.array2d(dtype=S), r: int):
@@ -825,6 +874,119 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         return hit
 
     @wp.func
+    def newton_sweep(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S,
+                     th: wp.array2d(dtype=S), bvec: wp.array2d(dtype=S), cf: wp.array3d(dtype=S),
+                     x: wp.array2d(dtype=S), r: int):
+        """One Newton iteration of the driven chain in three passes over the links (the paper's
+        physics: no flow, noise or free ends), theta updated in place.  Forward: the tip velocity
+        and the end-to-end constraint.  Backward: node velocities rebuilt from the tip
+        (V_k = V_{k+1} - h omega_k n_k), drag, residual of link k, and (refactor) the link's
+        elimination (``eliminate_link``), consumed at once by the back substitution, so that neither
+        the residual nor the drag forces are stored.  Forward: the update.  The same matrix and
+        residual as drag + chain_factor + chain_solve, summed in another order.
+        Returns (max |d theta|, max |theta|, sum of the corrections, lam + d lam, ok)."""
+        h2 = h * h
+        kh = one / h
+        vx = u1x
+        vy = S(0.0)
+        sx = S(0.0)
+        sy = S(0.0)
+        for i in range(n):             # half-angle forms: two transcendentals per link and pass
+            t = th[i, r]
+            q = wp.sin(half * t)
+            sv = two * q * wp.cos(half * t)
+            w = c0 * t + bvec[i, r]
+            vx = vx - h * w * sv
+            vy = vy + h * w * (one - two * q * q)
+            sx = sx + two * q * q
+            sy = sy + sv
+        gf = V4(zero, zero, zero, zero)
+        st = chain_start()
+        qx = lx
+        qy = ly
+        ps = S(0.0)
+        phx = S(0.0)
+        phy = S(0.0)
+        gx = S(0.0)
+        gy = S(0.0)
+        tk = th[n - 1, r]
+        tnext = S(0.0)
+        for j in range(n):
+            k = n - 1 - j
+            q = wp.sin(half * tk)
+            sv = two * q * wp.cos(half * tk)
+            c = one - two * q * q
+            w = c0 * tk + bvec[k, r]
+            vx = vx + h * w * sv
+            vy = vy - h * w * c
+            vt = vx * c + vy * sv
+            vn = -vx * sv + vy * c
+            fx = -h * (gam * vt * c - vn * sv) + half * h2 * w * sv
+            fy = -h * (gam * vt * sv + vn * c) - half * h2 * w * c
+            tprev = S(0.0)
+            eg = S(0.0)
+            if k > 0:
+                tprev = th[k - 1, r]
+                eg = (tk - tprev) * kh
+            if k < n - 1:
+                eg = eg - (tnext - tk) * kh
+            if wp.static(CLAMP):
+                if k == 0:
+                    eg = eg + cc * tk
+            xk = -half * h2 * vn - third * h2 * h * w + h * (-sv * qx + c * qy) - eg
+            ku = S(0.0)
+            if k < n - 1:
+                ku = -kh
+            if refactor:
+                st = eliminate_link(st, k, c, sv, w, vt, vn, qx, qy, c0, one, kh, cc, gam, gf, cf, r)
+                ps = (xk - ku * ps - h * sv * phx + h * c * phy) * st.idd
+                phx = phx + st.ux * ps
+                phy = phy + st.uy * ps
+                gx = gx + st.gvx * ps
+                gy = gy + st.gvy * ps
+            else:
+                ps = (xk - ku * ps + cf[12, k, r] * phx + cf[13, k, r] * phy) * cf[0, k, r]
+                phx = phx + cf[4, k, r] * ps
+                phy = phy + cf[5, k, r] * ps
+                gx = gx + cf[6, k, r] * ps
+                gy = gy + cf[7, k, r] * ps
+            x[k, r] = ps
+            qx = qx + fx
+            qy = qy + fy
+            tnext = tk
+            tk = tprev
+        ok = bool(True)
+        if refactor:
+            ok = chain_finish(st, c0, one, gf, cf, r)
+        c00 = cf[15, 0, r]
+        c01 = cf[15, 1, r]
+        c10 = cf[15, 2, r]
+        c11 = cf[15, 3, r]
+        bx = h * sx - tgx - gx
+        by = -(h * sy - tgy) - gy
+        det = c00 * c11 - c01 * c10
+        dlx = (c11 * bx - c01 * by) / det
+        dly = (c00 * by - c10 * bx) / det
+        dvx = S(0.0)
+        dvy = S(0.0)
+        ep = S(0.0)
+        dmax = S(0.0)
+        tmax = S(tiny)
+        dsum = S(0.0)           # NaN-propagating (wp.max drops a NaN operand)
+        for k in range(n):
+            e = cf[1, k, r] * dvx + cf[2, k, r] * dvy + cf[3, k, r] * ep + x[k, r] \
+                + cf[8, k, r] * dlx + cf[9, k, r] * dly
+            dvx = dvx + cf[10, k, r] * e
+            dvy = dvy + cf[11, k, r] * e
+            ep = e
+            tn = th[k, r] + e
+            th[k, r] = tn
+            dmax = wp.max(dmax, wp.abs(e))
+            tmax = wp.max(tmax, wp.abs(tn))
+            dsum = dsum + e
+        return dmax, tmax, dsum + dlx + dly, V2(lx + dlx, ly + dly), ok
+
+    @wp.func
     def constraint(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), th: wp.array2d(dtype=S), r: int):
         """(shortening h sum 2 sin^2(theta/2), lateral offset h sum sin theta)."""
         sx = S(0.0)
@@ -1036,7 +1198,24 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             it = int(0)
             dprev = S(0.0)
             rate = S(1.0)
-            while it < max_newton and not converged:
+            while it < max_newton and not converged and wp.static(FUSED):
+                dmax, tmax, dsum, lam2, ok = newton_sweep(it == 0 or rate > newton_keep or not wp.static(REUSE),
+                                                          c0, ccr, lx, ly, gm, u1s, tx, ty, th, bvec, jac, x, r)
+                if not ok:
+                    status[r] = SINGULAR
+                    return
+                lx = lam2[0]
+                ly = lam2[1]
+                it = it + 1
+                if it > 1:
+                    rate = dmax / wp.max(dprev, S(tiny))
+                dprev = dmax
+                if dmax <= newton_rtol * tmax:
+                    converged = True
+                if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
+                    status[r] = NONFINITE
+                    return
+            while it < max_newton and not converged and wp.static(not FUSED):
                 trig(th, cs, sn, r)
                 for i in range(n):
                     om[i, r] = c0 * th[i, r] + bvec[i, r]

@@ -121,7 +121,8 @@ def test_closed_form_jacobian_matches_tangent_passes():
 def test_chain_solver_matches_dense_lu(bu, a, c, gamma, n):
     """The O(N) link-by-link elimination solves the same Newton system as the dense LU with
     pivoting: with full Newton the iteration counts are identical and the trajectories and recorded
-    forces agree to round-off, from the paper's noise through buckling."""
+    forces agree to round-off, from the paper's noise through buckling; so does the fused three-pass
+    iteration (the CUDA default), with full and with simplified Newton."""
     th, x1 = noise_state(n=n, seed=3)
     t_end = 0.9 / bu
     kw = dict(steps=300, growth_m=16, n_times=5, device="cpu", clamp_on=True, reuse_jacobian=False)
@@ -131,3 +132,13 @@ def test_chain_solver_matches_dense_lu(bu, a, c, gamma, n):
     np.testing.assert_array_equal(d.newton_max, k.newton_max)
     np.testing.assert_allclose(k.q, d.q, rtol=0, atol=1e-9)
     np.testing.assert_allclose(k.forces, d.forces, rtol=1e-9, atol=1e-9 * np.abs(d.forces).max())
+    f = simulate(th, x1, bu, a, c, gamma, t_end, solver="chain", fused=True, **kw)
+    assert f.status[0] == 0 and f.info["fused"] and not k.info["fused"]
+    np.testing.assert_array_equal(f.newton_max, k.newton_max)
+    np.testing.assert_allclose(f.q, k.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(f.forces, k.forces, rtol=1e-9, atol=1e-9 * np.abs(d.forces).max())
+    kw["reuse_jacobian"] = True
+    ks, fs = (simulate(th, x1, bu, a, c, gamma, t_end, solver="chain", fused=v, **kw) for v in (False, True))
+    assert ks.status[0] == 0 and fs.status[0] == 0
+    assert abs(int(fs.newton_max[0]) - int(ks.newton_max[0])) <= 1
+    np.testing.assert_allclose(fs.q, ks.q, rtol=0, atol=1e-9)

@@ -11,6 +11,8 @@ step is a typical post-onset step; the first launch of each module (compilation)
 Prints one JSON line per (solver, N, batch): wall time, filament-steps/s, Newton iterations.
 Batches whose scratch would exceed --max-gib are skipped (the dense solver holds (N+2)^2 numbers
 per run).  With several N it also prints the fitted exponent of cost per filament-step vs N.
+Solver names: chain (the device's default Newton iteration: fused three-pass on CUDA, separate
+passes on the CPU), chain-fused, chain-unfused (either, forced), dense.
 """
 from __future__ import annotations
 
@@ -24,6 +26,10 @@ import warp as wp
 from .engine import simulate
 
 
+SOLVERS = {"chain": ("chain", None), "chain-fused": ("chain", True), "chain-unfused": ("chain", False),
+           "dense": ("dense", None)}
+
+
 def state(runs, n, seed=0):
     q = np.random.default_rng(seed).normal(0.0, 1e-7, (runs, n))
     return np.cumsum(q, axis=1), np.zeros((runs, 2))
@@ -32,14 +38,14 @@ def state(runs, n, seed=0):
 def buckled(runs, n, dev, precision, solver):
     th, x1 = state(1, n)
     r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.009, steps=200, growth_m=16, n_times=2, device=dev,
-                 solver=solver)
+                 solver=SOLVERS[solver][0])
     theta = np.cumsum(r.q[0, -1, 2:])
     pert = np.random.default_rng(1).normal(0.0, 1e-6, (runs, n))
     return theta[None, :] + pert, np.repeat(r.q[0, -1, None, :2], runs, axis=0)
 
 
 def scratch_gib(runs, n, solver, precision):
-    per = (16 * max(n, 4) if solver == "chain" else (n + 2) ** 2) + 30 * (n + 2)
+    per = (16 * max(n, 4) if solver != "dense" else (n + 2) ** 2) + 30 * (n + 2)
     return runs * per * (8 if precision == "float64" else 4) / 2**30
 
 
@@ -49,9 +55,10 @@ def main(argv=None):
     p.add_argument("--device", default=None)
     p.add_argument("--runs", type=int, nargs="+", default=[1000])
     p.add_argument("--n", type=int, nargs="+", default=[30])
-    p.add_argument("--solver", nargs="+", default=["chain", "dense"])
+    p.add_argument("--solver", nargs="+", default=["chain", "dense"], choices=sorted(SOLVERS))
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--precision", default="float64")
+    p.add_argument("--block-dim", type=int, nargs="+", default=[256], help="CUDA threads per block")
     p.add_argument("--max-gib", type=float, default=24.0)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
@@ -61,12 +68,13 @@ def main(argv=None):
     name = wp.get_device(dev).name
     rows = []
     for solver in args.solver:
+        kind, fused = SOLVERS[solver]
         for n in args.n:
             th, x1 = state(8, n)
             simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.09, steps=20, growth_m=2, first_step=1e-3, n_times=2,
-                     device=dev, precision=args.precision, solver=solver)      # compile / load the module
+                     device=dev, precision=args.precision, solver=kind, fused=fused)  # compile / load the module
             start = None
-            for runs in args.runs:
+            for runs, bd in ((r_, b_) for r_ in args.runs for b_ in args.block_dim):
                 if scratch_gib(runs, n, solver, args.precision) > args.max_gib:
                     print(json.dumps(dict(solver=solver, n=n, runs=runs, skipped="scratch > --max-gib")))
                     continue
@@ -78,10 +86,10 @@ def main(argv=None):
                 t0 = time.perf_counter()
                 r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, steps=args.steps, growth_m=2,
                              first_step=0.5 / args.steps, n_times=max(2, args.steps // 100 + 1), device=dev,
-                             precision=args.precision, solver=solver)
+                             precision=args.precision, solver=kind, fused=fused, block_dim=bd)
                 wall = time.perf_counter() - t0
                 steps = r.info["steps_total"]
-                row = dict(device=name, solver=solver, runs=runs, n=n, precision=args.precision, steps=steps,
+                row = dict(device=name, solver=solver, fused=r.info["fused"], block_dim=bd, runs=runs, n=n, precision=args.precision, steps=steps,
                            wall_s=wall, kernel_s=r.wall_s, filament_steps_per_s=runs * steps / r.wall_s,
                            newton_max=int(r.newton_max.max()), failed=int(np.count_nonzero(r.status)))
                 rows.append(row)
@@ -89,7 +97,7 @@ def main(argv=None):
     for solver in args.solver:
         big = max(args.runs)
         pts = [(r["n"], 1.0 / r["filament_steps_per_s"]) for r in rows
-               if r["solver"] == solver and r["runs"] == big]
+               if r["solver"] == solver and r["runs"] == big and r["block_dim"] == args.block_dim[0]]
         if len(pts) >= 2:
             slope = np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0]
             print(json.dumps(dict(solver=solver, runs=big, cost_vs_n_exponent=float(slope))))

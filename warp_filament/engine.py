@@ -5,6 +5,7 @@ and initial state; all share the grid in rescaled time tau = t / t_final.
 """
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -126,6 +127,37 @@ def memory_budget(device: str, fraction: float = 0.8) -> int:
     return 8 << 30
 
 
+AOT_ARCH_ENV = "WARP_FILAMENT_AOT_ARCH"
+AOT_DIR_ENV = "WARP_FILAMENT_AOT_DIR"
+
+
+def precompile(variant: dict) -> None:
+    """With the environment variable WARP_FILAMENT_AOT_ARCH set to a CUDA architecture (90 for
+    H100/H200), compile the kernels of ``variant`` (keywords of ``kernels.filament.build``) ahead of
+    time for that GPU, as cubin and PTX, both as given and as a CUDA device would build them (fused
+    chain iteration), into a kernel-cache tree under WARP_FILAMENT_AOT_DIR (default .aotcache).
+    A machine without a GPU runs a job on the CPU device to prepare the cache that a GPU machine
+    then loads instead of compiling (25-35 s per module there; bench/gpu_session.sh).  Does
+    nothing when the variable is unset."""
+    arch = os.environ.get(AOT_ARCH_ENV)
+    if not arch:
+        return
+    import shutil
+    import tempfile
+
+    root = os.path.join(os.environ.get(AOT_DIR_ENV, ".aotcache"), wp.config.version)
+    fusable = variant["solver"] == "chain" and not (variant["free"] or variant["flow"] or variant["thermal"])
+    for fused in sorted({variant["fused"], True} if fusable else {variant["fused"]}):
+        k = K.build(**{**variant, "fused": fused})
+        with tempfile.TemporaryDirectory() as tmp:
+            for use_ptx in (False, True):
+                wp.compile_aot_module(k.advance.module, arch=int(arch), module_dir=tmp, use_ptx=use_ptx)
+            for name in os.listdir(tmp):
+                dest = os.path.join(root, name.split(".sm")[0].removesuffix(".meta").removesuffix(".cu"))
+                os.makedirs(dest, exist_ok=True)
+                shutil.move(os.path.join(tmp, name), os.path.join(dest, name))
+
+
 def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *,
              scheme: str = "bdf3", steps: int = 2000, first_step: float | None = None, growth_m: int | None = None,
              n_times: int = 11, log_times: int = 0, precision: str = "float64", device: str | None = None,
@@ -133,7 +165,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
              solver: str = "chain", protocol: str = "constant", protocol_time: float | None = None,
              forces: bool = True, ends: str = "driven", flow=None, kt: float = 0.0, noise_seeds=None,
-             contact=None, max_bytes: int | None = None,
+             contact=None, fused: bool | None = None, block_dim: int = 256, max_bytes: int | None = None,
              progress=None, chunk_steps: int = 250) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
@@ -145,7 +177,12 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     flow u = G x (None: off).  kt: temperature of the Brownian forces (0: off; bdf1 only);
     noise_seeds: (runs,) int seeds of each run's random stream.  contact: (range, strength) of the
     steric repulsion U = strength sum (range / d - 1)^2 between interior nodes and segments more than
-    one link away (None: off; dense solver only).  max_bytes: device memory the batch may use (default: 80 % of the
+    one link away (None: off; dense solver only).  fused: the chain solver's three-pass Newton
+    iteration (``kernels.filament.build``); None: on for CUDA devices (2.3x faster there, it halves
+    the memory traffic), off on the CPU (1.4x slower there: it computes more sines); measured in
+    docs/performance.md.
+    block_dim: CUDA threads per block of the stepping kernel (one thread per run).
+    max_bytes: device memory the batch may use (default: 80 % of the
     free memory); a larger batch is run as consecutive sub-batches with the same grid, which gives
     the same numbers (runs are independent).  progress(done_steps, total_steps) is called after each launch of at
     most chunk_steps steps.  Returns a BatchResult."""
@@ -201,12 +238,16 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     grid = make_grid(steps, first_step, m, n_times)
     cder, cpred, order = schemes.tables(scheme, grid)
     rec = record_steps(grid, n_times, log_times)
-    k = K.build(n, precision, reuse_jacobian=bool(reuse_jacobian), closed_jacobian=bool(closed_jacobian),
-                solver=solver, **switches)
+    if fused is None:
+        fused = device.startswith("cuda")
+    variant = dict(n=n, precision=precision, reuse_jacobian=bool(reuse_jacobian),
+                   closed_jacobian=bool(closed_jacobian), solver=solver, fused=bool(fused), **switches)
+    k = K.build(**variant)
+    precompile(variant)
     tables = dict(grid=grid, cder=cder, cpred=cpred, order=order, rec=rec,
                   dsp=drive.displacement(protocol, protocol_time, grid), spd=drive.speed(protocol, protocol_time, grid),
                   flow=gflow, kt=kt, contact=np.zeros(2) if contact is None else np.asarray(contact, dtype=np.float64),
-                  max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep)
+                  block_dim=int(block_dim), max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep)
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)
     fit = max(1, budget // bytes_per_run(n, len(rec), precision, solver, switches["contact"]))
     x1 = np.asarray(x1, dtype=np.float64)
@@ -220,7 +261,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     tau = grid[rec]
     info = {"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
             "protocol": protocol, "ends": ends, "first_step": first_step, "growth_m": m,
-            "contact": None if contact is None else [float(v) for v in contact]}
+            "contact": None if contact is None else [float(v) for v in contact], "fused": bool(fused)}
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
     q, f, st, nm = (np.concatenate([p[i] for p in parts]) for i in range(4))
@@ -291,7 +332,7 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
             begin = int(rec[j - 1])
             while begin < rec[j]:
                 end = min(int(rec[j]), begin + chunk_steps)
-                wp.launch(k.advance, dim=runs, inputs=[begin, end, tau_d, dsp_d, spd_d, x1d, xs, flw_d, S(tb["kt"]),
+                wp.launch(k.advance, dim=runs, block_dim=tb["block_dim"], inputs=[begin, end, tau_d, dsp_d, spd_d, x1d, xs, flw_d, S(tb["kt"]),
                                                        seeds_d, cder_d, cpred_d, order_d,
                                                        par["bu"], par["a"], par["clamp"], par["gamma"],
                                                        par["t_final"], g0, int(tb["max_newton"]), S(tb["newton_rtol"]),
