@@ -4,7 +4,7 @@
 # (part wp needs out/wp_refs.npz from bench/work_precision.py on the CPU, carried along)
 set -u
 OUT=${1:-out}; shift || true
-PARTS=${*:-"info thr cmp test thrn thrb thr32 fig6"}
+PARTS=${*:-"info thr demo test thrn thrb thr32 fig6"}
 mkdir -p "$OUT"
 export WARP_CACHE_PATH=/tmp/warpcache
 # kernels compiled ahead of time on a CPU machine (bench/aot_cache.sh), carried as aot.tar.xz
@@ -21,7 +21,7 @@ for part in $PARTS; do
     thr32) python3 bench/throughput.py --device cuda --solver chain chain-unfused dense --runs 10000 100000 --steps 200 --precision float32 --json "$OUT/thr_fp32.json" ;;
     demo) python3 -m warp_filament.cli run sweeps/demo.toml --out "$OUT/demo_cuda.h5" --device cuda 2>&1 | tail -1 ;;
     cmp)  python3 bench/compare_devices.py --runs 8 | tee "$OUT/compare.jsonl" ;;
-    test) python3 -m pytest -q -x tests/test_physics.py -k "end_positions" 2>&1 | tail -3 ;;
+    test) python3 -m pytest -q -x tests/test_physics.py -k "end_positions and cuda" 2>&1 | tail -3 ;;
     fig6) s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left.toml --out /tmp/fig6 --device cuda 2>&1 | tail -5
           echo "fig6 wall $(( $(date +%s) - s )) s"
           [ -f /tmp/fig6/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6/sweep.h5 --json "$OUT/fig6_summary.json" --png "$OUT/fig6_classes.png" | tail -45 ;;
