@@ -36,8 +36,8 @@ def main():
     p.add_argument("--json", default="out/contact_classes.json")
     p.add_argument("--png", default="out/contact_classes.png")
     args = p.parse_args()
-    n = 30
     base = Scene(bu=1.0, solver="dense")
+    n = base.n_segments
     contact = Scene(bu=1.0, solver="dense", contact_strength=1.0).contact
     th = np.cumsum(noise(base, np.arange(args.runs)), axis=1)
     bu = np.repeat(args.bu, args.runs)

@@ -19,8 +19,8 @@ for part in $PARTS; do
     thrn) python3 bench/throughput.py --device cuda --solver chain --n 10 30 100 200 --runs 100000 --steps 200 --json "$OUT/thr_n.json" ;;
     thrb) python3 bench/throughput.py --device cuda --solver chain --runs 1 100 1000 10000 100000 1000000 --steps 200 --json "$OUT/thr_batch.json" ;;
     thr32) python3 bench/throughput.py --device cuda --solver chain chain-unfused dense --runs 10000 100000 --steps 200 --precision float32 --json "$OUT/thr_fp32.json" ;;
+    # the device machine has no CPU compiler: compare here with bench/compare_devices.py --store demo_cuda.h5
     demo) python3 -m warp_filament.cli run sweeps/demo.toml --out "$OUT/demo_cuda.h5" --device cuda 2>&1 | tail -1 ;;
-    cmp)  python3 bench/compare_devices.py --runs 8 | tee "$OUT/compare.jsonl" ;;
     test) python3 -m pytest -q -x tests/test_physics.py -k "end_positions and cuda" 2>&1 | tail -3 ;;
     fig6) s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left.toml --out /tmp/fig6 --device cuda 2>&1 | tail -5
           echo "fig6 wall $(( $(date +%s) - s )) s"

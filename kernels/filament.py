@@ -1062,6 +1062,76 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         fs = drag(om, u1x, u1y, gam, cs, sn, fx, fy, tq, res, px, py, gf, r)
         return V4(-fs[0] - lx, -fs[1] - ly, lx, ly), ok
 
+    @wp.func
+    def newton_passes(refactor: bool, c0: S, ccr: S, lx: S, ly: S, gm: S, u1s: S, tx: S, ty: S, px: S, py: S,
+                      bxs: S, bys: S, srx: S, sry: S, gf: V4, th: wp.array2d(dtype=S), bvec: wp.array2d(dtype=S),
+                      om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
+                      fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
+                      dfx: wp.array2d(dtype=S), dfy: wp.array2d(dtype=S), dtq: wp.array2d(dtype=S),
+                      res: wp.array2d(dtype=S), x: wp.array2d(dtype=S), jac: wp.array3d(dtype=S),
+                      piv: wp.array2d(dtype=int), ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S), r: int):
+        """One Newton iteration in separate passes (every solver and effect; ``newton_sweep`` is the
+        fused form of the chain's): trig, drag, residual, constraint, (refactor) the Jacobian and its
+        factors, the solve, theta updated in place; the force (or free-end) correction is left in
+        x[n:n+2].  Returns (max |correction|, max |theta|, sum of the corrections, ok)."""
+        trig(th, cs, sn, r)
+        for i in range(n):
+            om[i, r] = c0 * th[i, r] + bvec[i, r]
+        v0x = u1s
+        v0y = S(0.0)
+        if wp.static(FREE):
+            v0x = c0 * px + bxs
+            v0y = c0 * py + bys
+        fsum = drag(om, v0x, v0y, gm, cs, sn, fx, fy, tq, res, px, py, gf, r)
+        if wp.static(CONTACT):
+            contact_gradient(cs, sn, ctc, cpar, r)
+        for i in range(n):
+            x[i, r] = -(res[i, r] + elastic_grad(th, ccr, i, r) - h * (-sn[i, r] * lx + cs[i, r] * ly))
+            if wp.static(THERMAL):
+                x[i, r] = x[i, r] + dtq[i, r]
+            if wp.static(CONTACT):
+                x[i, r] = x[i, r] - ctc[4, i, r]
+        if wp.static(FREE):
+            x[n, r] = -(fsum[0] + srx)    # total force on the filament vanishes
+            x[n + 1, r] = -(fsum[1] + sry)
+        else:
+            gv = constraint(cs, sn, th, r)
+            x[n, r] = gv[0] - tx          # x_{N+1} - x_1 = 1 - shortening: residual sign as G
+            x[n + 1, r] = -(gv[1] - ty)
+        ok = bool(True)
+        if refactor:
+            if wp.static(CHAIN):
+                ok = chain_factor(c0, one, one, ccr, lx, ly, gm, om, v0x, v0y, cs, sn, fx, fy,
+                                  dfx, dfy, jac, px, py, gf, r)
+            elif wp.static(CLOSED_D):
+                drag_jacobian(c0, gm, om, u1s, zero, cs, sn, fx, fy, dfx, dfy, tq, dtq, jac, r)
+            else:
+                drag_matrix(c0, gm, cs, sn, jac, r)
+                for l in range(n):
+                    drag_dtheta(om, u1s, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
+            if wp.static(not CHAIN):
+                add_stiffness(one, ccr, lx, ly, cs, sn, jac, r)
+                if wp.static(CONTACT):
+                    add_contact_hessian(cs, sn, ctc, cpar, jac, r)
+                ok = lu_factor(jac, piv, r)
+        dmax = S(0.0)
+        tmax = S(tiny)
+        dsum = S(0.0)          # NaN-propagating (wp.max drops a NaN operand)
+        if ok:
+            if wp.static(CHAIN):
+                chain_solve(jac, x, r)
+            else:
+                lu_solve(jac, piv, x, r)
+            for i in range(n):
+                th[i, r] = th[i, r] + x[i, r]
+                dmax = wp.max(dmax, wp.abs(x[i, r]))
+                tmax = wp.max(tmax, wp.abs(th[i, r]))
+                dsum = dsum + x[i, r]
+            if wp.static(FREE):
+                dmax = wp.max(dmax, wp.max(wp.abs(x[n, r]), wp.abs(x[n + 1, r])))
+            dsum = dsum + x[n, r] + x[n + 1, r]
+        return dmax, tmax, dsum, ok
+
     @wp.kernel
     def init(th: wp.array2d(dtype=S), x1: wp.array2d(dtype=S), xs: wp.array3d(dtype=S), flw: wp.array(dtype=S),
              spd: wp.array(dtype=S), bu: wp.array(dtype=S), a: wp.array(dtype=S),
@@ -1198,95 +1268,38 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             it = int(0)
             dprev = S(0.0)
             rate = S(1.0)
-            while it < max_newton and not converged and wp.static(FUSED):
-                dmax, tmax, dsum, lam2, ok = newton_sweep(it == 0 or rate > newton_keep or not wp.static(REUSE),
-                                                          c0, ccr, lx, ly, gm, u1s, tx, ty, th, bvec, jac, x, r)
+            while it < max_newton and not converged:
+                # simplified Newton: keep the step's factors while the corrections contract fast
+                # enough (carrying them to the next step was measured slower: more iterations)
+                refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
+                dmax = S(0.0)
+                tmax = S(tiny)
+                dsum = S(0.0)
+                ok = bool(True)
+                if wp.static(FUSED):
+                    dmax, tmax, dsum, lam2, ok = newton_sweep(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty,
+                                                              th, bvec, jac, x, r)
+                    lx = lam2[0]
+                    ly = lam2[1]
+                else:
+                    dmax, tmax, dsum, ok = newton_passes(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty, px, py, bxs,
+                                                         bys, srx, sry, gf, th, bvec, om, cs, sn, fx, fy, tq, dfx,
+                                                         dfy, dtq, res, x, jac, piv, ctc, cpar, r)
+                    if wp.static(FREE):
+                        px = px + x[n, r]
+                        py = py + x[n + 1, r]
+                    else:
+                        lx = lx + x[n, r]
+                        ly = ly + x[n + 1, r]
                 if not ok:
                     status[r] = SINGULAR
                     return
-                lx = lam2[0]
-                ly = lam2[1]
                 it = it + 1
                 if it > 1:
                     rate = dmax / wp.max(dprev, S(tiny))
                 dprev = dmax
                 if dmax <= newton_rtol * tmax:
                     converged = True
-                if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
-                    status[r] = NONFINITE
-                    return
-            while it < max_newton and not converged and wp.static(not FUSED):
-                trig(th, cs, sn, r)
-                for i in range(n):
-                    om[i, r] = c0 * th[i, r] + bvec[i, r]
-                v0x = u1s
-                v0y = S(0.0)
-                if wp.static(FREE):
-                    v0x = c0 * px + bxs
-                    v0y = c0 * py + bys
-                fsum = drag(om, v0x, v0y, gm, cs, sn, fx, fy, tq, res, px, py, gf, r)
-                if wp.static(CONTACT):
-                    contact_gradient(cs, sn, ctc, cpar, r)
-                for i in range(n):
-                    x[i, r] = -(res[i, r] + elastic_grad(th, ccr, i, r) - h * (-sn[i, r] * lx + cs[i, r] * ly))
-                    if wp.static(THERMAL):
-                        x[i, r] = x[i, r] + dtq[i, r]
-                    if wp.static(CONTACT):
-                        x[i, r] = x[i, r] - ctc[4, i, r]
-                if wp.static(FREE):
-                    x[n, r] = -(fsum[0] + srx)    # total force on the filament vanishes
-                    x[n + 1, r] = -(fsum[1] + sry)
-                else:
-                    gv = constraint(cs, sn, th, r)
-                    x[n, r] = gv[0] - tx          # x_{N+1} - x_1 = 1 - shortening: residual sign as G
-                    x[n + 1, r] = -(gv[1] - ty)
-                # simplified Newton: keep the step's factors while the corrections contract fast
-                # enough (carrying them to the next step was measured slower: more iterations)
-                if it == 0 or rate > newton_keep or not wp.static(REUSE):
-                    if wp.static(CHAIN):
-                        if not chain_factor(c0, one, one, ccr, lx, ly, gm, om, v0x, v0y, cs, sn, fx, fy,
-                                            dfx, dfy, jac, px, py, gf, r):
-                            status[r] = SINGULAR
-                            return
-                    elif wp.static(CLOSED_D):
-                        drag_jacobian(c0, gm, om, u1s, zero, cs, sn, fx, fy, dfx, dfy, tq, dtq, jac, r)
-                    else:
-                        drag_matrix(c0, gm, cs, sn, jac, r)
-                        for l in range(n):
-                            drag_dtheta(om, u1s, zero, gm, l, cs, sn, fx, fy, dfx, dfy, dtq, jac, r)
-                    if wp.static(not CHAIN):
-                        add_stiffness(one, ccr, lx, ly, cs, sn, jac, r)
-                        if wp.static(CONTACT):
-                            add_contact_hessian(cs, sn, ctc, cpar, jac, r)
-                        if not lu_factor(jac, piv, r):
-                            status[r] = SINGULAR
-                            return
-                if wp.static(CHAIN):
-                    chain_solve(jac, x, r)
-                else:
-                    lu_solve(jac, piv, x, r)
-                dmax = S(0.0)
-                tmax = S(tiny)
-                dsum = S(0.0)          # NaN-propagating (wp.max drops a NaN operand)
-                for i in range(n):
-                    th[i, r] = th[i, r] + x[i, r]
-                    dmax = wp.max(dmax, wp.abs(x[i, r]))
-                    tmax = wp.max(tmax, wp.abs(th[i, r]))
-                    dsum = dsum + x[i, r]
-                if wp.static(FREE):
-                    px = px + x[n, r]
-                    py = py + x[n + 1, r]
-                    dmax = wp.max(dmax, wp.max(wp.abs(x[n, r]), wp.abs(x[n + 1, r])))
-                else:
-                    lx = lx + x[n, r]
-                    ly = ly + x[n + 1, r]
-                it = it + 1
-                if it > 1:
-                    rate = dmax / wp.max(dprev, S(tiny))
-                dprev = dmax
-                if dmax <= newton_rtol * tmax:
-                    converged = True
-                dsum = dsum + x[n, r] + x[n + 1, r]
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
                     status[r] = NONFINITE
                     return

@@ -8,7 +8,7 @@ from warp_filament.classify import self_crossings
 from warp_filament.diagnostics import elastic_energy, nodes
 from warp_filament.effects import enabled
 from warp_filament.engine import simulate
-from warp_filament.reference import dissipation, rates, steric
+from warp_filament.reference import dissipation, pair_gaps, rates, steric
 from warp_filament.scene import Scene, SceneError, scene_from_dict
 
 N = 30
@@ -75,16 +75,5 @@ def test_interior_segments_never_cross_with_contact(bu, runs):
     r = simulate(th, x1, bu, 0.0, 0.0, 0.5, 0.9 / bu, contact=CONTACT, **kw)
     assert np.all(r.status == 0), r.status
     assert np.all(interior_crossings(r.q) == 0)
-    closest = min(min(np.linalg.norm(_gaps(nodes(qq)), axis=1).min() for qq in run) for run in r.q)
+    closest = min(np.linalg.norm(pair_gaps(nodes(qq))[3], axis=1).min() for run in r.q for qq in run)
     assert closest > 0.2 * CONTACT[0], closest
-
-
-def _gaps(x):
-    """Gap vectors of every steric pair of one polyline x (N+1, 2) (same pairs as the kernel)."""
-    from warp_filament.reference import contact_pairs
-
-    p, i = contact_pairs(len(x) - 1)
-    seg = x[i + 1] - x[i]
-    w = x[p] - x[i]
-    s = np.clip(np.einsum("kj,kj->k", w, seg) / np.einsum("kj,kj->k", seg, seg), 0.0, 1.0)
-    return w - s[:, None] * seg

@@ -17,6 +17,7 @@ passes on the CPU), chain-fused, chain-unfused (either, forced), dense.
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import time
 
@@ -74,7 +75,7 @@ def main(argv=None):
             simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.09, steps=20, growth_m=2, first_step=1e-3, n_times=2,
                      device=dev, precision=args.precision, solver=kind, fused=fused)  # compile / load the module
             start = None
-            for runs, bd in ((r_, b_) for r_ in args.runs for b_ in args.block_dim):
+            for runs, bd in itertools.product(args.runs, args.block_dim):
                 if scratch_gib(runs, n, solver, args.precision) > args.max_gib:
                     print(json.dumps(dict(solver=solver, n=n, runs=runs, skipped="scratch > --max-gib")))
                     continue

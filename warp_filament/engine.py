@@ -129,6 +129,7 @@ def memory_budget(device: str, fraction: float = 0.8) -> int:
 
 AOT_ARCH_ENV = "WARP_FILAMENT_AOT_ARCH"
 AOT_DIR_ENV = "WARP_FILAMENT_AOT_DIR"
+_precompiled: set = set()     # variants compiled ahead of time by this process
 
 
 def precompile(variant: dict) -> None:
@@ -140,8 +141,10 @@ def precompile(variant: dict) -> None:
     then loads instead of compiling (25-35 s per module there; bench/gpu_session.sh).  Does
     nothing when the variable is unset."""
     arch = os.environ.get(AOT_ARCH_ENV)
-    if not arch:
+    key = (arch, tuple(sorted(variant.items())))
+    if not arch or key in _precompiled:
         return
+    _precompiled.add(key)
     import shutil
     import tempfile
 
@@ -224,11 +227,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         c_range, c_strength = (float(v) for v in contact)
         if not (0.0 < c_range <= 1.0 / n and c_strength > 0.0):
             raise ValueError(f"contact: range must be in (0, 1/N = {1.0 / n:g}] and strength > 0, got {contact!r}")
-        if solver != "dense":
+        if solver != "dense":     # (so never with free ends, flow or noise: those need the chain)
             raise ValueError("contact needs integrator.solver = 'dense' (the steric forces couple distant links, "
                              "which the chain elimination cannot take)")
-        if switches["free"] or switches["flow"] or switches["thermal"]:
-            raise ValueError("contact cannot be combined with free ends, flow or thermal noise (chain-only effects)")
     if noise_seeds is None:
         noise_seeds = np.arange(runs)
     noise_seeds = np.asarray(noise_seeds, dtype=np.int64) % (2**31 - 1)

@@ -58,16 +58,20 @@ def contact_pairs(n: int):
     return p[keep], i[keep]
 
 
+def pair_gaps(nodes: np.ndarray):
+    """(p, i, s, gap) of every steric pair of one polyline nodes (n+1, 2): the closest point of
+    segment i to node p at the fraction s along it, gap (pairs, 2) from that point to the node."""
+    p, i = contact_pairs(len(nodes) - 1)
+    seg = nodes[i + 1] - nodes[i]
+    w = nodes[p] - nodes[i]
+    s = np.clip(np.einsum("kj,kj->k", w, seg) / np.einsum("kj,kj->k", seg, seg), 0.0, 1.0)
+    return p, i, s, w - s[:, None] * seg
+
+
 def steric(nodes: np.ndarray, reach: float, strength: float):
     """Steric energy U = strength sum (reach / d - 1)^2 over pairs closer than reach, and the node
     forces -dU/dx (n+1, 2): nodes (n+1, 2)."""
-    n = len(nodes) - 1
-    p, i = contact_pairs(n)
-    a, b = nodes[i], nodes[i + 1]
-    w = nodes[p] - a
-    seg = b - a
-    s = np.clip(np.einsum("kj,kj->k", w, seg) / np.einsum("kj,kj->k", seg, seg), 0.0, 1.0)
-    gap = w - s[:, None] * seg
+    p, i, s, gap = pair_gaps(nodes)
     d = np.linalg.norm(gap, axis=1)
     on = d < reach
     rho = d[on] / reach
