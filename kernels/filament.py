@@ -33,6 +33,67 @@ HISTORY = 6            # depth of the theta history ring (BDF up to order 5 + it
 SOLVERS = ("chain", "dense")
 
 
+# On-chip chain kernel (``storage="shared"``): per-thread scratch in dynamic shared memory, run
+# (lane) index fastest.  Per link: theta and the BDF history part b in the state precision (the S
+# section), and ONCHIP_FACTORS numbers in the factor precision (the F section): 13 elimination
+# factors and the back-substitution vector x (s2 = kh idd, ku = -kh and the 2x2 complement, kept
+# in registers, are not stored).  Warp's tile element assignment ends in a __syncthreads, so the scratch is reached
+# through the native accessors below on the kernel's dynamic shared memory, which an unused
+# shared tile of the same size makes Warp reserve; on the CPU device (one run at a time, serial)
+# the accessors use a static buffer instead.
+ONCHIP_STATE = 2
+ONCHIP_FACTORS = 14
+ONCHIP_SMEM_MAX = 227 * 1024          # opt-in shared memory per block on H100/H200 (sm_90)
+ONCHIP_BLOCKS = (256, 128, 96, 64, 32)          # block sizes tried, largest first
+_CPU_WORDS = 1 << 16                  # CPU buffer per accessor (elements): N up to ~2500
+
+_ACC_SNIPPET = """
+#if defined(__CUDA_ARCH__)
+    extern __shared__ __align__(16) char wpf_onchip_smem[];
+    T* p = reinterpret_cast<T*>(wpf_onchip_smem + boff) + (unsigned)slot * blockDim.x + threadIdx.x;
+#else
+    static T wpf_onchip_buf[%d];
+    T* p = wpf_onchip_buf + coff + slot;
+#endif
+    if (write) { *p = v; return v; }
+    return *p;
+""" % _CPU_WORDS
+
+
+@wp.func_native(_ACC_SNIPPET.replace("T*", "double*").replace("static T ", "static double ")
+                .replace("<T*>", "<double*>"))
+def onchip_f64(slot: int, boff: int, coff: int, v: wp.float64, write: int) -> wp.float64:
+    """Per-thread scratch element ``slot`` (float64): CUDA, shared memory at byte offset boff,
+    element (slot, threadIdx.x) of a [slot, lane] array; CPU, element coff + slot of a static
+    buffer.  write = 1 stores v (and returns it), 0 loads."""
+    ...
+
+
+@wp.func_native(_ACC_SNIPPET.replace("T*", "float*").replace("static T ", "static float ")
+                .replace("<T*>", "<float*>"))
+def onchip_f32(slot: int, boff: int, coff: int, v: wp.float32, write: int) -> wp.float32:
+    """``onchip_f64`` for float32 elements."""
+    ...
+
+
+def onchip_bytes(n: int, precision: str = "float64", factor_precision: str | None = None) -> int:
+    """Shared-memory bytes one run (thread) of the on-chip kernel holds."""
+    ws = 8 if precision == "float64" else 4
+    wf = 8 if (factor_precision or "float32") == "float64" and precision == "float64" else 4
+    return ONCHIP_STATE * n * ws + ONCHIP_FACTORS * n * wf
+
+
+def onchip_block(n: int, precision: str = "float64", factor_precision: str | None = None,
+                 smem_max: int = ONCHIP_SMEM_MAX) -> int:
+    """Largest block of ONCHIP_BLOCKS whose scratch fits ``smem_max`` bytes; 0: it does not fit
+    (the on-chip kernel falls back to the global-memory fused one)."""
+    per = onchip_bytes(n, precision, factor_precision)
+    for b in ONCHIP_BLOCKS:
+        if b * per <= smem_max:
+            return b
+    return 0
+
+
 def factor_shape(n: int, solver: str) -> tuple:
     """Shape (without the run axis) of the per-run factor storage ``jac`` of a solver."""
     return (16, max(n, 8)) if solver == "chain" else (n + 2, n + 2)
@@ -42,7 +103,8 @@ def factor_shape(n: int, solver: str) -> tuple:
 def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
           closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
           forces: bool = True, free: bool = False, flow: bool = False, thermal: bool = False,
-          contact: bool = False, fused: bool = False):
+          contact: bool = False, fused: bool = False, storage: str = "global",
+          factor_precision: str | None = None, block: int = 0, reuse_first: bool = False):
     """Kernels specialised for ``n`` segments, a precision and the clamp effect.
 
     Returns a namespace with ``init``, ``advance`` and ``record`` kernels.  ``clamp=False``
@@ -68,7 +130,31 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     Newton iteration is one ``newton_sweep`` (three passes over the links, nothing stored but the
     factors and the back-substitution vector) instead of trig + drag + residual + constraint +
     chain_factor + chain_solve + update (about half the memory traffic, some more transcendentals).
+    ``storage`` (fused chain only): "global" keeps the per-link vectors in global arrays; "shared"
+    (the on-chip kernel) keeps theta, the BDF history part, the back-substitution vector and the
+    factors of a run in dynamic shared memory for all the steps of a launch (the history ring stays
+    global), ``block`` runs per CUDA block (0: the largest of ONCHIP_BLOCKS that fits; the launch
+    must use ``k.block``), factors stored in ``factor_precision`` (None: float32, computed in the
+    state precision); where the scratch does not fit, the global fused kernel is built instead
+    (``k.storage`` says which).  ``reuse_first``: simplified Newton keeps the first factorisation at
+    iteration 2 too (the contraction rate is unknown there; without it iteration 2 refactors).
     """
+    if storage not in ("global", "shared"):
+        raise ValueError(f"storage must be 'global' or 'shared', got {storage!r}")
+    if storage == "shared":
+        fp = factor_precision or "float32"
+        fits = onchip_block(n, precision, fp) if block == 0 else (
+            block if block * onchip_bytes(n, precision, fp) <= ONCHIP_SMEM_MAX else 0)
+        fusable = solver == "chain" and not (free or flow or thermal)
+        same = dict(n=n, precision=precision, clamp=clamp, reuse_jacobian=reuse_jacobian,
+                    closed_jacobian=closed_jacobian, solver=solver, protocol=protocol, forces=forces, free=free,
+                    flow=flow, thermal=thermal, contact=contact, reuse_first=reuse_first)
+        if not fusable or fits == 0:         # fallback: the global-memory (fused) kernel
+            return build(**same, fused=fusable or fused)
+        if (fits, fp, fused) != (block, factor_precision, True):
+            return build(**same, fused=True, storage="shared", factor_precision=fp, block=fits)
+    else:
+        factor_precision, block = None, 0
     if (free or flow or thermal) and solver != "chain":
         raise ValueError("free ends, background flow and thermal noise need solver = 'chain'")
     if contact and solver != "dense":
@@ -102,6 +188,20 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
     CROSSED = STATUS_CROSSED
     FUSED = fused and CHAIN and not (FREE or FLOW or THERMAL)   # three-pass Newton iteration (newton_sweep)
+    REUSE_FIRST = reuse_first
+    UNIQUE = {"enable_backward": False}    # each kernel in its own module, named by its content hash
+    ONCHIP = storage == "shared"
+    if ONCHIP:
+        FP = factor_precision
+        F = wp.float64 if (precision == "float64" and FP == "float64") else wp.float32
+        ACC_S = onchip_f64 if precision == "float64" else onchip_f32
+        ACC_F = onchip_f64 if F == wp.float64 else onchip_f32
+        B = block
+        NS = ONCHIP_STATE * n                  # S-section slots: theta, b
+        BOFF = NS * B * (8 if precision == "float64" else 4)     # F section's byte offset (CUDA)
+        COFF = NS if ACC_F is ACC_S else 0      # its element offset in the CPU buffer
+        WORDS = (BOFF + ONCHIP_FACTORS * n * B * (8 if F == wp.float64 else 4) + 7) // 8
+        assert NS + ONCHIP_FACTORS * n <= _CPU_WORDS
 
     @wp.func
     def trig(th: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), r: int):
@@ -454,6 +554,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         uy: S
         gvx: S
         gvy: S
+        wx: S
+        wy: S
         ok: int
 
     @wp.func
@@ -469,10 +571,11 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         return st
 
     @wp.func
-    def eliminate_link(st: Chain, k: int, tx: S, ty: S, w: S, vtk: S, vnk: S, qx: S, qy: S,
-                       c0: S, dcoef: S, kh: S, kcc: S, gam: S, gf: V4, cf: wp.array3d(dtype=S), r: int):
-        """One link of ``chain_factor``: link k's factor numbers into cf[:, k]; returns the state for
-        link k-1.  (tx, ty): its tangent, w its angular rate, (vtk, vnk) the velocity of node k
+    def eliminate(st: Chain, k: int, tx: S, ty: S, w: S, vtk: S, vnk: S, qx: S, qy: S,
+                  c0: S, dcoef: S, kh: S, kcc: S, gam: S, gf: V4):
+        """One link of ``chain_factor``: returns the state for link k-1, whose fields (idd, s0..s2,
+        ux, uy, gvx, gvy, q0, q1, wx, wy) are link k's factor numbers (``eliminate_link`` stores
+        them).  (tx, ty): its tangent, w its angular rate, (vtk, vnk) the velocity of node k
         relative to the flow in (t, n), (qx, qy) lam plus the drag forces of the links beyond k;
         kh = kel / h, kcc = kel * C."""
         h2 = h * h
@@ -569,21 +672,33 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         out.uy = uy
         out.gvx = gvx
         out.gvy = gvy
+        out.wx = wx
+        out.wy = wy
         out.ok = st.ok
-        cf[0, k, r] = idd
-        cf[1, k, r] = s0
-        cf[2, k, r] = s1
-        cf[3, k, r] = s2
-        cf[4, k, r] = ux
-        cf[5, k, r] = uy
-        cf[6, k, r] = gvx
-        cf[7, k, r] = gvy
-        cf[8, k, r] = q0
-        cf[9, k, r] = q1
-        cf[10, k, r] = wx
-        cf[11, k, r] = wy
-        cf[12, k, r] = h * nx
-        cf[13, k, r] = h * ny
+        return out
+
+    @wp.func
+    def eliminate_link(st: Chain, k: int, tx: S, ty: S, w: S, vtk: S, vnk: S, qx: S, qy: S,
+                       c0: S, dcoef: S, kh: S, kcc: S, gam: S, gf: V4, cf: wp.array3d(dtype=S), r: int):
+        """``eliminate`` with link k's factor numbers stored into cf[:, k]."""
+        out = eliminate(st, k, tx, ty, w, vtk, vnk, qx, qy, c0, dcoef, kh, kcc, gam, gf)
+        ku = S(0.0)
+        if k < n - 1:
+            ku = -kh
+        cf[0, k, r] = out.idd
+        cf[1, k, r] = out.s0
+        cf[2, k, r] = out.s1
+        cf[3, k, r] = out.s2
+        cf[4, k, r] = out.ux
+        cf[5, k, r] = out.uy
+        cf[6, k, r] = out.gvx
+        cf[7, k, r] = out.gvy
+        cf[8, k, r] = out.q0
+        cf[9, k, r] = out.q1
+        cf[10, k, r] = out.wx
+        cf[11, k, r] = out.wy
+        cf[12, k, r] = -h * ty
+        cf[13, k, r] = h * tx
         cf[14, k, r] = ku
         return out
 
@@ -1132,7 +1247,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             dsum = dsum + x[n, r] + x[n + 1, r]
         return dmax, tmax, dsum, ok
 
-    @wp.kernel
+    @wp.kernel(module="unique", module_options=UNIQUE)
     def init(th: wp.array2d(dtype=S), x1: wp.array2d(dtype=S), xs: wp.array3d(dtype=S), flw: wp.array(dtype=S),
              spd: wp.array(dtype=S), bu: wp.array(dtype=S), a: wp.array(dtype=S),
              cc: wp.array(dtype=S), gam: wp.array(dtype=S), lam: wp.array3d(dtype=S), g0: wp.array2d(dtype=S),
@@ -1163,7 +1278,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         if not ok:
             status[r] = SINGULAR
 
-    @wp.kernel
+    @wp.kernel(module="unique", module_options=UNIQUE)
     def advance(step_begin: int, step_end: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S), spd: wp.array(dtype=S),
                 x1: wp.array2d(dtype=S), xs: wp.array3d(dtype=S), flw: wp.array(dtype=S), kt: S,
                 rseed: wp.array(dtype=int),
@@ -1268,6 +1383,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             it = int(0)
             dprev = S(0.0)
             rate = S(1.0)
+            if wp.static(REUSE_FIRST):
+                rate = zero
             while it < max_newton and not converged:
                 # simplified Newton: keep the step's factors while the corrections contract fast
                 # enough (carrying them to the next step was measured slower: more iterations)
@@ -1320,7 +1437,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 xs[slot, 0, r] = px
                 xs[slot, 1, r] = py
 
-    @wp.kernel
+    @wp.kernel(module="unique", module_options=UNIQUE)
     def record(step: int, slot_out: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S), spd: wp.array(dtype=S),
                bu: wp.array(dtype=S), a: wp.array(dtype=S),
                cc: wp.array(dtype=S), gam: wp.array(dtype=S), tfin: wp.array(dtype=S), x1: wp.array2d(dtype=S),
@@ -1369,9 +1486,237 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             for i in range(4):
                 f_out[r, slot_out, i] = S(wp.nan)
 
+    if ONCHIP:
+        @wp.func
+        def sget(slot: int):
+            return wp.static(ACC_S)(slot, 0, 0, zero, 0)
+
+        @wp.func
+        def sset(slot: int, v: S):
+            wp.static(ACC_S)(slot, 0, 0, v, 1)
+
+        @wp.func
+        def fget(c: int, k: int):
+            return S(wp.static(ACC_F)(c * n + k, BOFF, COFF, F(0.0), 0))
+
+        @wp.func
+        def fset(c: int, k: int, v: S):
+            wp.static(ACC_F)(c * n + k, BOFF, COFF, F(v), 1)
+
+        @wp.func
+        def newton_onchip(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S, cm: V4):
+            """``newton_sweep`` on the on-chip scratch: theta in slots 0..n-1, b in n..2n-1; the
+            factors (idd, s0, s1, ux, uy, gvx, gvy, q0, q1, wx, wy, h nx, h ny) and x in the F section; the 2x2 complement cm in registers (returned, refreshed when ``refactor``).
+            Returns (max |d theta|, max |theta|, sum of the corrections, lam + d lam, ok, cm)."""
+            h2 = h * h
+            kh = one / h
+            vx = u1x
+            vy = S(0.0)
+            sx = S(0.0)
+            sy = S(0.0)
+            for i in range(n):
+                t = sget(i)
+                q = wp.sin(half * t)
+                sv = two * q * wp.cos(half * t)
+                w = c0 * t + sget(n + i)
+                vx = vx - h * w * sv
+                vy = vy + h * w * (one - two * q * q)
+                sx = sx + two * q * q
+                sy = sy + sv
+            gf = V4(zero, zero, zero, zero)
+            st = chain_start()
+            qx = lx
+            qy = ly
+            ps = S(0.0)
+            phx = S(0.0)
+            phy = S(0.0)
+            gx = S(0.0)
+            gy = S(0.0)
+            tk = sget(n - 1)
+            tnext = S(0.0)
+            for j in range(n):
+                k = n - 1 - j
+                q = wp.sin(half * tk)
+                sv = two * q * wp.cos(half * tk)
+                c = one - two * q * q
+                w = c0 * tk + sget(n + k)
+                vx = vx + h * w * sv
+                vy = vy - h * w * c
+                vt = vx * c + vy * sv
+                vn = -vx * sv + vy * c
+                fx = -h * (gam * vt * c - vn * sv) + half * h2 * w * sv
+                fy = -h * (gam * vt * sv + vn * c) - half * h2 * w * c
+                tprev = S(0.0)
+                eg = S(0.0)
+                if k > 0:
+                    tprev = sget(k - 1)
+                    eg = (tk - tprev) * kh
+                if k < n - 1:
+                    eg = eg - (tnext - tk) * kh
+                if wp.static(CLAMP):
+                    if k == 0:
+                        eg = eg + cc * tk
+                xk = -half * h2 * vn - third * h2 * h * w + h * (-sv * qx + c * qy) - eg
+                ku = S(0.0)
+                if k < n - 1:
+                    ku = -kh
+                if refactor:
+                    st = eliminate(st, k, c, sv, w, vt, vn, qx, qy, c0, one, kh, cc, gam, gf)
+                    fset(0, k, st.idd)
+                    fset(1, k, st.s0)
+                    fset(2, k, st.s1)
+                    fset(3, k, st.ux)
+                    fset(4, k, st.uy)
+                    fset(5, k, st.gvx)
+                    fset(6, k, st.gvy)
+                    fset(7, k, st.q0)
+                    fset(8, k, st.q1)
+                    fset(9, k, st.wx)
+                    fset(10, k, st.wy)
+                    fset(11, k, -h * sv)
+                    fset(12, k, h * c)
+                    ps = (xk - ku * ps - h * sv * phx + h * c * phy) * st.idd
+                    phx = phx + st.ux * ps
+                    phy = phy + st.uy * ps
+                    gx = gx + st.gvx * ps
+                    gy = gy + st.gvy * ps
+                else:
+                    ps = (xk - ku * ps + fget(11, k) * phx + fget(12, k) * phy) * fget(0, k)
+                    phx = phx + fget(3, k) * ps
+                    phy = phy + fget(4, k) * ps
+                    gx = gx + fget(5, k) * ps
+                    gy = gy + fget(6, k) * ps
+                fset(13, k, ps)
+                qx = qx + fx
+                qy = qy + fy
+                tnext = tk
+                tk = tprev
+            ok = bool(True)
+            cmat = cm
+            if refactor:
+                ok = st.ok == 1 and st.c00 * st.c11 - st.c01 * st.c10 != zero
+                cmat = V4(st.c00, st.c01, st.c10, st.c11)
+            bx = h * sx - tgx - gx
+            by = -(h * sy - tgy) - gy
+            det = cmat[0] * cmat[3] - cmat[1] * cmat[2]
+            dlx = (cmat[3] * bx - cmat[1] * by) / det
+            dly = (cmat[0] * by - cmat[2] * bx) / det
+            dvx = S(0.0)
+            dvy = S(0.0)
+            ep = S(0.0)
+            dmax = S(0.0)
+            tmax = S(tiny)
+            dsum = S(0.0)           # NaN-propagating (wp.max drops a NaN operand)
+            for k in range(n):
+                idd = fget(0, k)
+                s2 = S(0.0)
+                if k > 0:
+                    s2 = kh * idd
+                e = fget(1, k) * dvx + fget(2, k) * dvy + s2 * ep + fget(13, k) \
+                    + fget(7, k) * dlx + fget(8, k) * dly
+                dvx = dvx + fget(9, k) * e
+                dvy = dvy + fget(10, k) * e
+                ep = e
+                tn = sget(k) + e
+                sset(k, tn)
+                dmax = wp.max(dmax, wp.abs(e))
+                tmax = wp.max(tmax, wp.abs(tn))
+                dsum = dsum + e
+            return dmax, tmax, dsum + dlx + dly, V2(lx + dlx, ly + dly), ok, cmat
+
+        @wp.kernel(module="unique", module_options={**UNIQUE, "block_dim": B})
+        def advance_onchip(step_begin: int, step_end: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S),
+                           spd: wp.array(dtype=S), x1: wp.array2d(dtype=S), xs: wp.array3d(dtype=S),
+                           flw: wp.array(dtype=S), kt: S, rseed: wp.array(dtype=int),
+                           cder: wp.array2d(dtype=S), cpred: wp.array2d(dtype=S), order: wp.array(dtype=int),
+                           bu: wp.array(dtype=S), a: wp.array(dtype=S), cc: wp.array(dtype=S),
+                           gam: wp.array(dtype=S), tfin: wp.array(dtype=S), g0: wp.array2d(dtype=S),
+                           max_newton: int, newton_rtol: S, newton_keep: S,
+                           th: wp.array2d(dtype=S), hist: wp.array3d(dtype=S), lam: wp.array3d(dtype=S),
+                           status: wp.array(dtype=int), iters: wp.array(dtype=int),
+                           om: wp.array2d(dtype=S), bvec: wp.array2d(dtype=S), cs: wp.array2d(dtype=S),
+                           sn: wp.array2d(dtype=S), fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S),
+                           tq: wp.array2d(dtype=S), dfx: wp.array2d(dtype=S), dfy: wp.array2d(dtype=S),
+                           dtq: wp.array2d(dtype=S), res: wp.array2d(dtype=S), x: wp.array2d(dtype=S),
+                           jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), ctc: wp.array3d(dtype=S),
+                           cpar: wp.array(dtype=S)):
+            """``advance`` (fused chain, the paper's physics) with a run's per-link working set in
+            on-chip scratch for all the steps of the launch; same arguments as ``advance`` (the
+            global scratch arrays are not touched; the history ring and lam stay global).  Launch
+            with block_dim = k.block."""
+            reserve = wp.tile_empty(shape=(WORDS,), dtype=wp.float64, storage="shared")   # noqa: F841
+            r = wp.tid()
+            if status[r] != OK:
+                return
+            T = tfin[r]
+            b = bu[r]
+            gm = gam[r]
+            ccr = cc[r]
+            u1x = (one - a[r]) * b
+            for s in range(step_begin, step_end):
+                k = order[s]
+                c0 = cder[s, 0] / T
+                for i in range(n):
+                    p = S(0.0)
+                    q = S(0.0)
+                    for j in range(k):
+                        slot = (s - j) % H
+                        p = p + cpred[s, j] * hist[slot, i, r]
+                        q = q + cder[s, j + 1] * hist[slot, i, r]
+                    sset(i, p)
+                    sset(n + i, q / T)
+                lx = S(0.0)
+                ly = S(0.0)
+                for j in range(k):
+                    slot = (s - j) % H
+                    lx = lx + cpred[s, j] * lam[slot, 0, r]
+                    ly = ly + cpred[s, j] * lam[slot, 1, r]
+                tx = g0[0, r] + two * b * T * tau[s + 1]
+                u1s = u1x
+                if wp.static(PROT):
+                    tx = g0[0, r] + two * b * T * dsp[s + 1]
+                    u1s = u1x * spd[s + 1]
+                ty = g0[1, r]
+                converged = bool(False)
+                it = int(0)
+                dprev = S(0.0)
+                rate = S(1.0)
+                if wp.static(REUSE_FIRST):
+                    rate = zero
+                cm = V4(zero, zero, zero, zero)
+                while it < max_newton and not converged:
+                    refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
+                    dmax, tmax, dsum, lam2, ok, cm = newton_onchip(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty, cm)
+                    lx = lam2[0]
+                    ly = lam2[1]
+                    if not ok:
+                        status[r] = SINGULAR
+                        return
+                    it = it + 1
+                    if it > 1:
+                        rate = dmax / wp.max(dprev, S(tiny))
+                    dprev = dmax
+                    if dmax <= newton_rtol * tmax:
+                        converged = True
+                    if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
+                        status[r] = NONFINITE
+                        return
+                iters[r] = wp.max(iters[r], it)
+                if not converged:
+                    status[r] = NEWTON
+                    return
+                slot = (s + 1) % H
+                for i in range(n):
+                    hist[slot, i, r] = sget(i)
+                lam[slot, 0, r] = lx
+                lam[slot, 1, r] = ly
+
     class Kernels:
         pass
 
     k = Kernels()
     k.init, k.advance, k.record, k.scalar, k.n, k.contact = init, advance, record, S, n, CONTACT
+    k.storage, k.block = storage, block
+    if ONCHIP:
+        k.advance = advance_onchip
     return k

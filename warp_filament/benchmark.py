@@ -11,8 +11,14 @@ step is a typical post-onset step; the first launch of each module (compilation)
 Prints one JSON line per (solver, N, batch): wall time, filament-steps/s, Newton iterations.
 Batches whose scratch would exceed --max-gib are skipped (the dense solver holds (N+2)^2 numbers
 per run).  With several N it also prints the fitted exponent of cost per filament-step vs N.
-Solver names: chain (the device's default Newton iteration: fused three-pass on CUDA, separate
-passes on the CPU), chain-fused, chain-unfused (either, forced), dense.
+Solver names: chain (the device's default Newton iteration: on CUDA the on-chip kernel where it
+is chosen automatically, else fused three-pass; separate passes on the CPU), chain-fused,
+chain-unfused (either, forced, global memory), chain-onchip (fused iteration with the per-link
+working set in shared memory, factors stored in float32, first factorisation reused at iteration
+2; falls back to chain-fused where it does not fit), chain-onchip-f64 (factors in float64, no
+reuse: the same iterates as chain-fused), chain-onchip-nr (float32 factors, iteration 2 refactors),
+chain-fused-r1 (global fused with the first factorisation reused), dense.  On-chip solvers use
+their own block size unless --block-dim is given.
 """
 from __future__ import annotations
 
@@ -28,7 +34,15 @@ from .engine import simulate
 
 
 SOLVERS = {"chain": ("chain", None), "chain-fused": ("chain", True), "chain-unfused": ("chain", False),
-           "dense": ("dense", None)}
+           "dense": ("dense", None), "chain-onchip": ("chain", True), "chain-onchip-f64": ("chain", True),
+           "chain-onchip-nr": ("chain", True), "chain-fused-r1": ("chain", True)}
+# simulate() keywords per solver name (storage: None = the engine's automatic choice)
+SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=False),
+             "chain-unfused": dict(storage="global", reuse_first=False), "dense": dict(storage="global"),
+             "chain-onchip": dict(storage="shared", reuse_first=True),
+             "chain-onchip-f64": dict(storage="shared", factor_precision="float64", reuse_first=False),
+             "chain-onchip-nr": dict(storage="shared", reuse_first=False),
+             "chain-fused-r1": dict(storage="global", reuse_first=True)}
 
 
 def state(runs, n, seed=0):
@@ -59,7 +73,8 @@ def main(argv=None):
     p.add_argument("--solver", nargs="+", default=["chain", "dense"], choices=sorted(SOLVERS))
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--precision", default="float64")
-    p.add_argument("--block-dim", type=int, nargs="+", default=[256], help="CUDA threads per block")
+    p.add_argument("--block-dim", type=int, nargs="+", default=[0],
+                   help="CUDA threads per block (0: the solver's default, 256 for global-memory kernels)")
     p.add_argument("--max-gib", type=float, default=24.0)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
@@ -72,8 +87,10 @@ def main(argv=None):
         kind, fused = SOLVERS[solver]
         for n in args.n:
             th, x1 = state(8, n)
-            simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.09, steps=20, growth_m=2, first_step=1e-3, n_times=2,
-                     device=dev, precision=args.precision, solver=kind, fused=fused)  # compile / load the module
+            skw = SOLVER_KW[solver]
+            for bd in args.block_dim:          # compile / load the modules
+                simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.09, steps=20, growth_m=2, first_step=1e-3, n_times=2,
+                         device=dev, precision=args.precision, solver=kind, fused=fused, block_dim=bd or None, **skw)
             start = None
             for runs, bd in itertools.product(args.runs, args.block_dim):
                 if scratch_gib(runs, n, solver, args.precision) > args.max_gib:
@@ -87,10 +104,12 @@ def main(argv=None):
                 t0 = time.perf_counter()
                 r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, steps=args.steps, growth_m=2,
                              first_step=0.5 / args.steps, n_times=max(2, args.steps // 100 + 1), device=dev,
-                             precision=args.precision, solver=kind, fused=fused, block_dim=bd)
+                             precision=args.precision, solver=kind, fused=fused, block_dim=bd or None, **skw)
                 wall = time.perf_counter() - t0
                 steps = r.info["steps_total"]
-                row = dict(device=name, solver=solver, fused=r.info["fused"], block_dim=bd, runs=runs, n=n, precision=args.precision, steps=steps,
+                row = dict(device=name, solver=solver, fused=r.info["fused"], storage=r.info["storage"],
+                           reuse_first=r.info["reuse_first"], block_dim=r.info["block_dim"], runs=runs, n=n,
+                           precision=args.precision, steps=steps,
                            wall_s=wall, kernel_s=r.wall_s, filament_steps_per_s=runs * steps / r.wall_s,
                            newton_max=int(r.newton_max.max()), failed=int(np.count_nonzero(r.status)))
                 rows.append(row)
@@ -98,7 +117,7 @@ def main(argv=None):
     for solver in args.solver:
         big = max(args.runs)
         pts = [(r["n"], 1.0 / r["filament_steps_per_s"]) for r in rows
-               if r["solver"] == solver and r["runs"] == big and r["block_dim"] == args.block_dim[0]]
+               if r["solver"] == solver and r["runs"] == big]
         if len(pts) >= 2:
             slope = np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0]
             print(json.dumps(dict(solver=solver, runs=big, cost_vs_n_exponent=float(slope))))

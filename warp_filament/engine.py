@@ -127,6 +127,16 @@ def memory_budget(device: str, fraction: float = 0.8) -> int:
     return 8 << 30
 
 
+ONCHIP_AUTO_NMAX = 100       # on-chip kernel chosen automatically up to this N (docs/performance.md)
+
+
+def onchip_auto(n: int, precision: str, solver: str, switches: dict) -> bool:
+    """Whether ``simulate`` picks the on-chip kernel (storage None on CUDA): the fused chain's
+    physics, scratch that fits a block of shared memory, and N where it was measured faster."""
+    fusable = solver == "chain" and not (switches["free"] or switches["flow"] or switches["thermal"])
+    return fusable and n <= ONCHIP_AUTO_NMAX and K.onchip_block(n, precision) > 0
+
+
 AOT_ARCH_ENV = "WARP_FILAMENT_AOT_ARCH"
 AOT_DIR_ENV = "WARP_FILAMENT_AOT_DIR"
 _precompiled: set = set()     # variants compiled ahead of time by this process
@@ -150,11 +160,17 @@ def precompile(variant: dict) -> None:
 
     root = os.path.join(os.environ.get(AOT_DIR_ENV, ".aotcache"), wp.config.version)
     fusable = variant["solver"] == "chain" and not (variant["free"] or variant["flow"] or variant["thermal"])
-    for fused in sorted({variant["fused"], True} if fusable else {variant["fused"]}):
-        k = K.build(**{**variant, "fused": fused})
+    todo = [{**variant, "fused": fused} for fused in sorted({variant["fused"], True} if fusable else {variant["fused"]})]
+    if variant.get("storage") is None and onchip_auto(variant["n"], variant["precision"], variant["solver"], variant):
+        todo.append({**variant, "fused": True, "storage": "shared", "reuse_first": True})   # CUDA's automatic choice
+    modules = []
+    for v in todo:
+        k = K.build(**v)
+        modules += [m for m in (k.init.module, k.advance.module, k.record.module) if m not in modules]
+    for mod in modules:
         with tempfile.TemporaryDirectory() as tmp:
             for use_ptx in (False, True):
-                wp.compile_aot_module(k.advance.module, arch=int(arch), module_dir=tmp, use_ptx=use_ptx)
+                wp.compile_aot_module(mod, arch=int(arch), module_dir=tmp, use_ptx=use_ptx)
             for name in os.listdir(tmp):
                 dest = os.path.join(root, name.split(".sm")[0].removesuffix(".meta").removesuffix(".cu"))
                 os.makedirs(dest, exist_ok=True)
@@ -168,8 +184,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
              solver: str = "chain", protocol: str = "constant", protocol_time: float | None = None,
              forces: bool = True, ends: str = "driven", flow=None, kt: float = 0.0, noise_seeds=None,
-             contact=None, fused: bool | None = None, block_dim: int = 256, max_bytes: int | None = None,
-             progress=None, chunk_steps: int = 250) -> BatchResult:
+             contact=None, fused: bool | None = None, block_dim: int | None = None, max_bytes: int | None = None,
+             progress=None, chunk_steps: int = 250, storage: str | None = None,
+             factor_precision: str | None = None, reuse_first: bool | None = None) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
     compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
@@ -184,7 +201,14 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     iteration (``kernels.filament.build``); None: on for CUDA devices (2.3x faster there, it halves
     the memory traffic), off on the CPU (1.4x slower there: it computes more sines); measured in
     docs/performance.md.
-    block_dim: CUDA threads per block of the stepping kernel (one thread per run).
+    block_dim: CUDA threads per block of the stepping kernel (one thread per run; None: 256, or the
+    on-chip kernel's own choice).  storage: "shared" runs the fused chain iteration on chip
+    (``kernels.filament.build``: per-run scratch in shared memory, factors in factor_precision,
+    default float32), "global" in global memory; None: "shared" on CUDA where
+    ``engine.onchip_auto`` says it fits and is faster, else "global" (where it does not fit, "shared"
+    falls back to the global fused kernel; ``info["storage"]`` says what ran).  reuse_first:
+    simplified Newton keeps the first factorisation at iteration 2 as well (None: on with the
+    on-chip kernel).
     max_bytes: device memory the batch may use (default: 80 % of the
     free memory); a larger batch is run as consecutive sub-batches with the same grid, which gives
     the same numbers (runs are independent).  progress(done_steps, total_steps) is called after each launch of at
@@ -241,10 +265,18 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     rec = record_steps(grid, n_times, log_times)
     if fused is None:
         fused = device.startswith("cuda")
+    if storage is None:
+        storage = "shared" if device.startswith("cuda") and onchip_auto(n, precision, solver, switches) else "global"
+    if reuse_first is None:
+        reuse_first = storage == "shared"
     variant = dict(n=n, precision=precision, reuse_jacobian=bool(reuse_jacobian),
                    closed_jacobian=bool(closed_jacobian), solver=solver, fused=bool(fused), **switches)
+    if storage != "global" or reuse_first:
+        variant.update(storage=storage, factor_precision=factor_precision, reuse_first=bool(reuse_first),
+                       block=int(block_dim or 0) if storage == "shared" else 0)
     k = K.build(**variant)
     precompile(variant)
+    block_dim = k.block or block_dim or 256
     tables = dict(grid=grid, cder=cder, cpred=cpred, order=order, rec=rec,
                   dsp=drive.displacement(protocol, protocol_time, grid), spd=drive.speed(protocol, protocol_time, grid),
                   flow=gflow, kt=kt, contact=np.zeros(2) if contact is None else np.asarray(contact, dtype=np.float64),
@@ -262,7 +294,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     tau = grid[rec]
     info = {"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
             "protocol": protocol, "ends": ends, "first_step": first_step, "growth_m": m,
-            "contact": None if contact is None else [float(v) for v in contact], "fused": bool(fused)}
+            "contact": None if contact is None else [float(v) for v in contact], "fused": bool(fused),
+            "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_first)}
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
     q, f, st, nm = (np.concatenate([p[i] for p in parts]) for i in range(4))

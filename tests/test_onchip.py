@@ -1,0 +1,68 @@
+"""The on-chip chain kernel (``storage="shared"``: per-run scratch in shared memory on CUDA, a
+static buffer on the CPU device) against the chain and the dense LU on the same states."""
+import numpy as np
+import pytest
+
+from conftest import noise_state
+from kernels import filament as K
+from warp_filament.engine import simulate
+
+
+def nodes(q):
+    """Node positions (runs, times, N+1, 2) from records (x_1, y_1, theta_1, alpha_2..alpha_N)."""
+    n = q.shape[-1] - 2
+    th = np.cumsum(q[..., 2:], axis=-1)
+    z = np.zeros(q.shape[:-1] + (1,))
+    x = q[..., :1] + np.concatenate([z, np.cumsum(np.cos(th), -1) / n], -1)
+    y = q[..., 1:2] + np.concatenate([z, np.cumsum(np.sin(th), -1) / n], -1)
+    return np.stack([x, y], -1)
+
+
+def batch(n, runs=3):
+    """``runs`` paper-noise states with their own (Bu, a, C)."""
+    th = np.concatenate([noise_state(n=n, seed=s)[0] for s in range(runs)])
+    return th, np.zeros((runs, 2)), np.array([10.0, 30.0, 3.0][:runs]), np.array([0.3, 0.0, 1.0][:runs]), \
+        np.array([1.0, 100.0, 0.0][:runs])
+
+
+@pytest.mark.parametrize("reuse, clamp, protocol", [(True, True, "ramp"), (False, False, "constant")])
+def test_onchip_matches_chain_and_dense(reuse, clamp, protocol):
+    """N = 3 from the paper's noise through buckling: the on-chip kernel with float32 factors and
+    the first factorisation reused (the CUDA default), and with float64 factors (the fused chain's
+    arithmetic), give the node positions of the chain (separate passes) and of the dense LU to
+    1e-9 L, with simplified and with full Newton, with and without the clamp and a drive protocol."""
+    n = 3
+    th, x1, bu, a, c = batch(n)
+    kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=clamp, reuse_jacobian=reuse,
+              protocol=protocol, protocol_time=0.3 if protocol != "constant" else None)
+    t_end = 0.9 / bu
+    d = simulate(th, x1, bu, a, c, 0.5, t_end, solver="dense", **kw)
+    k = simulate(th, x1, bu, a, c, 0.5, t_end, solver="chain", **kw)
+    o32 = simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", **kw)
+    o64 = simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", factor_precision="float64", reuse_first=False,
+                   **kw)
+    for r in (d, k, o32, o64):
+        assert np.all(r.status == 0), r.status
+    assert o32.info["storage"] == o64.info["storage"] == "shared" and k.info["storage"] == "global"
+    pk = nodes(k.q)
+    for r in (d, o32, o64):
+        assert np.abs(nodes(r.q) - pk).max() < 1e-9
+    assert np.abs(nodes(o32.q) - nodes(d.q)).max() < 1e-9
+    if not reuse:                 # full Newton: the same matrix at every iterate, the same counts
+        np.testing.assert_array_equal(o64.newton_max, k.newton_max)
+    np.testing.assert_allclose(o64.forces, k.forces, rtol=1e-9, atol=1e-9 * np.abs(k.forces).max())
+
+
+def test_onchip_large_n_and_fallback():
+    """N = 90 still fits a 32-run block (float32 factors) and matches the fused chain to 1e-9 L
+    after buckling; N = 200 does not fit and falls back to the global fused kernel (same results)."""
+    assert K.onchip_block(90) == 32 and K.onchip_block(200) == 0
+    assert K.build(200, storage="shared").storage == "global"
+    for n in (90, 200):
+        th, x1, bu, a, c = batch(n, runs=2)
+        kw = dict(steps=200, growth_m=16, n_times=3, device="cpu", clamp_on=True)
+        f = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, fused=True, storage="global", **kw)
+        o = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, storage="shared", **kw)
+        assert np.all(f.status == 0) and np.all(o.status == 0)
+        assert o.info["storage"] == ("shared" if n == 90 else "global")
+        assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-9
