@@ -18,11 +18,17 @@ for part in $PARTS; do
     thr64) $B --solver chain-fused chain-onchip chain-onchip-f64 chain-onchip-nr chain-fused-r1 --runs 10000 100000 1000000 --json "$OUT/thr_fp64.json" ;;
     thr32) $B --solver chain-fused chain-onchip --runs 10000 100000 1000000 --precision float32 --json "$OUT/thr_fp32.json" ;;
     thrn)  $B --solver chain-fused chain-onchip --n 10 30 100 200 --runs 100000 --json "$OUT/thr_n.json" ;;
+    # second session: the lean layouts (more runs per block) against the same baselines
+    check2) python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 10 100 --solvers chain-onchip chain-onchip-lean chain-onchip-leang --json "$OUT/check2_fp64.json" ;;
+    thr64b) $B --solver chain-fused chain-onchip chain-onchip-lean chain-onchip-leang --runs 10000 100000 1000000 --json "$OUT/thr2_fp64.json" ;;
+    thr32b) $B --solver chain-fused chain-onchip chain-onchip-lean chain-onchip-leang --runs 10000 100000 1000000 --precision float32 --json "$OUT/thr2_fp32.json" ;;
+    thrnb) $B --solver chain-fused chain-onchip chain-onchip-lean chain-onchip-leang --n 10 30 100 200 --runs 100000 --json "$OUT/thr2_n.json" ;;
+    ncu2)  NCU_SOLVERS="chain-fused chain-onchip-lean chain-onchip-leang" bash "$0" "$OUT" ncu ;;
     ncu)   timeout ${NCU_LIMIT:-240} ncu --profile-from-start off -k regex:advance --csv \
              --section SpeedOfLight --section Occupancy --section LaunchStats --section ComputeWorkloadAnalysis \
              --section MemoryWorkloadAnalysis \
              --metrics sm__inst_executed_pipe_fp64.avg.pct_of_peak_sustained_active,sm__pipe_fp64_cycles_active.avg.pct_of_peak_sustained_active,dram__bytes_read.sum,dram__bytes_write.sum,sm__sass_thread_inst_executed_op_dfma_pred_on.sum,sm__sass_thread_inst_executed_op_dadd_pred_on.sum,sm__sass_thread_inst_executed_op_dmul_pred_on.sum,l1tex__data_bank_conflicts_pipe_lsu_mem_shared.sum,smsp__inst_executed.sum \
-             python3 bench/onchip_ncu.py --solvers chain-fused chain-onchip > "$OUT/ncu.csv" 2> "$OUT/ncu.err"; echo "ncu rc $?"; grep -v '^"' "$OUT/ncu.csv" | tail -5; tail -3 "$OUT/ncu.err" ;;
+             python3 bench/onchip_ncu.py --solvers ${NCU_SOLVERS:-chain-fused chain-onchip} > "$OUT/ncu${NCU_SOLVERS:+2}.csv" 2> "$OUT/ncu.err"; echo "ncu rc $?"; grep -v '^"' "$OUT/ncu${NCU_SOLVERS:+2}.csv" | tail -5; tail -3 "$OUT/ncu.err" ;;
   esac
 done
 echo "=== done $(date +%T)"

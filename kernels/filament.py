@@ -44,7 +44,7 @@ SOLVERS = ("chain", "dense")
 ONCHIP_STATE = 2
 ONCHIP_FACTORS = 14
 ONCHIP_SMEM_MAX = 227 * 1024          # opt-in shared memory per block on H100/H200 (sm_90)
-ONCHIP_BLOCKS = (256, 128, 96, 64, 32)          # block sizes tried, largest first
+ONCHIP_BLOCKS = (256, 224, 192, 160, 128, 96, 64, 32)          # block sizes tried, largest first
 _CPU_WORDS = 1 << 16                  # CPU buffer per accessor (elements): N up to ~2500
 
 _ACC_SNIPPET = """
@@ -76,18 +76,27 @@ def onchip_f32(slot: int, boff: int, coff: int, v: wp.float32, write: int) -> wp
     ...
 
 
-def onchip_bytes(n: int, precision: str = "float64", factor_precision: str | None = None) -> int:
-    """Shared-memory bytes one run (thread) of the on-chip kernel holds."""
+ONCHIP_LAYOUTS = ("full", "lean", "lean-global")
+ONCHIP_LEAN_FACTORS = 8               # lean: idd, s0, s1, q0, q1, wx, wy, x (every iteration refactors)
+
+
+def onchip_bytes(n: int, precision: str = "float64", factor_precision: str | None = None,
+                 layout: str = "full") -> int:
+    """Shared-memory bytes one run (thread) of the on-chip kernel holds.  layout: "full" (theta, b and
+    14 numbers per link: simplified Newton can reuse the factors), "lean" (theta, b and the 8 numbers
+    of the forward sweep: every iteration refactors), "lean-global" (the 8 numbers only; theta and b
+    in global memory)."""
     ws = 8 if precision == "float64" else 4
     wf = 8 if (factor_precision or "float32") == "float64" and precision == "float64" else 4
-    return ONCHIP_STATE * n * ws + ONCHIP_FACTORS * n * wf
+    state = 0 if layout == "lean-global" else ONCHIP_STATE
+    return state * n * ws + (ONCHIP_FACTORS if layout == "full" else ONCHIP_LEAN_FACTORS) * n * wf
 
 
 def onchip_block(n: int, precision: str = "float64", factor_precision: str | None = None,
-                 smem_max: int = ONCHIP_SMEM_MAX) -> int:
+                 smem_max: int = ONCHIP_SMEM_MAX, layout: str = "full") -> int:
     """Largest block of ONCHIP_BLOCKS whose scratch fits ``smem_max`` bytes; 0: it does not fit
     (the on-chip kernel falls back to the global-memory fused one)."""
-    per = onchip_bytes(n, precision, factor_precision)
+    per = onchip_bytes(n, precision, factor_precision, layout)
     for b in ONCHIP_BLOCKS:
         if b * per <= smem_max:
             return b
@@ -104,7 +113,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
           closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
           forces: bool = True, free: bool = False, flow: bool = False, thermal: bool = False,
           contact: bool = False, fused: bool = False, storage: str = "global",
-          factor_precision: str | None = None, block: int = 0, reuse_first: bool = False):
+          factor_precision: str | None = None, block: int = 0, reuse_first: bool = False, layout: str = "full"):
     """Kernels specialised for ``n`` segments, a precision and the clamp effect.
 
     Returns a namespace with ``init``, ``advance`` and ``record`` kernels.  ``clamp=False``
@@ -138,13 +147,17 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     state precision); where the scratch does not fit, the global fused kernel is built instead
     (``k.storage`` says which).  ``reuse_first``: simplified Newton keeps the first factorisation at
     iteration 2 too (the contraction rate is unknown there; without it iteration 2 refactors).
+    ``layout`` (on-chip): what is held per link, see ``onchip_bytes``; "lean" layouts refactor at
+    every Newton iteration (full Newton; ``reuse_jacobian`` and ``reuse_first`` do not apply).
     """
     if storage not in ("global", "shared"):
         raise ValueError(f"storage must be 'global' or 'shared', got {storage!r}")
     if storage == "shared":
         fp = factor_precision or "float32"
-        fits = onchip_block(n, precision, fp) if block == 0 else (
-            block if block * onchip_bytes(n, precision, fp) <= ONCHIP_SMEM_MAX else 0)
+        if layout not in ONCHIP_LAYOUTS:
+            raise ValueError(f"layout must be one of {ONCHIP_LAYOUTS}, got {layout!r}")
+        fits = onchip_block(n, precision, fp, layout=layout) if block == 0 else (
+            block if block * onchip_bytes(n, precision, fp, layout) <= ONCHIP_SMEM_MAX else 0)
         fusable = solver == "chain" and not (free or flow or thermal)
         same = dict(n=n, precision=precision, clamp=clamp, reuse_jacobian=reuse_jacobian,
                     closed_jacobian=closed_jacobian, solver=solver, protocol=protocol, forces=forces, free=free,
@@ -152,9 +165,9 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         if not fusable or fits == 0:         # fallback: the global-memory (fused) kernel
             return build(**same, fused=fusable or fused)
         if (fits, fp, fused) != (block, factor_precision, True):
-            return build(**same, fused=True, storage="shared", factor_precision=fp, block=fits)
+            return build(**same, fused=True, storage="shared", factor_precision=fp, block=fits, layout=layout)
     else:
-        factor_precision, block = None, 0
+        factor_precision, block, layout = None, 0, "full"
     if (free or flow or thermal) and solver != "chain":
         raise ValueError("free ends, background flow and thermal noise need solver = 'chain'")
     if contact and solver != "dense":
@@ -197,11 +210,20 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         ACC_S = onchip_f64 if precision == "float64" else onchip_f32
         ACC_F = onchip_f64 if F == wp.float64 else onchip_f32
         B = block
-        NS = ONCHIP_STATE * n                  # S-section slots: theta, b
+        LEAN = layout != "full"
+        SG = layout == "lean-global"           # theta and b in the global arrays th, bvec
+        NF = ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS
+        NS = 0 if SG else ONCHIP_STATE * n      # S-section slots: theta, b
         BOFF = NS * B * (8 if precision == "float64" else 4)     # F section's byte offset (CUDA)
         COFF = NS if ACC_F is ACC_S else 0      # its element offset in the CPU buffer
-        WORDS = (BOFF + ONCHIP_FACTORS * n * B * (8 if F == wp.float64 else 4) + 7) // 8
-        assert NS + ONCHIP_FACTORS * n <= _CPU_WORDS
+        WORDS = (BOFF + NF * n * B * (8 if F == wp.float64 else 4) + 7) // 8
+        assert NS + NF * n <= _CPU_WORDS
+        # F-section components
+        if LEAN:
+            IDD, S0, S1, Q0, Q1, WX, WY, XV = range(8)
+            UX = UY = GVX = GVY = HNX = HNY = 0
+        else:
+            IDD, S0, S1, UX, UY, GVX, GVY, Q0, Q1, WX, WY, HNX, HNY, XV = range(14)
 
     @wp.func
     def trig(th: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), r: int):
@@ -1504,7 +1526,36 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             wp.static(ACC_F)(c * n + k, BOFF, COFF, F(v), 1)
 
         @wp.func
-        def newton_onchip(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S, cm: V4):
+        def tget(th: wp.array2d(dtype=S), i: int, r: int):
+            if wp.static(SG):
+                return th[i, r]
+            else:
+                return sget(i)
+
+        @wp.func
+        def tset(th: wp.array2d(dtype=S), i: int, r: int, v: S):
+            if wp.static(SG):
+                th[i, r] = v
+            else:
+                sset(i, v)
+
+        @wp.func
+        def bget(bv: wp.array2d(dtype=S), i: int, r: int):
+            if wp.static(SG):
+                return bv[i, r]
+            else:
+                return sget(n + i)
+
+        @wp.func
+        def bset(bv: wp.array2d(dtype=S), i: int, r: int, v: S):
+            if wp.static(SG):
+                bv[i, r] = v
+            else:
+                sset(n + i, v)
+
+        @wp.func
+        def newton_onchip(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S, cm: V4,
+                          th: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), r: int):
             """``newton_sweep`` on the on-chip scratch: theta in slots 0..n-1, b in n..2n-1; the
             factors (idd, s0, s1, ux, uy, gvx, gvy, q0, q1, wx, wy, h nx, h ny) and x in the F section; the 2x2 complement cm in registers (returned, refreshed when ``refactor``).
             Returns (max |d theta|, max |theta|, sum of the corrections, lam + d lam, ok, cm)."""
@@ -1515,10 +1566,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             sx = S(0.0)
             sy = S(0.0)
             for i in range(n):
-                t = sget(i)
+                t = tget(th, i, r)
                 q = wp.sin(half * t)
                 sv = two * q * wp.cos(half * t)
-                w = c0 * t + sget(n + i)
+                w = c0 * t + bget(bv, i, r)
                 vx = vx - h * w * sv
                 vy = vy + h * w * (one - two * q * q)
                 sx = sx + two * q * q
@@ -1532,14 +1583,14 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             phy = S(0.0)
             gx = S(0.0)
             gy = S(0.0)
-            tk = sget(n - 1)
+            tk = tget(th, n - 1, r)
             tnext = S(0.0)
             for j in range(n):
                 k = n - 1 - j
                 q = wp.sin(half * tk)
                 sv = two * q * wp.cos(half * tk)
                 c = one - two * q * q
-                w = c0 * tk + sget(n + k)
+                w = c0 * tk + bget(bv, k, r)
                 vx = vx + h * w * sv
                 vy = vy - h * w * c
                 vt = vx * c + vy * sv
@@ -1549,7 +1600,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 tprev = S(0.0)
                 eg = S(0.0)
                 if k > 0:
-                    tprev = sget(k - 1)
+                    tprev = tget(th, k - 1, r)
                     eg = (tk - tprev) * kh
                 if k < n - 1:
                     eg = eg - (tnext - tk) * kh
@@ -1560,40 +1611,41 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 ku = S(0.0)
                 if k < n - 1:
                     ku = -kh
-                if refactor:
+                if refactor or wp.static(LEAN):
                     st = eliminate(st, k, c, sv, w, vt, vn, qx, qy, c0, one, kh, cc, gam, gf)
-                    fset(0, k, st.idd)
-                    fset(1, k, st.s0)
-                    fset(2, k, st.s1)
-                    fset(3, k, st.ux)
-                    fset(4, k, st.uy)
-                    fset(5, k, st.gvx)
-                    fset(6, k, st.gvy)
-                    fset(7, k, st.q0)
-                    fset(8, k, st.q1)
-                    fset(9, k, st.wx)
-                    fset(10, k, st.wy)
-                    fset(11, k, -h * sv)
-                    fset(12, k, h * c)
+                    fset(IDD, k, st.idd)
+                    fset(S0, k, st.s0)
+                    fset(S1, k, st.s1)
+                    fset(Q0, k, st.q0)
+                    fset(Q1, k, st.q1)
+                    fset(WX, k, st.wx)
+                    fset(WY, k, st.wy)
+                    if wp.static(not LEAN):
+                        fset(UX, k, st.ux)
+                        fset(UY, k, st.uy)
+                        fset(GVX, k, st.gvx)
+                        fset(GVY, k, st.gvy)
+                        fset(HNX, k, -h * sv)
+                        fset(HNY, k, h * c)
                     ps = (xk - ku * ps - h * sv * phx + h * c * phy) * st.idd
                     phx = phx + st.ux * ps
                     phy = phy + st.uy * ps
                     gx = gx + st.gvx * ps
                     gy = gy + st.gvy * ps
                 else:
-                    ps = (xk - ku * ps + fget(11, k) * phx + fget(12, k) * phy) * fget(0, k)
-                    phx = phx + fget(3, k) * ps
-                    phy = phy + fget(4, k) * ps
-                    gx = gx + fget(5, k) * ps
-                    gy = gy + fget(6, k) * ps
-                fset(13, k, ps)
+                    ps = (xk - ku * ps + fget(HNX, k) * phx + fget(HNY, k) * phy) * fget(IDD, k)
+                    phx = phx + fget(UX, k) * ps
+                    phy = phy + fget(UY, k) * ps
+                    gx = gx + fget(GVX, k) * ps
+                    gy = gy + fget(GVY, k) * ps
+                fset(XV, k, ps)
                 qx = qx + fx
                 qy = qy + fy
                 tnext = tk
                 tk = tprev
             ok = bool(True)
             cmat = cm
-            if refactor:
+            if refactor or wp.static(LEAN):
                 ok = st.ok == 1 and st.c00 * st.c11 - st.c01 * st.c10 != zero
                 cmat = V4(st.c00, st.c01, st.c10, st.c11)
             bx = h * sx - tgx - gx
@@ -1608,17 +1660,17 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             tmax = S(tiny)
             dsum = S(0.0)           # NaN-propagating (wp.max drops a NaN operand)
             for k in range(n):
-                idd = fget(0, k)
+                idd = fget(IDD, k)
                 s2 = S(0.0)
                 if k > 0:
                     s2 = kh * idd
-                e = fget(1, k) * dvx + fget(2, k) * dvy + s2 * ep + fget(13, k) \
-                    + fget(7, k) * dlx + fget(8, k) * dly
-                dvx = dvx + fget(9, k) * e
-                dvy = dvy + fget(10, k) * e
+                e = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + fget(XV, k) \
+                    + fget(Q0, k) * dlx + fget(Q1, k) * dly
+                dvx = dvx + fget(WX, k) * e
+                dvy = dvy + fget(WY, k) * e
                 ep = e
-                tn = sget(k) + e
-                sset(k, tn)
+                tn = tget(th, k, r) + e
+                tset(th, k, r, tn)
                 dmax = wp.max(dmax, wp.abs(e))
                 tmax = wp.max(tmax, wp.abs(tn))
                 dsum = dsum + e
@@ -1663,8 +1715,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                         slot = (s - j) % H
                         p = p + cpred[s, j] * hist[slot, i, r]
                         q = q + cder[s, j + 1] * hist[slot, i, r]
-                    sset(i, p)
-                    sset(n + i, q / T)
+                    tset(th, i, r, p)
+                    bset(bvec, i, r, q / T)
                 lx = S(0.0)
                 ly = S(0.0)
                 for j in range(k):
@@ -1686,7 +1738,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 cm = V4(zero, zero, zero, zero)
                 while it < max_newton and not converged:
                     refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
-                    dmax, tmax, dsum, lam2, ok, cm = newton_onchip(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty, cm)
+                    dmax, tmax, dsum, lam2, ok, cm = newton_onchip(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty, cm,
+                                                                   th, bvec, r)
                     lx = lam2[0]
                     ly = lam2[1]
                     if not ok:
@@ -1707,7 +1760,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                     return
                 slot = (s + 1) % H
                 for i in range(n):
-                    hist[slot, i, r] = sget(i)
+                    hist[slot, i, r] = tget(th, i, r)
                 lam[slot, 0, r] = lx
                 lam[slot, 1, r] = ly
 
@@ -1716,7 +1769,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
 
     k = Kernels()
     k.init, k.advance, k.record, k.scalar, k.n, k.contact = init, advance, record, S, n, CONTACT
-    k.storage, k.block = storage, block
+    k.storage, k.block, k.layout = storage, block, layout
     if ONCHIP:
         k.advance = advance_onchip
     return k

@@ -17,7 +17,9 @@ chain-unfused (either, forced, global memory), chain-onchip (fused iteration wit
 working set in shared memory, factors stored in float32, first factorisation reused at iteration
 2; falls back to chain-fused where it does not fit), chain-onchip-f64 (factors in float64, no
 reuse: the same iterates as chain-fused), chain-onchip-nr (float32 factors, iteration 2 refactors),
-chain-fused-r1 (global fused with the first factorisation reused), dense.  On-chip solvers use
+chain-fused-r1 (global fused with the first factorisation reused), chain-onchip-lean (float32
+factors, only the 8 numbers per link of the forward sweep stored: every iteration refactors, more
+runs per block), chain-onchip-leang (the same with theta and the BDF part in global memory), dense.  On-chip solvers use
 their own block size unless --block-dim is given.
 """
 from __future__ import annotations
@@ -35,14 +37,17 @@ from .engine import simulate
 
 SOLVERS = {"chain": ("chain", None), "chain-fused": ("chain", True), "chain-unfused": ("chain", False),
            "dense": ("dense", None), "chain-onchip": ("chain", True), "chain-onchip-f64": ("chain", True),
-           "chain-onchip-nr": ("chain", True), "chain-fused-r1": ("chain", True)}
+           "chain-onchip-nr": ("chain", True), "chain-fused-r1": ("chain", True),
+           "chain-onchip-lean": ("chain", True), "chain-onchip-leang": ("chain", True)}
 # simulate() keywords per solver name (storage: None = the engine's automatic choice)
 SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=False),
              "chain-unfused": dict(storage="global", reuse_first=False), "dense": dict(storage="global"),
              "chain-onchip": dict(storage="shared", reuse_first=True),
              "chain-onchip-f64": dict(storage="shared", factor_precision="float64", reuse_first=False),
              "chain-onchip-nr": dict(storage="shared", reuse_first=False),
-             "chain-fused-r1": dict(storage="global", reuse_first=True)}
+             "chain-fused-r1": dict(storage="global", reuse_first=True),
+             "chain-onchip-lean": dict(storage="shared", onchip_layout="lean"),
+             "chain-onchip-leang": dict(storage="shared", onchip_layout="lean-global")}
 
 
 def state(runs, n, seed=0):
@@ -108,6 +113,7 @@ def main(argv=None):
                 wall = time.perf_counter() - t0
                 steps = r.info["steps_total"]
                 row = dict(device=name, solver=solver, fused=r.info["fused"], storage=r.info["storage"],
+                           layout=r.info["onchip_layout"],
                            reuse_first=r.info["reuse_first"], block_dim=r.info["block_dim"], runs=runs, n=n,
                            precision=args.precision, steps=steps,
                            wall_s=wall, kernel_s=r.wall_s, filament_steps_per_s=runs * steps / r.wall_s,

@@ -186,7 +186,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              forces: bool = True, ends: str = "driven", flow=None, kt: float = 0.0, noise_seeds=None,
              contact=None, fused: bool | None = None, block_dim: int | None = None, max_bytes: int | None = None,
              progress=None, chunk_steps: int = 250, storage: str | None = None,
-             factor_precision: str | None = None, reuse_first: bool | None = None) -> BatchResult:
+             factor_precision: str | None = None, reuse_first: bool | None = None,
+             onchip_layout: str = "full") -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
     compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
@@ -208,7 +209,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     ``engine.onchip_auto`` says it fits and is faster, else "global" (where it does not fit, "shared"
     falls back to the global fused kernel; ``info["storage"]`` says what ran).  reuse_first:
     simplified Newton keeps the first factorisation at iteration 2 as well (None: on with the
-    on-chip kernel).
+    on-chip kernel).  onchip_layout: what the on-chip kernel holds per link (``kernels.filament.onchip_bytes``).
     max_bytes: device memory the batch may use (default: 80 % of the
     free memory); a larger batch is run as consecutive sub-batches with the same grid, which gives
     the same numbers (runs are independent).  progress(done_steps, total_steps) is called after each launch of at
@@ -274,6 +275,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     if storage != "global" or reuse_first:
         variant.update(storage=storage, factor_precision=factor_precision, reuse_first=bool(reuse_first),
                        block=int(block_dim or 0) if storage == "shared" else 0)
+        if storage == "shared" and onchip_layout != "full":
+            variant.update(layout=onchip_layout)
     k = K.build(**variant)
     precompile(variant)
     block_dim = k.block or block_dim or 256
@@ -295,7 +298,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     info = {"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
             "protocol": protocol, "ends": ends, "first_step": first_step, "growth_m": m,
             "contact": None if contact is None else [float(v) for v in contact], "fused": bool(fused),
-            "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_first)}
+            "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_first),
+            "onchip_layout": getattr(k, "layout", "full")}
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
     q, f, st, nm = (np.concatenate([p[i] for p in parts]) for i in range(4))
