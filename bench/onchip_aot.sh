@@ -3,10 +3,11 @@
 # session's commands at toy sizes on the CPU device with WARP_FILAMENT_AOT_ARCH set (each kernel is
 # its own module, named by its content hash, so the variants are exactly those the session builds).
 #   usage: bash bench/onchip_aot.sh [ARCH [PARTS]]      (90: H100 / H200) -> .device/aot.tar.xz
+#   (AOT_KEEP=1 adds to the existing cache tree; session 2 = parts check2 thr64b thr32b thrnb ncu2 extra)
 set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
 export WARP_FILAMENT_AOT_DIR=$PWD/.aotcache
-rm -rf "$WARP_FILAMENT_AOT_DIR"
+[ -n "${AOT_KEEP:-}" ] || rm -rf "$WARP_FILAMENT_AOT_DIR"
 B="python3 -m warp_filament.cli bench --device cpu --runs 8 --steps 20"
 C="python3 bench/onchip_check.py --device cpu --runs 4 --steps 20"
 PARTS=${2:-"check thr64 thr32 thrn ncu"}
@@ -21,7 +22,11 @@ for part in $PARTS; do
     thr64b) $B --solver chain-fused chain-onchip chain-onchip-lean chain-onchip-leang > /dev/null ;;
     thr32b) $B --solver chain-fused chain-onchip chain-onchip-lean chain-onchip-leang --precision float32 > /dev/null ;;
     thrnb)  $B --solver chain-fused chain-onchip chain-onchip-lean chain-onchip-leang --n 10 30 100 200 > /dev/null ;;
-    ncu2)   python3 bench/onchip_ncu.py --device cpu --runs 64 --steps 10 --solvers chain-fused chain-onchip-lean chain-onchip-leang > /dev/null ;;
+    extra)  $C --n 30 10 100 --solvers chain-onchip-leant chain-onchip-leangt > /dev/null
+            $B --solver chain-onchip-leant chain-onchip-leangt > /dev/null
+            $B --solver chain-onchip-leangt --precision float32 > /dev/null
+            $B --solver chain-onchip-leangt --n 10 30 100 200 > /dev/null ;;
+    ncu2)   python3 bench/onchip_ncu.py --device cpu --runs 64 --steps 10 --solvers chain-fused chain-onchip-leang chain-onchip-leangt > /dev/null ;;
   esac
 done
 mkdir -p .device

@@ -76,7 +76,7 @@ def onchip_f32(slot: int, boff: int, coff: int, v: wp.float32, write: int) -> wp
     ...
 
 
-ONCHIP_LAYOUTS = ("full", "lean", "lean-global")
+ONCHIP_LAYOUTS = ("full", "lean", "lean-global", "lean-t", "lean-global-t")
 ONCHIP_LEAN_FACTORS = 8               # lean: idd, s0, s1, q0, q1, wx, wy, x (every iteration refactors)
 
 
@@ -85,10 +85,13 @@ def onchip_bytes(n: int, precision: str = "float64", factor_precision: str | Non
     """Shared-memory bytes one run (thread) of the on-chip kernel holds.  layout: "full" (theta, b and
     14 numbers per link: simplified Newton can reuse the factors), "lean" (theta, b and the 8 numbers
     of the forward sweep: every iteration refactors), "lean-global" (the 8 numbers only; theta and b
-    in global memory)."""
+    in global memory); "-t": the half-angle sines of the update pass are kept (global arrays) for
+    the next iteration's backward pass, whose tip velocity and constraint sums the update pass
+    accumulates (one sine/cosine pair per link and iteration instead of two, two passes instead of
+    three; the same arithmetic)."""
     ws = 8 if precision == "float64" else 4
     wf = 8 if (factor_precision or "float32") == "float64" and precision == "float64" else 4
-    state = 0 if layout == "lean-global" else ONCHIP_STATE
+    state = 0 if "global" in layout else ONCHIP_STATE
     return state * n * ws + (ONCHIP_FACTORS if layout == "full" else ONCHIP_LEAN_FACTORS) * n * wf
 
 
@@ -211,7 +214,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         ACC_F = onchip_f64 if F == wp.float64 else onchip_f32
         B = block
         LEAN = layout != "full"
-        SG = layout == "lean-global"           # theta and b in the global arrays th, bvec
+        SG = "global" in layout                # theta and b in the global arrays th, bvec
+        TC = layout.endswith("-t")             # trig cache (global cs, sn) and the sums from the update pass
         NF = ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS
         NS = 0 if SG else ONCHIP_STATE * n      # S-section slots: theta, b
         BOFF = NS * B * (8 if precision == "float64" else 4)     # F section's byte offset (CUDA)
@@ -1554,26 +1558,47 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 sset(n + i, v)
 
         @wp.func
+        def fwd_link(t: S, bk: S, c0: S, acc: V4, cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), k: int, r: int):
+            """Link k's terms of the tip velocity and the constraint sums at angle t (the first pass
+            of ``newton_sweep``), its half-angle sines kept in cq, csv."""
+            q = wp.sin(half * t)
+            sv = two * q * wp.cos(half * t)
+            w = c0 * t + bk
+            cq[k, r] = q
+            csv[k, r] = sv
+            return V4(acc[0] - h * w * sv, acc[1] + h * w * (one - two * q * q), acc[2] + two * q * q, acc[3] + sv)
+
+        @wp.func
         def newton_onchip(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S, cm: V4,
-                          th: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), r: int):
+                          th: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), r: int, sums: V4,
+                          cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S)):
             """``newton_sweep`` on the on-chip scratch: theta in slots 0..n-1, b in n..2n-1; the
             factors (idd, s0, s1, ux, uy, gvx, gvy, q0, q1, wx, wy, h nx, h ny) and x in the F section; the 2x2 complement cm in registers (returned, refreshed when ``refactor``).
-            Returns (max |d theta|, max |theta|, sum of the corrections, lam + d lam, ok, cm)."""
+            Trig cache (layouts "-t"): sums = (tip velocity, constraint sums) at theta, from the
+            predictor or the previous update pass, cq, csv the half-angle sines of theta; the update
+            pass returns them at the new theta.
+            Returns (max |d theta|, max |theta|, sum of the corrections, lam + d lam, ok, cm, sums)."""
             h2 = h * h
             kh = one / h
             vx = u1x
             vy = S(0.0)
             sx = S(0.0)
             sy = S(0.0)
-            for i in range(n):
-                t = tget(th, i, r)
-                q = wp.sin(half * t)
-                sv = two * q * wp.cos(half * t)
-                w = c0 * t + bget(bv, i, r)
-                vx = vx - h * w * sv
-                vy = vy + h * w * (one - two * q * q)
-                sx = sx + two * q * q
-                sy = sy + sv
+            if wp.static(TC):
+                vx = sums[0]
+                vy = sums[1]
+                sx = sums[2]
+                sy = sums[3]
+            else:
+                for i in range(n):
+                    t = tget(th, i, r)
+                    q = wp.sin(half * t)
+                    sv = two * q * wp.cos(half * t)
+                    w = c0 * t + bget(bv, i, r)
+                    vx = vx - h * w * sv
+                    vy = vy + h * w * (one - two * q * q)
+                    sx = sx + two * q * q
+                    sy = sy + sv
             gf = V4(zero, zero, zero, zero)
             st = chain_start()
             qx = lx
@@ -1587,8 +1612,14 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             tnext = S(0.0)
             for j in range(n):
                 k = n - 1 - j
-                q = wp.sin(half * tk)
-                sv = two * q * wp.cos(half * tk)
+                q = S(0.0)
+                sv = S(0.0)
+                if wp.static(TC):
+                    q = cq[k, r]
+                    sv = csv[k, r]
+                else:
+                    q = wp.sin(half * tk)
+                    sv = two * q * wp.cos(half * tk)
                 c = one - two * q * q
                 w = c0 * tk + bget(bv, k, r)
                 vx = vx + h * w * sv
@@ -1659,6 +1690,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             dmax = S(0.0)
             tmax = S(tiny)
             dsum = S(0.0)           # NaN-propagating (wp.max drops a NaN operand)
+            acc = V4(u1x, zero, zero, zero)
             for k in range(n):
                 idd = fget(IDD, k)
                 s2 = S(0.0)
@@ -1671,10 +1703,12 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 ep = e
                 tn = tget(th, k, r) + e
                 tset(th, k, r, tn)
+                if wp.static(TC):
+                    acc = fwd_link(tn, bget(bv, k, r), c0, acc, cq, csv, k, r)
                 dmax = wp.max(dmax, wp.abs(e))
                 tmax = wp.max(tmax, wp.abs(tn))
                 dsum = dsum + e
-            return dmax, tmax, dsum + dlx + dly, V2(lx + dlx, ly + dly), ok, cmat
+            return dmax, tmax, dsum + dlx + dly, V2(lx + dlx, ly + dly), ok, cmat, acc
 
         @wp.kernel(module="unique", module_options={**UNIQUE, "block_dim": B})
         def advance_onchip(step_begin: int, step_end: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S),
@@ -1708,6 +1742,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             for s in range(step_begin, step_end):
                 k = order[s]
                 c0 = cder[s, 0] / T
+                u1s = u1x
+                if wp.static(PROT):
+                    u1s = u1x * spd[s + 1]
+                sums = V4(u1s, zero, zero, zero)
                 for i in range(n):
                     p = S(0.0)
                     q = S(0.0)
@@ -1717,6 +1755,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                         q = q + cder[s, j + 1] * hist[slot, i, r]
                     tset(th, i, r, p)
                     bset(bvec, i, r, q / T)
+                    if wp.static(TC):
+                        sums = fwd_link(p, q / T, c0, sums, cs, sn, i, r)
                 lx = S(0.0)
                 ly = S(0.0)
                 for j in range(k):
@@ -1724,10 +1764,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                     lx = lx + cpred[s, j] * lam[slot, 0, r]
                     ly = ly + cpred[s, j] * lam[slot, 1, r]
                 tx = g0[0, r] + two * b * T * tau[s + 1]
-                u1s = u1x
                 if wp.static(PROT):
                     tx = g0[0, r] + two * b * T * dsp[s + 1]
-                    u1s = u1x * spd[s + 1]
                 ty = g0[1, r]
                 converged = bool(False)
                 it = int(0)
@@ -1738,8 +1776,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 cm = V4(zero, zero, zero, zero)
                 while it < max_newton and not converged:
                     refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
-                    dmax, tmax, dsum, lam2, ok, cm = newton_onchip(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty, cm,
-                                                                   th, bvec, r)
+                    dmax, tmax, dsum, lam2, ok, cm, sums = newton_onchip(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty,
+                                                                         cm, th, bvec, r, sums, cs, sn)
                     lx = lam2[0]
                     ly = lam2[1]
                     if not ok:

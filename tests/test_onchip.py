@@ -28,9 +28,10 @@ def batch(n, runs=3):
 @pytest.mark.parametrize("reuse, clamp, protocol", [(True, True, "ramp"), (False, False, "constant")])
 def test_onchip_matches_chain_and_dense(reuse, clamp, protocol):
     """N = 3 from the paper's noise through buckling: the on-chip kernel with float32 factors and
-    the first factorisation reused (the CUDA default), and with float64 factors (the fused chain's
-    arithmetic), give the node positions of the chain (separate passes) and of the dense LU to
-    1e-9 L, with simplified and with full Newton, with and without the clamp and a drive protocol."""
+    the first factorisation reused, with float64 factors (the fused chain's arithmetic), and the
+    lean layouts (float32 factors, refactored every iteration; theta and b on chip or global) give
+    the node positions of the chain (separate passes) and of the dense LU to 1e-9 L, with
+    simplified and with full Newton, with and without the clamp and a drive protocol."""
     n = 3
     th, x1, bu, a, c = batch(n)
     kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=clamp, reuse_jacobian=reuse,
@@ -41,11 +42,13 @@ def test_onchip_matches_chain_and_dense(reuse, clamp, protocol):
     o32 = simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", **kw)
     o64 = simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", factor_precision="float64", reuse_first=False,
                    **kw)
-    for r in (d, k, o32, o64):
+    lean = [simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", onchip_layout=lay, **kw)
+            for lay in ("lean", "lean-global")]
+    for r in (d, k, o32, o64, *lean):
         assert np.all(r.status == 0), r.status
     assert o32.info["storage"] == o64.info["storage"] == "shared" and k.info["storage"] == "global"
     pk = nodes(k.q)
-    for r in (d, o32, o64):
+    for r in (d, o32, o64, *lean):
         assert np.abs(nodes(r.q) - pk).max() < 1e-9
     assert np.abs(nodes(o32.q) - nodes(d.q)).max() < 1e-9
     if not reuse:                 # full Newton: the same matrix at every iterate, the same counts

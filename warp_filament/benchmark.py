@@ -19,7 +19,9 @@ working set in shared memory, factors stored in float32, first factorisation reu
 reuse: the same iterates as chain-fused), chain-onchip-nr (float32 factors, iteration 2 refactors),
 chain-fused-r1 (global fused with the first factorisation reused), chain-onchip-lean (float32
 factors, only the 8 numbers per link of the forward sweep stored: every iteration refactors, more
-runs per block), chain-onchip-leang (the same with theta and the BDF part in global memory), dense.  On-chip solvers use
+runs per block), chain-onchip-leang (the same with theta and the BDF part in global memory),
+chain-onchip-leant / chain-onchip-leangt (lean / leang with the update pass's half-angle sines kept
+for the next backward pass: one trig pair per link and iteration, two passes), dense.  On-chip solvers use
 their own block size unless --block-dim is given.
 """
 from __future__ import annotations
@@ -38,7 +40,8 @@ from .engine import simulate
 SOLVERS = {"chain": ("chain", None), "chain-fused": ("chain", True), "chain-unfused": ("chain", False),
            "dense": ("dense", None), "chain-onchip": ("chain", True), "chain-onchip-f64": ("chain", True),
            "chain-onchip-nr": ("chain", True), "chain-fused-r1": ("chain", True),
-           "chain-onchip-lean": ("chain", True), "chain-onchip-leang": ("chain", True)}
+           "chain-onchip-lean": ("chain", True), "chain-onchip-leang": ("chain", True),
+           "chain-onchip-leangt": ("chain", True), "chain-onchip-leant": ("chain", True)}
 # simulate() keywords per solver name (storage: None = the engine's automatic choice)
 SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=False),
              "chain-unfused": dict(storage="global", reuse_first=False), "dense": dict(storage="global"),
@@ -47,7 +50,9 @@ SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=Fals
              "chain-onchip-nr": dict(storage="shared", reuse_first=False),
              "chain-fused-r1": dict(storage="global", reuse_first=True),
              "chain-onchip-lean": dict(storage="shared", onchip_layout="lean"),
-             "chain-onchip-leang": dict(storage="shared", onchip_layout="lean-global")}
+             "chain-onchip-leang": dict(storage="shared", onchip_layout="lean-global"),
+             "chain-onchip-leangt": dict(storage="shared", onchip_layout="lean-global-t"),
+             "chain-onchip-leant": dict(storage="shared", onchip_layout="lean-t")}
 
 
 def state(runs, n, seed=0):
