@@ -20,9 +20,11 @@ for part in $PARTS; do
     thrn)  $B --solver chain-fused chain-onchip --n 10 30 100 200 --runs 100000 --json "$OUT/thr_n.json" ;;
     # second session: the lean layouts (more runs per block) against the same baselines
     check2) python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip chain-onchip-leang chain-onchip-leant chain-onchip-leangt --json "$OUT/check2_fp64.json" ;;
-    thr64b) $B --solver chain-fused chain-onchip chain-onchip-leang chain-onchip-leant chain-onchip-leangt --runs 10000 100000 1000000 --json "$OUT/thr2_fp64.json" ;;
-    thr32b) $B --solver chain-fused chain-onchip chain-onchip-leangt --runs 100000 1000000 --precision float32 --json "$OUT/thr2_fp32.json" ;;
+    thr64b) $B --solver chain-fused chain-onchip chain-onchip-leang chain-onchip-leant chain-onchip-leangt --runs 100000 --json "$OUT/thr2_fp64.json" ;;
+    thr32b) $B --solver chain-fused chain-onchip chain-onchip-leangt --runs 100000 --precision float32 --json "$OUT/thr2_fp32.json" ;;
     thrnb) $B --solver chain-fused chain-onchip-leangt --n 10 30 100 200 --runs 100000 --json "$OUT/thr2_n.json" ;;
+    mini)  $B --solver chain-fused chain-onchip chain-onchip-leang chain-onchip-leangt --runs 100000 --json "$OUT/thr2_fp64.json"
+           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-leang chain-onchip-leangt --json "$OUT/check2_fp64.json" ;;
     ncu2)  NCU_SOLVERS="chain-fused chain-onchip-leangt" bash "$0" "$OUT" ncu ;;
     ncu)   timeout ${NCU_LIMIT:-240} ncu --profile-from-start off -k regex:advance --csv \
              --section SpeedOfLight --section Occupancy --section LaunchStats --section ComputeWorkloadAnalysis \

@@ -127,14 +127,16 @@ def memory_budget(device: str, fraction: float = 0.8) -> int:
     return 8 << 30
 
 
-ONCHIP_AUTO_NMAX = 100       # on-chip kernel chosen automatically up to this N (docs/performance.md)
+ONCHIP_AUTO_BLOCK = 96       # on-chip kernel chosen automatically where a block of this many runs fits
 
 
 def onchip_auto(n: int, precision: str, solver: str, switches: dict) -> bool:
     """Whether ``simulate`` picks the on-chip kernel (storage None on CUDA): the fused chain's
-    physics, scratch that fits a block of shared memory, and N where it was measured faster."""
+    physics and a block of at least ONCHIP_AUTO_BLOCK runs in shared memory (N <= 33 in float64, 37 in float32).
+    Measured on an H100 (docs/performance.md): 2.0x the global fused kernel at N = 10 (block 256),
+    1.18x at N = 30 (block 96), 0.46x at N = 100 (block 32)."""
     fusable = solver == "chain" and not (switches["free"] or switches["flow"] or switches["thermal"])
-    return fusable and n <= ONCHIP_AUTO_NMAX and K.onchip_block(n, precision) > 0
+    return fusable and K.onchip_block(n, precision) >= ONCHIP_AUTO_BLOCK
 
 
 AOT_ARCH_ENV = "WARP_FILAMENT_AOT_ARCH"
