@@ -299,7 +299,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     tau = grid[rec]
     info = {"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
             "protocol": protocol, "ends": ends, "first_step": first_step, "growth_m": m,
-            "contact": None if contact is None else [float(v) for v in contact], "fused": bool(fused),
+            "contact": None if contact is None else [float(v) for v in contact],
+            "fused": bool(fused) or k.storage == "shared",
             "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_first),
             "onchip_layout": getattr(k, "layout", "full")}
     if len(parts) > 1:
