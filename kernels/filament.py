@@ -38,6 +38,19 @@ def factor_shape(n: int, solver: str) -> tuple:
     return (16, max(n, 8)) if solver == "chain" else (n + 2, n + 2)
 
 
+def variant_module(**variant):
+    """The Warp module of one kernel variant (keywords of ``build``), named by its switches.
+
+    Every variant gets a module of its own: kernels built in closures otherwise all join the module
+    of this file, which then recompiles every variant built so far in the process at each new one
+    (its generated code, and Warp's CPU compile time, grow with the number of variants: measured
+    3.2 s for a variant alone against 9.7 s as the eighth of a process)."""
+    tag = "_".join(f"{k}{int(v) if isinstance(v, bool) else v}" for k, v in sorted(variant.items()))
+    mod = wp.get_module(f"{__name__}.{tag}")
+    wp.set_module_options({"enable_backward": False}, module=mod)      # no adjoints, as above
+    return mod
+
+
 @functools.lru_cache(maxsize=None)
 def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
           closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
@@ -69,6 +82,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     factors and the back-substitution vector) instead of trig + drag + residual + constraint +
     chain_factor + chain_solve + update (about half the memory traffic, some more transcendentals).
     """
+    variant = dict(locals())
     if (free or flow or thermal) and solver != "chain":
         raise ValueError("free ends, background flow and thermal noise need solver = 'chain'")
     if contact and solver != "dense":
@@ -76,6 +90,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                          "elimination cannot take)")
     if solver not in SOLVERS:
         raise ValueError(f"integrator.solver: unknown solver {solver!r}; choose one of {SOLVERS}")
+    MOD = variant_module(**variant)
     S = wp.float64 if precision == "float64" else wp.float32
     M = n + 2                      # unknowns of a step: N angles + 2 force components
     h = S(1.0 / n)
@@ -103,13 +118,13 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     CROSSED = STATUS_CROSSED
     FUSED = fused and CHAIN and not (FREE or FLOW or THERMAL)   # three-pass Newton iteration (newton_sweep)
 
-    @wp.func
+    @wp.func(module=MOD)
     def trig(th: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), r: int):
         for i in range(n):
             cs[i, r] = wp.cos(th[i, r])
             sn[i, r] = wp.sin(th[i, r])
 
-    @wp.func
+    @wp.func(module=MOD)
     def rel_tn(vx: S, vy: S, qx: S, qy: S, c: S, s: S, gf: V4):
         """(t, n) components of a node's velocity (vx, vy), relative to the flow u = G x at the node
         position (qx, qy) when the flow effect is compiled in."""
@@ -120,7 +135,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             wy = vy - (gf[2] * qx + gf[3] * qy)
         return V2(wx * c + wy * s, -wx * s + wy * c)
 
-    @wp.func
+    @wp.func(module=MOD)
     def drag(om: wp.array2d(dtype=S), u1x: S, u1y: S, gam: S,
              cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
              fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
@@ -165,7 +180,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             sy = sy + fy[k, r]
         return V2(sx, sy)
 
-    @wp.func
+    @wp.func(module=MOD)
     def drag_dtheta(om: wp.array2d(dtype=S), u1x: S, u1y: S, gam: S, l: int,
                     cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                     fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S),
@@ -213,7 +228,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             dsx = dsx + dfx[k, r]
             dsy = dsy + dfy[k, r]
 
-    @wp.func
+    @wp.func(module=MOD)
     def drag_entry(nmx: S, nmy: S, nlx: S, nly: S, sxx: S, sxy: S, syy: S, diagonal: bool):
         """R_ml / h^3 = n_m^T S_m n_l + (1/3 if m == l else n_m.n_l / 2), for l <= m."""
         val = nmx * (sxx * nlx + sxy * nly) + nmy * (sxy * nlx + syy * nly)
@@ -223,7 +238,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             val = val + half * (nmx * nlx + nmy * nly)
         return val
 
-    @wp.func
+    @wp.func(module=MOD)
     def drag_matrix(c0: S, gam: S, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                     jac: wp.array3d(dtype=S), r: int):
         """jac[k, l] = c0 R_kl for k, l < n (closed form of the generalised drag matrix).
@@ -253,7 +268,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             axy = axy + nmx * nmy
             ayy = ayy + nmy * nmy
 
-    @wp.func
+    @wp.func(module=MOD)
     def drag_jacobian(c0: S, gam: S, om: wp.array2d(dtype=S), u1x: S, u1y: S,
                       cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                       fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S),
@@ -329,7 +344,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             axy = axy + nmx * nmy
             ayy = ayy + nmy * nmy
 
-    @wp.func
+    @wp.func(module=MOD)
     def elastic_grad(th: wp.array2d(dtype=S), cc: S, k: int, r: int):
         """dE/dtheta_k for E = sum (theta_j - theta_{j-1})^2 / (2h) + C theta_1^2 / 2."""
         g = S(0.0)
@@ -342,7 +357,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 g = g + cc * th[0, r]
         return g
 
-    @wp.func
+    @wp.func(module=MOD)
     def add_stiffness(kel: S, cc: S, lx: S, ly: S, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                       jac: wp.array3d(dtype=S), r: int):
         """Adds kel * (elastic Hessian), -lam . d^2 g/d theta^2 and the +-G blocks to jac."""
@@ -370,7 +385,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         jac[n + 1, n, r] = zero
         jac[n + 1, n + 1, r] = zero
 
-    @wp.func
+    @wp.func(module=MOD)
     def lu_factor(jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), r: int):
         """In-place LU with partial pivoting of jac[:M, :M]; returns False on a zero pivot."""
         ok = bool(True)
@@ -400,7 +415,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                             jac[i, j, r] = jac[i, j, r] - f * jac[k, j, r]
         return ok
 
-    @wp.func
+    @wp.func(module=MOD)
     def lu_solve(jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), x: wp.array2d(dtype=S), r: int):
         for k in range(M):
             p = piv[k, r]
@@ -420,7 +435,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 acc = acc - jac[i, j, r] * x[j, r]
             x[i, r] = acc / jac[i, i, r]
 
-    @wp.struct
+    @wp.struct(None, module=MOD)
     class Chain:
         """Running state of the distal-end elimination (``eliminate_link``) and the last link's
         pivot inverse and coupling numbers (idd, ux, uy, gvx, gvy)."""
@@ -456,7 +471,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         gvy: S
         ok: int
 
-    @wp.func
+    @wp.func(module=MOD)
     def chain_start():
         """Elimination state beyond the distal end: dQ_N = d lam (free ends: 0)."""
         st = Chain()
@@ -468,7 +483,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         st.ok = 1
         return st
 
-    @wp.func
+    @wp.func(module=MOD)
     def eliminate_link(st: Chain, k: int, tx: S, ty: S, w: S, vtk: S, vnk: S, qx: S, qy: S,
                        c0: S, dcoef: S, kh: S, kcc: S, gam: S, gf: V4, cf: wp.array3d(dtype=S), r: int):
         """One link of ``chain_factor``: link k's factor numbers into cf[:, k]; returns the state for
@@ -587,7 +602,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         cf[14, k, r] = ku
         return out
 
-    @wp.func
+    @wp.func(module=MOD)
     def chain_finish(st: Chain, c0: S, dcoef: S, gf: V4, cf: wp.array3d(dtype=S), r: int):
         """Stores the 2x2 complement of the eliminated chain (free ends: of dQ_0 = (Phi_0 B) dx_1,
         B in cf[15, 4:8]); returns False on a zero pivot or a singular complement."""
@@ -614,7 +629,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         cf[15, 3, r] = c11
         return st.ok == 1 and c00 * c11 - c01 * c10 != zero
 
-    @wp.func
+    @wp.func(module=MOD)
     def chain_factor(c0: S, dcoef: S, kel: S, cc: S, lx: S, ly: S, gam: S, om: wp.array2d(dtype=S),
                      u1x: S, u1y: S, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                      fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S),
@@ -660,7 +675,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             qy = qy + fy[k, r]
         return chain_finish(st, c0, dcoef, gf, cf, r)
 
-    @wp.func
+    @wp.func(module=MOD)
     def chain_solve(cf: wp.array3d(dtype=S), x: wp.array2d(dtype=S), r: int):
         """x <- step matrix^-1 x with the factors of ``chain_factor`` (O(N), two sweeps)."""
         phx = S(0.0)
@@ -704,7 +719,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         x[n, r] = dlx
         x[n + 1, r] = dly
 
-    @wp.func
+    @wp.func(module=MOD)
     def node_positions(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S), r: int):
         """ctc[0:2, j] <- node j relative to node 0 (j = 0..N)."""
         px = S(0.0)
@@ -717,7 +732,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             ctc[0, i + 1, r] = px
             ctc[1, i + 1, r] = py
 
-    @wp.func
+    @wp.func(module=MOD)
     def pair_gap(ctc: wp.array3d(dtype=S), p: int, i: int, reach: S, r: int):
         """(d, s, dx, dy): distance of node p from segment i (nodes i, i+1), the closest point's
         fraction s along it and the vector from that point to the node; d = reach when farther."""
@@ -735,7 +750,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             out = V4(wp.sqrt(dx * dx + dy * dy), sf, dx, dy)
         return out
 
-    @wp.func
+    @wp.func(module=MOD)
     def contact_gradient(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S),
                          cpar: wp.array(dtype=S), r: int):
         """ctc[4, k] <- dU/d theta_k of the steric energy U = eps sum (delta / d - 1)^2 (d < delta)
@@ -776,7 +791,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             ctc[4, k, r] = -h * (-sn[k, r] * sx + cs[k, r] * sy)
         return u
 
-    @wp.func
+    @wp.func(module=MOD)
     def arc_weight(k: int, i: int, p: int, sf: S):
         """w_k of dd/dtheta_k = h e.n_k w_k for node p and segment i (closest point at fraction sf):
         1 - sf at k = i and 1 between them when p > i; -1 between them and -sf at k = i when p < i."""
@@ -789,7 +804,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             w = -one
         return w
 
-    @wp.func
+    @wp.func(module=MOD)
     def add_contact_hessian(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S),
                             cpar: wp.array(dtype=S), jac: wp.array3d(dtype=S), r: int):
         """jac[k, l] += d^2 U / d theta_k d theta_l of the steric energy: U'' grad d grad d^T + U' Hess d
@@ -846,7 +861,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                                     hkl = hkl + fp * h * h * ak * wk * al * wl / d
                                 jac[k, l, r] = jac[k, l, r] + hkl
 
-    @wp.func
+    @wp.func(module=MOD)
     def interior_crossing(th: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                           ctc: wp.array3d(dtype=S), r: int):
         """True if two non-adjacent segments, neither holding a driven end node, intersect at theta."""
@@ -873,7 +888,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                     hit = True
         return hit
 
-    @wp.func
+    @wp.func(module=MOD)
     def newton_sweep(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S,
                      th: wp.array2d(dtype=S), bvec: wp.array2d(dtype=S), cf: wp.array3d(dtype=S),
                      x: wp.array2d(dtype=S), r: int):
@@ -986,7 +1001,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             dsum = dsum + e
         return dmax, tmax, dsum + dlx + dly, V2(lx + dlx, ly + dly), ok
 
-    @wp.func
+    @wp.func(module=MOD)
     def constraint(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), th: wp.array2d(dtype=S), r: int):
         """(shortening h sum 2 sin^2(theta/2), lateral offset h sum sin theta)."""
         sx = S(0.0)
@@ -997,7 +1012,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             sy = sy + sn[i, r]
         return V2(h * sx, h * sy)
 
-    @wp.func
+    @wp.func(module=MOD)
     def rate_solve(th: wp.array2d(dtype=S), bu: S, a: S, cc: S, gam: S,
                    om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                    fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
@@ -1062,7 +1077,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         fs = drag(om, u1x, u1y, gam, cs, sn, fx, fy, tq, res, px, py, gf, r)
         return V4(-fs[0] - lx, -fs[1] - ly, lx, ly), ok
 
-    @wp.func
+    @wp.func(module=MOD)
     def newton_passes(refactor: bool, c0: S, ccr: S, lx: S, ly: S, gm: S, u1s: S, tx: S, ty: S, px: S, py: S,
                       bxs: S, bys: S, srx: S, sry: S, gf: V4, th: wp.array2d(dtype=S), bvec: wp.array2d(dtype=S),
                       om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
@@ -1132,7 +1147,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
             dsum = dsum + x[n, r] + x[n + 1, r]
         return dmax, tmax, dsum, ok
 
-    @wp.kernel
+    @wp.kernel(module=MOD)
     def init(th: wp.array2d(dtype=S), x1: wp.array2d(dtype=S), xs: wp.array3d(dtype=S), flw: wp.array(dtype=S),
              spd: wp.array(dtype=S), bu: wp.array(dtype=S), a: wp.array(dtype=S),
              cc: wp.array(dtype=S), gam: wp.array(dtype=S), lam: wp.array3d(dtype=S), g0: wp.array2d(dtype=S),
@@ -1163,7 +1178,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         if not ok:
             status[r] = SINGULAR
 
-    @wp.kernel
+    @wp.kernel(module=MOD)
     def advance(step_begin: int, step_end: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S), spd: wp.array(dtype=S),
                 x1: wp.array2d(dtype=S), xs: wp.array3d(dtype=S), flw: wp.array(dtype=S), kt: S,
                 rseed: wp.array(dtype=int),
@@ -1320,7 +1335,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                 xs[slot, 0, r] = px
                 xs[slot, 1, r] = py
 
-    @wp.kernel
+    @wp.kernel(module=MOD)
     def record(step: int, slot_out: int, tau: wp.array(dtype=S), dsp: wp.array(dtype=S), spd: wp.array(dtype=S),
                bu: wp.array(dtype=S), a: wp.array(dtype=S),
                cc: wp.array(dtype=S), gam: wp.array(dtype=S), tfin: wp.array(dtype=S), x1: wp.array2d(dtype=S),

@@ -32,16 +32,13 @@ def drag_maps(q: np.ndarray, n: int, gamma: float):
     m = n + 2
     # Velocity maps: dq/dt -> (v_i, omega_i) for each segment, as matrices over the m rates.
     dtheta = np.zeros((n, m))                      # omega_i = theta1' + sum_{k=2..i} alpha_k'
-    for i in range(n):
-        dtheta[i, 2:3 + i] = 1.0
+    dtheta[:, 2:] = np.tril(np.ones((n, n)))
     v = np.zeros((n, 2, m))                        # v_i = x1' + sum_{k<i} h omega_k n_k
     v[:, 0, 0] = 1.0
     v[:, 1, 1] = 1.0
-    acc = np.zeros((2, m))
-    for i in range(n):
-        v[i] += acc
-        acc = acc + h * nrm[i][:, None] * dtheta[i][None, :]
-    vend = v[-1] + h * nrm[-1][:, None] * dtheta[-1][None, :]   # dx_{N+1}/dt
+    step = h * nrm[:, :, None] * dtheta[:, None, :]                # (n, 2, m): h n_k omega_k
+    v[1:] += np.cumsum(step, axis=0)[:-1]
+    vend = v[-1] + step[-1]                        # dx_{N+1}/dt
     vt = np.einsum("ik,ikm->im", t, v)
     vn = np.einsum("ik,ikm->im", nrm, v)
     F = -h * (gamma * vt[:, None, :] * t[:, :, None] + vn[:, None, :] * nrm[:, :, None]) \
@@ -98,14 +95,22 @@ def assemble(q: np.ndarray, n: int, gamma: float, bu: float, a: float, clamp: fl
     A[0:2, :m] = F.sum(axis=0)
     A[0, m + 0] = A[1, m + 1] = 1.0               # f_0
     A[0, m + 2] = A[1, m + 3] = 1.0               # f_N
-    for j in range(n):                            # torque balance of segments j..N about x_j
-        arm = nodes[j:n] - nodes[j]               # (n-j, 2)
-        A[2 + j, :m] = (arm[:, 0:1] * F[j:, 1, :] - arm[:, 1:2] * F[j:, 0, :]).sum(axis=0) + tau[j:].sum(axis=0)
-        lever = nodes[n] - nodes[j]
-        A[2 + j, m + 2] = -lever[1]               # lever x f_N
-        A[2 + j, m + 3] = lever[0]
-        B[2 + j] = clamp * q[2] if j == 0 else q[2 + j] / h
-        B[2 + j] -= np.sum(_cross(nodes[j + 1:] - nodes[j], fc[j + 1:]))   # steric torque about x_j
+    # torque balance of segments j..N about x_j: sum_{i>=j} (x_i - x_j) x F_i + tau_i, from suffix
+    # sums of x_i x F_i, F_i and tau_i
+    def suffix(x):
+        return np.cumsum(x[::-1], axis=0)[::-1]
+    xn = nodes[:n]
+    sf = suffix(F)                                                   # (n, 2, m)
+    A[2:2 + n, :m] = suffix(xn[:, 0:1] * F[:, 1, :] - xn[:, 1:2] * F[:, 0, :]) \
+        - (xn[:, 0:1] * sf[:, 1, :] - xn[:, 1:2] * sf[:, 0, :]) + suffix(tau)
+    lever = nodes[n] - xn                                            # lever x f_N
+    A[2:2 + n, m + 2] = -lever[:, 1]
+    A[2:2 + n, m + 3] = lever[:, 0]
+    B[2] = clamp * q[2]
+    B[3:2 + n] = q[3:] / h
+    if contact is not None:                       # steric torque about x_j
+        tq = suffix(_cross(nodes[1:], fc[1:]))                        # sum_{i>j} x_i x f_i
+        B[2:2 + n] -= tq - _cross(xn, suffix(fc[1:]))
     A[n + 2, 0] = 1.0
     B[n + 2] = (1.0 - a) * bu
     A[n + 3, 1] = 1.0
