@@ -237,8 +237,9 @@ def test_settle_ratio_ignores_translation_and_the_drive():
     q1[:2] += [0.3, 0.0]
     assert settle_ratio(records(q1, q0)).tolist() == [0.0]
     # ends approaching: shorter chord, same circular-arc family
-    r = settle_ratio(records(arch(phi=2.25, x1=(0.95, 0.0)), arch(phi=2.2)))
-    assert 1.0 <= r < 3.0
+    rec = records(arch(phi=2.25, x1=(0.95, 0.0)), arch(phi=2.2))
+    assert 1.0 <= settle_ratio(rec, body=False) < 3.0          # relative to x_1: node N+1 counts
+    assert 0.0 < settle_ratio(rec) <= settle_ratio(rec, body=False)   # body frame: never more
 
 
 # ---------------------------------------------------------------- Fourier diagnostics

@@ -25,8 +25,10 @@ u = |theta_N - theta_1| / sum_j |alpha_j| (net over total turning: 1 for one-sig
     Settling.  The ends are driven up to t_final, so nodes always move.  The imposed end motion is
     removed by working relative to the proximal end x_1 and in units of the distal end's imposed
     motion: settle_ratio = max_j |Delta (x_j - x_1)| / |Delta (x_{N+1} - x_1)| over the last two
-    records (>= 1; the denominator is 2 Bu Delta t, i.e. 2 Bu t_final = 1.8 L per unit rescaled
-    time for the default t_final).  Shapes carried along by the drive (flips, tightening loops,
+    records (the denominator is 2 Bu Delta t, i.e. 2 Bu t_final = 1.8 L per unit rescaled time for
+    the default t_final), or the smaller residual left when the best rigid rotation + translation
+    of the whole shape is removed (the shape in its body frame; ``settle_ratio``): a loop that an
+    asymmetric drive carries round as a whole is settled.  Shapes carried along by the drive (flips, tightening loops,
     S-shapes) end with ratios 1.0..1.8 at any of those record spacings; a loop snapping open into
     a flip moves nodes 20..110 times faster than the drive.  SETTLE_TOL = 3: a node moving more
     than three times as fast as the driven end is in a transition of its own.  The segment-angle
@@ -120,25 +122,45 @@ def features(q: np.ndarray) -> dict:
     }
 
 
-def settle_ratio(q: np.ndarray) -> np.ndarray:
+def settle_ratio(q: np.ndarray, *, body: bool = True) -> np.ndarray:
     """Shape motion between the last two records, in units of the imposed end motion.
 
-    q: (runs, n_times >= 2, N+2).  Returns (runs,) max_j |Delta (x_j - x_1)| / |Delta (x_{N+1} - x_1)|:
-    the largest node displacement relative to the proximal end, divided by the displacement of the
-    distal end relative to the proximal end, which the drive imposes (2 Bu Delta t; per unit
+    q: (runs, n_times >= 2, N+2).  Returns (runs,) max_j |Delta x_j| / |Delta (x_{N+1} - x_1)|
+    after removing a rigid motion: the largest node displacement, divided by the displacement of
+    the distal end relative to the proximal end, which the drive imposes (2 Bu Delta t; per unit
     rescaled time tau = t / t_final that is 2 Bu t_final L, 1.8 L for the default t_final = 0.9 / Bu).
-    It is >= 1 (node N+1 is included) and does not depend on Bu, t_final or the record spacing
-    for a shape carried along by the drive.  0 when no node moved by more than ``MOVE_TOL``
-    (1e-12 L, round-off of the records) relative to x_1; inf if nodes moved but the ends did not."""
+    The rigid motion removed is the translation that keeps x_1 fixed (``body=False``: the measure of
+    docs/results.md before the body frame), or with ``body=True`` (default) the smaller of that and
+    the best-fitting rotation + translation of the previous nodes onto the last (Kabsch, least
+    squares), so that a shape that only turns or slides as a whole (a loop carried round by an
+    asymmetric drive) counts as settled: the shape in its body frame.  It does not depend on Bu,
+    t_final or the record spacing for a shape carried along by the drive.  0 when no node moved by
+    more than ``MOVE_TOL`` (1e-12 L, round-off of the records); inf if nodes moved but the ends did not."""
     q = np.asarray(q, dtype=np.float64)
     if q.ndim != 3 or q.shape[1] < 2:
         raise ValueError(f"q must be (runs, n_times >= 2, N+2), got {q.shape}")
     x = nodes(q[:, -2:])
     rel = x - x[:, :, :1, :]
     move = np.linalg.norm(rel[:, 1] - rel[:, 0], axis=-1)          # (runs, N+1)
-    top, drive = move.max(axis=-1), move[:, -1]
+    drive = move[:, -1]
+    top = move.max(axis=-1)
+    if body:
+        top = np.minimum(top, _rigid_residual(x[:, 0], x[:, 1]))
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(top <= MOVE_TOL, 0.0, top / drive)
+
+
+def _rigid_residual(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """max_j |R a_j + c - b_j| (runs,) for the rotation R and translation c that best map the
+    polyline a (runs, K, 2) onto b in least squares (the 2-D Kabsch solution)."""
+    ca, cb = a.mean(axis=1, keepdims=True), b.mean(axis=1, keepdims=True)
+    u, v = a - ca, b - cb
+    sin = np.sum(u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0], axis=1)
+    cos = np.sum(u[..., 0] * v[..., 0] + u[..., 1] * v[..., 1], axis=1)
+    phi = np.arctan2(sin, cos)[:, None]
+    rx = np.cos(phi) * u[..., 0] - np.sin(phi) * u[..., 1]
+    ry = np.sin(phi) * u[..., 0] + np.cos(phi) * u[..., 1]
+    return np.hypot(rx - v[..., 0], ry - v[..., 1]).max(axis=1)
 
 
 def _shape_class(crossings: np.ndarray, ratio: np.ndarray, u_ratio: float) -> np.ndarray:
@@ -149,7 +171,8 @@ def _shape_class(crossings: np.ndarray, ratio: np.ndarray, u_ratio: float) -> np
 
 
 def classify(t: np.ndarray, q: np.ndarray, status: np.ndarray | None = None, *,
-             settle_tol: float = SETTLE_TOL, u_ratio: float = U_RATIO) -> tuple[np.ndarray, dict]:
+             settle_tol: float = SETTLE_TOL, u_ratio: float = U_RATIO, settle_body: bool = True
+             ) -> tuple[np.ndarray, dict]:
     """Classify the final shape of each run of an ensemble (rule, thresholds and codes: module
     docstring).
 
@@ -157,7 +180,8 @@ def classify(t: np.ndarray, q: np.ndarray, status: np.ndarray | None = None, *,
     records, n_times >= 2; status: (runs,) engine codes (0 = ok) or None (all ok).
     Returns (classes, features): classes (runs,) int codes of CLASS_CODES; features: ``features``
     of the final states (NaN for non-finite runs) plus 'crossings_prev' (crossings at the previous
-    record), 'settle_ratio' (dimensionless, see ``settle_ratio``), 'settle_speed' (the largest node
+    record), 'settle_ratio' (dimensionless, see ``settle_ratio``; ``settle_body=False``: without the
+    rigid rotation removed), 'settle_ratio_x1' (the measure relative to x_1 alone), 'settle_speed' (the largest node
     speed relative to x_1, L per unit rescaled time, for information) and 'finite' (bool)."""
     q = np.asarray(q, dtype=np.float64)
     if q.ndim != 3 or q.shape[1] < 2:
@@ -170,11 +194,12 @@ def classify(t: np.ndarray, q: np.ndarray, status: np.ndarray | None = None, *,
     feat = features(qf[:, -1])
     prev = features(qf[:, -2])
     feat["crossings_prev"] = prev["crossings"]
-    ratio = settle_ratio(qf)
+    ratio = settle_ratio(qf, body=settle_body)
     x = nodes(qf[:, -2:])
     rel = x - x[:, :, :1, :]
     dtau = (t[:, -1] - t[:, -2]) / t[:, -1]
     feat["settle_ratio"] = ratio
+    feat["settle_ratio_x1"] = settle_ratio(qf, body=False) if settle_body else ratio
     feat["settle_speed"] = np.linalg.norm(rel[:, 1] - rel[:, 0], axis=-1).max(axis=-1) / dtau
     feat["finite"] = finite
 
