@@ -1,4 +1,5 @@
 """Store layout, CLI, reproducibility and per-run fault isolation."""
+import json
 import subprocess
 import sys
 import textwrap
@@ -46,6 +47,13 @@ def test_cli_writes_the_documented_store(tmp_path):
         assert f.attrs["device"] == "cpu" and f.attrs["scheme"] == "bdf3"
         q0 = f["initial_q"][()]
         np.testing.assert_array_equal(f["q"][:, 0, :], q0)
+        # classes and features, as in sweep stores: the classifier applied to the stored records
+        from warp_filament.classify import CLASS_CODES, classify
+        cls, feats = classify(f["tau"][()], f["q"][()], f["status"][()])
+        np.testing.assert_array_equal(f["class"][()], cls)
+        assert json.loads(f["class"].attrs["codes"]) == CLASS_CODES
+        assert set(f["features"]) == set(feats)
+        np.testing.assert_array_equal(f["features/crossings"][()], feats["crossings"])
     # a second run refuses to overwrite and leaves the store alone
     before = out.read_bytes()
     p = subprocess.run(cmd, capture_output=True, text=True)

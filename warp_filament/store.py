@@ -3,7 +3,8 @@
 Layout: /t (n_times) physical times, /tau (n_times) = t / t_final, /q (runs, n_times, N+2) in the
 order (x_1, y_1, theta_1, alpha_2..alpha_N), /forces (runs, n_times, 4) = (f_0x, f_0y, f_Nx, f_Ny),
 /status (runs,) int codes (attribute 'codes' maps them), /status_message (runs,) strings,
-/newton_max (runs,), /initial_q (runs, N+2), /scene attributes (every Scene field, None as "")
+/newton_max (runs,), /initial_q (runs, N+2), /class (runs,) final-shape codes and /features/*
+(runs,) as in sweep stores (``write_classes``), /scene attributes (every Scene field, None as "")
 and root attributes with the provenance (code and Warp versions, device, scheme, wall time).
 """
 from __future__ import annotations
@@ -49,8 +50,24 @@ def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
             "steps_total": result.info["steps_total"], "wall_s": result.wall_s,
         })
         f["grid"] = result.grid
+        write_classes(f, result.tau, result.q, result.status)
     os.replace(tmp, path)
     return path
+
+
+def write_classes(h, tau, q, status) -> None:
+    """/class (...) final-shape codes (attribute 'codes': flip 0, loop 1, knot 2, unsettled 3) and
+    /features/* (``classify.classify``) into the open HDF5 file or group ``h``, for the records
+    q (..., n_times, N+2) with status (...) of a run store (runs,) or a sweep store (points, runs)."""
+    from .classify import CLASS_CODES, classify
+
+    q = np.asarray(q)
+    lead = q.shape[:-2]
+    cls, feats = classify(tau, q.reshape(-1, *q.shape[-2:]), np.asarray(status).reshape(-1))
+    h["class"] = np.asarray(cls).reshape(lead)
+    h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
+    for k, v in feats.items():
+        h[f"features/{k}"] = np.asarray(v).reshape(lead)
 
 
 def read(path) -> dict:

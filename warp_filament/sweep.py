@@ -247,15 +247,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
 
 
 def _classify_into(h, q, status):
-    """/class (P, R) codes and /features/* when the classifier is available."""
-    try:
-        from .classify import CLASS_CODES, classify
-    except ImportError:
-        return
-    P, R = status.shape
-    tau = np.asarray(h["tau"][()])
-    cls, feats = classify(tau, q.reshape(P * R, *q.shape[2:]), status.reshape(-1))
-    h["class"] = np.asarray(cls).reshape(P, R)
-    h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
-    for k, v in feats.items():
-        h[f"features/{k}"] = np.asarray(v).reshape(P, R)
+    """/class (P, R) codes and /features/* (``store.write_classes``)."""
+    from .store import write_classes
+
+    write_classes(h, np.asarray(h["tau"][()]), q, status)
