@@ -1,7 +1,9 @@
 """Every plot renders a non-empty PNG from real (small) stores; wrong store kinds get clear errors."""
+import json
 import subprocess
 import sys
 
+import h5py
 import numpy as np
 import pytest
 
@@ -28,10 +30,32 @@ def stores(tmp_path_factory):
             run_sweep(sw2, d / "sw2", device="cpu", stream=null))
 
 
+def noise_map_json(sweep_store, tmp_path):
+    """A (Bu, noise) map file in bench/noise_map.py's format from the sweep store's classes, its
+    points taken as two noise variances."""
+    from warp_filament.classify import CLASS_NAMES
+    from warp_filament.stats import class_frequencies
+
+    with h5py.File(sweep_store) as f:
+        bu, cls = f["points"][:, 0], f["class"][()]
+    rows = []
+    for v in (1e-14, 1e-10):
+        fr = class_frequencies(cls)
+        for i, b in enumerate(bu):
+            rows.append({"bu": float(b), "noise_variance": v, "runs": int(cls.shape[1]),
+                         "counts": {c: int(fr.counts[i, j]) for j, c in enumerate(CLASS_NAMES)},
+                         **{f"{c}_ci95": [float(fr.low[i, j]), float(fr.high[i, j])]
+                            for j, c in enumerate(CLASS_NAMES[:3])}})
+    path = tmp_path / "noise_map.json"
+    path.write_text(json.dumps({"rows": rows}))
+    return path
+
+
 @pytest.mark.parametrize("kind", KINDS)
 def test_plot_renders(stores, kind, tmp_path):
     run_store, sweep_store, map_store = stores
-    store = {"classes": sweep_store, "forcemap": sweep_store, "regions": map_store}.get(kind, run_store)
+    store = {"classes": sweep_store, "forcemap": sweep_store, "regions": map_store,
+             "noisemap": noise_map_json(sweep_store, tmp_path)}.get(kind, run_store)
     out = tmp_path / f"{kind}.png"
     plot(kind, store, out)
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 5000

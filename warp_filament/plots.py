@@ -6,7 +6,8 @@ linear and log time), ``forces`` (f_0x, f_0y against t), ``peaks`` (peak-time co
 against k^(1/4) with the fit T_k = T0 exp(-beta k^(1/4)); needs output.log_times).  Sweep stores
 (``warp-filament sweep``): ``classes`` (class fractions with Wilson intervals against the first
 axis), ``regions`` (the (Bu, a) region map: which classes coexist at each point) and
-``forcemap`` (sgn(f)|f|^(1/2) over (t, Bu), run 0).
+``forcemap`` (sgn(f)|f|^(1/2) over (t, Bu), run 0).  ``noisemap`` reads the JSON of
+``bench/noise_map.py``: loop and knot fractions against Bu, one curve per initial noise variance.
 """
 from __future__ import annotations
 
@@ -18,7 +19,8 @@ import numpy as np
 from .diagnostics import nodes
 from .fourier import dft_amplitudes, sine_amplitudes
 
-KINDS = ("shapes", "fourier", "fourier3d", "modes", "forces", "peaks", "classes", "regions", "forcemap")
+KINDS = ("shapes", "fourier", "fourier3d", "modes", "forces", "peaks", "classes", "regions", "forcemap",
+         "noisemap")
 
 
 def _plt():
@@ -301,6 +303,35 @@ def forcemap(path, png, run=0):
             fig.colorbar(m, ax=ax)
     fig.tight_layout()
     fig.savefig(png, dpi=110)
+    plt.close(fig)
+
+
+def noisemap(path, png):
+    """Loop (solid) and knot (dashed) fractions with 95 % Wilson bands against Bu, one colour per
+    initial noise variance, from the (Bu, noise) map JSON of ``bench/noise_map.py``."""
+    with open(path) as f:
+        rows = json.load(f)["rows"]
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(7, 3.8))
+    variances = sorted({r["noise_variance"] for r in rows})
+    cmap = plt.get_cmap("viridis")
+    for i, v in enumerate(variances):
+        rs = sorted((r for r in rows if r["noise_variance"] == v), key=lambda r: r["bu"])
+        bu = np.array([r["bu"] for r in rs])
+        col = cmap(i / max(1, len(variances) - 1))
+        for cls, style, key in (("loop", "o-", "loop_ci95"), ("knot", "s--", "knot_ci95")):
+            frac = np.array([r["counts"][cls] / r["runs"] for r in rs])
+            if cls == "knot" and not np.any(frac > 0):
+                continue
+            lo, hi = np.array([r[key] for r in rs]).T
+            ax.plot(bu, frac, style, ms=3, color=col, label=f"{cls}, variance {v:g}")
+            ax.fill_between(bu, lo, hi, color=col, alpha=0.15)
+    ax.set_xscale("log")
+    ax.set_xlabel("Bu")
+    ax.set_ylabel("fraction of runs (95 % Wilson)")
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(png, dpi=130)
     plt.close(fig)
 
 
