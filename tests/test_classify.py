@@ -150,6 +150,86 @@ def test_self_crossings_simple_and_degenerate_cases():
     assert self_crossings(np.zeros((3, 2))) == 0
 
 
+def pairwise_crossings(xy, tol=1e-12):
+    """The previous implementation of ``self_crossings``, kept as the reference of the vectorised
+    one: the four orientations of every non-adjacent segment pair gathered pair by pair."""
+    def orient(a, b, c):
+        return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
+
+    def opposite(p, q):
+        return ((p > tol) & (q < -tol)) | ((p < -tol) & (q > tol))
+
+    xy = np.asarray(xy, dtype=np.float64)
+    m = xy.shape[-2]
+    if m < 4:
+        return np.zeros(xy.shape[:-2], dtype=np.int64)
+    i, j = np.triu_indices(m - 1, k=2)
+    a, b, c, d = xy[..., i, :], xy[..., i + 1, :], xy[..., j, :], xy[..., j + 1, :]
+    hit = opposite(orient(a, b, c), orient(a, b, d)) & opposite(orient(c, d, a), orient(c, d, b))
+    return np.sum(hit, axis=-1).astype(np.int64)
+
+
+def awkward_polylines(rng, count, m):
+    """(count, m, 2) polylines built to sit on the edge cases: nodes on a small integer lattice
+    (exactly collinear triples, nodes exactly on other segments, repeated nodes, collinear
+    overlaps: orientations exactly 0), lattice nodes nudged by +-1e-12 scale offsets (orientations
+    at the tolerance), curls of many turns, and NaN / inf coordinates."""
+    xy = rng.integers(-2, 3, size=(count, m, 2)).astype(np.float64)
+    kind = rng.integers(0, 5, count)
+    nudge = rng.choice([-2e-12, -1e-12, -5e-13, 5e-13, 1e-12, 2e-12], size=(count, m, 2))
+    xy[kind == 1] += nudge[kind == 1] * rng.integers(0, 2, size=(count, m, 1))[kind == 1]
+    s = np.linspace(0, 1, m)[None, :]
+    turns = rng.uniform(0.5, 6, (count, 1))
+    curl = np.stack([s * rng.uniform(0, 2, (count, 1)) + 0.3 * np.cos(2 * np.pi * turns * s),
+                     0.3 * np.sin(2 * np.pi * turns * s)], axis=-1)
+    xy[kind == 2] = curl[kind == 2]
+    xy[kind == 3] = np.cumsum(rng.normal(size=(count, m, 2)), axis=1)[kind == 3]
+    bad = kind == 4
+    xy[bad, rng.integers(0, m, bad.sum()), rng.integers(0, 2, bad.sum())] = rng.choice([np.nan, np.inf, -np.inf],
+                                                                                         bad.sum())
+    return xy
+
+
+@pytest.mark.parametrize("m", [3, 4, 5, 8, 13, 31, 61])
+def test_vectorised_self_crossings_equal_the_pairwise_reference(m):
+    rng = np.random.default_rng(m)
+    xy = awkward_polylines(rng, 3000, m)
+    want = pairwise_crossings(xy)
+    if m >= 8:
+        assert np.count_nonzero(want) > 300 and want.max() >= 3     # the sample exercises crossings
+    np.testing.assert_array_equal(self_crossings(xy), want)
+    np.testing.assert_array_equal(self_crossings(xy, block=1), want)          # one polyline per group
+    np.testing.assert_array_equal(self_crossings(xy.reshape(30, 100, m, 2)), want.reshape(30, 100))
+    for tol in (0.0, 1e-3):
+        np.testing.assert_array_equal(self_crossings(xy, tol=tol), pairwise_crossings(xy, tol=tol))
+
+
+def test_classify_equals_classify_with_the_pairwise_crossings(monkeypatch):
+    """classify with the vectorised crossing count gives the same classes and features, bit for
+    bit, as with the previous one, on random ensembles with NaN runs and failed statuses."""
+    import warp_filament.classify as C
+
+    rng = np.random.default_rng(5)
+    runs, times, n = 4000, 4, 30
+    s = (np.arange(1, n) / n)[None, None, :]
+    scale = 10.0 ** rng.uniform(-2, 1.5, (runs, 1, 1))
+    k = scale * (rng.normal(1, 1, (runs, 1, 1)) + rng.normal(0, 2, (runs, 1, 1)) * np.sin(np.pi * s)
+                 + 0.3 * rng.normal(size=(runs, times, n - 1)))
+    q = np.concatenate([rng.normal(size=(runs, times, 2)), rng.uniform(-3, 3, (runs, times, 1)), k / n], axis=-1)
+    q[rng.random(runs) < 0.02, rng.integers(0, times), 7] = np.nan
+    status = (rng.random(runs) < 0.02).astype(np.int32)
+    t = np.linspace(0.0, 0.09, times)
+    got_cls, got = C.classify(t, q, status)
+    monkeypatch.setattr(C, "self_crossings", pairwise_crossings)
+    want_cls, want = C.classify(t, q, status)
+    assert len(set(want_cls.tolist())) == 4                 # every class occurs
+    np.testing.assert_array_equal(got_cls, want_cls)
+    assert got.keys() == want.keys()
+    for key in want:
+        assert got[key].dtype == want[key].dtype
+        np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+
+
 # ---------------------------------------------------------------- classify on hand-built shapes
 
 @pytest.mark.parametrize("phi", [2.2, np.pi])

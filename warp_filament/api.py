@@ -55,20 +55,35 @@ def noise_seeds(scene: Scene, runs: np.ndarray) -> np.ndarray:
     return np.array([np.random.default_rng([scene.seed, int(i), 7]).integers(2**31 - 1) for i in runs])
 
 
+def run_params(scene: Scene) -> tuple:
+    """(Bu, a, C, gamma, t_final) of the scene's runs, the per-run positional arguments of
+    ``engine.simulate`` (C = 0 when the clamp is off; t_final in tau, default 0.9 / Bu)."""
+    return scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end
+
+
+def simulate_kwargs(scene: Scene, *, first_step: float | None, steps: int | None = None) -> dict:
+    """The keyword arguments of ``engine.simulate`` that a scene decides: scheme, grid, records
+    (output.times and output.log_times), precision, solver, the effects and their parameters.
+    The one mapping from a scene to the engine call, used by ``run`` and by ``sweep.run_sweep``;
+    what it leaves out is per run (initial states, ``run_params``, noise seeds) or
+    per call (device, progress).  first_step: in units of t_final (``first_step(scene)``, or the
+    sweep's shared one); steps: uniform steps (default the scene's ``n_steps``)."""
+    on = kernel_switches(scene)
+    return dict(scheme=scene.scheme, steps=scene.n_steps if steps is None else steps, first_step=first_step,
+                growth_m=scene.growth_m, n_times=scene.output_times, log_times=scene.output_log_times,
+                precision=scene.precision, solver=scene.solver,
+                protocol=scene.protocol, protocol_time=scene.protocol_time,
+                forces=on["forces"], ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt or 0.0,
+                contact=scene.contact, max_newton=scene.max_newton, clamp_on=on["clamp"])
+
+
 def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult:
     """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU).
     states: (theta0, x1) from ``initial_states(scene)`` if already computed."""
     theta0, x1 = initial_states(scene) if states is None else states
-    on = kernel_switches(scene)
-    return simulate(theta0, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end,
-                    scheme=scene.scheme, steps=scene.n_steps, first_step=first_step(scene),
-                    growth_m=scene.growth_m, n_times=scene.output_times, log_times=scene.output_log_times,
-                    precision=scene.precision, solver=scene.solver,
-                    protocol=scene.protocol, protocol_time=scene.protocol_time,
-                    forces=on["forces"], ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt or 0.0,
-                    noise_seeds=noise_seeds(scene, np.arange(scene.runs)), contact=scene.contact,
-                    device=device, max_newton=scene.max_newton, clamp_on=on["clamp"],
-                    progress=_progress_printer() if progress else None)
+    return simulate(theta0, x1, *run_params(scene), **simulate_kwargs(scene, first_step=first_step(scene)),
+                    noise_seeds=noise_seeds(scene, np.arange(scene.runs)),
+                    device=device, progress=_progress_printer() if progress else None)
 
 
 def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,

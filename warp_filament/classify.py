@@ -54,16 +54,7 @@ MOVE_TOL = 1e-12      # node displacement (L) below which nothing moved (round-o
 TOUCH_TOL = 1e-12     # |orientation| (length^2) at or below which a point counts as on a line
 
 
-def _orient(a, b, c):
-    """z of (b - a) x (c - a), broadcasting over leading axes; points have a last axis of 2."""
-    return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
-
-
-def _strictly_opposite(p, q, tol):
-    return ((p > tol) & (q < -tol)) | ((p < -tol) & (q > tol))
-
-
-def self_crossings(xy: np.ndarray, tol: float = TOUCH_TOL) -> np.ndarray:
+def self_crossings(xy: np.ndarray, tol: float = TOUCH_TOL, block: int = 1 << 16) -> np.ndarray:
     """Number of proper intersections between non-adjacent segments of a polyline.
 
     xy: (..., M, 2) nodes of a polyline of M-1 segments; returns an int array (...).  Segments i and
@@ -71,23 +62,51 @@ def self_crossings(xy: np.ndarray, tol: float = TOUCH_TOL) -> np.ndarray:
     other's line: every one of the four orientations (b-a) x (c-a) is beyond ``tol`` (in length^2)
     and of opposite sign for each pair.  Touching, collinear overlap and a crossing through a node
     (an orientation within tol of 0) are never counted, the same way for every pair; adjacent
-    segments (i, i+1) share a node and are never compared."""
+    segments (i, i+1) share a node and are never compared; a NaN orientation never counts.
+
+    Vectorised over the leading axes: the orientation of every node k relative to every segment i,
+    o[i, k] = (x_{i+1} - x_i) x (x_k - x_i) ((M-1) M values per polyline, the same arithmetic as a
+    pairwise test, so the same bits), gives its sign s[i, k] in {-1, 0, 1}; segment j straddles the
+    line of segment i when s[i, j] s[i, j+1] = -1, and the pair crosses when each straddles the
+    other's line.  Polylines are processed in groups of about ``block`` / M^2 so that the
+    temporaries stay near ``block`` elements."""
     xy = np.asarray(xy, dtype=np.float64)
     if xy.ndim < 2 or xy.shape[-1] != 2:
         raise ValueError(f"xy must have shape (..., M, 2), got {xy.shape}")
     m = xy.shape[-2]
+    lead = xy.shape[:-2]
     if m < 4:
-        return np.zeros(xy.shape[:-2], dtype=np.int64)
-    i, j = np.triu_indices(m - 1, k=2)
-    a, b = xy[..., i, :], xy[..., i + 1, :]
-    c, d = xy[..., j, :], xy[..., j + 1, :]
-    hit = (_strictly_opposite(_orient(a, b, c), _orient(a, b, d), tol)
-           & _strictly_opposite(_orient(c, d, a), _orient(c, d, b), tol))
-    return np.sum(hit, axis=-1).astype(np.int64)
+        return np.zeros(lead, dtype=np.int64)
+    flat = xy.reshape(-1, m, 2)
+    out = np.empty(flat.shape[0], dtype=np.int64)
+    pairs = np.triu(np.ones((m - 1, m - 1), dtype=bool), k=2)          # (i, j), j >= i + 2
+    step = max(1, block // (m * m))
+    for lo in range(0, flat.shape[0], step):
+        x, y = flat[lo:lo + step, :, 0], flat[lo:lo + step, :, 1]       # (g, M)
+        ax, ay = x[:, :-1, None], y[:, :-1, None]                       # segment starts (g, M-1, 1)
+        dx, dy = x[:, 1:, None] - ax, y[:, 1:, None] - ay               # b - a
+        with np.errstate(invalid="ignore"):                             # inf - inf: NaN, never counts
+            o = dx * (y[:, None, :] - ay) - dy * (x[:, None, :] - ax)   # (g, M-1, M)
+        sign = (o > tol).astype(np.int8) - (o < -tol).astype(np.int8)
+        straddle = (sign[:, :, :-1] * sign[:, :, 1:]) < 0               # (g, seg i, seg j)
+        hit = straddle & straddle.transpose(0, 2, 1) & pairs
+        out[lo:lo + step] = np.count_nonzero(hit.reshape(hit.shape[0], -1), axis=1)
+    return out.reshape(lead)
 
 
-def features(q: np.ndarray) -> dict:
-    """Per-state shape features of q (..., N+2) (final states (runs, N+2) for an ensemble).
+def _turning(q: np.ndarray):
+    """(turning, abs_turning, u_ratio) of states q (..., N+2), each (...): see ``features``."""
+    th = segment_angles(q)
+    turning = th[..., -1] - th[..., 0]
+    abs_turning = np.sum(np.abs(q[..., 3:]), axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        ratio = np.where(abs_turning > 0, np.abs(turning) / abs_turning, 1.0)
+    return turning, abs_turning, ratio
+
+
+def features(q: np.ndarray, xy: np.ndarray | None = None) -> dict:
+    """Per-state shape features of q (..., N+2) (final states (runs, N+2) for an ensemble);
+    xy: its nodes (..., N+1, 2) if already computed (``diagnostics.nodes(q)``).
 
     Each value has shape (...):
       crossings   proper self-crossings of the node polyline (``self_crossings``)
@@ -98,14 +117,10 @@ def features(q: np.ndarray) -> dict:
       sine_b1..3  signed sine coefficients b_1, b_2, b_3 (``fourier.sine_amplitudes``)
       end_gap     x_{N+1} - x_1 (L)"""
     q = np.asarray(q, dtype=np.float64)
-    th = segment_angles(q)
-    xy = nodes(q)
+    xy = nodes(q) if xy is None else xy
     dft = dft_amplitudes(q)
     b = sine_amplitudes(q, kmax=3)
-    turning = th[..., -1] - th[..., 0]
-    abs_turning = np.sum(np.abs(q[..., 3:]), axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        ratio = np.where(abs_turning > 0, np.abs(turning) / abs_turning, 1.0)
+    turning, abs_turning, ratio = _turning(q)
     return {
         "crossings": self_crossings(xy),
         "turning": turning,
@@ -120,7 +135,7 @@ def features(q: np.ndarray) -> dict:
     }
 
 
-def settle_ratio(q: np.ndarray) -> np.ndarray:
+def settle_ratio(q: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
     """Shape motion between the last two records, in units of the imposed end motion.
 
     q: (runs, n_times >= 2, N+2).  Returns (runs,) max_j |Delta (x_j - x_1)| / |Delta (x_{N+1} - x_1)|:
@@ -129,11 +144,12 @@ def settle_ratio(q: np.ndarray) -> np.ndarray:
     rescaled time tau = t / t_final that is 2 Bu t_final L, 1.8 L for the default t_final = 0.9 / Bu).
     It is >= 1 (node N+1 is included) and does not depend on Bu, t_final or the record spacing
     for a shape carried along by the drive.  0 when no node moved by more than ``MOVE_TOL``
-    (1e-12 L, round-off of the records) relative to x_1; inf if nodes moved but the ends did not."""
+    (1e-12 L, round-off of the records) relative to x_1; inf if nodes moved but the ends did not.
+    x: ``diagnostics.nodes(q[:, -2:])`` (runs, 2, N+1, 2) if already computed."""
     q = np.asarray(q, dtype=np.float64)
     if q.ndim != 3 or q.shape[1] < 2:
         raise ValueError(f"q must be (runs, n_times >= 2, N+2), got {q.shape}")
-    x = nodes(q[:, -2:])
+    x = nodes(q[:, -2:]) if x is None else x
     rel = x - x[:, :, :1, :]
     move = np.linalg.norm(rel[:, 1] - rel[:, 0], axis=-1)          # (runs, N+1)
     top, drive = move.max(axis=-1), move[:, -1]
@@ -166,12 +182,12 @@ def classify(t: np.ndarray, q: np.ndarray, status: np.ndarray | None = None, *,
     t = np.broadcast_to(np.asarray(t, dtype=np.float64), (runs, n_times))
     status = np.zeros(runs, dtype=np.int64) if status is None else np.asarray(status).reshape(runs)
     finite = np.all(np.isfinite(q), axis=(1, 2))
-    qf = np.where(finite[:, None, None], q, 0.0)              # keep NaN out of the geometry
-    feat = features(qf[:, -1])
-    prev = features(qf[:, -2])
+    qf = np.where(finite[:, None, None], q[:, -2:], 0.0)      # last two records, NaN kept out
+    x = nodes(qf)                                             # (runs, 2, N+1, 2)
+    feat = features(qf[:, -1], x[:, 1])
+    prev = {"crossings": self_crossings(x[:, 0]), "u_ratio": _turning(qf[:, -2])[2]}
     feat["crossings_prev"] = prev["crossings"]
-    ratio = settle_ratio(qf)
-    x = nodes(qf[:, -2:])
+    ratio = settle_ratio(qf, x)
     rel = x - x[:, :, :1, :]
     dtau = (t[:, -1] - t[:, -2]) / t[:, -1]
     feat["settle_ratio"] = ratio

@@ -25,14 +25,16 @@ import os
 import sys
 import time
 import tomllib
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import h5py
 import numpy as np
 
 from . import __version__
-from .api import noise_seeds
+from .api import noise_seeds, run_params, simulate_kwargs
 from .engine import simulate
 from .scene import Scene, SceneError, noise, scene_from_dict
 
@@ -67,6 +69,11 @@ class Sweep:
         for name, value in zip(self.names, p):
             kw[AXES[name]] = float(value)
         return Scene(**kw)
+
+    @cached_property
+    def point_scenes(self) -> list[Scene]:
+        """The validated scene of every point (P,), built once: runs differ only by their noise."""
+        return [self.point_scene(p) for p in self.points]
 
 
 def _axis(name: str, spec) -> np.ndarray:
@@ -122,8 +129,7 @@ def sweep_from_dict(d: dict) -> Sweep:
     if base.initial_file is not None:
         raise SceneError("initial.file is not supported in sweeps (each point draws the scene's noise)")
     sweep = Sweep(base, axes, rpp, bat, definition={"scene": {k: v for k, v in d.items()}, "sweep": sw})
-    for p in sweep.points:          # every point must be a valid scene
-        sweep.point_scene(p)
+    sweep.point_scenes              # every point must be a valid scene
     return sweep
 
 
@@ -150,18 +156,38 @@ def _first_step(sweep: Sweep) -> float:
 
     if sweep.scene.first_step is not None:
         return sweep.scene.first_step
-    return min(first_step(sweep.point_scene(p)) for p in sweep.points)
+    return min(first_step(s) for s in sweep.point_scenes)
+
+
+def _write_batch(f: Path, pi, ri, r, digest: str) -> None:
+    """One batch file: written to f.partial, then renamed to f."""
+    tmp = f.with_name(f.name + ".partial")
+    with h5py.File(tmp, "w") as h:
+        h["point"], h["run"] = pi, ri
+        h["tau"] = r.tau
+        h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
+        h["newton_max"] = r.newton_max
+        h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
+                        "steps_total": r.info["steps_total"]})
+    os.replace(tmp, f)
 
 
 def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.stderr) -> Path:
-    """Run (or resume) a sweep into out_dir; returns the path of the assembled store."""
+    """Run (or resume) a sweep into out_dir; returns the path of the assembled store.
+
+    Per-run parameters are gathered from the (P, 5) table of the point scenes' ``api.run_params``
+    and the noise of the batch's distinct run indices; the engine call is ``api.simulate_kwargs``
+    of the point scene (the same as ``api.run``), with the sweep's shared steps and first step.
+    A helper thread writes batch i while batch i+1 runs (one write in flight)."""
     out = Path(out_dir)
     (out / "batches").mkdir(parents=True, exist_ok=True)
     batches = list(_batches(sweep))
     fs = _first_step(sweep)
-    pts = sweep.points
-    steps = max(sweep.point_scene(p).n_steps for p in pts)      # one grid for the whole sweep
-    total_runs = len(pts) * sweep.runs_per_point
+    scenes = sweep.point_scenes
+    steps = max(s.n_steps for s in scenes)      # one grid for the whole sweep
+    params = np.array([run_params(s) for s in scenes], dtype=np.float64)       # (P, 5)
+    kwargs = simulate_kwargs(scenes[0], first_step=fs, steps=steps)         # same for every point
+    total_runs = len(scenes) * sweep.runs_per_point
     done_runs = 0
     todo = []
     for b, pi, ri in batches:
@@ -176,34 +202,25 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
     t0 = time.perf_counter()
     new_runs = 0
     base = sweep.scene
-    for b, pi, ri, f in todo:
-        scenes = [sweep.point_scene(pts[p]) for p in pi]
-        theta0 = np.cumsum(noise(base, ri), axis=1)
-        par = {k: np.array([getattr(s, k) for s in scenes]) for k in ("bu", "a", "gamma")}
-        par["clamp"] = np.array([s.clamp or 0.0 for s in scenes])
-        par["t_final"] = np.array([s.t_end for s in scenes])
-        r = simulate(theta0, np.zeros((len(pi), 2)), par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
-                     scheme=base.scheme, steps=steps, first_step=fs, growth_m=base.growth_m,
-                     n_times=base.output_times, precision=base.precision, solver=base.solver, device=device,
-                     protocol=base.protocol, protocol_time=base.protocol_time, forces=base.output_forces,
-                     ends=base.ends, flow=base.flow_gradient, kt=base.kt or 0.0, noise_seeds=noise_seeds(base, ri),
-                     contact=base.contact,
-                     max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
-        tmp = f.with_name(f.name + ".partial")
-        with h5py.File(tmp, "w") as h:
-            h["point"], h["run"] = pi, ri
-            h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
-            h["newton_max"] = r.newton_max
-            h.attrs.update({"sweep_digest": sweep.digest, "device": r.device, "wall_s": r.wall_s,
-                            "steps_total": r.info["steps_total"]})
-        os.replace(tmp, f)
-        new_runs += len(pi)
-        done_runs += len(pi)
-        el = time.perf_counter() - t0
-        rate = new_runs / el
-        left = (total_runs - done_runs) / rate if rate > 0 else float("nan")
-        stream.write(f"  {done_runs}/{total_runs} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left\n")
-        stream.flush()
+    with ThreadPoolExecutor(max_workers=1) as writer:
+        pending = None
+        for b, pi, ri, f in todo:
+            runs, inv = np.unique(ri, return_inverse=True)          # run j: the scene's noise of run j
+            theta0 = np.cumsum(noise(base, runs), axis=1)[inv]
+            r = simulate(theta0, np.zeros((len(pi), 2)), *params[pi].T, **kwargs,
+                         noise_seeds=noise_seeds(base, runs)[inv], device=device)
+            if pending is not None:
+                pending.result()                                   # the previous batch is on disk
+            pending = writer.submit(_write_batch, f, pi, ri, r, sweep.digest)
+            new_runs += len(pi)
+            done_runs += len(pi)
+            el = time.perf_counter() - t0
+            rate = new_runs / el
+            left = (total_runs - done_runs) / rate if rate > 0 else float("nan")
+            stream.write(f"  {done_runs}/{total_runs} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left\n")
+            stream.flush()
+        if pending is not None:
+            pending.result()
     return assemble(sweep, out, fs)
 
 
@@ -215,7 +232,11 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
 
     pts = sweep.points
     P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
-    nt = sweep.scene.output_times
+    uniform = np.linspace(0.0, 1.0, sweep.scene.output_times)     # output.times records, stored as these
+    with h5py.File(out / "batches" / "batch_00000.h5", "r") as h:  # grid times of every record (log ones too)
+        tau = h["tau"][()] if "tau" in h else uniform.copy()
+    tau[np.searchsorted(tau, uniform - 1e-12)] = uniform
+    nt = len(tau)
     q = np.full((P, R, nt, n + 2), np.nan)
     forces = np.full((P, R, nt, 4), np.nan)
     status = np.full((P, R), -1, dtype=np.int32)
@@ -223,6 +244,9 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     devices = set()
     for b, _, _ in _batches(sweep):
         with h5py.File(out / "batches" / f"batch_{b:05d}.h5", "r") as h:
+            if h["q"].shape[1] != nt:
+                raise SceneError(f"batch {b} has {h['q'].shape[1]} records, batch 0 has {nt}: batch files "
+                                 "of different versions; use another --out")
             pi, ri = h["point"][()], h["run"][()]
             q[pi, ri], forces[pi, ri], status[pi, ri] = h["q"][()], h["forces"][()], h["status"][()]
             newton[pi, ri] = h["newton_max"][()]
@@ -234,7 +258,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         h["points"].attrs["axes"] = json.dumps(sweep.names)
         for k, v in sweep.axes.items():
             h[f"axes/{k}"] = v
-        h["tau"] = np.linspace(0.0, 1.0, nt)
+        h["tau"] = tau
         h["q"], h["forces"], h["status"], h["newton_max"] = q, forces, status, newton
         h["status"].attrs["codes"] = json.dumps(STATUS_MESSAGES)
         _classify_into(h, q, status)
