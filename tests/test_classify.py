@@ -6,6 +6,7 @@ s = (i - 1/2) h: q = (x_1, y_1, theta_1, diff(theta)).
 import numpy as np
 import pytest
 
+from classify_reference import pairwise_crossings, reference_classify
 from warp_filament.classify import (CLASS_CODES, classify, features, fourier_class, self_crossings,
                                     settle_ratio)
 from warp_filament.diagnostics import nodes, segment_angles
@@ -150,25 +151,6 @@ def test_self_crossings_simple_and_degenerate_cases():
     assert self_crossings(np.zeros((3, 2))) == 0
 
 
-def pairwise_crossings(xy, tol=1e-12):
-    """The previous implementation of ``self_crossings``, kept as the reference of the vectorised
-    one: the four orientations of every non-adjacent segment pair gathered pair by pair."""
-    def orient(a, b, c):
-        return (b[..., 0] - a[..., 0]) * (c[..., 1] - a[..., 1]) - (b[..., 1] - a[..., 1]) * (c[..., 0] - a[..., 0])
-
-    def opposite(p, q):
-        return ((p > tol) & (q < -tol)) | ((p < -tol) & (q > tol))
-
-    xy = np.asarray(xy, dtype=np.float64)
-    m = xy.shape[-2]
-    if m < 4:
-        return np.zeros(xy.shape[:-2], dtype=np.int64)
-    i, j = np.triu_indices(m - 1, k=2)
-    a, b, c, d = xy[..., i, :], xy[..., i + 1, :], xy[..., j, :], xy[..., j + 1, :]
-    hit = opposite(orient(a, b, c), orient(a, b, d)) & opposite(orient(c, d, a), orient(c, d, b))
-    return np.sum(hit, axis=-1).astype(np.int64)
-
-
 def awkward_polylines(rng, count, m):
     """(count, m, 2) polylines built to sit on the edge cases: nodes on a small integer lattice
     (exactly collinear triples, nodes exactly on other segments, repeated nodes, collinear
@@ -204,30 +186,34 @@ def test_vectorised_self_crossings_equal_the_pairwise_reference(m):
         np.testing.assert_array_equal(self_crossings(xy, tol=tol), pairwise_crossings(xy, tol=tol))
 
 
-def test_classify_equals_classify_with_the_pairwise_crossings(monkeypatch):
-    """classify with the vectorised crossing count gives the same classes and features, bit for
-    bit, as with the previous one, on random ensembles with NaN runs and failed statuses."""
-    import warp_filament.classify as C
-
-    rng = np.random.default_rng(5)
-    runs, times, n = 4000, 4, 30
+@pytest.mark.parametrize("times, n", [(2, 3), (4, 30), (3, 61)])
+def test_classify_equals_the_previous_classifier(times, n):
+    """Same classes and features, bit for bit, as the previous implementation
+    (tests/classify_reference.py) on random ensembles with NaN and inf runs and failed statuses."""
+    rng = np.random.default_rng(5 + n)
+    runs = 3000
     s = (np.arange(1, n) / n)[None, None, :]
     scale = 10.0 ** rng.uniform(-2, 1.5, (runs, 1, 1))
     k = scale * (rng.normal(1, 1, (runs, 1, 1)) + rng.normal(0, 2, (runs, 1, 1)) * np.sin(np.pi * s)
                  + 0.3 * rng.normal(size=(runs, times, n - 1)))
     q = np.concatenate([rng.normal(size=(runs, times, 2)), rng.uniform(-3, 3, (runs, times, 1)), k / n], axis=-1)
-    q[rng.random(runs) < 0.02, rng.integers(0, times), 7] = np.nan
+    q[:50, -1] = q[:50, -2]                                  # no motion: settle ratio 0
+    q[rng.random(runs) < 0.02, rng.integers(0, times), rng.integers(0, n + 2)] = np.nan
+    q[rng.random(runs) < 0.01, 0, 2] = np.inf
     status = (rng.random(runs) < 0.02).astype(np.int32)
     t = np.linspace(0.0, 0.09, times)
-    got_cls, got = C.classify(t, q, status)
-    monkeypatch.setattr(C, "self_crossings", pairwise_crossings)
-    want_cls, want = C.classify(t, q, status)
-    assert len(set(want_cls.tolist())) == 4                 # every class occurs
+    got_cls, got = classify(t, q, status)
+    want_cls, want = reference_classify(t, q, status)
+    if n >= 30:
+        assert len(set(want_cls.tolist())) == 4              # every class occurs
     np.testing.assert_array_equal(got_cls, want_cls)
     assert got.keys() == want.keys()
     for key in want:
-        assert got[key].dtype == want[key].dtype
+        assert got[key].dtype == want[key].dtype and got[key].shape == want[key].shape, key
         np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+    for tol in (0.5, 10.0):
+        np.testing.assert_array_equal(classify(t, q, status, settle_tol=tol, u_ratio=0.0)[0],
+                                      reference_classify(t, q, status, settle_tol=tol, u_ratio=0.0)[0])
 
 
 # ---------------------------------------------------------------- classify on hand-built shapes

@@ -56,7 +56,12 @@ def read(path):
 
 
 def test_results_do_not_depend_on_batching(tmp_path):
+    from warp_filament import schemes
+
+    schemes._tables.cache_clear()
     a = read(run_sweep(load_sweep(write(tmp_path, 5)), tmp_path / "a", device="cpu", stream=open(os.devnull, "w")))
+    info = schemes._tables.cache_info()
+    assert (info.misses, info.hits) == (1, 6)             # 7 batches, one grid: BDF tables built once
     b = read(run_sweep(load_sweep(write(tmp_path, 32)), tmp_path / "b", device="cpu", stream=open(os.devnull, "w")))
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])
@@ -64,7 +69,7 @@ def test_results_do_not_depend_on_batching(tmp_path):
 
 
 def test_sweep_resumes_after_sigkill_bit_for_bit(tmp_path):
-    spec = write(tmp_path, 3)
+    spec = write(tmp_path, 1)         # 32 batches of one run: a fast sweep still gives time to kill it
     ref = read(run_sweep(load_sweep(spec), tmp_path / "ref", device="cpu", stream=open(os.devnull, "w")))
     out = tmp_path / "killed"
     cmd = [sys.executable, "-m", "warp_filament.cli", "sweep", str(spec), "--out", str(out), "--device", "cpu"]
@@ -79,7 +84,7 @@ def test_sweep_resumes_after_sigkill_bit_for_bit(tmp_path):
             if (out / "batches").exists() and len(list((out / "batches").glob("*.h5"))) > n0:
                 break
             time.sleep(0.02)
-        time.sleep(rng.uniform(0.0, 0.3))
+        time.sleep(rng.uniform(0.0, 0.2))
         if proc.poll() is None:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
@@ -93,3 +98,27 @@ def test_sweep_resumes_after_sigkill_bit_for_bit(tmp_path):
     for k in ref:
         np.testing.assert_array_equal(got[k], ref[k])
     assert not list(out.glob("**/*.partial")) or all(f.stat().st_size >= 0 for f in out.glob("**/*.partial"))
+
+
+def test_sweep_point_equals_a_plain_run_of_its_scene_with_log_times(tmp_path):
+    """A sweep point and ``api.run`` of the point's scene give bitwise identical records, the
+    log_times records included (the sweep maps the scene to the engine call through the same
+    ``api.simulate_kwargs``).  The axis is a, which changes neither the grid nor the first step,
+    and the batches (5 runs) straddle the points (3 runs each)."""
+    from warp_filament.api import run
+
+    d = {"filament": {"n_segments": 10}, "drive": {"bu": 20.0}, "initial": {"seed": 4},
+         "integrator": {"steps": 400, "growth_m": 8}, "output": {"times": 3, "log_times": 4},
+         "sweep": {"runs_per_point": 3, "batch_runs": 5, "axes": {"a": [0.0, 0.5]}}}
+    sw = sweep_from_dict(d)
+    with h5py.File(run_sweep(sw, tmp_path / "s", device="cpu", stream=open(os.devnull, "w"))) as f:
+        got = {k: f[k][()] for k in ("q", "forces", "status", "tau", "class")}
+    assert got["q"].shape[2] > 3                       # the log records are there
+    for p, scene in enumerate(sw.point_scenes):
+        r = run(scene, device="cpu")
+        assert r.q.shape[1] == got["q"].shape[2]
+        np.testing.assert_array_equal(got["q"][p], r.q)
+        np.testing.assert_array_equal(got["forces"][p], r.forces)
+        np.testing.assert_array_equal(got["status"][p], r.status)
+        np.testing.assert_allclose(got["tau"], r.tau, rtol=0, atol=1e-15)
+    assert np.all(got["status"] == 0) and np.all(got["class"] >= 0)

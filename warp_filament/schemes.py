@@ -8,6 +8,7 @@ history points.  Adding a scheme is adding a function decorated with ``@scheme``
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -48,9 +49,18 @@ def _lagrange_weights(nodes: np.ndarray, x: float, derivative: bool) -> np.ndarr
 
 
 def tables(name: str, grid: np.ndarray):
-    """(cder (S, K+1), cpred (S, K), order (S,)) for the S = len(grid) - 1 steps of ``grid``."""
+    """(cder (S, K+1), cpred (S, K), order (S,)) for the S = len(grid) - 1 steps of ``grid``
+    (tau, float64).  Cached on (name, the grid's bytes): a sweep's batches share one grid, so the
+    tables are built once per sweep (1 s for the 6000-step grid of Fig. 6); the arrays returned
+    are read-only."""
     if name not in SCHEMES:
         raise ValueError(f"integrator.scheme: unknown scheme {name!r}; choose one of {sorted(SCHEMES)}")
+    return _tables(name, np.ascontiguousarray(grid, dtype=np.float64).tobytes())
+
+
+@lru_cache(maxsize=8)
+def _tables(name: str, grid_bytes: bytes):
+    grid = np.frombuffer(grid_bytes, dtype=np.float64)
     p = SCHEMES[name].order
     steps = len(grid) - 1
     cder = np.zeros((steps, MAX_HISTORY))
@@ -64,4 +74,6 @@ def tables(name: str, grid: np.ndarray):
         pn = grid[s + 1 - kp: s + 1][::-1]       # tau_s, ..., tau_{s+1-kp}
         cpred[s, :kp] = _lagrange_weights(pn, grid[s + 1], derivative=False)
         order[s] = k
+    for arr in (cder, cpred, order):
+        arr.setflags(write=False)
     return cder, cpred, order
