@@ -3,7 +3,8 @@ shapes, and a digest of the merged store (to show that a code change leaves resu
 
     python bench/sweep_host.py sweep [--points-bu 40 --points-a 50 --runs 1 --batch 250 ...] [--json F]
     python bench/sweep_host.py classify [--runs 220000 --n 30 --times 11] [--json F]
-    python bench/sweep_host.py digest --out DIR [--json F]     # small sweep; sha256 of every dataset
+    python bench/sweep_host.py host [--sweep-file sweeps/paper_fig6_right_full.toml --times 11] [--json F]
+    python bench/sweep_host.py digest --out DIR [--json F] [--compare REF.json]     # small sweep; sha256 of every dataset
 
 ``sweep``: a sweep of points-bu x points-a points (Bu log 0.5..1e4, a lin 0..1), ``--runs`` runs per
 point, N = ``--n``, a short grid (``--steps`` uniform steps, first step ``--first-step``, growth_m
@@ -12,6 +13,11 @@ host part dominates.  Prints wall time and the cumulative time (s) of the host s
 the main thread (work that a helper thread does shows as the main thread's wait for it).
 ``classify``: ``classify.classify`` on ``--runs`` random final shapes, (runs, times, N+2), a
 mixture of smooth arches and curls with 0..many self-crossings and 1 % NaN runs.
+``host``: the whole host path of a full-size sweep file (default sweeps/paper_fig6_right_full.toml,
+220 000 runs, its grid of ~6000 steps, with output.times set to ``--times``) with the kernels
+replaced by a stub that builds the grid, the BDF tables and the record steps as ``engine.simulate``
+does and returns synthetic records (``synthetic``): scene building, noise, tables, batch writes,
+merging and classification at Fig. 6 scale, without a GPU.  The stub's records cost is listed.
 ``digest``: sha256 of /q, /forces, /status, /class and every /features/* of a small fixed sweep
 (48 runs, N = 10, 2 batches): run it before and after a change and compare the JSON.
 
@@ -41,6 +47,8 @@ STAGES = [
     ("initial noise (scene.noise)", "warp_filament/scene.py", "noise"),
     ("noise seeds (api.noise_seeds)", "warp_filament/api.py", "noise_seeds"),
     ("engine.simulate", "warp_filament/engine.py", "simulate"),
+    ("stub engine: grid, tables, synthetic records (host mode)", "sweep_host.py", "stub_simulate"),
+    ("  synthetic records (host mode)", "sweep_host.py", "synthetic"),
     ("  grid (grid.make_grid)", "warp_filament/grid.py", "make_grid"),
     ("  BDF tables (schemes.tables)", "warp_filament/schemes.py", "tables"),
     ("  kernels incl. copy back (engine._run_batch)", "warp_filament/engine.py", "_run_batch"),
@@ -138,6 +146,45 @@ def cmd_classify(a) -> dict:
             "class_counts": np.bincount(cls, minlength=4).tolist(), "sha256": digest[:16]}
 
 
+def cmd_host(a) -> dict:
+    import tomllib
+
+    import warp_filament.sweep as S
+    from warp_filament import schemes
+    from warp_filament.engine import BatchResult, record_steps
+    from warp_filament.grid import make_grid
+
+    d = tomllib.loads(open(a.sweep_file).read())
+    d.setdefault("output", {})["times"] = a.times
+
+    def stub_simulate(theta0, x1, bu, a_, clamp, gamma, t_final, *, scheme="bdf3", steps=2000, first_step=None,
+                      growth_m=None, n_times=11, log_times=0, **kw):
+        runs, n = theta0.shape
+        m = growth_m if growth_m is not None else schemes.SCHEMES[scheme].growth_m
+        grid = make_grid(steps, first_step, m, n_times)
+        schemes.tables(scheme, grid)
+        rec = record_steps(grid, n_times, log_times)
+        q = synthetic(runs, n, len(rec), seed=int(1e6 * float(np.sum(bu[:3]))) % 2**32)
+        tau = grid[rec]
+        return BatchResult(tau=tau, t=np.asarray(t_final)[:, None] * tau, q=q, forces=np.zeros(q.shape[:2] + (4,)),
+                           status=np.zeros(runs, dtype=np.int32), newton_max=np.full(runs, 3, dtype=np.int32),
+                           grid=grid, wall_s=0.0, device="stub", info={"steps_total": len(grid) - 1})
+
+    S.simulate = stub_simulate
+    with tempfile.TemporaryDirectory(dir=a.tmp) as tmp:
+        t0, c0 = time.perf_counter(), time.process_time()
+        prof = cProfile.Profile()
+        prof.enable()
+        sw = S.sweep_from_dict(d)
+        S.run_sweep(sw, os.path.join(tmp, "s"), device="cpu", stream=io.StringIO())
+        prof.disable()
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    if a.pstats:
+        prof.dump_stats(a.pstats)
+    return {"what": "host", "sweep_file": a.sweep_file, "runs": len(sw.points) * sw.runs_per_point,
+            "times": a.times, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "stages": stage_times(prof)}
+
+
 DIGEST_SWEEP = """
 [filament]
 n_segments = 10
@@ -178,12 +225,17 @@ def cmd_digest(a) -> dict:
 
     sw = sweep_from_dict(tomllib.loads(DIGEST_SWEEP))
     path = run_sweep(sw, a.out, device=a.device, stream=io.StringIO())
-    return {"what": "digest", "store": str(path), "datasets": store_digest(path)}
+    res = {"what": "digest", "store": str(path), "datasets": store_digest(path)}
+    if a.compare:
+        ref = json.load(open(a.compare))["datasets"]
+        res["differ"] = sorted(k for k in set(ref) | set(res["datasets"]) if ref.get(k) != res["datasets"].get(k))
+        res["identical"] = not res["differ"]
+    return res
 
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("what", choices=["sweep", "classify", "digest"])
+    p.add_argument("what", choices=["sweep", "classify", "host", "digest"])
     p.add_argument("--device", default="cpu")
     p.add_argument("--points-bu", type=int, default=40)
     p.add_argument("--points-a", type=int, default=50)
@@ -197,6 +249,9 @@ def main(argv=None):
     p.add_argument("--out", default=None, help="digest: sweep folder")
     p.add_argument("--pstats", default=None, help="sweep: write the cProfile stats here")
     p.add_argument("--json", default=None, help="also write the result here")
+    p.add_argument("--compare", default=None, help="digest: a previous digest JSON; exit 1 if any dataset differs")
+    p.add_argument("--sweep-file", default="sweeps/paper_fig6_right_full.toml", help="host: the sweep file")
+    p.add_argument("--tmp", default=None, help="host: folder for the temporary sweep output")
     a = p.parse_args(argv)
     if a.runs is None:
         a.runs = 220000 if a.what == "classify" else 1
@@ -204,12 +259,14 @@ def main(argv=None):
         p.error("digest needs --out")
     import warp as wp
     wp.config.quiet = True
-    res = {"sweep": cmd_sweep, "classify": cmd_classify, "digest": cmd_digest}[a.what](a)
+    res = {"sweep": cmd_sweep, "classify": cmd_classify, "host": cmd_host, "digest": cmd_digest}[a.what](a)
     text = json.dumps(res, indent=1)
     print(text)
     if a.json:
         with open(a.json, "w") as f:
             f.write(text + "\n")
+    if res.get("identical") is False:
+        sys.exit(1)
 
 
 if __name__ == "__main__":

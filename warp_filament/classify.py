@@ -135,7 +135,13 @@ def features(q: np.ndarray, xy: np.ndarray | None = None) -> dict:
     }
 
 
-def settle_ratio(q: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
+def _node_moves(x: np.ndarray) -> np.ndarray:
+    """|Delta (x_j - x_1)| (runs, N+1) between the two records of nodes x (runs, 2, N+1, 2) (L)."""
+    rel = x - x[:, :, :1, :]
+    return np.linalg.norm(rel[:, 1] - rel[:, 0], axis=-1)
+
+
+def settle_ratio(q: np.ndarray) -> np.ndarray:
     """Shape motion between the last two records, in units of the imposed end motion.
 
     q: (runs, n_times >= 2, N+2).  Returns (runs,) max_j |Delta (x_j - x_1)| / |Delta (x_{N+1} - x_1)|:
@@ -144,14 +150,15 @@ def settle_ratio(q: np.ndarray, x: np.ndarray | None = None) -> np.ndarray:
     rescaled time tau = t / t_final that is 2 Bu t_final L, 1.8 L for the default t_final = 0.9 / Bu).
     It is >= 1 (node N+1 is included) and does not depend on Bu, t_final or the record spacing
     for a shape carried along by the drive.  0 when no node moved by more than ``MOVE_TOL``
-    (1e-12 L, round-off of the records) relative to x_1; inf if nodes moved but the ends did not.
-    x: ``diagnostics.nodes(q[:, -2:])`` (runs, 2, N+1, 2) if already computed."""
+    (1e-12 L, round-off of the records) relative to x_1; inf if nodes moved but the ends did not."""
     q = np.asarray(q, dtype=np.float64)
     if q.ndim != 3 or q.shape[1] < 2:
         raise ValueError(f"q must be (runs, n_times >= 2, N+2), got {q.shape}")
-    x = nodes(q[:, -2:]) if x is None else x
-    rel = x - x[:, :, :1, :]
-    move = np.linalg.norm(rel[:, 1] - rel[:, 0], axis=-1)          # (runs, N+1)
+    return _moves_ratio(_node_moves(nodes(q[:, -2:])))
+
+
+def _moves_ratio(move: np.ndarray) -> np.ndarray:
+    """``settle_ratio`` (runs,) from the node moves (runs, N+1) of ``_node_moves``."""
     top, drive = move.max(axis=-1), move[:, -1]
     with np.errstate(invalid="ignore", divide="ignore"):
         return np.where(top <= MOVE_TOL, 0.0, top / drive)
@@ -187,11 +194,11 @@ def classify(t: np.ndarray, q: np.ndarray, status: np.ndarray | None = None, *,
     feat = features(qf[:, -1], x[:, 1])
     prev = {"crossings": self_crossings(x[:, 0]), "u_ratio": _turning(qf[:, -2])[2]}
     feat["crossings_prev"] = prev["crossings"]
-    ratio = settle_ratio(qf, x)
-    rel = x - x[:, :, :1, :]
+    move = _node_moves(x)
+    ratio = _moves_ratio(move)
     dtau = (t[:, -1] - t[:, -2]) / t[:, -1]
     feat["settle_ratio"] = ratio
-    feat["settle_speed"] = np.linalg.norm(rel[:, 1] - rel[:, 0], axis=-1).max(axis=-1) / dtau
+    feat["settle_speed"] = move.max(axis=-1) / dtau
     feat["finite"] = finite
 
     cls = _shape_class(feat["crossings"], feat["u_ratio"], u_ratio)
