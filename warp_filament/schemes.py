@@ -34,25 +34,37 @@ scheme("bdf4", 4, 32, "variable-step BDF4 (A(73 deg)-stable); lower orders on th
 scheme("bdf1", 1, 64, "implicit Euler (order 1): a robust baseline for studies")
 
 
-def _lagrange_weights(nodes: np.ndarray, x: float, derivative: bool) -> np.ndarray:
-    """Weights w_j with p(x) = sum w_j y_j (or p'(x)) for the interpolant through (nodes_j, y_j)."""
-    k = len(nodes)
-    w = np.zeros(k)
+def _lagrange_columns(nodes: np.ndarray, x: np.ndarray, derivative: bool) -> np.ndarray:
+    """Weights w (S, k) with p(x_s) = sum_j w[s, j] y_j (or p'(x_s)) for the interpolant through
+    (nodes[s, j], y_j), for S node sets at once: nodes (S, k), x (S,).  The products and sums run
+    in the same order for every s as the scalar formula would (so the same bits)."""
+    k = nodes.shape[1]
+    w = np.empty(nodes.shape)
+
+    def prod(terms):
+        r = terms[0] if terms else np.ones_like(x)
+        for t in terms[1:]:
+            r = r * t
+        return r
+
     for j in range(k):
         others = [m for m in range(k) if m != j]
-        denom = np.prod([nodes[j] - nodes[m] for m in others])
+        denom = prod([nodes[:, j] - nodes[:, m] for m in others])
         if derivative:
-            w[j] = sum(np.prod([x - nodes[l] for l in others if l != m]) for m in others) / denom
+            num = 0
+            for m in others:
+                num = num + prod([x - nodes[:, l] for l in others if l != m])
         else:
-            w[j] = np.prod([x - nodes[m] for m in others]) / denom
+            num = prod([x - nodes[:, m] for m in others])
+        w[:, j] = num / denom
     return w
 
 
 def tables(name: str, grid: np.ndarray):
     """(cder (S, K+1), cpred (S, K), order (S,)) for the S = len(grid) - 1 steps of ``grid``
-    (tau, float64).  Cached on (name, the grid's bytes): a sweep's batches share one grid, so the
-    tables are built once per sweep (1 s for the 6000-step grid of Fig. 6); the arrays returned
-    are read-only."""
+    (tau, float64).  Vectorised over the steps of each order (8 ms for the 6129-step grid of
+    Fig. 6, 0.5 s step by step) and cached on (name, the grid's bytes): a sweep's batches share
+    one grid, so the tables are built once per sweep; the arrays returned are read-only."""
     if name not in SCHEMES:
         raise ValueError(f"integrator.scheme: unknown scheme {name!r}; choose one of {sorted(SCHEMES)}")
     return _tables(name, np.ascontiguousarray(grid, dtype=np.float64).tobytes())
@@ -65,15 +77,13 @@ def _tables(name: str, grid_bytes: bytes):
     steps = len(grid) - 1
     cder = np.zeros((steps, MAX_HISTORY))
     cpred = np.zeros((steps, MAX_HISTORY))
-    order = np.zeros(steps, dtype=np.int32)
-    for s in range(steps):
-        k = min(p, s + 1)                        # BDF order on this step (history s+1 points)
-        nodes = grid[s + 1 - k: s + 2][::-1]     # tau_{s+1}, tau_s, ..., tau_{s+1-k}
-        cder[s, : k + 1] = _lagrange_weights(nodes, grid[s + 1], derivative=True)
-        kp = min(k, s + 1)                       # predictor: extrapolate through k points
-        pn = grid[s + 1 - kp: s + 1][::-1]       # tau_s, ..., tau_{s+1-kp}
-        cpred[s, :kp] = _lagrange_weights(pn, grid[s + 1], derivative=False)
-        order[s] = k
+    order = np.minimum(p, np.arange(1, steps + 1)).astype(np.int32)  # BDF order k of step s (s+1 points of history)
+    for k in np.unique(order):
+        st = np.flatnonzero(order == k)
+        nodes = grid[st[:, None] + 1 - np.arange(k + 1)[None, :]]      # tau_{s+1}, tau_s, ..., tau_{s+1-k}
+        x = grid[st + 1]
+        cder[st, : k + 1] = _lagrange_columns(nodes, x, derivative=True)
+        cpred[st, :k] = _lagrange_columns(nodes[:, 1:], x, derivative=False)   # extrapolate through k points
     for arr in (cder, cpred, order):
         arr.setflags(write=False)
     return cder, cpred, order
