@@ -23,7 +23,8 @@ def pairwise_crossings(xy, tol=1e-12):
         return np.zeros(xy.shape[:-2], dtype=np.int64)
     i, j = np.triu_indices(m - 1, k=2)
     a, b, c, d = xy[..., i, :], xy[..., i + 1, :], xy[..., j, :], xy[..., j + 1, :]
-    hit = opposite(orient(a, b, c), orient(a, b, d)) & opposite(orient(c, d, a), orient(c, d, b))
+    with np.errstate(invalid="ignore"):                 # inf - inf in the test shapes: NaN, never counts
+        hit = opposite(orient(a, b, c), orient(a, b, d)) & opposite(orient(c, d, a), orient(c, d, b))
     return np.sum(hit, axis=-1).astype(np.int64)
 
 
