@@ -26,7 +26,7 @@ import sys
 import time
 import tomllib
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 
@@ -64,11 +64,10 @@ class Sweep:
         return hashlib.sha256(json.dumps(self.definition, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def point_scene(self, p: np.ndarray) -> Scene:
-        kw = self.scene.to_dict()
-        kw["runs"] = self.runs_per_point
+        kw = {"runs": self.runs_per_point}
         for name, value in zip(self.names, p):
             kw[AXES[name]] = float(value)
-        return Scene(**kw)
+        return replace(self.scene, **kw)          # validated again (Scene.__post_init__)
 
     @cached_property
     def point_scenes(self) -> list[Scene]:
