@@ -19,10 +19,12 @@ def main(argv=None) -> int:
     w.add_argument("sweep", help="sweep TOML file (a scene plus a [sweep] table)")
     w.add_argument("--out", required=True, help="output folder (resumes what it already holds)")
     w.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
+    _cluster_options(w)
     mp = sub.add_parser("map", help="locate coexistence zones along Bu by adaptive refinement")
     mp.add_argument("mapfile", help="TOML: a scene plus a [map] table")
     mp.add_argument("--out", required=True, help="output folder (map.json, one sweep per round)")
     mp.add_argument("--device", default=None)
+    _cluster_options(mp)
     e = sub.add_parser("rerun", help="run again the scene recorded in a store, from its stored initial states")
     e.add_argument("store", help="HDF5 run store")
     e.add_argument("--out", required=True, help="HDF5 file to write")
@@ -48,7 +50,14 @@ def main(argv=None) -> int:
         from .mapping import load_map, run_map
         from .scene import SceneError
         try:
-            res = run_map(load_map(args.mapfile), args.out, device=args.device)
+            if args.workers is not None or args.scheduler is not None:
+                from .cluster import dask_client, run_sweep_distributed
+                with dask_client(args.workers, args.scheduler, args.device) as client:
+                    res = run_map(load_map(args.mapfile), args.out, device=args.device,
+                                  sweep_runner=lambda sw, out, stream: run_sweep_distributed(
+                                      sw, out, client, device=args.device, stream=stream))
+            else:
+                res = run_map(load_map(args.mapfile), args.out, device=args.device)
         except (SceneError, ValueError, FileNotFoundError) as err:
             print(f"warp-filament: error: {err}", file=sys.stderr)
             return 2
@@ -89,6 +98,22 @@ def main(argv=None) -> int:
     return 0
 
 
+def _cluster_options(parser) -> None:
+    """--workers / --scheduler: run the batches on Dask distributed workers (warp_filament.cluster)."""
+    def workers(value):
+        from .cluster import parse_workers
+        try:
+            return parse_workers(value)
+        except ValueError as e:
+            raise argparse.ArgumentTypeError(str(e)) from None
+    g = parser.add_mutually_exclusive_group()
+    g.add_argument("--workers", type=workers, default=None, metavar="K|auto",
+                   help="start a local Dask cluster of K worker processes, one Warp device each "
+                        "(auto: one per GPU, else one per CPU core); needs pip install '.[cluster]'")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run the batches on the workers of an existing Dask scheduler (tcp://host:8786)")
+
+
 def _rerun(args) -> int:
     """Reproduce a store: same scene, same initial states (kept in /initial_q), same grid."""
     import tempfile
@@ -125,7 +150,12 @@ def _sweep(args) -> int:
         sw = load_sweep(args.sweep)
         print(f"sweep: {len(sw.points)} points x {sw.runs_per_point} runs, batches of {sw.batch_runs}",
               file=sys.stderr)
-        path = run_sweep(sw, args.out, device=args.device)
+        if args.workers is not None or args.scheduler is not None:
+            from .cluster import dask_client, run_sweep_distributed
+            with dask_client(args.workers, args.scheduler, args.device) as client:
+                path = run_sweep_distributed(sw, args.out, client, device=args.device)
+        else:
+            path = run_sweep(sw, args.out, device=args.device)
     except (SceneError, ValueError, FileNotFoundError) as e:
         print(f"warp-filament: error: {e}", file=sys.stderr)
         return 2

@@ -113,12 +113,14 @@ def coexistence(points: dict, p_min: float) -> list[list[float]]:
     return zones
 
 
-def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=sys.stderr) -> dict:
-    """Adaptive refinement; ``evaluate(bus) -> {bu: fractions (4,)}`` defaults to engine sweeps."""
+def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=sys.stderr, sweep_runner=None) -> dict:
+    """Adaptive refinement; ``evaluate(bus) -> {bu: fractions (4,)}`` defaults to engine sweeps, run by
+    ``sweep_runner(sweep, out_dir, stream) -> store path`` (default: ``sweep.run_sweep`` on ``device``;
+    the CLI passes ``cluster.run_sweep_distributed`` for --workers / --scheduler)."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     if evaluate is None:
-        evaluate = _sweep_evaluator(spec, out, device, stream)
+        evaluate = _sweep_evaluator(spec, out, device, stream, sweep_runner)
     points: dict = {}
     todo = list(np.geomspace(spec.bu_lo, spec.bu_hi, spec.start_points))
     rnd = 0
@@ -136,7 +138,7 @@ def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=sys.st
     return result
 
 
-def _sweep_evaluator(spec: MapSpec, out: Path, device, stream):
+def _sweep_evaluator(spec: MapSpec, out: Path, device, stream, sweep_runner=None):
     import h5py
 
     from .stats import class_frequencies
@@ -146,7 +148,9 @@ def _sweep_evaluator(spec: MapSpec, out: Path, device, stream):
         d = json.loads(json.dumps(spec.scene))
         d["sweep"] = {"runs_per_point": spec.runs_per_point, "batch_runs": spec.batch_runs,
                       "axes": {"bu": [float(b) for b in bus]}}
-        path = run_sweep(sweep_from_dict(d), out / f"round_{rnd:02d}", device=device, stream=stream)
+        sw, where = sweep_from_dict(d), out / f"round_{rnd:02d}"
+        path = (sweep_runner(sw, where, stream) if sweep_runner is not None
+                else run_sweep(sw, where, device=device, stream=stream))
         with h5py.File(path, "r") as f:
             pts, cls = f["points"][:, 0], f["class"][()]
         fr = class_frequencies(cls, n_classes=4).fractions

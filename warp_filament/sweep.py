@@ -22,6 +22,7 @@ import hashlib
 import itertools
 import json
 import os
+import socket
 import sys
 import time
 import tomllib
@@ -153,6 +154,60 @@ def _first_step(sweep: Sweep) -> float:
     return min(first_step(sweep.point_scene(p)) for p in sweep.points)
 
 
+_GRIDS: dict = {}
+
+
+def _sweep_grid(sweep: Sweep) -> tuple[float, int]:
+    """(first step in units of t_final, number of uniform steps): the one grid of the whole sweep,
+    a function of its definition only (cached per process by the definition's digest)."""
+    if sweep.digest not in _GRIDS:
+        steps = max(sweep.point_scene(p).n_steps for p in sweep.points)
+        _GRIDS[sweep.digest] = (_first_step(sweep), steps)
+    return _GRIDS[sweep.digest]
+
+
+def run_batch(sweep: Sweep, b: int, out_dir, *, device: str | None = None) -> Path:
+    """Integrate batch ``b`` of the sweep (flattened (point, run) pairs b * batch_runs onwards) and write
+    ``out_dir/batches/batch_NNNNN.h5``: /point, /run (n,), /q (n, times, N+2), /forces (n, times, 4),
+    /status, /newton_max (n,).  Written to a temporary name unique to this process, then renamed, so
+    two processes that compute the same batch (a rerun after a presumed-dead worker) cannot mix
+    their bytes.  Pure: the result depends on (sweep definition, b) only -- not on the process,
+    the other batches or the batch count -- so any worker may run it; returns the file's path."""
+    out = Path(out_dir)
+    total = len(sweep.points) * sweep.runs_per_point
+    if not (isinstance(b, (int, np.integer)) and 0 <= b * sweep.batch_runs < total):
+        raise ValueError(f"batch index {b!r} is outside the sweep's {-(-total // sweep.batch_runs)} batches")
+    flat = np.arange(b * sweep.batch_runs, min((b + 1) * sweep.batch_runs, total))
+    pi, ri = flat // sweep.runs_per_point, flat % sweep.runs_per_point
+    fs, steps = _sweep_grid(sweep)
+    pts = sweep.points
+    base = sweep.scene
+    f = out / "batches" / f"batch_{b:05d}.h5"
+    f.parent.mkdir(parents=True, exist_ok=True)
+    scenes = [sweep.point_scene(pts[p]) for p in pi]
+    theta0 = np.cumsum(noise(base, ri), axis=1)
+    par = {k: np.array([getattr(s, k) for s in scenes]) for k in ("bu", "a", "gamma")}
+    par["clamp"] = np.array([s.clamp or 0.0 for s in scenes])
+    par["t_final"] = np.array([s.t_end for s in scenes])
+    r = simulate(theta0, np.zeros((len(pi), 2)), par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
+                 scheme=base.scheme, steps=steps, first_step=fs, growth_m=base.growth_m,
+                 n_times=base.output_times, precision=base.precision, solver=base.solver, device=device,
+                 protocol=base.protocol, protocol_time=base.protocol_time, forces=base.output_forces,
+                 ends=base.ends, flow=base.flow_gradient, kt=base.kt or 0.0, noise_seeds=noise_seeds(base, ri),
+                 contact=base.contact,
+                 max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
+    tmp = f.with_name(f"{f.name}.{socket.gethostname()}-{os.getpid()}.partial")
+    with h5py.File(tmp, "w") as h:
+        h["point"], h["run"] = pi, ri
+        h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
+        h["newton_max"] = r.newton_max
+        h.attrs.update({"sweep_digest": sweep.digest, "device": r.device, "wall_s": r.wall_s,
+                        "steps_total": r.info["steps_total"],
+                        "host": socket.gethostname(), "pid": os.getpid()})
+    os.replace(tmp, f)
+    return f
+
+
 def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.stderr) -> Path:
     """Run (or resume) a sweep into out_dir; returns the path of the assembled store."""
     out = Path(out_dir)
@@ -160,7 +215,6 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
     batches = list(_batches(sweep))
     fs = _first_step(sweep)
     pts = sweep.points
-    steps = max(sweep.point_scene(p).n_steps for p in pts)      # one grid for the whole sweep
     total_runs = len(pts) * sweep.runs_per_point
     done_runs = 0
     todo = []
@@ -175,28 +229,8 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
             todo.append((b, pi, ri, f))
     t0 = time.perf_counter()
     new_runs = 0
-    base = sweep.scene
     for b, pi, ri, f in todo:
-        scenes = [sweep.point_scene(pts[p]) for p in pi]
-        theta0 = np.cumsum(noise(base, ri), axis=1)
-        par = {k: np.array([getattr(s, k) for s in scenes]) for k in ("bu", "a", "gamma")}
-        par["clamp"] = np.array([s.clamp or 0.0 for s in scenes])
-        par["t_final"] = np.array([s.t_end for s in scenes])
-        r = simulate(theta0, np.zeros((len(pi), 2)), par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
-                     scheme=base.scheme, steps=steps, first_step=fs, growth_m=base.growth_m,
-                     n_times=base.output_times, precision=base.precision, solver=base.solver, device=device,
-                     protocol=base.protocol, protocol_time=base.protocol_time, forces=base.output_forces,
-                     ends=base.ends, flow=base.flow_gradient, kt=base.kt or 0.0, noise_seeds=noise_seeds(base, ri),
-                     contact=base.contact,
-                     max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
-        tmp = f.with_name(f.name + ".partial")
-        with h5py.File(tmp, "w") as h:
-            h["point"], h["run"] = pi, ri
-            h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
-            h["newton_max"] = r.newton_max
-            h.attrs.update({"sweep_digest": sweep.digest, "device": r.device, "wall_s": r.wall_s,
-                            "steps_total": r.info["steps_total"]})
-        os.replace(tmp, f)
+        run_batch(sweep, b, out, device=device)
         new_runs += len(pi)
         done_runs += len(pi)
         el = time.perf_counter() - t0

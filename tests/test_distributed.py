@@ -1,0 +1,200 @@
+"""Sweeps on Dask distributed workers (CPU device): the merged store is bit for bit the single-process
+one, also after a worker is SIGKILLed mid-sweep and after the client is SIGKILLed and the same
+command resumes; a batch that fails in a worker fails the sweep with one line."""
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+try:
+    import distributed  # noqa: F401
+    import psutil
+except ImportError:
+    pytest.skip("dask distributed is not installed (pip install '.[cluster]'): no distributed sweeps to test",
+                allow_module_level=True)
+
+import warp_filament
+from warp_filament import cluster
+from warp_filament.sweep import load_sweep, run_sweep
+
+# The kernel variant of tests/test_sweep.py (N = 10, no clamp, forces on): compiled once per machine.
+SWEEP = """
+[filament]
+n_segments = 10
+[initial]
+seed = 2
+[integrator]
+steps = 1200
+growth_m = 8
+[output]
+times = 3
+[sweep]
+runs_per_point = 4
+batch_runs = BATCH
+[sweep.axes]
+bu = {log = [5.0, 100.0, 4]}
+a = [0.0, 0.5]
+"""
+N_BATCHES = -(-32 // 3)
+ROOT = str(Path(warp_filament.__file__).resolve().parent.parent)
+ENV = {**os.environ, "PYTHONPATH": ROOT + os.pathsep + os.environ.get("PYTHONPATH", "")}
+
+
+def spec(tmp_path, batch):
+    p = tmp_path / f"s{batch}.toml"
+    p.write_text(SWEEP.replace("BATCH", str(batch)))
+    return p
+
+
+def datasets(path) -> dict:
+    """Every dataset of an HDF5 file: name -> (dtype, shape, raw bytes)."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda k, v: out.__setitem__(k, (v.dtype, v.shape, v[()].tobytes()))
+                     if isinstance(v, h5py.Dataset) else None)
+    return out
+
+
+def assert_identical(got_path, ref):
+    got = datasets(got_path)
+    assert sorted(got) == sorted(ref)
+    for k in ref:
+        assert got[k] == ref[k], f"dataset /{k} differs from the single-process store"
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory):
+    """The single-process store of the sweep, all 32 runs in one batch (the workers use batches of 3,
+    so the comparison also covers batch size and worker count)."""
+    tmp = tmp_path_factory.mktemp("ref")
+    path = run_sweep(load_sweep(spec(tmp, 32)), tmp / "ref", device="cpu", stream=open(os.devnull, "w"))
+    d = datasets(path)
+    with h5py.File(path) as f:
+        assert np.all(f["status"][()] == 0) and f["q"].shape[:2] == (8, 4)
+    return d
+
+
+def cli(tmp_path, out, *extra):
+    return [sys.executable, "-m", "warp_filament.cli", "sweep", str(spec(tmp_path, 3)), "--out", str(out),
+            "--workers", "2", *extra]
+
+
+def batch_files(out):
+    d = out / "batches"
+    return sorted(d.glob("batch_*.h5")) if d.exists() else []
+
+
+def wait_for_batches(proc, out, n, timeout=120):
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        if len(batch_files(out)) >= n:
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"no {n} batch files within {timeout} s (exit {proc.poll()}): {proc.stderr.read()}")
+
+
+def test_two_workers_give_the_single_process_store_bit_for_bit(tmp_path, reference):
+    out = tmp_path / "w2"
+    p = subprocess.run(cli(tmp_path, out), capture_output=True, text=True, env=ENV, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "local Dask cluster: 2 CPU workers" in p.stderr and "dashboard:" in p.stderr
+    assert "32/32 runs" in p.stderr and "runs/s" in p.stderr and "Traceback" not in p.stderr
+    assert len(batch_files(out)) == N_BATCHES
+    with h5py.File(out / "batches" / "batch_00000.h5") as f:
+        assert f.attrs["device"] == "cpu"
+    pids = set()
+    for f in batch_files(out):
+        with h5py.File(f) as h:
+            pids.add(int(h.attrs["pid"]))
+    assert os.getpid() not in pids and p.returncode == 0       # written by worker processes, not the client
+    assert_identical(out / "sweep.h5", reference)
+
+
+def test_worker_sigkilled_mid_sweep_loses_only_its_batch(tmp_path, reference):
+    out = tmp_path / "wk"
+    proc = subprocess.Popen(cli(tmp_path, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    try:
+        wait_for_batches(proc, out, 1)
+        first = batch_files(out)[0]
+        with h5py.File(first) as h:
+            victim = int(h.attrs["pid"])          # a worker that has just taken its next batch
+        time.sleep(0.1)
+        before = {f.name: f.stat().st_ino for f in batch_files(out)}
+        assert len(before) < N_BATCHES - 2, "the sweep ended before the kill: make the batches longer"
+        os.kill(victim, signal.SIGKILL)
+        stdout, stderr = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, stderr
+    assert not psutil.pid_exists(victim) or psutil.Process(victim).status() == psutil.STATUS_ZOMBIE
+    after = {f.name: f.stat().st_ino for f in batch_files(out)}
+    assert len(after) == N_BATCHES
+    assert all(after[k] == ino for k, ino in before.items()), "a batch written before the kill was redone"
+    writers = set()
+    for f in batch_files(out):
+        with h5py.File(f) as h:
+            writers.add(int(h.attrs["pid"]))
+    assert len(writers) >= 2 and "32/32 runs" in stderr
+    assert_identical(out / "sweep.h5", reference)
+
+
+def test_killed_client_resumes_bit_for_bit(tmp_path, reference):
+    out = tmp_path / "kc"
+    proc = subprocess.Popen(cli(tmp_path, out), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            env=ENV)
+    try:
+        wait_for_batches(proc, out, 2)
+        children = psutil.Process(proc.pid).children(recursive=True)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    gone, alive = psutil.wait_procs(children, timeout=30)        # the workers exit with their client
+    for c in alive:
+        c.kill()
+    assert not alive, f"worker processes outlived their client: {[c.pid for c in alive]}"
+    before = {f.name: f.stat().st_ino for f in batch_files(out)}
+    assert 2 <= len(before) < N_BATCHES and not (out / "sweep.h5").exists()
+    p = subprocess.run(cli(tmp_path, out), capture_output=True, text=True, env=ENV, timeout=300)
+    assert p.returncode == 0, p.stderr
+    after = {f.name: f.stat().st_ino for f in batch_files(out)}
+    assert len(after) == N_BATCHES and all(after[k] == ino for k, ino in before.items())
+    first = next(line for line in p.stderr.splitlines() if " runs/s" in line)
+    assert int(first.split("/")[0]) > 3 * len(before) - 3       # the resumed run counts what was on disk
+    assert_identical(out / "sweep.h5", reference)
+
+
+def test_a_batch_failing_in_a_worker_fails_the_sweep_in_one_line(tmp_path):
+    out = tmp_path / "bad"
+    p = subprocess.run(cli(tmp_path, out, "--device", "tpu"), capture_output=True, text=True, env=ENV, timeout=300)
+    assert p.returncode == 2
+    assert "Traceback" not in p.stderr and "distributed" not in p.stderr, p.stderr
+    last = p.stderr.strip().splitlines()[-1]
+    assert last.startswith("warp-filament: error: batch ") and "worker on" in last
+    assert last.endswith("--device must be 'cpu' or 'cuda[:i]', got 'tpu'")
+    assert not batch_files(out) and not (out / "sweep.h5").exists()
+
+
+def test_local_workers_pin_one_gpu_each_or_use_the_cpu(monkeypatch):
+    monkeypatch.setattr(cluster, "_visible_gpus", lambda: ["3", "5"])
+    envs, desc = cluster.local_worker_envs("auto")
+    assert [e["CUDA_VISIBLE_DEVICES"] for e in envs] == ["3", "5"]
+    assert all(e[cluster.DEVICE_ENV] == "cuda:0" for e in envs) and desc.startswith("2 GPU workers")
+    envs, _ = cluster.local_worker_envs(3, "cuda")
+    assert [e["CUDA_VISIBLE_DEVICES"] for e in envs] == ["3", "5", "3"]
+    envs, desc = cluster.local_worker_envs(2, "cpu")
+    assert [e[cluster.DEVICE_ENV] for e in envs] == ["cpu", "cpu"] and desc == "2 CPU workers"
+    monkeypatch.setattr(cluster, "_visible_gpus", lambda: [])
+    envs, _ = cluster.local_worker_envs("auto")
+    assert len(envs) == len(os.sched_getaffinity(0)) and envs[0][cluster.DEVICE_ENV] == "cpu"
+    for bad in ("0", "-1", "two"):
+        with pytest.raises(ValueError, match="--workers"):
+            cluster.parse_workers(bad)
