@@ -142,6 +142,7 @@ def test_worker_sigkilled_mid_sweep_loses_only_its_batch(tmp_path, reference):
         with h5py.File(f) as h:
             writers.add(int(h.attrs["pid"]))
     assert len(writers) >= 2 and "32/32 runs" in stderr
+    assert "1 batch lost its worker mid-run and ran again on another" in stderr, stderr
     assert_identical(out / "sweep.h5", reference)
 
 
@@ -198,3 +199,19 @@ def test_local_workers_pin_one_gpu_each_or_use_the_cpu(monkeypatch):
     for bad in ("0", "-1", "two"):
         with pytest.raises(ValueError, match="--workers"):
             cluster.parse_workers(bad)
+
+
+def test_map_on_two_workers_gives_the_serial_map(tmp_path):
+    from warp_filament.mapping import load_map, run_map
+
+    (tmp_path / "m.toml").write_text(
+        "[filament]\nn_segments = 10\n[integrator]\nsteps = 200\ngrowth_m = 8\n[output]\ntimes = 3\n"
+        "[map]\nbu = [5.0, 500.0]\nstart_points = 3\nruns_per_point = 4\ntol_log10 = 0.5\nmax_points = 6\n"
+        "batch_runs = 4\n")
+    ref = run_map(load_map(tmp_path / "m.toml"), tmp_path / "serial", device="cpu", stream=open(os.devnull, "w"))
+    p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "map", str(tmp_path / "m.toml"), "--out",
+                        str(tmp_path / "w2"), "--workers", "2"], capture_output=True, text=True, env=ENV, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert "local Dask cluster: 2 CPU workers" in p.stderr and "12/12 runs" in p.stderr
+    assert (tmp_path / "w2" / "map.json").read_text() == (tmp_path / "serial" / "map.json").read_text()
+    assert len(ref["points"]) == 3

@@ -117,6 +117,7 @@ def dask_client(workers=None, scheduler: str | None = None, device: str | None =
     scheduler at ``scheduler``; prints the cluster and its dashboard address on ``stream``; closes
     what it started on exit."""
     _require_dask()
+    import dask
     from distributed import Client, Nanny, Scheduler, SpecCluster
 
     cluster = None
@@ -141,7 +142,11 @@ def dask_client(workers=None, scheduler: str | None = None, device: str | None =
                  for i, env in enumerate(envs)}
         sched = {"cls": Scheduler, "options": {"host": "127.0.0.1", "dashboard": bokeh,
                                                "dashboard_address": ":8787" if bokeh else None}}
-        cluster = SpecCluster(workers=specs, scheduler=sched, silence_logs=logging.CRITICAL, name="warp-filament")
+        # worker-saturation 1.0: a worker holds only the batch it runs (the rest wait on the scheduler), so
+        # a dead worker loses exactly one batch and long batches balance over the workers
+        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+            cluster = SpecCluster(workers=specs, scheduler=sched, silence_logs=logging.CRITICAL,
+                                  name="warp-filament")
         client = Client(cluster)
         stream.write(f"local Dask cluster: {desc}, scheduler {cluster.scheduler_address}\n")
         stream.write(dashboard_line(cluster.dashboard_link if bokeh else None) + "\n")
@@ -270,13 +275,31 @@ def run_sweep_distributed(sweep, out_dir, client, *, device: str | None = None, 
             rate = new / (time.perf_counter() - t0)
             left = (total - done) / rate if rate > 0 else float("nan")
             nw = len(client.scheduler_info().get("workers", {}))
-            msg = f"  {done}/{total} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left  ({nw} workers)"
+            msg = f"  {done}/{total} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left  ({nw} worker{'s' * (nw != 1)})"
             stream.write(("\r" + msg) if tty else (msg + "\n"))
             stream.flush()
         if tty and futures:
             stream.write("\n")
+        again = _rerun_count(client, [f.key for f in futures])
+        if again:
+            stream.write(f"  {again} batch{'es' if again > 1 else ''} lost {'their' if again > 1 else 'its'} "
+                         "worker mid-run and ran again on another\n")
     except BaseException:
         client.cancel(list(futures))
         raise
     return assemble(sweep, out, _first_step(sweep))
 
+
+
+def _suspicious(dask_scheduler, keys):
+    """(On the scheduler) how many times each task lost its worker while running."""
+    return {k: dask_scheduler.tasks[k].suspicious for k in keys if k in dask_scheduler.tasks}
+
+
+def _rerun_count(client, keys) -> int:
+    """Batches that were running on a worker when it died (and so ran again); 0 when the scheduler
+    does not say (it may refuse run_on_scheduler)."""
+    try:
+        return sum(1 for n in client.run_on_scheduler(_suspicious, keys=keys).values() if n > 0)
+    except Exception:                                       # noqa: BLE001 (an optional report)
+        return 0
