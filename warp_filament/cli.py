@@ -111,7 +111,8 @@ def _cluster_options(parser) -> None:
                    help="start a local Dask cluster of K worker processes, one Warp device each "
                         "(auto: one per GPU, else one per CPU core); needs pip install '.[cluster]'")
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                   help="run the batches on the workers of an existing Dask scheduler (tcp://host:8786)")
+                   help="run the batches on the workers of an existing Dask scheduler "
+                        "(tcp://host:8786, or its --scheduler-file)")
 
 
 def _rerun(args) -> int:

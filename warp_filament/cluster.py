@@ -114,7 +114,8 @@ def dashboard_line(link: str | None) -> str:
 @contextlib.contextmanager
 def dask_client(workers=None, scheduler: str | None = None, device: str | None = None, stream=sys.stderr):
     """A dask.distributed Client on a new local cluster (``workers``: int or 'auto') or on the existing
-    scheduler at ``scheduler``; prints the cluster and its dashboard address on ``stream``; closes
+    scheduler at ``scheduler`` (an address such as tcp://host:8786, or the JSON file written by
+    ``dask scheduler --scheduler-file``); prints the cluster and its dashboard address on ``stream``; closes
     what it started on exit."""
     _require_dask()
     import dask
@@ -123,7 +124,10 @@ def dask_client(workers=None, scheduler: str | None = None, device: str | None =
     cluster = None
     if scheduler is not None:
         try:
-            client = Client(scheduler, timeout="30s")
+            if os.path.isfile(scheduler):          # a --scheduler-file of `dask scheduler` / `dask worker`
+                client = Client(scheduler_file=scheduler, timeout="30s")
+            else:
+                client = Client(scheduler, timeout="30s")
         except (OSError, TimeoutError, ValueError) as e:
             raise SceneError(f"--scheduler {scheduler}: cannot connect: {str(e).splitlines()[0]}") from None
         n = len(client.scheduler_info().get("workers", {}))
