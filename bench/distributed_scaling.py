@@ -7,7 +7,8 @@ the configurations alternate within each repeat, so a change of machine load hit
 cluster is started and warmed (each worker imports Warp and loads the kernel by running one one-run
 batch) before its timed sweep; its start is timed apart.  Reported per configuration: the sweep's wall
 time (submission of the batches to the merged store, which includes the assembly), the assembly alone,
-and runs/s; the merged stores are checked identical, bit for bit in every dataset, to the serial one.
+runs/s; the engine's own time per batch (``simulate``'s wall_s, kept in each batch file) tells the compute
+from the overheads; the merged stores are checked identical, bit for bit in every dataset, to the serial one.
 The load average of the machine is printed with each measurement (other processes share the cores).
 """
 from __future__ import annotations
@@ -89,17 +90,21 @@ def main(argv=None) -> int:
                         path = cluster.run_sweep_distributed(sweep, out, client, device="cpu", stream=quiet)
                         wall = time.perf_counter() - t
                 asm = timed_assembly(sweep, out)
+                bw = []
+                for f in sorted((out / "batches").glob("batch_*.h5")):
+                    with h5py.File(f, "r") as h:
+                        bw.append(float(h.attrs["wall_s"]))
                 d = datasets(path)
                 if ref is None:
                     ref = d
                 same = sorted(d) == sorted(ref) and all(d[k] == ref[k] for k in ref)
                 row = {"repeat": rep, "config": cfg, "wall_s": wall, "assembly_s": asm, "cluster_start_s": start,
-                       "runs_per_s": runs / wall, "identical": same, "load_before": load0,
+                       "runs_per_s": runs / wall, "identical": same, "batch_wall_s": bw, "load_before": load0,
                        "load_after": os.getloadavg()[0]}
                 rows.append(row)
                 print(f"  repeat {rep}  {str(cfg):>6}  sweep {wall:7.2f} s  (assembly {asm:5.2f} s, cluster start "
-                      f"{start:5.2f} s)  {runs / wall:7.1f} runs/s  identical: {same}  load {load0:.1f} -> "
-                      f"{row['load_after']:.1f}", flush=True)
+                      f"{start:5.2f} s, engine time per batch {np.mean(bw):5.2f} s)  {runs / wall:7.1f} runs/s  "
+                      f"identical: {same}  load {load0:.1f} -> {row['load_after']:.1f}", flush=True)
                 shutil.rmtree(out)
     finally:
         shutil.rmtree(root, ignore_errors=True)

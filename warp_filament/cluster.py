@@ -32,6 +32,7 @@ import os
 import socket
 import sys
 import time
+import warnings
 from pathlib import Path
 
 from .scene import SceneError
@@ -144,11 +145,12 @@ def dask_client(workers=None, scheduler: str | None = None, device: str | None =
         specs = {i: {"cls": Nanny, "options": {**opts, "env": {
                      **env, "PYTHONPATH": root + (os.pathsep + path if path else "")}}}
                  for i, env in enumerate(envs)}
-        sched = {"cls": Scheduler, "options": {"host": "127.0.0.1", "dashboard": bokeh,
-                                               "dashboard_address": ":8787" if bokeh else None}}
+        sched = {"cls": Scheduler, "options": {"host": "127.0.0.1", "dashboard": bokeh,      # no bokeh: the
+                                               "dashboard_address": ":8787" if bokeh else ":0"}}  # health page only
         # worker-saturation 1.0: a worker holds only the batch it runs (the rest wait on the scheduler), so
         # a dead worker loses exactly one batch and long batches balance over the workers
-        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}):
+        with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}), warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Port .* is already in use")    # a free one is taken
             cluster = SpecCluster(workers=specs, scheduler=sched, silence_logs=logging.CRITICAL,
                                   name="warp-filament")
         client = Client(cluster)
