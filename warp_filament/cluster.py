@@ -92,14 +92,14 @@ def local_worker_envs(workers, device: str | None = None) -> tuple[list[dict], s
         k = len(gpus) if workers == "auto" else workers
         envs = [{"CUDA_VISIBLE_DEVICES": gpus[i % len(gpus)], DEVICE_ENV: "cuda:0"} for i in range(k)]
         per = {g: sum(e["CUDA_VISIBLE_DEVICES"] == g for e in envs) for g in gpus}
-        desc = f"{k} GPU workers (" + ", ".join(f"GPU {g}: {n}" for g, n in per.items() if n) + ")"
+        desc = f"{k} GPU worker{'s' * (k != 1)} (" + ", ".join(f"GPU {g}: {n}" for g, n in per.items() if n) + ")"
         return envs, desc
     dev = "cpu" if device in (None, "auto") else device
     k = _cpu_count() if workers == "auto" else workers
     env = {DEVICE_ENV: dev}
     if dev == "cpu":
         env["CUDA_VISIBLE_DEVICES"] = ""                # CPU workers: skip CUDA initialisation
-    return [dict(env) for _ in range(k)], f"{k} {'CPU' if dev == 'cpu' else repr(dev)} workers"
+    return [dict(env) for _ in range(k)], f"{k} {'CPU' if dev == 'cpu' else repr(dev)} worker{'s' * (k != 1)}"
 
 
 def _package_root() -> str:
@@ -134,7 +134,12 @@ def dask_client(workers=None, scheduler: str | None = None, device: str | None =
         n = len(client.scheduler_info().get("workers", {}))
         stream.write(f"Dask scheduler {scheduler}: {n} workers now"
                      + ("" if n else " (batches wait for workers to join)") + "\n")
-        stream.write(dashboard_line(client.dashboard_link) + "\n")
+        try:
+            link = client.dashboard_link if "dashboard" in client.scheduler_info().get("services", {}) else None
+        except Exception:                                   # noqa: BLE001 (only a line of information)
+            link = None
+        stream.write(f"dashboard: {link}\n" if link else "dashboard: not served by this scheduler "
+                     "(it needs bokeh where the scheduler runs)\n")
     else:
         envs, desc = local_worker_envs(workers, device)
         root = _package_root()
@@ -151,8 +156,12 @@ def dask_client(workers=None, scheduler: str | None = None, device: str | None =
         # a dead worker loses exactly one batch and long batches balance over the workers
         with dask.config.set({"distributed.scheduler.worker-saturation": 1.0}), warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Port .* is already in use")    # a free one is taken
-            cluster = SpecCluster(workers=specs, scheduler=sched, silence_logs=logging.CRITICAL,
-                                  name="warp-filament")
+            try:
+                cluster = SpecCluster(workers=specs, scheduler=sched, silence_logs=logging.CRITICAL,
+                                      name="warp-filament")
+            except Exception as e:                          # noqa: BLE001 (reported in one line)
+                raise SceneError(f"could not start a local Dask cluster of {len(envs)} workers: {_one_line(e)} "
+                                 "(a script that starts one needs an `if __name__ == '__main__':` guard)") from None
         client = Client(cluster)
         stream.write(f"local Dask cluster: {desc}, scheduler {cluster.scheduler_address}\n")
         stream.write(dashboard_line(cluster.dashboard_link if bokeh else None) + "\n")
@@ -265,8 +274,10 @@ def run_sweep_distributed(sweep, out_dir, client, *, device: str | None = None, 
             if fut.status == "error":
                 exc = fut.exception()
                 if isinstance(exc, KilledWorker):
-                    raise SceneError(f"batch {b}: every worker that ran it died ({_one_line(exc)}); "
-                                     "see distributed.scheduler.allowed-failures")
+                    n = int(getattr(exc, "allowed_failures", 0))
+                    raise SceneError(f"batch {b}: {n + 1} worker{'s' * (n > 0)} died while running it (more than "
+                                     f"distributed.scheduler.allowed-failures = {n}); out of memory? The batch "
+                                     "files written so far are kept: the same command resumes")
                 raise SceneError(_one_line(exc) if str(exc).startswith(f"batch {b} ")
                                  else f"batch {b}: {_one_line(exc)}")
             if fut.status == "cancelled":
