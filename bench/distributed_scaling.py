@@ -78,17 +78,19 @@ def main(argv=None) -> int:
                 out = root / f"r{rep}_{cfg}"
                 load0 = os.getloadavg()[0]
                 if cfg == "serial":
-                    t = time.perf_counter()
+                    t, c = time.perf_counter(), time.process_time()
                     path = run_sweep(sweep, out, device="cpu", stream=quiet)
-                    wall, start = time.perf_counter() - t, 0.0
+                    wall, start, cpu = time.perf_counter() - t, 0.0, time.process_time() - c
                 else:
                     t = time.perf_counter()
                     with cluster.dask_client(cfg, device="cpu", stream=quiet) as client:
                         client.run(cluster.batch_task, warm.definition, warm.digest, 0, str(root / f"warm_{rep}_{cfg}"))
                         start = time.perf_counter() - t
+                        c0 = sum(client.run(time.process_time).values()) + time.process_time()
                         t = time.perf_counter()
                         path = cluster.run_sweep_distributed(sweep, out, client, device="cpu", stream=quiet)
                         wall = time.perf_counter() - t
+                        cpu = sum(client.run(time.process_time).values()) + time.process_time() - c0
                 asm = timed_assembly(sweep, out)
                 bw = []
                 for f in sorted((out / "batches").glob("batch_*.h5")):
@@ -99,23 +101,26 @@ def main(argv=None) -> int:
                     ref = d
                 same = sorted(d) == sorted(ref) and all(d[k] == ref[k] for k in ref)
                 row = {"repeat": rep, "config": cfg, "wall_s": wall, "assembly_s": asm, "cluster_start_s": start,
-                       "runs_per_s": runs / wall, "identical": same, "batch_wall_s": bw, "load_before": load0,
+                       "runs_per_s": runs / wall, "identical": same, "batch_wall_s": bw, "cpu_s": cpu, "load_before": load0,
                        "load_after": os.getloadavg()[0]}
                 rows.append(row)
                 print(f"  repeat {rep}  {str(cfg):>6}  sweep {wall:7.2f} s  (assembly {asm:5.2f} s, cluster start "
-                      f"{start:5.2f} s, engine time per batch {np.mean(bw):5.2f} s)  {runs / wall:7.1f} runs/s  "
+                      f"{start:5.2f} s, engine time per batch {np.mean(bw):5.2f} s)  CPU {cpu:6.2f} s  {runs / wall:7.1f} runs/s  "
                       f"identical: {same}  load {load0:.1f} -> {row['load_after']:.1f}", flush=True)
                 shutil.rmtree(out)
     finally:
         shutil.rmtree(root, ignore_errors=True)
-    print("\n| configuration | sweep wall (s), per repeat | median | ratio to 1 worker |")
-    print("|---|---|---|---|")
-    med = {c: float(np.median([r["wall_s"] for r in rows if r["config"] == c])) for c in ["serial"] + ks}
+    print(f"\n| configuration | sweep wall (s), per repeat | speed-up over {ks[0]} worker, same repeat | median "
+          "| CPU s (workers + client), per repeat |")
+    print("|---|---|---|---|---|")
     for c in ["serial"] + ks:
-        walls = ", ".join(f"{r['wall_s']:.2f}" for r in rows if r["config"] == c)
+        mine = [r for r in rows if r["config"] == c]
+        walls = ", ".join(f"{r['wall_s']:.2f}" for r in mine)
+        base = {r["repeat"]: r["wall_s"] for r in rows if r["config"] == ks[0]}
+        ratios = [base[r["repeat"]] / r["wall_s"] for r in mine]
+        cpus = ", ".join(f"{r['cpu_s']:.1f}" for r in mine)
         name = "serial (no Dask)" if c == "serial" else f"{c} worker{'s' * (c != 1)}"
-        ratio = med[ks[0]] / med[c] if ks else float("nan")
-        print(f"| {name} | {walls} | {med[c]:.2f} | {ratio:.2f}x |")
+        print(f"| {name} | {walls} | {', '.join(f'{x:.2f}' for x in ratios)} | {np.median(ratios):.2f}x | {cpus} |")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))
     return 0 if all(r["identical"] for r in rows) else 1

@@ -80,9 +80,10 @@ def reference(tmp_path_factory):
     return d
 
 
-def cli(tmp_path, out, *extra):
+def cli(tmp_path, out, device="cpu"):
+    """The sweep command on a local cluster of 2 workers (CPU workers also where a GPU is present)."""
     return [sys.executable, "-m", "warp_filament.cli", "sweep", str(spec(tmp_path, 3)), "--out", str(out),
-            "--workers", "2", *extra]
+            "--workers", "2", "--device", device]
 
 
 def batch_files(out):
@@ -124,7 +125,7 @@ def test_worker_sigkilled_mid_sweep_loses_only_its_batch(tmp_path, reference):
         first = batch_files(out)[0]
         with h5py.File(first) as h:
             victim = int(h.attrs["pid"])          # a worker that has just taken its next batch
-        time.sleep(0.1)
+        time.sleep(0.05)                          # (its next batch is sent within milliseconds)
         before = {f.name: f.stat().st_ino for f in batch_files(out)}
         assert len(before) < N_BATCHES - 2, "the sweep ended before the kill: make the batches longer"
         os.kill(victim, signal.SIGKILL)
@@ -175,7 +176,7 @@ def test_killed_client_resumes_bit_for_bit(tmp_path, reference):
 
 def test_a_batch_failing_in_a_worker_fails_the_sweep_in_one_line(tmp_path):
     out = tmp_path / "bad"
-    p = subprocess.run(cli(tmp_path, out, "--device", "tpu"), capture_output=True, text=True, env=ENV, timeout=300)
+    p = subprocess.run(cli(tmp_path, out, device="tpu"), capture_output=True, text=True, env=ENV, timeout=300)
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and "distributed" not in p.stderr, p.stderr
     last = p.stderr.strip().splitlines()[-1]
@@ -210,7 +211,8 @@ def test_map_on_two_workers_gives_the_serial_map(tmp_path):
         "batch_runs = 4\n")
     ref = run_map(load_map(tmp_path / "m.toml"), tmp_path / "serial", device="cpu", stream=open(os.devnull, "w"))
     p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "map", str(tmp_path / "m.toml"), "--out",
-                        str(tmp_path / "w2"), "--workers", "2"], capture_output=True, text=True, env=ENV, timeout=300)
+                        str(tmp_path / "w2"), "--workers", "2", "--device", "cpu"],
+                       capture_output=True, text=True, env=ENV, timeout=300)
     assert p.returncode == 0, p.stderr
     assert "local Dask cluster: 2 CPU workers" in p.stderr and "12/12 runs" in p.stderr
     assert (tmp_path / "w2" / "map.json").read_text() == (tmp_path / "serial" / "map.json").read_text()
