@@ -102,8 +102,17 @@ def local_worker_envs(workers, device: str | None = None) -> tuple[list[dict], s
     return [dict(env) for _ in range(k)], f"{k} {'CPU' if dev == 'cpu' else repr(dev)} worker{'s' * (k != 1)}"
 
 
-def _package_root() -> str:
-    return str(Path(__file__).resolve().parent.parent)
+def _worker_pythonpath() -> str:
+    """PYTHONPATH for local workers: this package's folder first when it is not an installed one (a
+    source checkout run in place), so that the workers import the same warp_filament as the client."""
+    import site
+
+    root = str(Path(__file__).resolve().parent.parent)
+    path = os.environ.get("PYTHONPATH", "")
+    installed = {str(Path(p).resolve()) for p in site.getsitepackages() + [site.getusersitepackages()]}
+    if root in installed or root in path.split(os.pathsep):
+        return path
+    return root + (os.pathsep + path if path else "")
 
 
 def dashboard_line(link: str | None) -> str:
@@ -142,13 +151,10 @@ def dask_client(workers=None, scheduler: str | None = None, device: str | None =
                      "(it needs bokeh where the scheduler runs)\n")
     else:
         envs, desc = local_worker_envs(workers, device)
-        root = _package_root()
-        path = os.environ.get("PYTHONPATH", "")
         bokeh = importlib.util.find_spec("bokeh") is not None
         opts = {"nthreads": 1, "memory_limit": 0, "host": "127.0.0.1", "dashboard": False,
                 "silence_logs": logging.CRITICAL}
-        specs = {i: {"cls": Nanny, "options": {**opts, "env": {
-                     **env, "PYTHONPATH": root + (os.pathsep + path if path else "")}}}
+        specs = {i: {"cls": Nanny, "options": {**opts, "env": {**env, "PYTHONPATH": _worker_pythonpath()}}}
                  for i, env in enumerate(envs)}
         sched = {"cls": Scheduler, "options": {"host": "127.0.0.1", "dashboard": bokeh,      # no bokeh: the
                                                "dashboard_address": ":8787" if bokeh else ":0"}}  # health page only
