@@ -174,6 +174,16 @@ def test_killed_client_resumes_bit_for_bit(tmp_path, reference):
     assert_identical(out / "sweep.h5", reference)
 
 
+def test_without_the_options_dask_is_not_imported(tmp_path):
+    code = ("import sys; from warp_filament.cli import main; "
+            f"rc = main(['sweep', {str(spec(tmp_path, 32))!r}, '--out', {str(tmp_path / 'serial')!r}, '--device', 'cpu']); "
+            "assert rc == 0; print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip().splitlines()[-1] == "[]"
+    assert (tmp_path / "serial" / "sweep.h5").exists()
+
+
 def test_a_batch_failing_in_a_worker_fails_the_sweep_in_one_line(tmp_path):
     out = tmp_path / "bad"
     p = subprocess.run(cli(tmp_path, out, device="tpu"), capture_output=True, text=True, env=ENV, timeout=300)

@@ -274,6 +274,7 @@ def run_sweep_distributed(sweep, out_dir, client, *, device: str | None = None, 
     tty = getattr(stream, "isatty", lambda: False)()
     t0 = time.perf_counter()
     new = 0
+    seen = [0.0, 0]                                         # (when, workers): asked at most every 2 s
     try:
         for fut in as_completed(list(futures)):
             b, n = futures[fut]
@@ -297,7 +298,9 @@ def run_sweep_distributed(sweep, out_dir, client, *, device: str | None = None, 
             done += n
             rate = new / (time.perf_counter() - t0)
             left = (total - done) / rate if rate > 0 else float("nan")
-            nw = len(client.scheduler_info().get("workers", {}))
+            if time.perf_counter() - seen[0] > 2.0:
+                seen[:] = [time.perf_counter(), len(client.nthreads())]
+            nw = seen[1]
             msg = f"  {done}/{total} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left  ({nw} worker{'s' * (nw != 1)})"
             stream.write(("\r" + msg) if tty else (msg + "\n"))
             stream.flush()
