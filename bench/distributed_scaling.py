@@ -101,11 +101,12 @@ def main(argv=None) -> int:
                     ref = d
                 same = sorted(d) == sorted(ref) and all(d[k] == ref[k] for k in ref)
                 row = {"repeat": rep, "config": cfg, "wall_s": wall, "assembly_s": asm, "cluster_start_s": start,
-                       "runs_per_s": runs / wall, "identical": same, "batch_wall_s": bw, "cpu_s": cpu, "load_before": load0,
-                       "load_after": os.getloadavg()[0]}
+                       "runs_per_s": runs / wall, "identical": same, "batch_wall_s": bw, "cpu_s": cpu,
+                       "load_before": load0, "load_after": os.getloadavg()[0]}
                 rows.append(row)
                 print(f"  repeat {rep}  {str(cfg):>6}  sweep {wall:7.2f} s  (assembly {asm:5.2f} s, cluster start "
-                      f"{start:5.2f} s, engine time per batch {np.mean(bw):5.2f} s)  CPU {cpu:6.2f} s  {runs / wall:7.1f} runs/s  "
+                      f"{start:5.2f} s, engine time per batch {np.mean(bw):5.2f} s)  CPU {cpu:6.2f} s  "
+                      f"{runs / wall:7.1f} runs/s  "
                       f"identical: {same}  load {load0:.1f} -> {row['load_after']:.1f}", flush=True)
                 shutil.rmtree(out)
     finally:

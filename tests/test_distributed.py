@@ -175,9 +175,9 @@ def test_killed_client_resumes_bit_for_bit(tmp_path, reference):
 
 
 def test_without_the_options_dask_is_not_imported(tmp_path):
-    code = ("import sys; from warp_filament.cli import main; "
-            f"rc = main(['sweep', {str(spec(tmp_path, 32))!r}, '--out', {str(tmp_path / 'serial')!r}, '--device', 'cpu']); "
-            "assert rc == 0; print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')))")
+    args = ["sweep", str(spec(tmp_path, 32)), "--out", str(tmp_path / "serial"), "--device", "cpu"]
+    code = (f"import sys; from warp_filament.cli import main; rc = main({args!r}); assert rc == 0; "
+            " print(sorted(m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=ENV, timeout=300)
     assert p.returncode == 0, p.stderr
     assert p.stdout.strip().splitlines()[-1] == "[]"

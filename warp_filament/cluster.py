@@ -281,10 +281,10 @@ def run_sweep_distributed(sweep, out_dir, client, *, device: str | None = None, 
             if fut.status == "error":
                 exc = fut.exception()
                 if isinstance(exc, KilledWorker):
-                    n = int(getattr(exc, "allowed_failures", 0))
-                    raise SceneError(f"batch {b}: {n + 1} worker{'s' * (n > 0)} died while running it (more than "
-                                     f"distributed.scheduler.allowed-failures = {n}); out of memory? The batch "
-                                     "files written so far are kept: the same command resumes")
+                    allowed = int(getattr(exc, "allowed_failures", 0))
+                    raise SceneError(f"batch {b}: {allowed + 1} worker{'s' * (allowed > 0)} died while running it "
+                                     f"(more than distributed.scheduler.allowed-failures = {allowed}); out of memory? "
+                                     "The batch files written so far are kept: the same command resumes")
                 raise SceneError(_one_line(exc) if str(exc).startswith(f"batch {b} ")
                                  else f"batch {b}: {_one_line(exc)}")
             if fut.status == "cancelled":
@@ -314,7 +314,6 @@ def run_sweep_distributed(sweep, out_dir, client, *, device: str | None = None, 
         client.cancel(list(futures))
         raise
     return assemble(sweep, out, _first_step(sweep))
-
 
 
 def _suspicious(dask_scheduler, keys):
