@@ -1,6 +1,7 @@
 """Sweeps on Dask distributed workers (CPU device): the merged store is bit for bit the single-process
 one, also after a worker is SIGKILLed mid-sweep and after the client is SIGKILLed and the same
-command resumes; a batch that fails in a worker fails the sweep with one line."""
+command resumes; a batch that fails in a worker, or whose workers all die, fails the sweep with one
+line; map takes the same options; without them dask is not imported."""
 import os
 import signal
 import subprocess
@@ -145,6 +146,27 @@ def test_worker_sigkilled_mid_sweep_loses_only_its_batch(tmp_path, reference):
     assert len(writers) >= 2 and "32/32 runs" in stderr
     assert "1 batch lost its worker mid-run and ran again on another" in stderr, stderr
     assert_identical(out / "sweep.h5", reference)
+
+
+def test_a_batch_whose_workers_all_die_fails_the_sweep_in_one_line(tmp_path):
+    out = tmp_path / "kw"
+    env = {**ENV, "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"}      # the first death is one too many
+    proc = subprocess.Popen(cli(tmp_path, out), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        wait_for_batches(proc, out, 1)
+        with h5py.File(batch_files(out)[0]) as h:
+            victim = int(h.attrs["pid"])
+        time.sleep(0.05)
+        os.kill(victim, signal.SIGKILL)
+        _, stderr = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 2, stderr
+    last = stderr.strip().splitlines()[-1]
+    assert last.startswith("warp-filament: error: batch ") and "1 worker died while running it" in last, stderr
+    assert "allowed-failures = 0" in last and "Traceback" not in stderr
+    assert 1 <= len(batch_files(out)) < N_BATCHES and not (out / "sweep.h5").exists()
 
 
 def test_killed_client_resumes_bit_for_bit(tmp_path, reference):
