@@ -22,6 +22,7 @@ import hashlib
 import itertools
 import json
 import os
+import socket
 import sys
 import time
 import tomllib
@@ -144,9 +145,8 @@ def load_sweep(path) -> Sweep:
 def _batches(sweep: Sweep):
     """Yield (batch index, point index array, run index array) over the flattened (point, run) pairs."""
     total = len(sweep.points) * sweep.runs_per_point
-    for b, start in enumerate(range(0, total, sweep.batch_runs)):
-        flat = np.arange(start, min(start + sweep.batch_runs, total))
-        yield b, flat // sweep.runs_per_point, flat % sweep.runs_per_point
+    for b in range(-(-total // sweep.batch_runs)):
+        yield (b, *_batch_pairs(sweep, b))
 
 
 def _first_step(sweep: Sweep) -> float:
@@ -158,39 +158,91 @@ def _first_step(sweep: Sweep) -> float:
     return min(first_step(s) for s in sweep.point_scenes)
 
 
-def _write_batch(f: Path, pi, ri, r, digest: str) -> None:
-    """One batch file: written to f.partial, then renamed to f."""
-    tmp = f.with_name(f.name + ".partial")
+_PLANS: dict = {}
+
+
+def _sweep_plan(sweep: Sweep) -> tuple[float, np.ndarray, dict]:
+    """(first step in units of t_final, per-point parameters (P, 5) of ``api.run_params``, the
+    ``engine.simulate`` keywords shared by every point): the one grid and engine call of the whole
+    sweep, a function of its definition only (cached per process by the definition's digest)."""
+    if sweep.digest not in _PLANS:
+        scenes = sweep.point_scenes
+        fs = _first_step(sweep)
+        steps = max(s.n_steps for s in scenes)                   # one grid for the whole sweep
+        params = np.array([run_params(s) for s in scenes], dtype=np.float64)
+        _PLANS[sweep.digest] = (fs, params, simulate_kwargs(scenes[0], first_step=fs, steps=steps))
+    return _PLANS[sweep.digest]
+
+
+def _batch_pairs(sweep: Sweep, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """(point index, run index) arrays of batch ``b`` (flattened pairs b * batch_runs onwards)."""
+    total = len(sweep.points) * sweep.runs_per_point
+    if not (isinstance(b, (int, np.integer)) and 0 <= b * sweep.batch_runs < total):
+        raise ValueError(f"batch index {b!r} is outside the sweep's {-(-total // sweep.batch_runs)} batches")
+    flat = np.arange(b * sweep.batch_runs, min((b + 1) * sweep.batch_runs, total))
+    return flat // sweep.runs_per_point, flat % sweep.runs_per_point
+
+
+def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
+    """Integrate batch ``b``: returns (point index (n,), run index (n,), engine.BatchResult).
+    Per-run parameters come from the point table of ``_sweep_plan`` by indexing, the noise of the
+    batch's distinct run indices (run j: the scene's noise of run j); the engine call is
+    ``api.simulate_kwargs`` of the point scene (the same as ``api.run``)."""
+    pi, ri = _batch_pairs(sweep, b)
+    _, params, kwargs = _sweep_plan(sweep)
+    base = sweep.scene
+    runs, inv = np.unique(ri, return_inverse=True)
+    theta0 = np.cumsum(noise(base, runs), axis=1)[inv]
+    r = simulate(theta0, np.zeros((len(pi), 2)), *params[pi].T, **kwargs,
+                 noise_seeds=noise_seeds(base, runs)[inv], device=device)
+    return pi, ri, r
+
+
+def _write_batch(f: Path, pi, ri, r, digest: str) -> Path:
+    """One batch file: /point, /run (n,), /tau, /q (n, times, N+2), /forces (n, times, 4), /status,
+    /newton_max (n,), written to a temporary name unique to this process (two processes that
+    compute the same batch, a rerun after a presumed-dead worker, cannot mix their bytes), then
+    renamed to f."""
+    f.parent.mkdir(parents=True, exist_ok=True)
+    tmp = f.with_name(f"{f.name}.{socket.gethostname()}-{os.getpid()}.partial")
     with h5py.File(tmp, "w") as h:
         h["point"], h["run"] = pi, ri
         h["tau"] = r.tau
         h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
         h["newton_max"] = r.newton_max
         h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
-                        "steps_total": r.info["steps_total"]})
+                        "steps_total": r.info["steps_total"], "host": socket.gethostname(), "pid": os.getpid()})
     os.replace(tmp, f)
+    return f
+
+
+def batch_path(out_dir, b: int) -> Path:
+    return Path(out_dir) / "batches" / f"batch_{b:05d}.h5"
+
+
+def run_batch(sweep: Sweep, b: int, out_dir, *, device: str | None = None) -> Path:
+    """Integrate batch ``b`` of the sweep and write ``out_dir/batches/batch_NNNNN.h5``
+    (``compute_batch`` + ``_write_batch``).  Pure: the result depends on (sweep definition, b) only --
+    not on the process, the other batches or the batch count -- so any worker may run it; returns
+    the file's path."""
+    pi, ri, r = compute_batch(sweep, b, device=device)
+    return _write_batch(batch_path(out_dir, b), pi, ri, r, sweep.digest)
 
 
 def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.stderr) -> Path:
     """Run (or resume) a sweep into out_dir; returns the path of the assembled store.
 
-    Per-run parameters are gathered from the (P, 5) table of the point scenes' ``api.run_params``
-    and the noise of the batch's distinct run indices; the engine call is ``api.simulate_kwargs``
-    of the point scene (the same as ``api.run``), with the sweep's shared steps and first step.
-    A helper thread writes batch i while batch i+1 runs (one write in flight)."""
+    Batches run one after another (``compute_batch``); a helper thread writes batch i while batch
+    i+1 runs (one write in flight).  ``cluster.run_sweep_distributed`` runs them on Dask workers."""
     out = Path(out_dir)
     (out / "batches").mkdir(parents=True, exist_ok=True)
     batches = list(_batches(sweep))
-    fs = _first_step(sweep)
-    scenes = sweep.point_scenes
-    steps = max(s.n_steps for s in scenes)      # one grid for the whole sweep
-    params = np.array([run_params(s) for s in scenes], dtype=np.float64)       # (P, 5)
-    kwargs = simulate_kwargs(scenes[0], first_step=fs, steps=steps)         # same for every point
-    total_runs = len(scenes) * sweep.runs_per_point
+    fs = _sweep_plan(sweep)[0]
+    total_runs = len(sweep.points) * sweep.runs_per_point
     done_runs = 0
     todo = []
     for b, pi, ri in batches:
-        f = out / "batches" / f"batch_{b:05d}.h5"
+        f = batch_path(out, b)
         if f.exists():
             with h5py.File(f, "r") as h:
                 if h.attrs.get("sweep_digest") != sweep.digest:
@@ -200,14 +252,10 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
             todo.append((b, pi, ri, f))
     t0 = time.perf_counter()
     new_runs = 0
-    base = sweep.scene
     with ThreadPoolExecutor(max_workers=1) as writer:
         pending = None
         for b, pi, ri, f in todo:
-            runs, inv = np.unique(ri, return_inverse=True)          # run j: the scene's noise of run j
-            theta0 = np.cumsum(noise(base, runs), axis=1)[inv]
-            r = simulate(theta0, np.zeros((len(pi), 2)), *params[pi].T, **kwargs,
-                         noise_seeds=noise_seeds(base, runs)[inv], device=device)
+            pi, ri, r = compute_batch(sweep, b, device=device)
             if pending is not None:
                 pending.result()                                   # the previous batch is on disk
             pending = writer.submit(_write_batch, f, pi, ri, r, sweep.digest)
