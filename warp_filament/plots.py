@@ -312,7 +312,7 @@ def noisemap(path, png):
     with open(path) as f:
         rows = json.load(f)["rows"]
     plt = _plt()
-    fig, ax = plt.subplots(figsize=(7, 3.8))
+    fig, ax = plt.subplots(figsize=(8.5, 3.8))
     variances = sorted({r["noise_variance"] for r in rows})
     cmap = plt.get_cmap("viridis")
     for i, v in enumerate(variances):
@@ -329,7 +329,7 @@ def noisemap(path, png):
     ax.set_xscale("log")
     ax.set_xlabel("Bu")
     ax.set_ylabel("fraction of runs (95 % Wilson)")
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     fig.savefig(png, dpi=130)
     plt.close(fig)
