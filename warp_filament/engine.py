@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from . import drive, schemes
+from . import drive, schemes, validate
 from .grid import make_grid
 from .kernels import filament as K
 
@@ -185,51 +185,41 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     the memory traffic), off on the CPU (1.4x slower there: it computes more sines); measured in
     docs/performance.md.
     block_dim: CUDA threads per block of the stepping kernel (one thread per run).
+    Every argument is checked first by ``validate.simulate_args`` (shapes, dtypes and ranges of the
+    per-run arrays, integer counts, known names, the effect rules; SceneError, a ValueError, with the
+    scene's message for the field), and the batch by ``validate.check_memory`` (records in host
+    memory, one run on the device) before anything is allocated.
     max_bytes: device memory the batch may use (default: 80 % of the
     free memory); a larger batch is run as consecutive sub-batches with the same grid, which gives
     the same numbers (runs are independent).  progress(done_steps, total_steps) is called after each launch of at
     most chunk_steps steps.  Returns a BatchResult."""
-    theta0 = np.asarray(theta0, dtype=np.float64)
+    v = validate.simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, scheme=scheme, steps=steps,
+                               first_step=first_step, growth_m=growth_m, n_times=n_times, log_times=log_times,
+                               precision=precision, max_newton=max_newton, newton_rtol=newton_rtol,
+                               newton_keep=newton_keep, solver=solver, protocol=protocol,
+                               protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
+                               noise_seeds=noise_seeds, contact=contact, block_dim=block_dim, max_bytes=max_bytes,
+                               chunk_steps=chunk_steps)
+    theta0, x1, per_run, scheme, steps, first_step, growth_m, n_times, log_times, precision = (v[k] for k in (
+        "theta0", "x1", "per_run", "scheme", "steps", "first_step", "growth_m", "n_times", "log_times", "precision"))
+    max_newton, newton_rtol, newton_keep, solver, protocol, protocol_time, forces, ends, flow, kt = (v[k] for k in (
+        "max_newton", "newton_rtol", "newton_keep", "solver", "protocol", "protocol_time", "forces", "ends", "flow",
+        "kt"))
+    noise_seeds, contact, block_dim, max_bytes, chunk_steps = (v[k] for k in (
+        "noise_seeds", "contact", "block_dim", "max_bytes", "chunk_steps"))
     runs, n = theta0.shape
     device = pick_device(device)
-    per_run = {}
-    for name, val in (("bu", bu), ("a", a), ("clamp", clamp), ("gamma", gamma), ("t_final", t_final)):
-        arr = np.broadcast_to(np.asarray(0.0 if val is None else val, dtype=np.float64), (runs,)).copy()
-        per_run[name] = arr
     if clamp_on is None:
         clamp_on = bool(np.any(per_run["clamp"] != 0.0))
-    if growth_m is not None and (int(growth_m) != growth_m or growth_m < 1):
-        raise ValueError(f"integrator.growth_m must be a positive integer, got {growth_m!r}")
-    if protocol not in drive.PROTOCOLS:
-        raise ValueError(f"drive.protocol: unknown protocol {protocol!r}; choose one of {drive.PROTOCOLS}")
-    if protocol != "constant" and not (protocol_time is not None and 0.0 < protocol_time <= 1.0):
-        raise ValueError(f"drive.protocol_time must be in (0, 1] for protocol {protocol!r}, got {protocol_time!r}")
-    reach = drive.max_displacement(protocol, protocol_time)
-    if np.any(per_run["bu"] * per_run["t_final"] * reach >= 1.0):
-        raise ValueError("drive: Bu * t_final * max D must be < 1: there the ends are one length apart "
-                         "on the other side and no inextensible filament can follow the drive further")
-    sch = schemes.SCHEMES.get(scheme)
-    if sch is None:
-        raise ValueError(f"integrator.scheme: unknown scheme {scheme!r}; choose one of {sorted(schemes.SCHEMES)}")
+    sch = schemes.SCHEMES[scheme]
+    validate.check_memory(runs, n, validate.record_count(n_times, log_times), steps, precision=precision,
+                          solver=solver, contact=contact is not None, device=device,
+                          device_budget=memory_budget(device) if max_bytes is None else None)
     if newton_rtol is None:
         newton_rtol = 1e-10 if precision == "float64" else 1e-5
-    if ends not in ("driven", "free"):
-        raise ValueError(f"drive.ends must be 'driven' or 'free', got {ends!r}")
     gflow = np.zeros(4) if flow is None else np.asarray(flow, dtype=np.float64).reshape(4)
     switches = kernel_switches(clamp_on=clamp_on, protocol=protocol, forces=forces, ends=ends, flow=flow, kt=kt,
                                contact=contact)
-    if switches["thermal"] and scheme != "bdf1":
-        raise ValueError("thermal noise needs integrator.scheme = 'bdf1' (the Brownian increments are "
-                         "those of implicit Euler)")
-    if (switches["free"] or switches["flow"] or switches["thermal"]) and solver != "chain":
-        raise ValueError("free ends, background flow and thermal noise need integrator.solver = 'chain'")
-    if contact is not None:
-        c_range, c_strength = (float(v) for v in contact)
-        if not (0.0 < c_range <= 1.0 / n and c_strength > 0.0):
-            raise ValueError(f"contact: range must be in (0, 1/N = {1.0 / n:g}] and strength > 0, got {contact!r}")
-        if solver != "dense":     # (so never with free ends, flow or noise: those need the chain)
-            raise ValueError("contact needs integrator.solver = 'dense' (the steric forces couple distant links, "
-                             "which the chain elimination cannot take)")
     if noise_seeds is None:
         noise_seeds = np.arange(runs)
     noise_seeds = np.asarray(noise_seeds, dtype=np.int64) % (2**31 - 1)
@@ -251,7 +241,6 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
                   block_dim=int(block_dim), max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep)
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)
     fit = max(1, budget // bytes_per_run(n, len(rec), precision, solver, switches["contact"]))
-    x1 = np.asarray(x1, dtype=np.float64)
     parts = []
     for lo in range(0, runs, fit):
         sl = slice(lo, min(lo + fit, runs))

@@ -21,18 +21,17 @@ Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 import numpy as np
 
-from .drive import PROTOCOLS, max_displacement
+from .drive import PROTOCOLS
 from .schemes import SCHEMES
 
 
-class SceneError(ValueError):
-    """A scene field is missing, unknown or out of range; the message names the field."""
+from .validate import (ENDS, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, PRECISIONS, SOLVERS, SceneError, choice,
+                       effect_rules, flag, grid_rules, number, reach_rule, read_toml)
 
 
 @dataclass(frozen=True)
@@ -67,7 +66,8 @@ class Scene:
     output_forces: bool = True
 
     def __post_init__(self):
-        validate(self)
+        for name, value in validate(self).items():      # whole floats -> int, numpy scalars -> Python
+            object.__setattr__(self, name, value)
 
     @property
     def n_steps(self) -> int:
@@ -119,17 +119,8 @@ FIELD_TO_KEY = {f: f"{tab}.{k}" for tab, keys in TOML_KEYS.items() for k, f in k
 
 
 def _num(name, value, *, lo=None, hi=None, lo_open=False, integer=False):
-    key = FIELD_TO_KEY.get(name, name)
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise SceneError(f"{key} must be a number, got {value!r}")
-    if not math.isfinite(value):
-        raise SceneError(f"{key} must be finite, got {value!r}")
-    if integer and int(value) != value:
-        raise SceneError(f"{key} must be an integer, got {value!r}")
-    if lo is not None and (value <= lo if lo_open else value < lo):
-        raise SceneError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {value!r}")
-    if hi is not None and value > hi:
-        raise SceneError(f"{key} must be <= {hi}, got {value!r}")
+    """validate.number with the field's TOML key; returns the converted value."""
+    return number(FIELD_TO_KEY.get(name, name), value, lo=lo, hi=hi, lo_open=lo_open, integer=integer)
 
 
 def default_steps(bu: float, output_times: int = 2) -> int:
@@ -141,51 +132,58 @@ def default_steps(bu: float, output_times: int = 2) -> int:
     return -(-base // k) * k
 
 
-def validate(s: Scene) -> None:
-    """Raise SceneError naming the first bad field."""
-    if not isinstance(s.scheme, str):
-        raise SceneError(f"integrator.scheme must be a string naming a scheme ({sorted(SCHEMES)}), got {s.scheme!r}")
-    if not isinstance(s.precision, str):
-        raise SceneError(f"integrator.precision must be 'float64' or 'float32', got {s.precision!r}")
-    _num("n_segments", s.n_segments, lo=3, integer=True)
-    _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0)
-    if s.ends not in ("driven", "free"):
-        raise SceneError(f"drive.ends must be 'driven' or 'free', got {s.ends!r}")
+def validate(s: Scene) -> dict:
+    """Raise SceneError naming the first bad field; return the fields whose value was converted
+    (integers given as whole floats or numpy scalars -> int, numpy floats -> float).
+
+    Checks: every number finite and in range (N in [3, 100000], gamma in (0, 100], Bu > 0 (0 with free
+    ends), a in [0, 1], C >= 0, t_final > 0 with Bu t_final max D < 1, kt > 0, contact range in
+    (0, 1/N], strength > 0, noise_variance >= 0, seed >= 0, runs in [1, 2**31), steps in
+    [growth_m + 2, 1e8] and a multiple of output.times - 1, growth_m in [1, 4096], first_step in
+    (0, 1/steps), max_newton in [1, 1000], log_times in [0, 100000]); integers are integers (whole
+    floats accepted); names among the known schemes, solvers, precisions, protocols and ends;
+    output.forces a bool; initial.file a non-empty string; and the effect rules shared with the
+    engine (``validate.effect_rules``)."""
+    out = {}
+
+    def put(name, value):
+        if value is not getattr(s, name):
+            out[name] = value
+        return value
+
+    choice("integrator.scheme", s.scheme, tuple(sorted(SCHEMES)))
+    choice("integrator.precision", s.precision, PRECISIONS)
+    n = put("n_segments", _num("n_segments", s.n_segments, lo=3, hi=MAX_SEGMENTS, integer=True))
+    put("gamma", _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0))
+    choice("drive.ends", s.ends, ENDS)
     if s.ends == "free":
-        _num("bu", s.bu)
-        if s.bu != 0.0:
+        bu = put("bu", _num("bu", s.bu))
+        if bu != 0.0:
             raise SceneError(f"drive.ends = 'free' has no drive: drive.bu must be 0 or absent, got {s.bu!r}")
         if s.t_final is None:
             raise SceneError("drive.t_final is required with drive.ends = 'free' (there is no drive to set it)")
         if s.a != 0.0 or s.protocol != "constant" or s.clamp is not None:
             raise SceneError("drive.ends = 'free' takes no drive.a, drive.protocol or [clamp]")
     else:
-        _num("bu", s.bu, lo=0.0, lo_open=True)
+        bu = put("bu", _num("bu", s.bu, lo=0.0, lo_open=True))
     for name in ("shear", "extension"):
         if getattr(s, name) is not None:
-            _num(name, getattr(s, name))
+            put(name, _num(name, getattr(s, name)))
     if s.kt is not None:
-        _num("kt", s.kt, lo=0.0, lo_open=True)
-        if s.scheme != "bdf1":
-            raise SceneError("thermal.kt: [thermal] needs integrator.scheme = 'bdf1' (Brownian increments of "
-                             "implicit Euler)")
-    if s.contact is not None:
-        if s.contact_range is not None:
-            _num("contact_range", s.contact_range, lo=0.0, lo_open=True, hi=1.0 / s.n_segments)
-        if s.contact_strength is not None:
-            _num("contact_strength", s.contact_strength, lo=0.0, lo_open=True)
-        if s.solver != "dense":
-            key = "contact.range" if s.contact_range is not None else "contact.strength"
-            raise SceneError(f"{key}: [contact] needs integrator.solver = 'dense' (the steric forces couple "
-                             "distant links, which the chain elimination cannot take)")
-    if s.solver != "chain":
-        for on, key in ((s.ends == "free", "drive.ends = 'free'"), (s.shear is not None, "flow.shear"),
-                        (s.extension is not None, "flow.extension"), (s.kt is not None, "thermal.kt")):
-            if on:
-                raise SceneError(f"{key} needs integrator.solver = 'chain'")
-    _num("a", s.a, lo=0.0, hi=1.0)
-    if not isinstance(s.protocol, str) or s.protocol not in PROTOCOLS:
-        raise SceneError(f"drive.protocol must be one of {PROTOCOLS}, got {s.protocol!r}")
+        put("kt", _num("kt", s.kt, lo=0.0, lo_open=True))
+    if s.contact_range is not None:
+        put("contact_range", _num("contact_range", s.contact_range, lo=0.0, lo_open=True, hi=1.0 / n))
+    if s.contact_strength is not None:
+        put("contact_strength", _num("contact_strength", s.contact_strength, lo=0.0, lo_open=True))
+    choice("integrator.solver", s.solver, SOLVERS)
+    flow_key = "flow.shear" if s.shear is not None else "flow.extension"
+    effect_rules(scheme=s.scheme, solver=s.solver, free=s.ends == "free",
+                 flow=s.shear is not None or s.extension is not None, thermal=s.kt is not None,
+                 contact=s.contact_range is not None or s.contact_strength is not None,
+                 contact_key="contact.range" if s.contact_range is not None else "contact.strength",
+                 flow_key=flow_key)
+    put("a", _num("a", s.a, lo=0.0, hi=1.0))
+    choice("drive.protocol", s.protocol, PROTOCOLS)
     if s.protocol == "constant":
         if s.protocol_time is not None:
             raise SceneError("drive.protocol_time is only used by the ramp, hold and oscillate protocols")
@@ -193,49 +191,36 @@ def validate(s: Scene) -> None:
         if s.protocol_time is None:
             raise SceneError(f"drive.protocol_time is required by drive.protocol = {s.protocol!r} "
                              "(a fraction of t_final in (0, 1])")
-        _num("protocol_time", s.protocol_time, lo=0.0, lo_open=True, hi=1.0)
+        put("protocol_time", _num("protocol_time", s.protocol_time, lo=0.0, lo_open=True, hi=1.0))
     if s.t_final is not None:
-        _num("t_final", s.t_final, lo=0.0, lo_open=True)
-        reach = s.bu * s.t_final * max_displacement(s.protocol, s.protocol_time)
-        if reach >= 1.0:
-            raise SceneError(f"drive.t_final: Bu * t_final * max D = {reach:g} must be < 1 (got t_final = "
-                             f"{s.t_final:g}): at that point the ends are one length apart on the other side "
-                             "and the filament cannot follow")
+        tf = put("t_final", _num("t_final", s.t_final, lo=0.0, lo_open=True))
+        reach_rule(bu, tf, s.protocol, s.protocol_time)
     if s.clamp is not None:
-        _num("clamp", s.clamp, lo=0.0)
-    _num("noise_variance", s.noise_variance, lo=0.0)
-    _num("seed", s.seed, lo=0, integer=True)
-    _num("runs", s.runs, lo=1, integer=True)
-    if s.scheme not in SCHEMES:
-        raise SceneError(f"integrator.scheme: unknown scheme {s.scheme!r}; choose one of {sorted(SCHEMES)}")
-    _num("output_times", s.output_times, lo=2, integer=True)
+        put("clamp", _num("clamp", s.clamp, lo=0.0))
+    put("noise_variance", _num("noise_variance", s.noise_variance, lo=0.0))
+    put("seed", _num("seed", s.seed, lo=0, hi=2**63 - 1, integer=True))
+    put("runs", _num("runs", s.runs, lo=1, hi=MAX_INDEX, integer=True))
+    times = put("output_times", _num("output_times", s.output_times, lo=2, hi=MAX_INDEX, integer=True))
     if s.steps is not None:
-        _num("steps", s.steps, lo=1, integer=True)
-    steps = s.n_steps
-    m = SCHEMES[s.scheme].growth_m if s.growth_m is None else s.growth_m
-    _num("growth_m", m, lo=1, hi=4096, integer=True)
-    if steps < m + 2:
-        raise SceneError(f"integrator.steps must be >= growth_m + 2 = {m + 2}, got {steps}")
-    if s.first_step is not None:
-        _num("first_step", s.first_step, lo=0.0, lo_open=True)
-        if s.first_step >= 1.0 / steps:
-            raise SceneError(f"integrator.first_step must be < 1/steps = {1.0 / steps:g}, got {s.first_step}")
-    _num("max_newton", s.max_newton, lo=1, hi=1000, integer=True)
-    if s.solver not in ("chain", "dense"):
-        raise SceneError(f"integrator.solver must be 'chain' or 'dense', got {s.solver!r}")
-    if s.precision not in ("float64", "float32"):
-        raise SceneError(f"integrator.precision must be 'float64' or 'float32', got {s.precision!r}")
-    if steps % (s.output_times - 1):
-        raise SceneError(f"integrator.steps ({steps}) must be a multiple of output.times - 1 "
-                         f"({s.output_times - 1}) so that record times are grid points")
-    _num("output_log_times", s.output_log_times, lo=0, hi=100000, integer=True)
-    if not isinstance(s.output_forces, bool):
-        raise SceneError(f"output.forces must be true or false, got {s.output_forces!r}")
+        steps = put("steps", _num("steps", s.steps, lo=1, hi=MAX_STEPS, integer=True))
+    else:
+        steps = default_steps(bu, times)
+    if s.growth_m is not None:
+        put("growth_m", _num("growth_m", s.growth_m, lo=1, hi=4096, integer=True))
+    m = SCHEMES[s.scheme].growth_m if s.growth_m is None else out.get("growth_m", s.growth_m)
+    log_times = put("output_log_times", _num("output_log_times", s.output_log_times, lo=0, hi=100000,
+                                             integer=True))
+    first = None if s.first_step is None else put("first_step", _num("first_step", s.first_step, lo=0.0,
+                                                                      lo_open=True))
+    grid_rules(steps=steps, growth_m=m, first_step=first, n_times=times, log_times=log_times)
+    put("max_newton", _num("max_newton", s.max_newton, lo=1, hi=1000, integer=True))
+    flag("output.forces", s.output_forces)
     if s.initial_file is not None and (not isinstance(s.initial_file, str) or not s.initial_file):
         raise SceneError(f"initial.file must be a path (a non-empty string), got {s.initial_file!r}")
     if s.initial_file is None and s.noise_variance == 0.0 and s.ends != "free":
         raise SceneError("initial.noise_variance = 0 gives an exactly straight filament, where the system is "
                          "singular (the two x-constraints coincide); use a positive variance or initial.file")
+    return out
 
 
 def scene_from_dict(d: dict) -> Scene:
@@ -265,11 +250,7 @@ def scene_from_dict(d: dict) -> Scene:
 def load_scene(path: str | Path) -> Scene:
     """Read and validate a scene TOML file; a relative initial.file is taken from the file's folder."""
     path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{path}: not valid TOML: {e}") from None
-    scene = scene_from_dict(d)
+    scene = scene_from_dict(read_toml(path, "scene"))
     if scene.initial_file is not None and not Path(scene.initial_file).is_absolute():
         kw = scene.to_dict()
         kw["initial_file"] = str(path.parent / scene.initial_file)
@@ -296,10 +277,16 @@ def initial_states(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     File: a .npy array (runs, N+2) of q = (x_1, y_1, theta_1, alpha_2..alpha_N)."""
     n = scene.n_segments
     if scene.initial_file is not None:
+        if Path(scene.initial_file).is_dir():
+            raise SceneError(f"initial.file: {scene.initial_file!r} is a directory, not a .npy file")
         try:
-            q0 = np.load(scene.initial_file)
-        except (OSError, ValueError) as e:
-            raise SceneError(f"initial.file: cannot read {scene.initial_file!r}: {e}") from None
+            q0 = np.load(scene.initial_file, allow_pickle=False)
+        except Exception as e:             # missing, empty (EOFError), not .npy, a pickle, ...
+            msg = str(e).splitlines()[0] if str(e) else type(e).__name__
+            raise SceneError(f"initial.file: cannot read {scene.initial_file!r} as a .npy array: {msg}") from None
+        if not isinstance(q0, np.ndarray) or q0.dtype.kind not in "iuf":
+            raise SceneError(f"initial.file: {scene.initial_file!r} must hold a real array, got "
+                             f"{getattr(q0, 'dtype', type(q0))}")
         q0 = np.asarray(q0, dtype=np.float64)
         if q0.ndim == 1:
             q0 = q0[None, :]

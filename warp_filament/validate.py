@@ -1,0 +1,486 @@
+"""Input validation shared by every entry point: the scene, ``engine.simulate``, sweeps, maps and the CLI.
+
+Each rule lives here once, and every door calls it: ``Scene`` (``scene.validate``), the per-run arrays
+and keywords of ``engine.simulate`` (``simulate_args``), the sweep and map tables (``integer``,
+``number``, ``axis_values``), the output locations (``output_file``, ``output_dir``), the disk and
+memory estimates (``check_disk``, ``check_memory``) and the input files (``read_toml``,
+``input_store``).  A violation raises ``SceneError`` (a ``ValueError``) whose one-line message starts
+with the field's TOML key (``drive.bu``, ``sweep.axes.a``, ``map.p_min``) or, for arguments that have
+no TOML key, with the keyword (``simulate: x1``) or the path; the CLI prints it and exits with status 2
+before it has written anything.
+
+Conventions:
+* Integers are integers: an int, a numpy integer or a whole float (``30.0``, ``1e3``) is accepted and
+  converted to a Python int; a fractional float, a bool or a string is refused.
+* Numbers are finite reals (no bool, no string, no NaN/Inf) unless a rule says otherwise.
+* Sizes have a ceiling: counts that index device arrays must stay below 2**31, and a run, sweep or map
+  whose records do not fit the host memory, the device memory (one run at a time) or the disk is refused
+  with a message that says what would fit, before anything is allocated.
+"""
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tomllib
+from pathlib import Path
+
+import numpy as np
+
+from .drive import PROTOCOLS, max_displacement
+from .schemes import SCHEMES
+
+
+class SceneError(ValueError):
+    """A scene field (or another input) is missing, unknown or out of range; the message names it."""
+
+
+MAX_INDEX = 2**31 - 1          # device indices are 32-bit
+MAX_STEPS = 10**8              # grid points: the scheme tables are built on the host, step by step
+MAX_AXIS = 10**6               # values on one sweep axis
+MAX_POINTS = 10**7             # points of a sweep (product of the axes)
+MAX_SEGMENTS = 100_000
+SCHEME_NAMES = tuple(sorted(SCHEMES))
+PRECISIONS = ("float64", "float32")
+SOLVERS = ("chain", "dense")
+ENDS = ("driven", "free")
+
+
+# ---------------------------------------------------------------- scalars
+
+def _is_real(value) -> bool:
+    return not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating))
+
+
+def number(key: str, value, *, lo=None, hi=None, lo_open: bool = False, hi_open: bool = False,
+           integer: bool = False):
+    """Check one number and return it converted (int when ``integer``, else float).
+
+    Refuses non-numbers (bool, str, list, None), NaN/Inf, fractional values where an integer is
+    required, and values outside [lo, hi] (open ends with lo_open / hi_open).  The message names
+    ``key``."""
+    if not _is_real(value):
+        raise SceneError(f"{key} must be {'an integer' if integer else 'a number'}, got {value!r}")
+    if not math.isfinite(value):
+        raise SceneError(f"{key} must be finite, got {value!r}")
+    if integer:
+        if float(value) != math.floor(value):
+            raise SceneError(f"{key} must be an integer, got {value!r}")
+        value = int(value)
+    else:
+        value = float(value)
+    if lo is not None and (value <= lo if lo_open else value < lo):
+        raise SceneError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {value!r}")
+    if hi is not None and (value >= hi if hi_open else value > hi):
+        raise SceneError(f"{key} must be {'<' if hi_open else '<='} {hi}, got {value!r}")
+    return value
+
+
+def integer(key: str, value, *, lo=None, hi=MAX_INDEX):
+    """``number(..., integer=True)`` with the 32-bit ceiling by default."""
+    return number(key, value, lo=lo, hi=hi, integer=True)
+
+
+def choice(key: str, value, options) -> str:
+    """A string among ``options``."""
+    if not isinstance(value, str) or value not in options:
+        raise SceneError(f"{key} must be one of {', '.join(repr(o) for o in options)}, got {value!r}")
+    return value
+
+
+def flag(key: str, value) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise SceneError(f"{key} must be true or false, got {value!r}")
+    return bool(value)
+
+
+# ---------------------------------------------------------------- rules shared by scene and engine
+
+def effect_rules(*, scheme: str, solver: str, free: bool, flow: bool, thermal: bool, contact: bool,
+                 contact_key: str = "contact.range", flow_key: str = "flow") -> None:
+    """Which effects need which scheme or solver (the one home of these rules):
+    thermal noise needs bdf1; steric contact needs the dense solver; free ends, background flow and
+    thermal noise need the chain solver."""
+    if thermal and scheme != "bdf1":
+        raise SceneError("thermal.kt: [thermal] needs integrator.scheme = 'bdf1' (Brownian increments of "
+                         "implicit Euler)")
+    if contact and solver != "dense":
+        raise SceneError(f"{contact_key}: [contact] needs integrator.solver = 'dense' (the steric forces couple "
+                         "distant links, which the chain elimination cannot take)")
+    if solver != "chain":
+        for on, key in ((free, "drive.ends = 'free'"), (flow, flow_key), (thermal, "thermal.kt")):
+            if on:
+                raise SceneError(f"{key} needs integrator.solver = 'chain'")
+
+
+def grid_rules(*, steps, growth_m, first_step, n_times, log_times, steps_key: str = "integrator.steps"):
+    """Grid and record counts (shared): steps in [growth_m + 2, MAX_STEPS], growth_m in [1, 4096],
+    first_step in (0, 1/steps) or None, output.times >= 2 with steps a multiple of times - 1,
+    0 <= log_times <= 100000.  Returns (steps, growth_m, first_step, n_times, log_times) converted."""
+    n_times = integer("output.times", n_times, lo=2)
+    steps = integer(steps_key, steps, lo=1, hi=MAX_STEPS)
+    growth_m = integer("integrator.growth_m", growth_m, lo=1, hi=4096)
+    if steps < growth_m + 2:
+        raise SceneError(f"{steps_key} must be >= growth_m + 2 = {growth_m + 2}, got {steps}")
+    if first_step is not None:
+        first_step = number("integrator.first_step", first_step, lo=0.0, lo_open=True)
+        if first_step >= 1.0 / steps:
+            raise SceneError(f"integrator.first_step must be < 1/steps = {1.0 / steps:g}, got {first_step}")
+    if steps % (n_times - 1):
+        raise SceneError(f"{steps_key} ({steps}) must be a multiple of output.times - 1 "
+                         f"({n_times - 1}) so that record times are grid points")
+    log_times = integer("output.log_times", log_times, lo=0, hi=100000)
+    return steps, growth_m, first_step, n_times, log_times
+
+
+def reach_rule(bu, t_final, protocol, protocol_time, where: str = "") -> None:
+    """Bu * t_final * max D < 1: beyond it the ends are one length apart on the other side and no
+    inextensible filament can follow the drive.  bu, t_final: scalars or (runs,) arrays."""
+    reach = np.asarray(bu, dtype=np.float64) * np.asarray(t_final, dtype=np.float64) * \
+        max_displacement(protocol, protocol_time)
+    bad = np.flatnonzero(np.atleast_1d(reach) >= 1.0)
+    if bad.size:
+        i = int(bad[0])
+        r = float(np.atleast_1d(reach)[i])
+        tf = float(np.broadcast_to(np.asarray(t_final, dtype=np.float64), np.atleast_1d(reach).shape)[i])
+        run = f" (run {i})" if np.ndim(reach) else ""
+        raise SceneError(f"drive.t_final: Bu * t_final * max D must be < 1, got {r:g} (t_final = {tf:g}){run}{where}: "
+                         "at that point the ends are one length apart on the other side and the filament "
+                         "cannot follow")
+
+
+# ---------------------------------------------------------------- arrays (engine.simulate)
+
+def array(key: str, value, shape: tuple, *, dtype=np.float64) -> np.ndarray:
+    """A real array of exactly ``shape`` (None entries: any length), converted to ``dtype``."""
+    try:
+        arr = np.asarray(value)
+    except Exception as e:          # ragged lists and the like
+        raise SceneError(f"{key} must be an array of shape {_shape_str(shape)}: {e}".splitlines()[0]) from None
+    if arr.dtype.kind not in "iuf" or arr.dtype == object:
+        raise SceneError(f"{key} must be an array of real numbers, got dtype {arr.dtype}")
+    if arr.ndim != len(shape) or any(s is not None and s != d for s, d in zip(shape, arr.shape)):
+        raise SceneError(f"{key} must have shape {_shape_str(shape)}, got {arr.shape}")
+    return np.ascontiguousarray(arr, dtype=dtype)
+
+
+def _shape_str(shape):
+    return "(" + ", ".join("any" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+
+
+def per_run(key: str, value, runs: int, *, lo=None, hi=None, lo_open: bool = False, equal=None) -> np.ndarray:
+    """A scalar or (runs,) real array -> (runs,) float64, every entry finite and in range; the message
+    names the key and the first bad run.  ``equal``: every entry must equal this value."""
+    arr = np.asarray(value) if not isinstance(value, (list, tuple)) else _ragged_safe(key, value)
+    if arr.dtype.kind not in "iuf":
+        raise SceneError(f"{key} must be a number or an array of {runs} numbers (one per run), got "
+                         f"{_short(value)}")
+    if arr.ndim > 1 or (arr.ndim == 1 and arr.shape[0] != runs):
+        raise SceneError(f"{key} must be a number or an array of shape ({runs},) (one per run), got shape {arr.shape}")
+    arr = np.broadcast_to(arr.astype(np.float64), (runs,)).copy()
+    for i in _first_bad(arr, lo, hi, lo_open, equal):
+        v = float(arr[i])
+        where = f" (run {i})" if np.ndim(value) else ""
+        if not math.isfinite(v):
+            raise SceneError(f"{key} must be finite, got {v!r}{where}")
+        if equal is not None:
+            raise SceneError(f"{key} must be {equal}, got {v!r}{where}")
+        if lo is not None and (v <= lo if lo_open else v < lo):
+            raise SceneError(f"{key} must be {'>' if lo_open else '>='} {lo}, got {v!r}{where}")
+        raise SceneError(f"{key} must be <= {hi}, got {v!r}{where}")
+    return arr
+
+
+def _ragged_safe(key, value):
+    try:
+        return np.asarray(value)
+    except Exception:
+        raise SceneError(f"{key} must be a number or a flat array of numbers, got {_short(value)}") from None
+
+
+def _short(value, n=60):
+    s = repr(value)
+    return s if len(s) <= n else s[:n] + "..."
+
+
+def _first_bad(arr, lo, hi, lo_open, equal):
+    ok = np.isfinite(arr)
+    if equal is not None:
+        ok &= arr == equal
+    if lo is not None:
+        ok &= (arr > lo) if lo_open else (arr >= lo)
+    if hi is not None:
+        ok &= arr <= hi
+    bad = np.flatnonzero(~ok)
+    return bad[:1]
+
+
+def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, first_step, growth_m, n_times,
+                  log_times, precision, max_newton, newton_rtol, newton_keep, solver, protocol, protocol_time,
+                  forces, ends, flow, kt, noise_seeds, contact, block_dim, max_bytes, chunk_steps):
+    """Check every argument of ``engine.simulate`` (same rules and messages as the scene's fields) and
+    return them converted, as a dict: theta0 (runs, N) float64 with N >= 3, x1 (runs, 2) float64,
+    per_run {bu, a, clamp, gamma, t_final} (runs,) float64 (bu > 0 driven / = 0 free, a in [0, 1],
+    C >= 0, gamma in (0, 100], t_final > 0, Bu t_final max D < 1), integer steps / growth_m /
+    n_times / log_times / max_newton / block_dim / chunk_steps, names among the known schemes, solvers,
+    precisions, protocols and ends, flow (2, 2) finite, kt >= 0, contact (range in (0, 1/N],
+    strength > 0), noise_seeds (runs,) integers, and the effect rules (``effect_rules``).
+
+    NaN or Inf in theta0 / x1 is not refused: such a run is flagged by the engine (status 2) and its
+    neighbours are untouched (per-run fault isolation)."""
+    theta0 = array("simulate: theta0 (segment angles, runs x N)", theta0, (None, None))
+    runs, n = theta0.shape
+    if runs < 1:
+        raise SceneError("ensemble.runs must be >= 1, got 0 (theta0 has no rows)")
+    integer("ensemble.runs", runs, lo=1)
+    number("filament.n_segments", n, lo=3, hi=MAX_SEGMENTS, integer=True)
+    x1 = array("simulate: x1 (proximal end, runs x 2)", x1, (runs, 2))
+    ends = choice("drive.ends", ends, ENDS)
+    scheme = choice("integrator.scheme", scheme, SCHEME_NAMES)
+    solver = choice("integrator.solver", solver, SOLVERS)
+    precision = choice("integrator.precision", precision, PRECISIONS)
+    protocol = choice("drive.protocol", protocol, PROTOCOLS)
+    if protocol != "constant":
+        if protocol_time is None:
+            raise SceneError(f"drive.protocol_time is required by drive.protocol = {protocol!r} "
+                             "(a fraction of t_final in (0, 1])")
+        protocol_time = number("drive.protocol_time", protocol_time, lo=0.0, lo_open=True, hi=1.0)
+    elif protocol_time is not None:
+        protocol_time = number("drive.protocol_time", protocol_time, lo=0.0, lo_open=True, hi=1.0)
+    if ends == "free":
+        p = {"bu": per_run("drive.bu", bu, runs, equal=0.0)}
+    else:
+        p = {"bu": per_run("drive.bu", bu, runs, lo=0.0, lo_open=True)}
+    p["a"] = per_run("drive.a", 0.0 if a is None else a, runs, lo=0.0, hi=1.0)
+    p["clamp"] = per_run("clamp.c", 0.0 if clamp is None else clamp, runs, lo=0.0)
+    p["gamma"] = per_run("filament.gamma", gamma, runs, lo=0.0, lo_open=True, hi=100.0)
+    p["t_final"] = per_run("drive.t_final", t_final, runs, lo=0.0, lo_open=True)
+    reach_rule(p["bu"], p["t_final"], protocol, protocol_time)
+    m = SCHEMES[scheme].growth_m if growth_m is None else growth_m
+    steps, m, first_step, n_times, log_times = grid_rules(steps=steps, growth_m=m, first_step=first_step,
+                                                          n_times=n_times, log_times=log_times)
+    if growth_m is not None:
+        growth_m = m
+    max_newton = integer("integrator.max_newton", max_newton, lo=1, hi=1000)
+    if newton_rtol is not None:
+        newton_rtol = number("simulate: newton_rtol", newton_rtol, lo=0.0, lo_open=True, hi=1.0)
+    newton_keep = number("simulate: newton_keep", newton_keep, lo=0.0, hi=1.0)
+    forces = flag("output.forces", forces)
+    if flow is not None:
+        flow = array("flow (velocity gradient ((gxx, gxy), (gyx, gyy)))", flow, (2, 2))
+        if not np.all(np.isfinite(flow)):
+            raise SceneError(f"flow must be finite, got {flow.tolist()}")
+    kt = 0.0 if kt is None else number("thermal.kt", kt, lo=0.0)
+    if noise_seeds is not None:
+        noise_seeds = array("simulate: noise_seeds", noise_seeds, (runs,), dtype=np.int64) \
+            if np.asarray(noise_seeds).dtype.kind in "iu" else _bad_seeds(noise_seeds, runs)
+    if contact is not None:
+        try:
+            c_range, c_strength = contact
+        except (TypeError, ValueError):
+            raise SceneError(f"contact must be (range, strength), got {_short(contact)}") from None
+        contact = (number("contact.range", c_range, lo=0.0, lo_open=True, hi=1.0 / n),
+                   number("contact.strength", c_strength, lo=0.0, lo_open=True))
+    flow_on = flow is not None and bool(np.any(flow != 0.0))
+    effect_rules(scheme=scheme, solver=solver, free=ends == "free", flow=flow_on, thermal=kt > 0.0,
+                 contact=contact is not None)
+    block_dim = integer("simulate: block_dim", block_dim, lo=1, hi=1024)
+    chunk_steps = integer("simulate: chunk_steps", chunk_steps, lo=1)
+    if max_bytes is not None:
+        max_bytes = number("simulate: max_bytes", max_bytes, lo=1, hi=2**62, integer=True)
+    return dict(theta0=theta0, x1=x1, per_run=p, scheme=scheme, steps=steps, first_step=first_step,
+                growth_m=growth_m, n_times=n_times, log_times=log_times, precision=precision,
+                max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep, solver=solver,
+                protocol=protocol, protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
+                noise_seeds=noise_seeds, contact=contact, block_dim=block_dim, max_bytes=max_bytes,
+                chunk_steps=chunk_steps)
+
+
+def _bad_seeds(value, runs):
+    arr = np.asarray(value)
+    if arr.dtype.kind == "f" and arr.shape == (runs,) and np.all(np.isfinite(arr)) and np.all(arr == np.floor(arr)):
+        return arr.astype(np.int64)
+    raise SceneError(f"simulate: noise_seeds must be {runs} integers (one per run), got dtype {arr.dtype} "
+                     f"shape {arr.shape}")
+
+
+# ---------------------------------------------------------------- sizes: memory and disk
+
+def record_count(n_times: int, log_times: int) -> int:
+    """Upper bound of the records per run (uniform records plus the log-spaced extras)."""
+    return int(n_times) + int(log_times)
+
+
+def host_bytes(runs: int, n: int, n_records: int, steps: int) -> int:
+    """Host memory a batch needs (bytes, estimate): the records (q, forces, t) three times over
+    (device copy, float64 conversion, concatenation), the initial states, the grid tables."""
+    records = runs * n_records * (n + 2 + 4 + 1) * 8
+    return 3 * records + 4 * runs * (n + 8) * 8 + 20 * (steps + 256) * 8
+
+
+def store_bytes(runs: int, n: int, n_records: int, steps: int = 0, forces: bool = True) -> int:
+    """Bytes of a run store on disk (estimate from the array sizes, uncompressed)."""
+    return runs * n_records * (n + 2 + (4 if forces else 0)) * 8 + runs * (n + 2 + 4) * 8 + runs * 80 \
+        + (steps + 256) * 8 + 256 * 1024
+
+
+def sweep_bytes(runs: int, n: int, n_records: int) -> int:
+    """Bytes of a sweep on disk: the batch files plus the merged store (records, class, features)."""
+    one = runs * n_records * (n + 2 + 4) * 8 + runs * 24
+    return 2 * one + runs * 40 * 8 + 1024 * 1024
+
+
+def available_host_memory() -> int:
+    """MemAvailable of /proc/meminfo (bytes); 8 GiB when it cannot be read."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    return 8 << 30
+
+
+def _gb(b) -> str:
+    return f"{b / 1e9:.3g} GB" if b >= 1e8 else f"{b / 1e6:.3g} MB"
+
+
+def check_memory(runs: int, n: int, n_records: int, steps: int, *, precision: str = "float64",
+                 solver: str = "chain", contact: bool = False, device: str | None = "cpu",
+                 device_budget: int | None = None, runs_key: str = "ensemble.runs",
+                 host_budget: int | None = None) -> None:
+    """Refuse a batch whose records do not fit 80 % of the available host memory, or whose single
+    run (plus the grid tables) does not fit the device budget (a larger batch is split into
+    sub-batches by the engine).  The message says how many runs would fit."""
+    if host_budget is None:
+        host_budget = int(0.8 * available_host_memory())
+    need = host_bytes(runs, n, n_records, steps)
+    if need > host_budget:
+        per = max(1, host_bytes(1, n, n_records, 0) - host_bytes(0, n, n_records, 0))
+        fits = max(0, (host_budget - host_bytes(0, n, n_records, steps)) // per)
+        raise SceneError(f"{runs_key} = {runs}: the records of {runs} runs x {n_records} records x N = {n} need "
+                         f"~{_gb(need)} of host memory, {_gb(host_budget)} are usable here: at most {fits} runs "
+                         "fit (use fewer runs, fewer output.times or steps, or split the ensemble)")
+    if device_budget is None:
+        return
+    from .engine import bytes_per_run
+
+    word = 8 if precision == "float64" else 4
+    tables = 20 * (steps + 256) * word
+    one = bytes_per_run(n, n_records, precision, solver, contact)
+    if one + tables > device_budget:
+        raise SceneError(f"integrator.steps = {steps}: one run ({_gb(one)}) and the grid tables ({_gb(tables)}) "
+                         f"need more than the {_gb(device_budget)} of memory usable on {device}: use fewer steps, "
+                         "records or segments")
+
+
+def check_disk(path, nbytes: int, what: str = "--out") -> None:
+    """Refuse when the file system of ``path`` (or its nearest existing parent) has less free space
+    than ``nbytes`` plus 5 %."""
+    p = Path(path)
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    try:
+        free = shutil.disk_usage(p if p.is_dir() else p.parent).free
+    except OSError:
+        return
+    if nbytes * 1.05 > free:
+        raise SceneError(f"{what} {path}: the store needs ~{_gb(nbytes)} and the disk has {_gb(free)} free")
+
+
+# ---------------------------------------------------------------- paths
+
+def _probe_writable(folder: Path, what: str, path) -> None:
+    try:
+        fd = os.open(folder / f".wf_probe_{os.getpid()}", os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600)
+    except OSError as e:
+        raise SceneError(f"{what} {path}: cannot write in {folder}: {e.strerror}") from None
+    os.close(fd)
+    os.unlink(folder / f".wf_probe_{os.getpid()}")
+
+
+def output_file(path, *, overwrite: bool = False, what: str = "--out") -> Path:
+    """An output file: not a directory, its parent an existing writable directory, and not an
+    existing file unless ``overwrite`` (FileExistsError, exit 2 in the CLI).  Writes nothing (a probe
+    file is created in the parent and removed)."""
+    if path is None or str(path) == "":
+        raise SceneError(f"{what}: give a file path")
+    p = Path(path)
+    if p.is_dir():
+        raise SceneError(f"{what} {path} is a directory; give a file path")
+    parent = p.parent if str(p.parent) else Path(".")
+    if not parent.exists():
+        raise SceneError(f"{what} {path}: folder {parent} does not exist")
+    if not parent.is_dir():
+        raise SceneError(f"{what} {path}: {parent} is not a folder")
+    if p.exists() and not overwrite:
+        raise FileExistsError(f"{path} exists; pass --overwrite (overwrite=True) to replace it")
+    _probe_writable(parent, what, path)
+    return p
+
+
+def output_dir(path, *, what: str = "--out") -> Path:
+    """An output folder: an existing writable directory, or a path whose nearest existing ancestor is a
+    writable directory (the folders are created when the computation starts).  Writes nothing."""
+    if path is None or str(path) == "":
+        raise SceneError(f"{what}: give a folder path")
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise SceneError(f"{what} {path} exists and is not a folder")
+    q = p
+    while not q.exists():
+        if q == q.parent:
+            break
+        q = q.parent
+    if q.exists() and not q.is_dir():
+        raise SceneError(f"{what} {path}: {q} is not a folder")
+    _probe_writable(q, what, path)
+    return p
+
+
+def input_file(path, what: str) -> Path:
+    """An existing regular file (not a folder)."""
+    p = Path(path)
+    if not p.exists():
+        raise SceneError(f"{what} {path}: no such file")
+    if p.is_dir():
+        raise SceneError(f"{what} {path} is a directory, not a file")
+    return p
+
+
+def read_toml(path, what: str = "scene") -> dict:
+    """Parse a TOML file; a missing file, a folder, unreadable bytes or invalid TOML is a SceneError
+    naming the path."""
+    p = input_file(path, what)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as e:
+        raise SceneError(f"{what} {path}: not a UTF-8 text file ({e.reason} at byte {e.start})") from None
+    except OSError as e:
+        raise SceneError(f"{what} {path}: cannot read: {e.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise SceneError(f"{path}: not valid TOML: {e}") from None
+
+
+def input_store(path, what: str = "store", need=()) -> Path:
+    """An existing HDF5 file that holds the datasets or groups ``need``."""
+    import h5py
+
+    p = input_file(path, what)
+    try:
+        ok = h5py.is_hdf5(p)
+    except OSError as e:
+        raise SceneError(f"{what} {path}: cannot read: {e}") from None
+    if not ok:
+        raise SceneError(f"{what} {path} is not an HDF5 file")
+    try:
+        with h5py.File(p, "r") as f:
+            missing = [k for k in need if k not in f]
+    except OSError as e:
+        raise SceneError(f"{what} {path}: cannot open it as HDF5 (damaged or truncated?): {e}") from None
+    if missing:
+        raise SceneError(f"{what} {path} has no {', '.join('/' + k for k in missing)}")
+    return p
