@@ -6,6 +6,7 @@ import time
 
 import numpy as np
 
+from . import validate
 from .effects import kernel_switches
 from .engine import BatchResult, simulate
 from .scene import Scene, initial_states
@@ -57,7 +58,10 @@ def noise_seeds(scene: Scene, runs: np.ndarray) -> np.ndarray:
 
 def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult:
     """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU).
-    states: (theta0, x1) from ``initial_states(scene)`` if already computed."""
+    states: (theta0, x1) from ``initial_states(scene)`` if already computed.  Checked first
+    (``validate.preflight_run``): scene is a Scene, states match it, the device name, the records fit
+    the host memory and one run the device; SceneError (a ValueError) naming the field otherwise."""
+    validate.preflight_run(scene, device=device, states=states)
     theta0, x1 = initial_states(scene) if states is None else states
     on = kernel_switches(scene)
     return simulate(theta0, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end,
@@ -73,13 +77,13 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
 
 def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,
                  progress: bool = False):
-    """run() and write the HDF5 store ``out``; returns (result, path)."""
-    from pathlib import Path
-
+    """run() and write the HDF5 store ``out``; returns (result, path).  Before computing,
+    ``validate.preflight_run`` checks ``out`` (a writable file path, not a folder, its folder exists,
+    not an existing file unless overwrite: FileExistsError) and the disk room for the store, on top of
+    what ``run`` checks."""
     from . import store
 
-    if Path(out).exists() and not overwrite:
-        raise FileExistsError(f"{out} exists; pass --overwrite to replace it")
+    validate.preflight_run(scene, out, overwrite=overwrite, device=device)
     theta0, x1 = initial_states(scene)
     q0 = np.concatenate([x1, theta0[:, :1], np.diff(theta0, axis=1)], axis=1)
     result = run(scene, device=device, progress=progress, states=(theta0, x1))

@@ -1,4 +1,10 @@
-"""Command line: ``warp-filament run SCENE.toml --out FILE.h5 [--device cpu|cuda]``."""
+"""Command line: ``warp-filament run SCENE.toml --out FILE.h5 [--device cpu|cuda]``.
+
+Exit status: 0 done; 1 ``rerun``: the new store differs from the old one (the differing datasets are
+named); 2 bad input (one line on stderr naming the field or path; nothing written); 3 ``run``: some
+runs were flagged (non-zero /status; the store is written; ``--allow-flagged`` gives 0); 130
+interrupted (Ctrl-C; a sweep or map resumes with the same command).
+"""
 from __future__ import annotations
 
 import argparse
@@ -6,23 +12,59 @@ import sys
 
 import numpy as np
 
+EXIT_OK, EXIT_DIFFERS, EXIT_INPUT, EXIT_FLAGGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with a one-line error (exit 2)."""
+
+    def error(self, message):
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        sys.exit(EXIT_INPUT)
+
+
+def _fail(err) -> int:
+    """Print one line naming the field or path; exit status 2."""
+    msg = " ".join(str(err).split()) or type(err).__name__
+    print(f"warp-filament: error: {msg}", file=sys.stderr)
+    return EXIT_INPUT
+
+
+def _input_errors():
+    from .scene import SceneError
+
+    return (SceneError, ValueError, OSError, KeyError)
+
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="warp-filament", description=__doc__)
+    """Entry point; Ctrl-C stops with one line and exit status 130."""
+    try:
+        return _main(argv)
+    except KeyboardInterrupt:
+        print("warp-filament: interrupted (a sweep or map resumes with the same command)", file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+def _main(argv=None) -> int:
+    p = _Parser(prog="warp-filament", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="cmd", required=True)
     r = sub.add_parser("run", help="integrate a scene's ensemble and write an HDF5 store")
     r.add_argument("scene", help="scene TOML file")
     r.add_argument("--out", required=True, help="HDF5 file to write")
     r.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
     r.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
+    r.add_argument("--allow-flagged", action="store_true", help="exit 0 even when runs were flagged (else 3)")
+    r.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
     w = sub.add_parser("sweep", help="run (or resume) a sweep into a folder of batch files + sweep.h5")
     w.add_argument("sweep", help="sweep TOML file (a scene plus a [sweep] table)")
     w.add_argument("--out", required=True, help="output folder (resumes what it already holds)")
     w.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
+    w.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
     mp = sub.add_parser("map", help="locate coexistence zones along Bu by adaptive refinement")
     mp.add_argument("mapfile", help="TOML: a scene plus a [map] table")
     mp.add_argument("--out", required=True, help="output folder (map.json, one sweep per round)")
     mp.add_argument("--device", default=None)
+    mp.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
     e = sub.add_parser("rerun", help="run again the scene recorded in a store, from its stored initial states")
     e.add_argument("store", help="HDF5 run store")
     e.add_argument("--out", required=True, help="HDF5 file to write")
@@ -40,18 +82,25 @@ def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:
         from .benchmark import main as bench_main
-        return bench_main(argv[1:])
+        try:
+            return bench_main(argv[1:])
+        except _input_errors() as e:
+            return _fail(e)
     args = p.parse_args(argv)
     if args.cmd == "sweep":
         return _sweep(args)
     if args.cmd == "map":
-        from .mapping import load_map, run_map
-        from .scene import SceneError
+        from .mapping import load_map, preflight_map, run_map
         try:
-            res = run_map(load_map(args.mapfile), args.out, device=args.device)
-        except (SceneError, ValueError, FileNotFoundError) as err:
-            print(f"warp-filament: error: {err}", file=sys.stderr)
-            return 2
+            spec = load_map(args.mapfile)
+            est = preflight_map(spec, args.out, device=args.device)
+            if args.check:
+                print(f"ok: map of at most {spec.max_points} points x {spec.runs_per_point} runs, "
+                      f"~{est['disk_bytes'] / 1e6:.3g} MB on disk at most -> {args.out}")
+                return EXIT_OK
+            res = run_map(spec, args.out, device=args.device)
+        except _input_errors() as err:
+            return _fail(err)
         names = res["classes"]
         for b in res["boundaries"]:
             print(f"{names[str(b['class'])]} {b['event']} at Bu = {b['bu']:.4g} "
@@ -64,73 +113,95 @@ def main(argv=None) -> int:
         return _rerun(args)
     if args.cmd == "plot":
         from .plots import plot
+        from .validate import input_store, output_file
         try:
+            input_store(args.store, "store")
+            output_file(args.out, overwrite=True)
             plot(args.kind, args.store, args.out, point=args.point)
-        except (ValueError, OSError, KeyError) as e:
-            print(f"warp-filament: error: {e}", file=sys.stderr)
-            return 2
+        except _input_errors() as e:
+            return _fail(e)
         print(f"-> {args.out}")
         return 0
 
-    from .scene import SceneError, load_scene
+    from .scene import initial_states, load_scene
+    from .validate import preflight_run
 
     try:
         scene = load_scene(args.scene)
         from .api import run_to_store
 
+        if args.check:
+            est = preflight_run(scene, args.out, overwrite=args.overwrite, device=args.device)
+            initial_states(scene)
+            print(f"ok: {scene.runs} runs x {scene.n_steps} steps, {est['records']} records, "
+                  f"~{est['store_bytes'] / 1e6:.3g} MB -> {args.out}")
+            return EXIT_OK
         result, path = run_to_store(scene, args.out, device=args.device, overwrite=args.overwrite,
                                     progress=True)
-    except (SceneError, FileExistsError, FileNotFoundError, ValueError) as e:
-        print(f"warp-filament: error: {e}", file=sys.stderr)
-        return 2
+    except _input_errors() as e:
+        return _fail(e)
     bad = int(np.count_nonzero(result.status))
     print(f"{scene.runs} runs x {result.info['steps_total']} steps on {result.device} in {result.wall_s:.2f} s "
           f"-> {path}" + (f"  ({bad} runs flagged: see /status_message)" if bad else ""))
-    return 0
+    return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
 
 
 def _rerun(args) -> int:
-    """Reproduce a store: same scene, same initial states (kept in /initial_q), same grid."""
+    """Reproduce a store: same scene, same initial states (kept in /initial_q), same grid; compare
+    every dataset of both stores and name those that differ (exit 1)."""
     import tempfile
     from pathlib import Path
 
     from . import store
     from .api import run_to_store
-    from .scene import Scene, SceneError
+    from .scene import Scene
+    from .validate import input_store, output_file
 
     try:
+        input_store(args.store, "rerun: store", need=("initial_q", "grid", "q", "scene"))
+        output_file(args.out, overwrite=args.overwrite)
         d = store.read(args.store)
         scene = store.scene_of(args.store)
         device = args.device or str(d["attrs"].get("device", "")) or None
-        tmp = Path(tempfile.mkdtemp()) / "q0.npy"
-        np.save(tmp, d["initial_q"])
-        first = scene.first_step
-        if first is None:                     # keep the original grid: its first step is in /grid
-            first = float(d["grid"][1])
-        again = Scene(**{**scene.to_dict(), "initial_file": str(tmp), "first_step": first})
-        result, path = run_to_store(again, args.out, device=device, overwrite=args.overwrite)
-    except (SceneError, FileExistsError, FileNotFoundError, ValueError, KeyError) as e:
-        print(f"warp-filament: error: {e}", file=sys.stderr)
-        return 2
-    same = np.array_equal(result.q, d["q"], equal_nan=True)
-    print(f"-> {path}  ({'identical to' if same else 'differs from'} {args.store})")
-    return 0 if same else 1
+        if device is not None and device.startswith("cuda"):
+            import warp as wp
+            wp.init()
+            if not wp.is_cuda_available() and args.device is None:
+                device = None                  # made on a GPU, rerun here on what there is
+        with tempfile.TemporaryDirectory(prefix="wf_rerun_") as tmpdir:
+            tmp = Path(tmpdir) / "q0.npy"
+            np.save(tmp, d["initial_q"])
+            first = scene.first_step
+            if first is None:                     # keep the original grid: its first step is in /grid
+                first = float(d["grid"][1])
+            again = Scene(**{**scene.to_dict(), "initial_file": str(tmp), "first_step": first})
+            result, path = run_to_store(again, args.out, device=device, overwrite=args.overwrite)
+        differ = store.compare(args.store, path)
+    except _input_errors() as e:
+        return _fail(e)
+    if differ:
+        print(f"-> {path}  (differs from {args.store} in {', '.join(differ)})")
+        return EXIT_DIFFERS
+    print(f"-> {path}  (identical to {args.store}: every dataset)")
+    return EXIT_OK
 
 
 def _sweep(args) -> int:
-    from .scene import SceneError
-    from .sweep import load_sweep, run_sweep
+    from .sweep import load_sweep, preflight_sweep, run_sweep
 
     try:
         sw = load_sweep(args.sweep)
+        est = preflight_sweep(sw, args.out, device=args.device)
         print(f"sweep: {len(sw.points)} points x {sw.runs_per_point} runs, batches of {sw.batch_runs}",
               file=sys.stderr)
+        if args.check:
+            print(f"ok: {est['runs']} runs, ~{est['disk_bytes'] / 1e6:.3g} MB on disk -> {args.out}")
+            return EXIT_OK
         path = run_sweep(sw, args.out, device=args.device)
-    except (SceneError, ValueError, FileNotFoundError) as e:
-        print(f"warp-filament: error: {e}", file=sys.stderr)
-        return 2
+    except _input_errors() as e:
+        return _fail(e)
     print(f"-> {path}")
-    return 0
+    return EXIT_OK
 
 
 if __name__ == "__main__":

@@ -23,12 +23,12 @@ from __future__ import annotations
 import json
 import math
 import sys
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from . import validate
 from .scene import SceneError
 
 MAP_KEYS = {"bu", "start_points", "runs_per_point", "p_min", "tol_log10", "max_points", "batch_runs"}
@@ -48,27 +48,73 @@ class MapSpec:
 
 
 def load_map(path) -> MapSpec:
-    d = tomllib.loads(Path(path).read_text())
+    """Read and check a map file (``validate.read_toml``, ``map_from_dict``)."""
+    return map_from_dict(validate.read_toml(path, "map"))
+
+
+def map_from_dict(d: dict) -> MapSpec:
+    """Check a map definition: the [map] keys (bu = [lo, hi] numbers with 0 < lo < hi, p_min in
+    (0, 0.5), tol_log10 > 0, integers start_points >= 2, runs_per_point, max_points, batch_runs >= 1;
+    whole floats accepted), and the scene tables as the sweep of one round would use them
+    (``sweep.sweep_from_dict`` over bu = [lo, hi]: every field, the sizes).  Unknown keys are errors."""
+    from .sweep import sweep_from_dict
+
+    d = dict(d)
     m = d.pop("map", None)
     if not isinstance(m, dict):
         raise SceneError("a map file needs a [map] table")
     for k in m:
         if k not in MAP_KEYS:
             raise SceneError(f"unknown key map.{k}; allowed: {', '.join(sorted(MAP_KEYS))}")
+    if "sweep" in d:
+        raise SceneError("a map file takes no [sweep] table (each round is a sweep over bu)")
     bu = m.get("bu")
-    if not (isinstance(bu, list) and len(bu) == 2 and 0 < bu[0] < bu[1]):
+    if not (isinstance(bu, list) and len(bu) == 2):
         raise SceneError(f"map.bu must be [lo, hi] with 0 < lo < hi, got {bu!r}")
-    spec = MapSpec(scene=d, bu_lo=float(bu[0]), bu_hi=float(bu[1]),
-                   **{k: m[k] for k in MAP_KEYS - {"bu"} if k in m})
-    if not (0 < spec.p_min < 0.5):
-        raise SceneError(f"map.p_min must be in (0, 0.5), got {spec.p_min}")
-    if not spec.tol_log10 > 0:
-        raise SceneError(f"map.tol_log10 must be > 0, got {spec.tol_log10}")
+    lo = validate.number("map.bu[0]", bu[0], lo=0.0, lo_open=True)
+    hi = validate.number("map.bu[1]", bu[1], lo=0.0, lo_open=True)
+    if not lo < hi:
+        raise SceneError(f"map.bu must be [lo, hi] with 0 < lo < hi, got {bu!r}")
+    kw = {}
+    if "p_min" in m:
+        kw["p_min"] = validate.number("map.p_min", m["p_min"], lo=0.0, lo_open=True, hi=0.5, hi_open=True)
+    if "tol_log10" in m:
+        kw["tol_log10"] = validate.number("map.tol_log10", m["tol_log10"], lo=0.0, lo_open=True)
     for k in ("start_points", "runs_per_point", "max_points", "batch_runs"):
-        v = getattr(spec, k)
-        if isinstance(v, bool) or not isinstance(v, int) or v < (2 if k == "start_points" else 1):
-            raise SceneError(f"map.{k} must be a positive integer (start_points >= 2), got {v!r}")
+        if k in m:
+            kw[k] = validate.integer(f"map.{k}", m[k], lo=2 if k == "start_points" else 1,
+                                     hi=validate.MAX_AXIS if k in ("start_points", "max_points") else validate.MAX_INDEX)
+    spec = MapSpec(scene=d, bu_lo=lo, bu_hi=hi, **kw)
+    probe = json.loads(json.dumps(d))
+    probe["sweep"] = {"runs_per_point": spec.runs_per_point, "batch_runs": spec.batch_runs,
+                      "axes": {"bu": [lo, hi]}}
+    sweep_from_dict(probe)
+    rounds = max(spec.start_points, spec.max_points)
+    validate.check_memory(rounds * spec.runs_per_point, _n_segments(d), _times(d), 0,
+                          runs_key=f"map.runs_per_point ({rounds} points x {spec.runs_per_point} runs)")
     return spec
+
+
+def _n_segments(d):
+    return int(d.get("filament", {}).get("n_segments", 30))
+
+
+def _times(d):
+    return int(d.get("output", {}).get("times", 11))
+
+
+def preflight_map(spec: MapSpec, out_dir, *, device=None) -> dict:
+    """Before a map computes: ``out_dir`` is (or can be made) a writable folder with room for
+    max_points x runs_per_point runs (batch files and merged stores of the rounds), and one round's
+    sweep passes ``sweep.preflight_sweep``.  Writes nothing.  Returns the estimates."""
+    from .engine import pick_device
+
+    validate.output_dir(out_dir)
+    pick_device(device)
+    runs = max(spec.start_points, spec.max_points) * spec.runs_per_point
+    need = validate.sweep_bytes(runs, _n_segments(spec.scene), _times(spec.scene))
+    validate.check_disk(out_dir, need)
+    return {"runs": runs, "disk_bytes": need}
 
 
 def present(fractions: np.ndarray, p_min: float) -> frozenset:
@@ -116,6 +162,7 @@ def coexistence(points: dict, p_min: float) -> list[list[float]]:
 def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=sys.stderr) -> dict:
     """Adaptive refinement; ``evaluate(bus) -> {bu: fractions (4,)}`` defaults to engine sweeps."""
     out = Path(out_dir)
+    validate.output_dir(out)
     out.mkdir(parents=True, exist_ok=True)
     if evaluate is None:
         evaluate = _sweep_evaluator(spec, out, device, stream)

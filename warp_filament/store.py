@@ -5,11 +5,20 @@ order (x_1, y_1, theta_1, alpha_2..alpha_N), /forces (runs, n_times, 4) = (f_0x,
 /status (runs,) int codes (attribute 'codes' maps them), /status_message (runs,) strings,
 /newton_max (runs,), /initial_q (runs, N+2), /scene attributes (every Scene field, None as "")
 and root attributes with the provenance (code and Warp versions, device, scheme, wall time).
+
+Durability (shared with the sweep's batch files and merged store): ``durable_replace`` fsyncs the
+temporary file, renames it and fsyncs the folder, so a store that has its final name is complete on
+disk; every dataset carries a ``sha256`` attribute (``add_checksums``) of its content, which
+``verify`` recomputes to tell a damaged or truncated file from a good one.  ``fault_point`` lets the
+fault-injection tests kill the process (SIGKILL) at a named point of a write (environment variable
+WARP_FILAMENT_FAULT = "name" or "name@k": the k-th time that point is reached).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import signal
 from pathlib import Path
 
 import h5py
@@ -18,16 +27,112 @@ import numpy as np
 from . import __version__
 
 
+FAULT_ENV = "WARP_FILAMENT_FAULT"
+_fault_counts: dict = {}
+
+
+def fault_point(name: str) -> None:
+    """Kill this process with SIGKILL when WARP_FILAMENT_FAULT names this point (fault-injection tests;
+    "name@k": on its k-th passage).  Does nothing otherwise."""
+    want = os.environ.get(FAULT_ENV)
+    if not want:
+        return
+    point, _, k = want.partition("@")
+    if point != name:
+        return
+    _fault_counts[name] = _fault_counts.get(name, 0) + 1
+    if _fault_counts[name] >= (int(k) if k else 1):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def fsync_dir(folder) -> None:
+    """fsync a folder, so that a rename in it is on disk."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def durable_replace(tmp, final, fault: str = "store") -> Path:
+    """fsync ``tmp``, rename it to ``final``, fsync the folder."""
+    tmp, final = Path(tmp), Path(final)
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    fault_point(f"{fault}:written")
+    os.replace(tmp, final)
+    fsync_dir(final.parent)
+    fault_point(f"{fault}:renamed")
+    return final
+
+
+def checksum(data) -> str:
+    """sha256 of a dataset's content: dtype, shape and bytes (strings: their UTF-8 bytes)."""
+    arr = np.asarray(data)
+    h = hashlib.sha256(f"{arr.dtype.str if arr.dtype != object else 'str'}{arr.shape}".encode())
+    if arr.dtype == object or arr.dtype.kind in "SU":
+        for x in arr.reshape(-1):
+            h.update((x if isinstance(x, bytes) else str(x).encode()) + b"\0")
+    else:
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def add_checksums(f) -> None:
+    """Attach a ``sha256`` attribute to every dataset of the open h5py file ``f``."""
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            obj.attrs["sha256"] = checksum(obj[()])
+    f.visititems(visit)
+    f.attrs["checksums"] = "sha256 of each dataset's content in its 'sha256' attribute"
+
+
+def verify(path, require=True) -> str | None:
+    """None when ``path`` opens as HDF5 and every dataset matches its ``sha256`` attribute, else a
+    one-line description of the damage.  require: a dataset without a checksum is damage too."""
+    try:
+        with h5py.File(path, "r") as f:
+            bad = []
+
+            def visit(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    want = obj.attrs.get("sha256")
+                    if want is None:
+                        if require:
+                            bad.append(f"/{name} has no checksum")
+                    elif checksum(obj[()]) != (want.decode() if isinstance(want, bytes) else want):
+                        bad.append(f"/{name} fails its checksum")
+            f.visititems(visit)
+    except Exception as e:       # truncated, not HDF5, unreadable chunk: damaged either way
+        return f"cannot be read ({str(e).splitlines()[0] if str(e) else type(e).__name__})"
+    return "; ".join(bad) if bad else None
+
+
 def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
-    """Write the store atomically; refuses an existing path unless overwrite."""
+    """Write the store atomically and durably (``durable_replace``, a ``sha256`` per dataset); refuses
+    an existing path unless overwrite, a folder, or a missing parent folder (``validate.output_file``).
+    A failed write leaves no temporary file."""
     import warp as wp
 
     from .engine import STATUS_MESSAGES
+    from .validate import output_file
 
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass --overwrite (overwrite=True) to replace it")
+    path = output_file(path, overwrite=overwrite)
     tmp = path.with_name(path.name + ".partial")
+    try:
+        _write(tmp, scene, result, initial_q, wp, STATUS_MESSAGES)
+        return durable_replace(tmp, path, "store")
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _write(tmp, scene, result, initial_q, wp, STATUS_MESSAGES):
     with h5py.File(tmp, "w") as f:
         f["t"] = result.t[0]
         f["tau"] = result.tau
@@ -49,8 +154,7 @@ def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
             "steps_total": result.info["steps_total"], "wall_s": result.wall_s,
         })
         f["grid"] = result.grid
-    os.replace(tmp, path)
-    return path
+        add_checksums(f)
 
 
 def read(path) -> dict:
@@ -78,3 +182,34 @@ def scene_of(path):
             v = v.item()
         kw[k] = v
     return Scene(**kw)
+
+
+def datasets(path) -> dict:
+    """{'/name': array} of every dataset of an HDF5 file (groups walked: /features/*, ...)."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out["/" + name] = obj[()]
+        f.visititems(visit)
+    return out
+
+
+def compare(a, b) -> list[str]:
+    """Names of the datasets that differ between two stores (content, dtype or shape; NaN equal to
+    NaN), or that only one of them holds: q, forces, status, newton_max, class, features/*, ... ."""
+    da, db = datasets(a), datasets(b)
+    differ = []
+    for name in sorted(set(da) | set(db)):
+        if name not in da or name not in db:
+            differ.append(f"{name} (only in {a if name in da else b})")
+            continue
+        x, y = np.asarray(da[name]), np.asarray(db[name])
+        if x.shape != y.shape or x.dtype.kind != y.dtype.kind:
+            differ.append(name)
+        elif x.dtype.kind in "fc":
+            if not np.array_equal(x, y, equal_nan=True):
+                differ.append(name)
+        elif not np.array_equal(x, y):
+            differ.append(name)
+    return differ

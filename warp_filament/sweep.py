@@ -21,21 +21,21 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
-import os
+import math
 import sys
 import time
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from . import __version__
+from . import __version__, validate
 from .api import noise_seeds
 from .engine import simulate
 from .scene import Scene, SceneError, noise, scene_from_dict
 
+MAX_AXIS, MAX_POINTS = validate.MAX_AXIS, validate.MAX_POINTS
 AXES = {"bu": "bu", "a": "a", "c": "clamp", "gamma": "gamma", "t_final": "t_final"}
 
 
@@ -70,14 +70,23 @@ class Sweep:
 
 
 def _axis(name: str, spec) -> np.ndarray:
+    """Values of one axis: a non-empty list of finite numbers, or {log|lin = [lo, hi, n]} with finite
+    bounds (positive for log) and an integer count 1 <= n <= validate.MAX_AXIS (checked before the
+    values are generated)."""
     where = f"sweep.axes.{name}"
     if isinstance(spec, list):
-        vals = np.array(spec, dtype=float)
+        if not spec:
+            raise SceneError(f"{where}: needs at least one finite value")
+        if len(spec) > MAX_AXIS:
+            raise SceneError(f"{where}: {len(spec)} values; at most {MAX_AXIS} per axis")
+        vals = np.array([validate.number(f"{where}[{i}]", v) for i, v in enumerate(spec)], dtype=float)
     elif isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in ("log", "lin"):
         kind, args = next(iter(spec.items()))
-        if not (isinstance(args, list) and len(args) == 3 and float(args[2]).is_integer() and args[2] >= 1):
-            raise SceneError(f"{where}: {{{kind} = [lo, hi, n]}} needs two numbers and a count")
-        lo, hi, n = float(args[0]), float(args[1]), int(args[2])
+        if not (isinstance(args, list) and len(args) == 3):
+            raise SceneError(f"{where}: {{{kind} = [lo, hi, n]}} needs two numbers and a count, got {args!r}")
+        lo = validate.number(f"{where}.{kind}[0] (lo)", args[0])
+        hi = validate.number(f"{where}.{kind}[1] (hi)", args[1])
+        n = validate.number(f"{where}.{kind}[2] (count)", args[2], lo=1, hi=MAX_AXIS, integer=True)
         if kind == "log":
             if lo <= 0 or hi <= 0:
                 raise SceneError(f"{where}: log range needs positive bounds, got {lo}, {hi}")
@@ -85,13 +94,20 @@ def _axis(name: str, spec) -> np.ndarray:
         else:
             vals = np.linspace(lo, hi, n)
     else:
-        raise SceneError(f"{where}: give a list of values or {{log = [lo, hi, n]}} / {{lin = [lo, hi, n]}}")
+        raise SceneError(f"{where}: give a list of values or {{log = [lo, hi, n]}} / {{lin = [lo, hi, n]}}, "
+                         f"got {validate._short(spec)}")
     if vals.size == 0 or not np.all(np.isfinite(vals)):
         raise SceneError(f"{where}: needs at least one finite value")
     return vals
 
 
 def sweep_from_dict(d: dict) -> Sweep:
+    """Build and check a sweep: the scene tables (``scene_from_dict``), the [sweep] keys (integers
+    runs_per_point, batch_runs >= 1; whole floats accepted), the axes (``_axis``), the sizes (points
+    <= validate.MAX_POINTS, runs < 2**31, the merged records fit the host memory: checked before any
+    point is built), and every point as a valid scene."""
+    if not isinstance(d, dict):
+        raise SceneError("a sweep file must be a TOML table")
     d = dict(d)
     sw = d.pop("sweep", None)
     if not isinstance(sw, dict):
@@ -114,13 +130,20 @@ def sweep_from_dict(d: dict) -> Sweep:
     if "bu" in axes:
         d["drive"] = {**d["drive"], "bu": float(axes["bu"][0])}
     base = scene_from_dict(d)
-    rpp = sw.get("runs_per_point", base.runs)
-    bat = sw.get("batch_runs", 20000)
-    for key, v in (("runs_per_point", rpp), ("batch_runs", bat)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise SceneError(f"sweep.{key} must be a positive integer, got {v!r}")
+    rpp = validate.integer("sweep.runs_per_point", sw.get("runs_per_point", base.runs), lo=1)
+    bat = validate.integer("sweep.batch_runs", sw.get("batch_runs", 20000), lo=1)
     if base.initial_file is not None:
         raise SceneError("initial.file is not supported in sweeps (each point draws the scene's noise)")
+    n_points = math.prod(len(v) for v in axes.values())
+    if n_points > MAX_POINTS:
+        raise SceneError(f"sweep.axes: {n_points} points (the product of the axis lengths); at most {MAX_POINTS}")
+    if n_points * rpp > validate.MAX_INDEX:
+        raise SceneError(f"sweep.runs_per_point = {rpp}: {n_points} points x {rpp} runs = {n_points * rpp} runs; "
+                         f"at most {validate.MAX_INDEX}")
+    validate.check_memory(n_points * rpp, base.n_segments, base.output_times, 0,
+                          runs_key=f"sweep.runs_per_point ({n_points} points x {rpp} runs)")
+    validate.check_memory(min(bat, n_points * rpp), base.n_segments, base.output_times, base.n_steps,
+                          runs_key="sweep.batch_runs")
     sweep = Sweep(base, axes, rpp, bat, definition={"scene": {k: v for k, v in d.items()}, "sweep": sw})
     for p in sweep.points:          # every point must be a valid scene
         sweep.point_scene(p)
@@ -128,12 +151,29 @@ def sweep_from_dict(d: dict) -> Sweep:
 
 
 def load_sweep(path) -> Sweep:
-    path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{path}: not valid TOML: {e}") from None
-    return sweep_from_dict(d)
+    """Read and check a sweep file (``validate.read_toml``, ``sweep_from_dict``)."""
+    return sweep_from_dict(validate.read_toml(path, "sweep"))
+
+
+def preflight_sweep(sweep: Sweep, out_dir, *, device=None) -> dict:
+    """Before a sweep computes: ``out_dir`` is (or can be made) a writable folder, the disk has room
+    for the batch files and the merged store, the device name is valid and one batch fits the host
+    memory and one run the device.  Writes nothing.  Returns the estimates (runs, disk_bytes)."""
+    from .engine import memory_budget, pick_device
+
+    validate.output_dir(out_dir)
+    dev = pick_device(device)
+    runs = len(sweep.points) * sweep.runs_per_point
+    base = sweep.scene
+    validate.check_memory(min(sweep.batch_runs, runs), base.n_segments, base.output_times, base.n_steps,
+                          precision=base.precision, solver=base.solver, contact=base.contact is not None,
+                          device=dev, device_budget=memory_budget(dev), runs_key="sweep.batch_runs")
+    need = validate.sweep_bytes(runs, base.n_segments, base.output_times)
+    done = Path(out_dir) / "batches"
+    if done.is_dir():
+        need -= sum(f.stat().st_size for f in done.glob("batch_*.h5"))
+    validate.check_disk(out_dir, max(need, 0))
+    return {"runs": runs, "disk_bytes": validate.sweep_bytes(runs, base.n_segments, base.output_times)}
 
 
 def _batches(sweep: Sweep):
@@ -154,9 +194,16 @@ def _first_step(sweep: Sweep) -> float:
 
 
 def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.stderr) -> Path:
-    """Run (or resume) a sweep into out_dir; returns the path of the assembled store."""
+    """Run (or resume) a sweep into out_dir; returns the path of the assembled store.
+
+    Checked first (``preflight_sweep``).  On resume every batch file already there is verified
+    (``store.verify``: it opens, and each dataset matches its checksum); a damaged one is reported by
+    name on ``stream``, removed and computed again; leftover temporary files are removed."""
     out = Path(out_dir)
+    preflight_sweep(sweep, out, device=device)
     (out / "batches").mkdir(parents=True, exist_ok=True)
+    for stale in (out / "batches").glob("*.partial"):
+        stale.unlink(missing_ok=True)
     batches = list(_batches(sweep))
     fs = _first_step(sweep)
     pts = sweep.points
@@ -166,10 +213,7 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
     todo = []
     for b, pi, ri in batches:
         f = out / "batches" / f"batch_{b:05d}.h5"
-        if f.exists():
-            with h5py.File(f, "r") as h:
-                if h.attrs.get("sweep_digest") != sweep.digest:
-                    raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
+        if f.exists() and _batch_ok(f, sweep, stream):
             done_runs += len(pi)
         else:
             todo.append((b, pi, ri, f))
@@ -189,14 +233,7 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
                      ends=base.ends, flow=base.flow_gradient, kt=base.kt or 0.0, noise_seeds=noise_seeds(base, ri),
                      contact=base.contact,
                      max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
-        tmp = f.with_name(f.name + ".partial")
-        with h5py.File(tmp, "w") as h:
-            h["point"], h["run"] = pi, ri
-            h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
-            h["newton_max"] = r.newton_max
-            h.attrs.update({"sweep_digest": sweep.digest, "device": r.device, "wall_s": r.wall_s,
-                            "steps_total": r.info["steps_total"]})
-        os.replace(tmp, f)
+        _write_batch(f, sweep, pi, ri, r)
         new_runs += len(pi)
         done_runs += len(pi)
         el = time.perf_counter() - t0
@@ -207,8 +244,46 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
     return assemble(sweep, out, fs)
 
 
+def _batch_ok(f: Path, sweep: Sweep, stream) -> bool:
+    """A batch file already on disk: True when it is sound and of this sweep; a damaged one (cannot be
+    opened, a dataset fails its checksum) is reported by name, removed, and False returned; one of
+    another sweep definition is refused (SceneError)."""
+    from .store import verify
+
+    damage = verify(f)
+    if damage is None:
+        with h5py.File(f, "r") as h:
+            if h.attrs.get("sweep_digest") != sweep.digest:
+                raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
+        return True
+    stream.write(f"  {f}: damaged ({damage}); computing it again\n")
+    stream.flush()
+    f.unlink()
+    return False
+
+
+def _write_batch(f: Path, sweep: Sweep, pi, ri, r) -> None:
+    """One batch file, written to a temporary name, checksummed, fsynced and renamed."""
+    from .store import add_checksums, durable_replace
+
+    tmp = f.with_name(f.name + ".partial")
+    try:
+        with h5py.File(tmp, "w") as h:
+            h["point"], h["run"] = pi, ri
+            h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
+            h["newton_max"] = r.newton_max
+            h.attrs.update({"sweep_digest": sweep.digest, "device": r.device, "wall_s": r.wall_s,
+                            "steps_total": r.info["steps_total"]})
+            add_checksums(h)
+        durable_replace(tmp, f, "batch")
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
 def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
-    """Merge the batch files into DIR/sweep.h5 (written to a temporary name, then renamed)."""
+    """Merge the batch files into DIR/sweep.h5 (written to a temporary name, checksummed per dataset,
+    fsynced and renamed)."""
     import warp as wp
 
     from .engine import STATUS_MESSAGES
@@ -242,8 +317,10 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                         "warp_filament_version": __version__, "warp_version": wp.config.version,
                         "devices": json.dumps(sorted(devices)), "first_step": first_step,
                         "runs_per_point": R})
-    os.replace(tmp, final)
-    return final
+        from .store import add_checksums
+        add_checksums(h)
+    from .store import durable_replace
+    return durable_replace(tmp, final, "assemble")
 
 
 def _classify_into(h, q, status):

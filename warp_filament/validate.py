@@ -36,7 +36,7 @@ class SceneError(ValueError):
 
 
 MAX_INDEX = 2**31 - 1          # device indices are 32-bit
-MAX_STEPS = 10**8              # grid points: the scheme tables are built on the host, step by step
+MAX_STEPS = 10**7              # uniform steps: the scheme tables are built on the host, step by step
 MAX_AXIS = 10**6               # values on one sweep axis
 MAX_POINTS = 10**7             # points of a sweep (product of the axes)
 MAX_SEGMENTS = 100_000
@@ -356,6 +356,10 @@ def check_memory(runs: int, n: int, n_records: int, steps: int, *, precision: st
     if host_budget is None:
         host_budget = int(0.8 * available_host_memory())
     need = host_bytes(runs, n, n_records, steps)
+    tables = host_bytes(0, n, n_records, steps)
+    if tables > host_budget:
+        raise SceneError(f"integrator.steps = {steps}: the grid tables need ~{_gb(tables)} of host memory, "
+                         f"{_gb(host_budget)} are usable here")
     if need > host_budget:
         per = max(1, host_bytes(1, n, n_records, 0) - host_bytes(0, n, n_records, 0))
         fits = max(0, (host_budget - host_bytes(0, n, n_records, steps)) // per)
@@ -484,3 +488,40 @@ def input_store(path, what: str = "store", need=()) -> Path:
     if missing:
         raise SceneError(f"{what} {path} has no {', '.join('/' + k for k in missing)}")
     return p
+
+
+# ---------------------------------------------------------------- preflight of a run
+
+def preflight_run(scene, out=None, *, overwrite: bool = False, device: str | None = None, states=None) -> dict:
+    """Everything a run is checked for before it computes: ``scene`` is a Scene (validated when built);
+    ``states`` (theta0 (runs, N), x1 (runs, 2)) match it; the device name is valid; the records fit
+    the host memory and one run the device (``check_memory``); ``out`` (when given) is a writable
+    file path (``output_file``) on a disk with room for the store (``check_disk``).  Returns the
+    estimates (runs, steps, records, store_bytes, host_bytes, device)."""
+    from .scene import Scene
+
+    if not isinstance(scene, Scene):
+        raise SceneError(f"scene must be a warp_filament.Scene, got {type(scene).__name__}")
+    if out is not None:
+        output_file(out, overwrite=overwrite)
+    if device is not None and not isinstance(device, str):
+        raise SceneError(f"--device must be 'cpu' or 'cuda[:i]', got {device!r}")
+    from .engine import memory_budget, pick_device
+
+    dev = pick_device(device)
+    n, runs = scene.n_segments, scene.runs
+    n_rec = record_count(scene.output_times, scene.output_log_times)
+    check_memory(runs, n, n_rec, scene.n_steps, precision=scene.precision, solver=scene.solver,
+                 contact=scene.contact is not None, device=dev, device_budget=memory_budget(dev))
+    size = store_bytes(runs, n, n_rec, scene.n_steps, scene.output_forces)
+    if out is not None:
+        check_disk(out, size)
+    if states is not None:
+        try:
+            theta0, x1 = states
+        except (TypeError, ValueError):
+            raise SceneError("states must be (theta0, x1)") from None
+        array("states: theta0", theta0, (runs, n))
+        array("states: x1", x1, (runs, 2))
+    return dict(runs=runs, steps=scene.n_steps, records=n_rec, store_bytes=size,
+                host_bytes=host_bytes(runs, n, n_rec, scene.n_steps), device=dev)
