@@ -51,8 +51,9 @@ def scratch_gib(runs, n, solver, precision):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="warp-filament bench", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    from .cli import _Parser          # one-line argument errors, exit 2
+
+    p = _Parser(prog="warp-filament bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default=None)
     p.add_argument("--runs", type=int, nargs="+", default=[1000])
     p.add_argument("--n", type=int, nargs="+", default=[30])
