@@ -132,7 +132,8 @@ def _main(argv=None) -> int:
 
         if args.check:
             est = preflight_run(scene, args.out, overwrite=args.overwrite, device=args.device)
-            initial_states(scene)
+            if scene.initial_file is not None:          # the noise is valid by construction
+                initial_states(scene)
             print(f"ok: {scene.runs} runs x {scene.n_steps} steps, {est['records']} records, "
                   f"~{est['store_bytes'] / 1e6:.3g} MB -> {args.out}")
             return EXIT_OK

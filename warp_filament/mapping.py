@@ -159,8 +159,9 @@ def coexistence(points: dict, p_min: float) -> list[list[float]]:
     return zones
 
 
-def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=sys.stderr) -> dict:
+def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=None) -> dict:
     """Adaptive refinement; ``evaluate(bus) -> {bu: fractions (4,)}`` defaults to engine sweeps."""
+    stream = sys.stderr if stream is None else stream
     out = Path(out_dir)
     validate.output_dir(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -193,12 +193,13 @@ def _first_step(sweep: Sweep) -> float:
     return min(first_step(sweep.point_scene(p)) for p in sweep.points)
 
 
-def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.stderr) -> Path:
+def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) -> Path:
     """Run (or resume) a sweep into out_dir; returns the path of the assembled store.
 
     Checked first (``preflight_sweep``).  On resume every batch file already there is verified
     (``store.verify``: it opens, and each dataset matches its checksum); a damaged one is reported by
     name on ``stream``, removed and computed again; leftover temporary files are removed."""
+    stream = sys.stderr if stream is None else stream
     out = Path(out_dir)
     preflight_sweep(sweep, out, device=device)
     (out / "batches").mkdir(parents=True, exist_ok=True)

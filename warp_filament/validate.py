@@ -38,7 +38,7 @@ class SceneError(ValueError):
 MAX_INDEX = 2**31 - 1          # device indices are 32-bit
 MAX_STEPS = 10**7              # uniform steps: the scheme tables are built on the host, step by step
 MAX_AXIS = 10**6               # values on one sweep axis
-MAX_POINTS = 10**7             # points of a sweep (product of the axes)
+MAX_POINTS = 10**6             # points of a sweep (product of the axes; each is checked as a scene)
 MAX_SEGMENTS = 100_000
 SCHEME_NAMES = tuple(sorted(SCHEMES))
 PRECISIONS = ("float64", "float32")
@@ -419,7 +419,12 @@ def output_file(path, *, overwrite: bool = False, what: str = "--out") -> Path:
     if not parent.is_dir():
         raise SceneError(f"{what} {path}: {parent} is not a folder")
     if p.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass --overwrite (overwrite=True) to replace it")
+        damage = None
+        if p.suffix in (".h5", ".hdf5"):
+            from .store import verify
+            damage = verify(p, require=False)
+        raise FileExistsError(f"{path} exists{f' (and is damaged: {damage})' if damage else ''}; pass --overwrite "
+                              "(overwrite=True) to replace it")
     _probe_writable(parent, what, path)
     return p
 
