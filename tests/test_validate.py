@@ -272,3 +272,17 @@ def test_ctrl_c_stops_with_one_line(tmp_path):
     assert p.returncode == EXIT_INTERRUPTED, err[-2000:]
     assert lines == ["warp-filament: interrupted (a sweep or map resumes with the same command)"], err[-2000:]
     assert not (tmp_path / "x.h5").exists() and not list(tmp_path.glob("*.partial"))
+
+
+def test_python_run_checks_its_arguments():
+    from warp_filament import run
+
+    sc = Scene(bu=50.0, n_segments=6, runs=2, steps=200, growth_m=8, output_times=5)
+    with pytest.raises(SceneError, match="scene must be a warp_filament.Scene"):
+        run({"bu": 50.0}, device="cpu")
+    with pytest.raises(SceneError, match="states: theta0"):
+        run(sc, device="cpu", states=(np.zeros((3, 6)), np.zeros((3, 2))))
+    with pytest.raises(SceneError, match="states: x1"):
+        run(sc, device="cpu", states=(th(2, 6), np.zeros((2, 1))))
+    with pytest.raises(ValueError, match="--device"):
+        run(sc, device="gpu0")

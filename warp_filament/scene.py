@@ -36,6 +36,8 @@ from .validate import (ENDS, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, PRECISIONS, SOL
 
 @dataclass(frozen=True)
 class Scene:
+    """What to simulate; validated when built (``validate``: SceneError naming the first bad field),
+    integers given as whole floats converted to int."""
     bu: float
     n_segments: int = 30
     gamma: float = 0.5
@@ -224,7 +226,8 @@ def validate(s: Scene) -> dict:
 
 
 def scene_from_dict(d: dict) -> Scene:
-    """Build a Scene from the nested TOML dict, rejecting unknown tables and keys."""
+    """Build a Scene from the nested TOML dict, rejecting unknown tables and keys, a table that is
+    not a table and a missing drive.bu; the values are checked by ``validate``."""
     kw = {}
     for table, content in d.items():
         if table not in TOML_KEYS:
@@ -248,7 +251,9 @@ def scene_from_dict(d: dict) -> Scene:
 
 
 def load_scene(path: str | Path) -> Scene:
-    """Read and validate a scene TOML file; a relative initial.file is taken from the file's folder."""
+    """Read and validate a scene TOML file (``validate.read_toml``: a missing path, a folder, non-UTF-8
+    bytes or invalid TOML is a SceneError naming the path); a relative initial.file is taken from
+    the file's folder."""
     path = Path(path)
     scene = scene_from_dict(read_toml(path, "scene"))
     if scene.initial_file is not None and not Path(scene.initial_file).is_absolute():
@@ -274,7 +279,9 @@ def initial_states(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
 
     Noise: run i draws (theta_1, alpha_2..alpha_N) ~ Normal(0, noise_variance) from its own stream
     numpy.random.default_rng([seed, i]), so a run's start does not depend on the batch it is in.
-    File: a .npy array (runs, N+2) of q = (x_1, y_1, theta_1, alpha_2..alpha_N)."""
+    File: a .npy array (runs, N+2) of q = (x_1, y_1, theta_1, alpha_2..alpha_N); a folder, an
+    unreadable or empty file, a pickle, a non-real dtype, the wrong shape or NaN/Inf is a SceneError
+    naming initial.file.  An exactly straight start (singular) is refused too."""
     n = scene.n_segments
     if scene.initial_file is not None:
         if Path(scene.initial_file).is_dir():

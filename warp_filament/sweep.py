@@ -251,11 +251,14 @@ def _batch_ok(f: Path, sweep: Sweep, stream) -> bool:
     another sweep definition is refused (SceneError)."""
     from .store import verify
 
-    damage = verify(f)
+    damage = verify(f, require=False)          # files of earlier versions have no checksums
     if damage is None:
         with h5py.File(f, "r") as h:
-            if h.attrs.get("sweep_digest") != sweep.digest:
+            missing = [k for k in ("point", "run", "q", "forces", "status", "newton_max") if k not in h]
+            if not missing and h.attrs.get("sweep_digest") != sweep.digest:
                 raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
+        damage = f"no /{', /'.join(missing)}" if missing else None
+    if damage is None:
         return True
     stream.write(f"  {f}: damaged ({damage}); computing it again\n")
     stream.flush()
