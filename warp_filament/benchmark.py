@@ -64,6 +64,9 @@ def main(argv=None):
     p.add_argument("--max-gib", type=float, default=24.0)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
+    if args.json:                     # checked before the measurements, not after
+        from .validate import output_file
+        output_file(args.json, overwrite=True, what="--json")
     wp.config.quiet = True
     wp.init()
     dev = args.device or ("cuda" if wp.is_cuda_available() else "cpu")
