@@ -95,13 +95,15 @@ PLAUSIBLE = {
 
 
 @st.composite
-def scene_dict(draw, small=True):
-    """A scene table set: a small valid base (N = 6, 200 steps) with a few fields replaced by plausible
-    or junk values, sometimes an unknown key or table."""
+def scene_dict(draw, max_bad=3):
+    """A scene table set: a small valid base (N = 6, 200 steps) with up to ``max_bad`` fields replaced
+    by plausible or junk values, sometimes an unknown key or table."""
     d = {"filament": {"n_segments": 6}, "drive": {"bu": 50.0},
          "integrator": {"steps": 200, "growth_m": 8}, "output": {"times": 5}, "ensemble": {"runs": 2}}
     fields = [(t, k) for t, keys in TOML_KEYS.items() for k in keys]
-    for t, k in draw(st.lists(st.sampled_from(fields), max_size=3)):
+    if max_bad < 3 and draw(st.integers(0, 2)) > 0:
+        return d
+    for t, k in draw(st.lists(st.sampled_from(fields), max_size=max_bad)):
         value = draw(st.one_of(PLAUSIBLE.get(k, junk), junk) if draw(st.booleans()) else PLAUSIBLE.get(k, junk))
         d.setdefault(t, {})[k] = value
     extra = draw(st.sampled_from([None, None, None, "key", "table", "drop_bu", "scalar_table"]))
@@ -118,44 +120,74 @@ def scene_dict(draw, small=True):
 
 def axis_spec():
     num = st.one_of(st.floats(-1.0, 200.0), st.integers(-2, 100))
-    return st.one_of(st.lists(num, min_size=0, max_size=4),
+    good = st.one_of(st.lists(st.floats(20.0, 100.0), min_size=1, max_size=3),
+                     st.tuples(st.floats(20.0, 40.0), st.floats(40.0, 100.0), st.integers(1, 4)).map(
+                         lambda x: {"log": list(x)}))
+    bad = st.one_of(st.lists(num, min_size=0, max_size=4),
                      st.fixed_dictionaries({"log": st.lists(st.one_of(num, st.just("3"), st.just(1e9), st.just(2.5)),
                                                             min_size=2, max_size=4)}),
                      st.fixed_dictionaries({"lin": st.tuples(num, num, st.one_of(st.integers(-1, 6), st.just(4.0),
                                                                                   st.just(1e9))).map(list)}),
                      st.just([[1.0, 2.0]]), st.just("1.0"), st.just({"geo": [1, 2, 3]}), junk)
+    return st.one_of(good, good, bad)
+
+
+def good_axis():
+    return st.one_of(st.lists(st.floats(20.0, 100.0), min_size=1, max_size=3),
+                     st.tuples(st.floats(20.0, 40.0), st.floats(40.0, 100.0), st.integers(1, 4)).map(
+                         lambda x: {"log": list(x)}),
+                     st.tuples(st.floats(0.0, 0.5), st.floats(0.5, 1.0), st.just(2.0)).map(lambda x: {"lin": list(x)}))
 
 
 @st.composite
 def sweep_dict(draw):
-    d = draw(scene_dict())
-    if isinstance(d.get("filament"), dict) and draw(st.booleans()):
+    """A valid small sweep, then one part made bad (or none): the scene tables, an axis, the [sweep]
+    keys, an unknown key."""
+    mode = draw(st.sampled_from(["clean", "clean", "scene", "axes", "keys", "extra"]))
+    d = draw(scene_dict(max_bad=1)) if mode == "scene" else draw(scene_dict(max_bad=0))
+    if draw(st.booleans()):
         d.pop("ensemble", None)
-    axes = draw(st.dictionaries(st.sampled_from(["bu", "a", "c", "gamma", "t_final", "n", "x"]), axis_spec(),
-                                max_size=3))
+    axes = {"bu": draw(good_axis())}
+    if draw(st.booleans()):
+        axes[draw(st.sampled_from(["a", "gamma", "c"]))] = draw(st.lists(st.floats(0.1, 1.0), min_size=1, max_size=2))
+    if mode == "axes":
+        axes[draw(st.sampled_from(["bu", "a", "c", "gamma", "t_final", "n"]))] = draw(axis_spec())
+        if draw(st.integers(0, 5)) == 0:
+            axes = {}
     sw = {"axes": axes}
     for k in ("runs_per_point", "batch_runs"):
         if draw(st.booleans()):
-            sw[k] = draw(st.one_of(st.integers(-1, 6), st.just(4.0), st.just(1e9), st.just("4"), st.just(True)))
-    if draw(st.integers(0, 9)) == 0:
-        sw["extra"] = 1
+            sw[k] = draw(st.one_of(st.integers(1, 4), st.just(2.0)))
+        if mode == "keys" and draw(st.booleans()):
+            sw[k] = draw(st.one_of(st.integers(-1, 6), st.just(4.5), st.just(1e9), st.just("4"), st.just(True)))
+    if mode == "extra":
+        sw[draw(st.sampled_from(["extra", "runs", "axis"]))] = 1
     d["sweep"] = sw
     return d
 
 
 @st.composite
 def map_dict(draw):
-    d = draw(scene_dict())
+    """A valid small map, then one part made bad (or none): the scene tables or the [map] keys."""
+    mode = draw(st.sampled_from(["clean", "clean", "scene", "keys", "keys"]))
+    d = draw(scene_dict(max_bad=1)) if mode == "scene" else draw(scene_dict(max_bad=0))
     num = st.one_of(st.floats(-1.0, 1e4), st.just("1"), st.just(0.0))
-    m = {"bu": draw(st.one_of(st.lists(num, min_size=1, max_size=3), num, st.just([1.0, 100.0])))}
-    for k, s in (("start_points", st.one_of(st.integers(0, 5), st.just(3.0), st.just(1e9))),
-                 ("runs_per_point", st.one_of(st.integers(0, 5), st.just(1e12), st.just("4"))),
-                 ("p_min", st.one_of(st.floats(-0.1, 0.7), st.just("0.1"))),
-                 ("tol_log10", st.one_of(st.floats(-0.1, 1.0), st.just([0.1]))),
-                 ("max_points", st.one_of(st.integers(0, 70), st.just(1e9))),
-                 ("batch_runs", st.one_of(st.integers(0, 5), st.just(2.0))), ("bogus", st.just(1))):
+    m = {"bu": draw(st.sampled_from([[20.0, 100.0], [30.0, 60.0], [25, 400]])), "runs_per_point": 2}
+    good = {"start_points": st.integers(2, 5), "runs_per_point": st.integers(1, 4), "p_min": st.floats(0.01, 0.49),
+            "tol_log10": st.floats(0.01, 1.0), "max_points": st.integers(1, 60), "batch_runs": st.integers(1, 100)}
+    bad = {"bu": st.one_of(st.lists(num, min_size=1, max_size=3), num, st.just([100.0, 20.0])),
+           "start_points": st.one_of(st.integers(-1, 1), st.just(3.5), st.just(1e9)),
+           "runs_per_point": st.one_of(st.integers(-1, 0), st.just(1e12), st.just("4")),
+           "p_min": st.one_of(st.floats(-0.1, 0.0), st.floats(0.5, 0.7), st.just("0.1")),
+           "tol_log10": st.one_of(st.floats(-0.1, 0.0), st.just([0.1])),
+           "max_points": st.one_of(st.just(0), st.just(1e9)), "batch_runs": st.one_of(st.just(0), st.just(2.5)),
+           "bogus": st.just(1)}
+    for k, s in good.items():
         if draw(st.integers(0, 3)) == 0:
             m[k] = draw(s)
+    if mode == "keys":
+        k = draw(st.sampled_from(sorted(bad)))
+        m[k] = draw(bad[k])
     d["map"] = m
     return d
 
@@ -258,32 +290,52 @@ def test_accepted_scenes_make_valid_stores(bu, a, gamma, runs, times, seed, junk
 arrays = st.one_of(st.floats(-2.0, 200.0), st.integers(-1, 100), st.just(np.nan), st.just("1"),
                    st.lists(st.floats(-2.0, 200.0), min_size=0, max_size=4), st.just([[1.0], [2.0]]),
                    st.just(None), st.just(np.array([1.0, 2.0, 3.0]).astype(np.float32)))
+BAD_ARGS = {
+    "runs": st.just(0), "n": st.integers(0, 2), "x1_rows": st.integers(0, 5),
+    "dtype": st.sampled_from([complex, object, bool]), "bu": arrays, "a": arrays, "clamp": arrays,
+    "gamma": arrays, "t_final": arrays,
+    "steps": st.one_of(st.integers(-1, 400), st.just(200.5), st.just(1e9), st.just("200")),
+    "n_times": st.one_of(st.integers(0, 12), st.just(4.5)), "scheme": st.sampled_from(["x", "bdf1", 3]),
+    "solver": st.sampled_from(["dense", None, "qr"]), "kt": st.floats(-1, 1),
+    "contact": st.one_of(st.tuples(st.floats(-0.1, 0.3), st.floats(-1, 2)), st.just("x"), st.just((1.0,))),
+    "flow": st.one_of(st.just([[0.0, 1.0], [0.0, 0.0]]), st.just([1.0, 2.0]), st.just([[np.inf, 0], [0, 0]])),
+    "noise_seeds": st.one_of(st.lists(st.integers(0, 9), max_size=4), st.just([0.5, 1.0]), st.just("s")),
+}
+
+
+@st.composite
+def simulate_case(draw):
+    """Valid arguments of a small batch, then up to two of them replaced by bad or borderline values."""
+    runs = draw(st.integers(1, 4))
+    c = dict(runs=runs, n=draw(st.integers(3, 8)), x1_rows=runs,
+             dtype=draw(st.sampled_from([np.float64, np.float32, np.int64])),
+             bu=draw(st.one_of(st.floats(1.0, 50.0), st.lists(st.floats(1.0, 50.0), min_size=runs, max_size=runs))),
+             a=draw(st.floats(0.0, 1.0)), clamp=draw(st.one_of(st.none(), st.floats(0.0, 10.0))),
+             gamma=draw(st.floats(0.01, 100.0)), t_final=draw(st.floats(1e-4, 0.015)), steps=200,
+             n_times=draw(st.sampled_from([2, 3, 5, 5.0, 11])), scheme="bdf3", solver="chain", kt=0.0,
+             contact=None, flow=None, noise_seeds=None)
+    for k in draw(st.lists(st.sampled_from(sorted(BAD_ARGS)), max_size=2, unique=True)):
+        c[k] = draw(BAD_ARGS[k])
+    return c
 
 
 @settings(max_examples=EXAMPLES * 3, **SETTINGS)
-@given(runs=st.integers(0, 4), n=st.integers(1, 8), x1_rows=st.integers(0, 4), dtype=st.sampled_from(
-    [np.float64, np.float32, np.int64, complex, object, bool]),
-       bu=arrays, a=arrays, clamp=arrays, gamma=arrays, t_final=arrays,
-       steps=st.one_of(st.integers(-1, 400), st.just(200.0), st.just(200.5), st.just(1e9), st.just("200")),
-       n_times=st.one_of(st.integers(0, 12), st.just(5.0)), scheme=st.sampled_from(["bdf3", "bdf1", "x"]),
-       solver=st.sampled_from(["chain", "dense", None]), kt=st.one_of(st.just(0.0), st.floats(-1, 1)),
-       contact=st.one_of(st.none(), st.tuples(st.floats(-0.1, 0.3), st.floats(-1, 2)), st.just("x")),
-       flow=st.one_of(st.none(), st.just([[0.0, 1.0], [0.0, 0.0]]), st.just([1.0, 2.0])),
-       noise_seeds=st.one_of(st.none(), st.lists(st.integers(0, 9), max_size=4)))
-def test_simulate_arguments(runs, n, x1_rows, dtype, bu, a, clamp, gamma, t_final, steps, n_times, scheme, solver,
-                            kt, contact, flow, noise_seeds):
+@given(c=simulate_case())
+def test_simulate_arguments(c):
     """validate.simulate_args (the first thing engine.simulate does): a one-line SceneError naming the
     argument, or converted arrays of the right shapes, finite and in range."""
+    runs, n, dtype = c["runs"], c["n"], c["dtype"]
     theta0 = np.cumsum(np.full((runs, n), 1e-7), axis=1).astype(dtype) if dtype is not object else \
         np.full((runs, n), None)
-    x1 = np.zeros((x1_rows, 2))
+    x1 = np.zeros((c["x1_rows"], 2))
     try:
-        v = validate.simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, scheme=scheme, steps=steps,
-                                   first_step=None, growth_m=8, n_times=n_times, log_times=0, precision="float64",
-                                   max_newton=20, newton_rtol=None, newton_keep=0.05, solver=solver,
-                                   protocol="constant", protocol_time=None, forces=True, ends="driven", flow=flow,
-                                   kt=kt, noise_seeds=noise_seeds, contact=contact, block_dim=256, max_bytes=None,
-                                   chunk_steps=250)
+        v = validate.simulate_args(theta0, x1, c["bu"], c["a"], c["clamp"], c["gamma"], c["t_final"],
+                                   scheme=c["scheme"], steps=c["steps"], first_step=None, growth_m=8,
+                                   n_times=c["n_times"], log_times=0, precision="float64", max_newton=20,
+                                   newton_rtol=None, newton_keep=0.05, solver=c["solver"], protocol="constant",
+                                   protocol_time=None, forces=True, ends="driven", flow=c["flow"], kt=c["kt"],
+                                   noise_seeds=c["noise_seeds"], contact=c["contact"], block_dim=256,
+                                   max_bytes=None, chunk_steps=250)
     except SceneError as e:
         msg = str(e)
         assert "\n" not in msg and any(k in msg for k in NAMES), msg
@@ -294,11 +346,17 @@ def test_simulate_arguments(runs, n, x1_rows, dtype, bu, a, clamp, gamma, t_fina
     assert v["x1"].shape == (runs, 2)
     p = v["per_run"]
     for k in ("bu", "a", "clamp", "gamma", "t_final"):
-        assert p[k].shape == (runs,) and np.all(np.isfinite(p[k])), k
+        assert p[k].shape == (runs,) and p[k].dtype == np.float64 and np.all(np.isfinite(p[k])), k
     assert np.all(p["bu"] > 0) and np.all((0 <= p["a"]) & (p["a"] <= 1)) and np.all(p["clamp"] >= 0)
     assert np.all((p["gamma"] > 0) & (p["gamma"] <= 100)) and np.all(p["t_final"] > 0)
     assert np.all(p["bu"] * p["t_final"] < 1.0)
     assert type(v["steps"]) is int and type(v["n_times"]) is int and v["steps"] % (v["n_times"] - 1) == 0
+    if v["noise_seeds"] is not None:
+        assert v["noise_seeds"].shape == (runs,) and v["noise_seeds"].dtype.kind == "i"
+    if v["contact"] is not None:
+        assert 0 < v["contact"][0] <= 1.0 / n and v["contact"][1] > 0 and v["solver"] == "dense"
+    if v["kt"] > 0:
+        assert v["scheme"] == "bdf1" and v["solver"] == "chain"
 
 
 @settings(max_examples=EXAMPLES * 2, **SETTINGS)
