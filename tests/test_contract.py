@@ -262,7 +262,7 @@ def test_map_files(d):
 
 @settings(max_examples=max(4, EXAMPLES // 10), **SETTINGS)
 @given(bu=st.floats(20.0, 200.0), a=st.floats(0.0, 1.0), gamma=st.floats(0.1, 2.0), runs=st.integers(1, 3),
-       times=st.sampled_from([2, 3, 5, 5.0]), seed=st.integers(0, 5), junk_key=st.booleans())
+       times=st.sampled_from([2, 3, 5, 5.0]), seed=st.integers(0, 5), junk_key=st.integers(0, 3).map(lambda x: x == 0))
 def test_accepted_scenes_make_valid_stores(bu, a, gamma, runs, times, seed, junk_key):
     """Run for real (one kernel variant, N = 6): a valid store or a one-line refusal."""
     d = {"filament": {"n_segments": 6, "gamma": gamma}, "drive": {"bu": bu, "a": a}, "ensemble": {"runs": runs},
@@ -359,12 +359,28 @@ def test_simulate_arguments(c):
         assert v["scheme"] == "bdf1" and v["solver"] == "chain"
 
 
+GOOD_FIELDS = {
+    "n_segments": st.one_of(st.integers(3, 40), st.just(30.0)), "gamma": st.floats(0.01, 100.0),
+    "a": st.floats(0.0, 1.0), "t_final": st.floats(1e-4, 0.009), "runs": st.one_of(st.integers(1, 100), st.just(8.0)),
+    "seed": st.one_of(st.integers(0, 100), st.just(2.0)), "steps": st.sampled_from([2000, 2000.0, 4000, 200]),
+    "output_times": st.sampled_from([2, 3, 5, 11, 11.0, 101]), "clamp": st.floats(0.0, 100.0),
+    "scheme": st.sampled_from(["bdf1", "bdf2", "bdf3"]), "solver": st.sampled_from(["chain", "dense"]),
+    "kt": st.none(), "noise_variance": st.floats(1e-16, 1e-10), "max_newton": st.integers(1, 100),
+    "output_forces": st.booleans(), "growth_m": st.one_of(st.integers(1, 64), st.just(8.0)),
+}
+
+
+@st.composite
+def scene_kwargs(draw):
+    kw = {}
+    for k in draw(st.lists(st.sampled_from(sorted(GOOD_FIELDS)), max_size=4, unique=True)):
+        kw[k] = draw(GOOD_FIELDS[k] if draw(st.integers(0, 3)) else st.one_of(junk, st.integers(0, 300),
+                                                                               st.floats(0, 2)))
+    return kw
+
+
 @settings(max_examples=EXAMPLES * 2, **SETTINGS)
-@given(kw=st.dictionaries(st.sampled_from(["n_segments", "gamma", "a", "t_final", "runs", "seed", "steps",
-                                           "output_times", "clamp", "scheme", "solver", "kt", "noise_variance",
-                                           "max_newton", "output_forces", "growth_m"]),
-                          st.one_of(junk, st.integers(0, 300), st.floats(0, 2)), max_size=4),
-       bu=st.one_of(st.floats(-1, 1e3), junk))
+@given(kw=scene_kwargs(), bu=st.one_of(st.floats(1.0, 100.0), st.floats(1.0, 100.0), st.floats(-1, 1e3), junk))
 def test_scene_arguments(kw, bu):
     """Scene(**kw): SceneError naming a field, or a Scene whose integer fields are ints and that
     validates again unchanged."""

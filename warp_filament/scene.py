@@ -30,8 +30,8 @@ from .drive import PROTOCOLS
 from .schemes import SCHEMES
 
 
-from .validate import (ENDS, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, PRECISIONS, SOLVERS, SceneError, choice,
-                       effect_rules, flag, grid_rules, number, reach_rule, read_toml)
+from .validate import (ENDS, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, PRECISIONS, SOLVERS, SceneError, check_memory,
+                       choice, effect_rules, flag, grid_rules, number, reach_rule, read_toml, record_count)
 
 
 @dataclass(frozen=True)
@@ -283,6 +283,7 @@ def initial_states(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
     unreadable or empty file, a pickle, a non-real dtype, the wrong shape or NaN/Inf is a SceneError
     naming initial.file.  An exactly straight start (singular) is refused too."""
     n = scene.n_segments
+    check_memory(scene.runs, n, record_count(scene.output_times, scene.output_log_times), 0)
     if scene.initial_file is not None:
         if Path(scene.initial_file).is_dir():
             raise SceneError(f"initial.file: {scene.initial_file!r} is a directory, not a .npy file")
