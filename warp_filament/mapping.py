@@ -160,7 +160,9 @@ def coexistence(points: dict, p_min: float) -> list[list[float]]:
 
 
 def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=None) -> dict:
-    """Adaptive refinement; ``evaluate(bus) -> {bu: fractions (4,)}`` defaults to engine sweeps."""
+    """Adaptive refinement; ``evaluate(bus) -> {bu: fractions (4,)}`` defaults to engine sweeps.
+    out_dir is checked first (``validate.output_dir``: a writable folder, or one that can be made);
+    each round's sweep is checked by ``sweep.run_sweep``."""
     stream = sys.stderr if stream is None else stream
     out = Path(out_dir)
     validate.output_dir(out)
