@@ -261,13 +261,22 @@ def test_damaged_batch_is_named_and_recomputed(tmp_path):
 
 
 def test_ctrl_c_stops_with_one_line(tmp_path):
-    (tmp_path / "s.toml").write_text(OK_SCENE.replace("runs = 3", "runs = 200").replace("steps = 200", "steps = 20000"))
+    """SIGINT once the integration is under way (its first progress line): one line, status 130, no
+    store and no temporary file."""
+    (tmp_path / "s.toml").write_text(OK_SCENE.replace("runs = 3", "runs = 2000").replace("steps = 200",
+                                                                                          "steps = 100000"))
     p = subprocess.Popen([sys.executable, "-m", "warp_filament.cli", "run", str(tmp_path / "s.toml"), "--out",
                           str(tmp_path / "x.h5"), "--device", "cpu"], env=env(), stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True)
-    time.sleep(6.0)
+    seen = []
+    for line in p.stderr:
+        seen.append(line)
+        if line.strip().startswith("step "):
+            break
+    assert p.poll() is None, "".join(seen)
     p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=120)
+    _, rest = p.communicate(timeout=120)
+    err = "".join(seen) + rest
     lines = [ln for ln in err.splitlines() if ln.startswith("warp-filament") or "Traceback" in ln]
     assert p.returncode == EXIT_INTERRUPTED, err[-2000:]
     assert lines == ["warp-filament: interrupted (a sweep or map resumes with the same command)"], err[-2000:]
