@@ -155,10 +155,16 @@ def _rerun(args) -> int:
 
     from . import store
     from .api import run_to_store
-    from .scene import Scene
+    from .scene import Scene, SceneError
     from .validate import input_store, output_file
 
     try:
+        import h5py
+        input_store(args.store, "rerun: store")
+        with h5py.File(args.store, "r") as f:
+            if "points" in f and "initial_q" not in f:
+                raise SceneError(f"rerun: store {args.store} is a sweep store; rerun takes a run store "
+                                 "(run the sweep again into another folder to compare)")
         input_store(args.store, "rerun: store", need=("initial_q", "grid", "q", "scene"))
         output_file(args.out, overwrite=args.overwrite)
         d = store.read(args.store)
