@@ -22,6 +22,7 @@ except ImportError:
 
 import warp_filament
 from warp_filament import cluster
+from warp_filament.scene import SceneError
 from warp_filament.sweep import load_sweep, run_sweep
 
 # The kernel variant of tests/test_sweep.py (N = 10, no clamp, forces on): compiled once per machine.
@@ -206,15 +207,26 @@ def test_without_the_options_dask_is_not_imported(tmp_path):
     assert (tmp_path / "serial" / "sweep.h5").exists()
 
 
-def test_a_batch_failing_in_a_worker_fails_the_sweep_in_one_line(tmp_path):
+def test_bad_input_is_refused_before_the_workers_start(tmp_path):
+    """The preflight on the client refuses a bad device: one line, exit 2, nothing written."""
     out = tmp_path / "bad"
     p = subprocess.run(cli(tmp_path, out, device="tpu"), capture_output=True, text=True, env=ENV, timeout=300)
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and "distributed" not in p.stderr, p.stderr
     last = p.stderr.strip().splitlines()[-1]
-    assert last.startswith("warp-filament: error: batch ") and "worker on" in last
-    assert last.endswith("--device must be 'cpu' or 'cuda[:i]', got 'tpu'")
+    assert last == "warp-filament: error: --device must be 'cpu' or 'cuda[:i]', got 'tpu'", last
     assert not batch_files(out) and not (out / "sweep.h5").exists()
+
+
+def test_a_batch_failing_in_a_worker_is_one_line_naming_the_batch(tmp_path):
+    """What a worker raises for a bad-input failure of its batch (the task, run in this process)."""
+    sw = load_sweep(spec(tmp_path, 3))
+    with pytest.raises(SceneError) as err:
+        cluster.batch_task(sw.definition, sw.digest, 1, str(tmp_path / "bad"), "tpu")
+    msg = str(err.value)
+    assert msg.startswith("batch 1 (worker on ") and "\n" not in msg
+    assert msg.endswith("--device must be 'cpu' or 'cuda[:i]', got 'tpu'")
+    assert not batch_files(tmp_path / "bad")
 
 
 def test_local_workers_pin_one_gpu_each_or_use_the_cpu(monkeypatch):

@@ -21,11 +21,11 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import os
 import socket
 import sys
 import time
-import tomllib
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 from functools import cached_property
@@ -34,11 +34,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
+from . import __version__, validate
 from .api import noise_seeds, run_params, simulate_kwargs
 from .engine import simulate
 from .scene import Scene, SceneError, noise, scene_from_dict
 
+MAX_AXIS, MAX_POINTS = validate.MAX_AXIS, validate.MAX_POINTS
 AXES = {"bu": "bu", "a": "a", "c": "clamp", "gamma": "gamma", "t_final": "t_final"}
 
 
@@ -77,14 +78,23 @@ class Sweep:
 
 
 def _axis(name: str, spec) -> np.ndarray:
+    """Values of one axis: a non-empty list of finite numbers, or {log|lin = [lo, hi, n]} with finite
+    bounds (positive for log) and an integer count 1 <= n <= validate.MAX_AXIS (checked before the
+    values are generated)."""
     where = f"sweep.axes.{name}"
     if isinstance(spec, list):
-        vals = np.array(spec, dtype=float)
+        if not spec:
+            raise SceneError(f"{where}: needs at least one finite value")
+        if len(spec) > MAX_AXIS:
+            raise SceneError(f"{where}: {len(spec)} values; at most {MAX_AXIS} per axis")
+        vals = np.array([validate.number(f"{where}[{i}]", v) for i, v in enumerate(spec)], dtype=float)
     elif isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in ("log", "lin"):
         kind, args = next(iter(spec.items()))
-        if not (isinstance(args, list) and len(args) == 3 and float(args[2]).is_integer() and args[2] >= 1):
-            raise SceneError(f"{where}: {{{kind} = [lo, hi, n]}} needs two numbers and a count")
-        lo, hi, n = float(args[0]), float(args[1]), int(args[2])
+        if not (isinstance(args, list) and len(args) == 3):
+            raise SceneError(f"{where}: {{{kind} = [lo, hi, n]}} needs two numbers and a count, got {args!r}")
+        lo = validate.number(f"{where}.{kind}[0] (lo)", args[0])
+        hi = validate.number(f"{where}.{kind}[1] (hi)", args[1])
+        n = validate.number(f"{where}.{kind}[2] (count)", args[2], lo=1, hi=MAX_AXIS, integer=True)
         if kind == "log":
             if lo <= 0 or hi <= 0:
                 raise SceneError(f"{where}: log range needs positive bounds, got {lo}, {hi}")
@@ -92,13 +102,20 @@ def _axis(name: str, spec) -> np.ndarray:
         else:
             vals = np.linspace(lo, hi, n)
     else:
-        raise SceneError(f"{where}: give a list of values or {{log = [lo, hi, n]}} / {{lin = [lo, hi, n]}}")
+        raise SceneError(f"{where}: give a list of values or {{log = [lo, hi, n]}} / {{lin = [lo, hi, n]}}, "
+                         f"got {validate._short(spec)}")
     if vals.size == 0 or not np.all(np.isfinite(vals)):
         raise SceneError(f"{where}: needs at least one finite value")
     return vals
 
 
 def sweep_from_dict(d: dict) -> Sweep:
+    """Build and check a sweep: the scene tables (``scene_from_dict``), the [sweep] keys (integers
+    runs_per_point, batch_runs >= 1; whole floats accepted), the axes (``_axis``), the sizes (points
+    <= validate.MAX_POINTS, runs < 2**31, the merged records fit the host memory: checked before any
+    point is built), and every point as a valid scene."""
+    if not isinstance(d, dict):
+        raise SceneError("a sweep file must be a TOML table")
     d = dict(d)
     sw = d.pop("sweep", None)
     if not isinstance(sw, dict):
@@ -121,25 +138,49 @@ def sweep_from_dict(d: dict) -> Sweep:
     if "bu" in axes:
         d["drive"] = {**d["drive"], "bu": float(axes["bu"][0])}
     base = scene_from_dict(d)
-    rpp = sw.get("runs_per_point", base.runs)
-    bat = sw.get("batch_runs", 20000)
-    for key, v in (("runs_per_point", rpp), ("batch_runs", bat)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise SceneError(f"sweep.{key} must be a positive integer, got {v!r}")
+    rpp = validate.integer("sweep.runs_per_point", sw.get("runs_per_point", base.runs), lo=1)
+    bat = validate.integer("sweep.batch_runs", sw.get("batch_runs", 20000), lo=1)
     if base.initial_file is not None:
         raise SceneError("initial.file is not supported in sweeps (each point draws the scene's noise)")
+    n_points = math.prod(len(v) for v in axes.values())
+    if n_points > MAX_POINTS:
+        raise SceneError(f"sweep.axes: {n_points} points (the product of the axis lengths); at most {MAX_POINTS}")
+    if n_points * rpp > validate.MAX_INDEX:
+        raise SceneError(f"sweep.runs_per_point = {rpp}: {n_points} points x {rpp} runs = {n_points * rpp} runs; "
+                         f"at most {validate.MAX_INDEX}")
+    validate.check_memory(n_points * rpp, base.n_segments, base.output_times, 0,
+                          runs_key=f"sweep.runs_per_point ({n_points} points x {rpp} runs)")
+    validate.check_memory(min(bat, n_points * rpp), base.n_segments, base.output_times, base.n_steps,
+                          runs_key="sweep.batch_runs")
     sweep = Sweep(base, axes, rpp, bat, definition={"scene": {k: v for k, v in d.items()}, "sweep": sw})
     sweep.point_scenes              # every point must be a valid scene
     return sweep
 
 
 def load_sweep(path) -> Sweep:
-    path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{path}: not valid TOML: {e}") from None
-    return sweep_from_dict(d)
+    """Read and check a sweep file (``validate.read_toml``, ``sweep_from_dict``)."""
+    return sweep_from_dict(validate.read_toml(path, "sweep"))
+
+
+def preflight_sweep(sweep: Sweep, out_dir, *, device=None) -> dict:
+    """Before a sweep computes: ``out_dir`` is (or can be made) a writable folder, the disk has room
+    for the batch files and the merged store, the device name is valid and one batch fits the host
+    memory and one run the device.  Writes nothing.  Returns the estimates (runs, disk_bytes)."""
+    from .engine import memory_budget, pick_device
+
+    validate.output_dir(out_dir)
+    dev = pick_device(device)
+    runs = len(sweep.points) * sweep.runs_per_point
+    base = sweep.scene
+    validate.check_memory(min(sweep.batch_runs, runs), base.n_segments, base.output_times, base.n_steps,
+                          precision=base.precision, solver=base.solver, contact=base.contact is not None,
+                          device=dev, device_budget=memory_budget(dev), runs_key="sweep.batch_runs")
+    need = validate.sweep_bytes(runs, base.n_segments, base.output_times)
+    done = Path(out_dir) / "batches"
+    if done.is_dir():
+        need -= sum(f.stat().st_size for f in done.glob("batch_*.h5"))
+    validate.check_disk(out_dir, max(need, 0))
+    return {"runs": runs, "disk_bytes": validate.sweep_bytes(runs, base.n_segments, base.output_times)}
 
 
 def _batches(sweep: Sweep):
@@ -200,19 +241,27 @@ def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
 
 def _write_batch(f: Path, pi, ri, r, digest: str) -> Path:
     """One batch file: /point, /run (n,), /tau, /q (n, times, N+2), /forces (n, times, 4), /status,
-    /newton_max (n,), written to a temporary name unique to this process (two processes that
-    compute the same batch, a rerun after a presumed-dead worker, cannot mix their bytes), then
-    renamed to f."""
+    /newton_max (n,), each with its checksum, written to a temporary name unique to this process (two
+    processes that compute the same batch, a rerun after a presumed-dead worker, cannot mix their
+    bytes), fsynced and renamed to f (``store.durable_replace``)."""
+    from .store import add_checksums, durable_replace
+
     f.parent.mkdir(parents=True, exist_ok=True)
     tmp = f.with_name(f"{f.name}.{socket.gethostname()}-{os.getpid()}.partial")
-    with h5py.File(tmp, "w") as h:
-        h["point"], h["run"] = pi, ri
-        h["tau"] = r.tau
-        h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
-        h["newton_max"] = r.newton_max
-        h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
-                        "steps_total": r.info["steps_total"], "host": socket.gethostname(), "pid": os.getpid()})
-    os.replace(tmp, f)
+    try:
+        with h5py.File(tmp, "w") as h:
+            h["point"], h["run"] = pi, ri
+            h["tau"] = r.tau
+            h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
+            h["newton_max"] = r.newton_max
+            h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
+                            "steps_total": r.info["steps_total"], "host": socket.gethostname(),
+                            "pid": os.getpid()})
+            add_checksums(h)
+        durable_replace(tmp, f, "batch")
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return f
 
 
@@ -229,13 +278,20 @@ def run_batch(sweep: Sweep, b: int, out_dir, *, device: str | None = None) -> Pa
     return _write_batch(batch_path(out_dir, b), pi, ri, r, sweep.digest)
 
 
-def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.stderr) -> Path:
+def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) -> Path:
     """Run (or resume) a sweep into out_dir; returns the path of the assembled store.
 
-    Batches run one after another (``compute_batch``); a helper thread writes batch i while batch
-    i+1 runs (one write in flight).  ``cluster.run_sweep_distributed`` runs them on Dask workers."""
+    Checked first (``preflight_sweep``).  On resume every batch file already there is verified
+    (``store.verify``: it opens, and each dataset matches its checksum); a damaged one is reported by
+    name on ``stream``, removed and computed again; leftover temporary files are removed.  Batches
+    run one after another (``compute_batch``); a helper thread writes batch i while batch i+1 runs
+    (one write in flight).  ``cluster.run_sweep_distributed`` runs them on Dask workers."""
+    stream = sys.stderr if stream is None else stream
     out = Path(out_dir)
+    preflight_sweep(sweep, out, device=device)
     (out / "batches").mkdir(parents=True, exist_ok=True)
+    for stale in (out / "batches").glob("*.partial"):
+        stale.unlink(missing_ok=True)
     batches = list(_batches(sweep))
     fs = _sweep_plan(sweep)[0]
     total_runs = len(sweep.points) * sweep.runs_per_point
@@ -243,10 +299,7 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
     todo = []
     for b, pi, ri in batches:
         f = batch_path(out, b)
-        if f.exists():
-            with h5py.File(f, "r") as h:
-                if h.attrs.get("sweep_digest") != sweep.digest:
-                    raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
+        if f.exists() and _batch_ok(f, sweep, stream):
             done_runs += len(pi)
         else:
             todo.append((b, pi, ri, f))
@@ -271,8 +324,30 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.st
     return assemble(sweep, out, fs)
 
 
+def _batch_ok(f: Path, sweep: Sweep, stream) -> bool:
+    """A batch file already on disk: True when it is sound and of this sweep; a damaged one (cannot be
+    opened, a dataset fails its checksum) is reported by name, removed, and False returned; one of
+    another sweep definition is refused (SceneError)."""
+    from .store import verify
+
+    damage = verify(f, require=False)          # files of earlier versions have no checksums
+    if damage is None:
+        with h5py.File(f, "r") as h:
+            missing = [k for k in ("point", "run", "q", "forces", "status", "newton_max") if k not in h]
+            if not missing and h.attrs.get("sweep_digest") != sweep.digest:
+                raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
+        damage = f"no /{', /'.join(missing)}" if missing else None
+    if damage is None:
+        return True
+    stream.write(f"  {f}: damaged ({damage}); computing it again\n")
+    stream.flush()
+    f.unlink()
+    return False
+
+
 def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
-    """Merge the batch files into DIR/sweep.h5 (written to a temporary name, then renamed)."""
+    """Merge the batch files into DIR/sweep.h5 (written to a temporary name, checksummed per dataset,
+    fsynced and renamed)."""
     import warp as wp
 
     from .engine import STATUS_MESSAGES
@@ -313,8 +388,10 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                         "warp_filament_version": __version__, "warp_version": wp.config.version,
                         "devices": json.dumps(sorted(devices)), "first_step": first_step,
                         "runs_per_point": R})
-    os.replace(tmp, final)
-    return final
+        from .store import add_checksums
+        add_checksums(h)
+    from .store import durable_replace
+    return durable_replace(tmp, final, "assemble")
 
 
 def _classify_into(h, q, status):
