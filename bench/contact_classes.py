@@ -6,7 +6,8 @@
 The same initial states (the paper's noise, seed 0, a = 0, C = 0, N = 30, t_final = 0.9 / Bu) are run
 twice with the dense solver, without and with ``[contact]`` at its defaults (range h / 2, strength 1),
 all Bu in one batch.  Each run is classified by ``classify`` (flip / loop / knot / unsettled; a run
-flagged by the engine is unsettled); the table gives counts with 95 % Wilson intervals, the runs
+flagged by the engine is unsettled; with contact, the contact-aware class: a crossing-free shape
+wrapped round by 3 pi / 2 that touches itself is a loop, and 'crossings_only' gives the plain classes); the table gives counts with 95 % Wilson intervals, the runs
 flagged per status code, and the mean number of crossings among interior segments at the end
 (zero whenever contact is on and the run finished: the end links ride on the drive guides and may
 cross, which is how the ends pass each other).
@@ -48,7 +49,7 @@ def main():
         r = simulate(thb, np.zeros((len(bu), 2)), bu, 0.0, 0.0, 0.5, 0.9 / bu, steps=args.steps, n_times=51,
                      solver="dense", contact=ct, device=args.device)
         wall = time.perf_counter() - t0
-        cls, feat = classify(r.t, r.q, r.status)
+        cls, feat = classify(r.t, r.q, r.status, contact_range=None if ct is None else ct[0])
         inner = self_crossings(nodes(np.nan_to_num(r.q[:, -1]))[:, 1:n, :])
         for j, b in enumerate(args.bu):
             sl = slice(j * args.runs, (j + 1) * args.runs)
@@ -58,6 +59,9 @@ def main():
                    "interior_crossings_mean": float(np.mean(inner[sl][r.status[sl] == 0])) if np.any(r.status[sl] == 0)
                    else None,
                    "batch_wall_s": wall}
+            if ct is not None:                   # crossings-only classes of the same runs, for comparison
+                plain = class_frequencies(classify(r.t, r.q, r.status)[0][sl])
+                row["crossings_only"] = {name: int(plain.counts[code]) for code, name in enumerate(CLASS_NAMES)}
             for code, name in enumerate(CLASS_NAMES):
                 row[name] = {"count": int(freq.counts[code]), "fraction": float(freq.fractions[code]),
                              "low": float(freq.low[code]), "high": float(freq.high[code])}

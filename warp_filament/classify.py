@@ -37,6 +37,13 @@ u = |theta_N - theta_1| / sum_j |alpha_j| (net over total turning: 1 for one-sig
     11 records, S-shapes at Bu = 3e3..1e4 that untangled between tau = 0.9 and 1 are unsettled,
     with 101 records they are knots.
 
+Contact-aware class (``classify(..., contact_range=r)``, for runs with steric contact, whose loops
+cannot close by a crossing): a crossing-free, one-signed shape whose tangent has turned by at least
+WRAP_TURNING = 3 pi / 2 and that touches itself (at least one steric pair, interior node against
+interior segment more than one link away, closer than the contact range r: feature 'touching') is
+a loop closed by contact, not a flip; the other rules are unchanged.  Run and sweep stores of
+scenes with contact are classified so.
+
 ``fourier_class`` (the paper's Fourier criterion): thresholds on the final a_1 = |theta_N - theta_1|
 (``fourier.dft_amplitudes(q)[..., 0]``) alone, see its docstring.
 """
@@ -52,6 +59,7 @@ CLASS_NAMES = tuple(sorted(CLASS_CODES, key=CLASS_CODES.get))
 
 SETTLE_TOL = 3.0      # node speed relative to x_1, in units of the imposed end speed (module docstring)
 U_RATIO = 0.5         # |net turning| / total |turning| above which a crossing-free shape is a U (flip)
+WRAP_TURNING = 1.5 * np.pi   # |theta_N - theta_1| from which a touching shape is wrapped round (contact loop)
 MOVE_TOL = 1e-12      # node displacement (L) below which nothing moved (round-off of the records)
 TOUCH_TOL = 1e-12     # |orientation| (length^2) at or below which a point counts as on a line
 
@@ -104,6 +112,21 @@ def _turning(q: np.ndarray):
     with np.errstate(invalid="ignore", divide="ignore"):
         ratio = np.where(abs_turning > 0, np.abs(turning) / abs_turning, 1.0)
     return turning, abs_turning, ratio
+
+
+def touching_pairs(xy: np.ndarray, reach: float) -> np.ndarray:
+    """Number of steric pairs closer than ``reach`` (L) in each polyline xy (..., N+1, 2): interior
+    node p and interior segment i more than one link away, the pairs the contact effect acts on
+    (``reference.contact_pairs``), with the node-to-segment distance."""
+    from .reference import contact_pairs
+
+    xy = np.asarray(xy, dtype=np.float64)
+    p, i = contact_pairs(xy.shape[-2] - 1)
+    a, b, x = xy[..., i, :], xy[..., i + 1, :], xy[..., p, :]
+    seg, w = b - a, x - a
+    s = np.clip(np.sum(w * seg, axis=-1) / np.maximum(np.sum(seg * seg, axis=-1), 1e-300), 0.0, 1.0)
+    d = np.linalg.norm(w - s[..., None] * seg, axis=-1)
+    return np.sum(d < reach, axis=-1)
 
 
 def features(q: np.ndarray, xy: np.ndarray | None = None) -> dict:
@@ -195,8 +218,8 @@ def _shape_class(crossings: np.ndarray, ratio: np.ndarray, u_ratio: float) -> np
 
 
 def classify(t: np.ndarray, q: np.ndarray, status: np.ndarray | None = None, *,
-             settle_tol: float = SETTLE_TOL, u_ratio: float = U_RATIO, settle_body: bool = True
-             ) -> tuple[np.ndarray, dict]:
+             settle_tol: float = SETTLE_TOL, u_ratio: float = U_RATIO, settle_body: bool = True,
+             contact_range: float | None = None) -> tuple[np.ndarray, dict]:
     """Classify the final shape of each run of an ensemble (rule, thresholds and codes: module
     docstring).
 
@@ -230,6 +253,12 @@ def classify(t: np.ndarray, q: np.ndarray, status: np.ndarray | None = None, *,
 
     cls = _shape_class(feat["crossings"], feat["u_ratio"], u_ratio)
     cls_prev = _shape_class(prev["crossings"], prev["u_ratio"], u_ratio)
+    if contact_range is not None:              # contact-aware: a loop closed by contact, not a crossing
+        feat["touching"] = touching_pairs(x[:, 1], contact_range)
+        wrapped = (feat["touching"] > 0) & (np.abs(feat["turning"]) >= WRAP_TURNING)
+        prev_wrapped = (touching_pairs(x[:, 0], contact_range) > 0) & (np.abs(_turning(qf[:, -2])[0]) >= WRAP_TURNING)
+        cls = np.where((cls == CLASS_CODES["flip"]) & wrapped, CLASS_CODES["loop"], cls)
+        cls_prev = np.where((cls_prev == CLASS_CODES["flip"]) & prev_wrapped, CLASS_CODES["loop"], cls_prev)
     unsettled = ((status != 0) | ~finite | (prev["crossings"] != feat["crossings"]) | (cls_prev != cls)
                  | ~(ratio <= settle_tol))
     cls = np.where(unsettled, CLASS_CODES["unsettled"], cls).astype(np.int64)
@@ -238,6 +267,8 @@ def classify(t: np.ndarray, q: np.ndarray, status: np.ndarray | None = None, *,
             feat[key] = np.where(finite, val, np.nan)
     feat["crossings"] = np.where(finite, feat["crossings"], -1)
     feat["crossings_prev"] = np.where(finite, feat["crossings_prev"], -1)
+    if "touching" in feat:
+        feat["touching"] = np.where(finite, feat["touching"], -1)
     return cls, feat
 
 

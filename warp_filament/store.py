@@ -155,19 +155,22 @@ def _write(tmp, scene, result, initial_q, wp, STATUS_MESSAGES):
             "steps_total": result.info["steps_total"], "wall_s": result.wall_s,
         })
         f["grid"] = result.grid
-        write_classes(f, result.tau, result.q, result.status)
+        write_classes(f, result.tau, result.q, result.status,
+                      contact_range=None if scene.contact is None else scene.contact[0])
         add_checksums(f)
 
 
-def write_classes(h, tau, q, status) -> None:
+def write_classes(h, tau, q, status, contact_range: float | None = None) -> None:
     """/class (...) final-shape codes (attribute 'codes': flip 0, loop 1, knot 2, unsettled 3) and
     /features/* (``classify.classify``) into the open HDF5 file or group ``h``, for the records
-    q (..., n_times, N+2) with status (...) of a run store (runs,) or a sweep store (points, runs)."""
+    q (..., n_times, N+2) with status (...) of a run store (runs,) or a sweep store (points, runs);
+    contact_range: the steric range of a scene with contact (the contact-aware class), else None."""
     from .classify import CLASS_CODES, classify
 
     q = np.asarray(q)
     lead = q.shape[:-2]
-    cls, feats = classify(tau, q.reshape(-1, *q.shape[-2:]), np.asarray(status).reshape(-1))
+    cls, feats = classify(tau, q.reshape(-1, *q.shape[-2:]), np.asarray(status).reshape(-1),
+                          contact_range=contact_range)
     h["class"] = np.asarray(cls).reshape(lead)
     h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
     for k, v in feats.items():

@@ -383,7 +383,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         h["tau"] = tau
         h["q"], h["forces"], h["status"], h["newton_max"] = q, forces, status, newton
         h["status"].attrs["codes"] = json.dumps(STATUS_MESSAGES)
-        _classify_into(h, q, status)
+        _classify_into(h, q, status, sweep.scene.contact)
         h.attrs.update({"sweep_digest": sweep.digest, "definition": json.dumps(sweep.definition, default=str),
                         "warp_filament_version": __version__, "warp_version": wp.config.version,
                         "devices": json.dumps(sorted(devices)), "first_step": first_step,
@@ -394,8 +394,9 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     return durable_replace(tmp, final, "assemble")
 
 
-def _classify_into(h, q, status):
-    """/class (P, R) codes and /features/* (``store.write_classes``)."""
+def _classify_into(h, q, status, contact=None):
+    """/class (P, R) codes and /features/* (``store.write_classes``; contact: the scene's (range,
+    strength) or None)."""
     from .store import write_classes
 
-    write_classes(h, np.asarray(h["tau"][()]), q, status)
+    write_classes(h, np.asarray(h["tau"][()]), q, status, contact_range=None if contact is None else contact[0])

@@ -1,4 +1,5 @@
-"""The body-frame settle measure on constructed shapes: rigid motion is settled, deformation is not."""
+"""The body-frame settle measure and the contact-aware class on constructed shapes: rigid motion is
+settled, deformation is not; a loop closed by contact is a loop."""
 import numpy as np
 
 from warp_filament.classify import CLASS_CODES, classify, settle_ratio
@@ -54,3 +55,30 @@ def test_body_frame_ratio_never_exceeds_the_x1_ratio():
     rng = np.random.default_rng(3)
     q = rng.normal(0.0, 0.3, (50, 2, 12))
     assert np.all(settle_ratio(q, body=True) <= settle_ratio(q, body=False) + 1e-15)
+
+
+def ring_closed_by_contact(n=30, tail=8):
+    """q (N+2,) of a tail along +x, a regular polygon turning by 2 pi (back onto the tail's end
+    node, touching it) and a tail going on along +x: a loop closed by contact, without a crossing."""
+    ring = n - 2 * tail                                 # segments of the polygon
+    alpha = np.zeros(n - 1)                             # joints 2..N: ring joints turn 2 pi / ring each
+    alpha[tail - 1:tail - 1 + ring] = 2.0 * np.pi / ring
+    return np.concatenate([[0.0, 0.0, 0.0], alpha])
+
+
+def test_contact_aware_class_sees_a_loop_closed_by_contact():
+    from warp_filament.classify import touching_pairs
+    from warp_filament.diagnostics import nodes
+
+    q = ring_closed_by_contact()
+    rec = np.stack([q, q])[None]
+    tau = np.array([0.98, 1.0])
+    x = nodes(q)
+    assert touching_pairs(x, 0.5 / 30) > 0
+    plain, feat = classify(tau, rec)
+    assert feat["crossings"][0] == 0 and plain[0] == CLASS_CODES["flip"]       # crossings cannot see it
+    aware, feat = classify(tau, rec, contact_range=0.5 / 30)
+    assert aware[0] == CLASS_CODES["loop"] and feat["touching"][0] > 0
+    # an open arch touches nothing and stays a flip
+    arch = np.stack([arch_state(turn=np.pi)] * 2)[None]
+    assert classify(tau, arch, contact_range=0.5 / 30)[0][0] == CLASS_CODES["flip"]
