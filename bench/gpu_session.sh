@@ -37,6 +37,19 @@ for part in $PARTS; do
     fig6r) s=$(date +%s); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_right.toml --out /tmp/fig6r --device cuda 2>&1 | tail -2
           echo "fig6r wall $(( $(date +%s) - s )) s"
           [ -f /tmp/fig6r/sweep.h5 ] && python3 -m warp_filament.cli plot regions /tmp/fig6r/sweep.h5 --out "$OUT/fig6_right_regions.png" && python3 bench/phase_summary.py /tmp/fig6r/sweep.h5 --json "$OUT/fig6r_summary.json" > /dev/null ;;
+    # the paper's whole Fig. 6, each panel timed from process start to the merged store with classes
+    fig6both) for f in paper_fig6_left paper_fig6_right_full; do
+          s=$(date +%s.%N); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/$f.toml --out /tmp/$f --device cuda 2>&1 | tail -2
+          echo "$f wall $(python3 -c "print(round($(date +%s.%N) - $s, 1))") s"
+          [ -f /tmp/$f/sweep.h5 ] && python3 bench/phase_summary.py /tmp/$f/sweep.h5 --json "$OUT/${f}_summary.json" > /dev/null
+          rm -rf /tmp/$f/batches
+        done ;;
+    published) s=$(date +%s); timeout 300 python3 -m warp_filament.cli sweep sweeps/paper_fig6_left_published.toml --out /tmp/fig6p --device cuda 2>&1 | tail -1
+          echo "published wall $(( $(date +%s) - s )) s"
+          [ -f /tmp/fig6p/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6p/sweep.h5 --json "$OUT/fig6_published_summary.json" --png "$OUT/fig6_published.png" | head -45 ;;
+    contact6) s=$(date +%s); timeout ${CONTACT_LIMIT:-400} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left_contact.toml --out /tmp/fig6c --device cuda 2>&1 | tail -1
+          echo "contact6 wall $(( $(date +%s) - s )) s"
+          [ -f /tmp/fig6c/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6c/sweep.h5 --json "$OUT/fig6_contact_summary.json" --png "$OUT/fig6_contact.png" | head -45 ;;
   esac
 done
 echo "=== done $(date +%T)"
