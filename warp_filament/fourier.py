@@ -53,7 +53,9 @@ def sine_amplitudes(q: np.ndarray, kmax: int = 20) -> np.ndarray:
     s = np.arange(1, n) / n                                   # s_j = (j-1) h, j = 2..N
     k = np.arange(1, int(kmax) + 1)
     basis = np.sin(np.pi * k[:, None] * s[None, :])           # (kmax, N-1)
-    return 2.0 * al @ basis.T
+    # einsum's own loops, not BLAS: each row's sums do not depend on how many rows are passed, so a
+    # run's features are the same whichever batch it is classified in
+    return 2.0 * np.einsum("...j,kj->...k", al, basis)
 
 
 def peak_times(t: np.ndarray, amp: np.ndarray, t_max: float | None = None) -> np.ndarray:

@@ -72,8 +72,22 @@ def durable_replace(tmp, final, fault: str = "store") -> Path:
     return final
 
 
+CHECKSUM_BLOCK = 32 << 20      # bytes of a dataset read at a time to checksum it
+
+
 def checksum(data) -> str:
-    """sha256 of a dataset's content: dtype, shape and bytes (strings: their UTF-8 bytes)."""
+    """sha256 of a dataset's content: dtype, shape and bytes (strings: their UTF-8 bytes).  data: an
+    array, or an h5py dataset, read block by block along its first axis (bounded memory; the same
+    digest as the whole array's)."""
+    if isinstance(data, h5py.Dataset):
+        if data.ndim >= 1 and data.size and data.dtype.kind in "biuf":
+            h = hashlib.sha256(f"{data.dtype.str}{data.shape}".encode())
+            row = data.dtype.itemsize * int(np.prod(data.shape[1:]))
+            step = max(1, CHECKSUM_BLOCK // max(1, row))
+            for i in range(0, data.shape[0], step):
+                h.update(np.ascontiguousarray(data[i:i + step]).tobytes())
+            return h.hexdigest()
+        data = data[()]
     arr = np.asarray(data)
     h = hashlib.sha256(f"{arr.dtype.str if arr.dtype != object else 'str'}{arr.shape}".encode())
     if arr.dtype == object or arr.dtype.kind in "SU":
@@ -88,7 +102,7 @@ def add_checksums(f) -> None:
     """Attach a ``sha256`` attribute to every dataset of the open h5py file ``f``."""
     def visit(name, obj):
         if isinstance(obj, h5py.Dataset):
-            obj.attrs["sha256"] = checksum(obj[()])
+            obj.attrs["sha256"] = checksum(obj)
     f.visititems(visit)
     f.attrs["checksums"] = "sha256 of each dataset's content in its 'sha256' attribute"
 
@@ -106,7 +120,7 @@ def verify(path, require=True) -> str | None:
                     if want is None:
                         if require:
                             bad.append(f"/{name} has no checksum")
-                    elif checksum(obj[()]) != (want.decode() if isinstance(want, bytes) else want):
+                    elif checksum(obj) != (want.decode() if isinstance(want, bytes) else want):
                         bad.append(f"/{name} fails its checksum")
             f.visititems(visit)
     except Exception as e:       # truncated, not HDF5, unreadable chunk: damaged either way

@@ -345,34 +345,30 @@ def _batch_ok(f: Path, sweep: Sweep, stream) -> bool:
     return False
 
 
+CHUNK_BYTES = 4 << 20      # target size of one HDF5 chunk of the merged store's record datasets
+
+
 def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
-    """Merge the batch files into DIR/sweep.h5 (written to a temporary name, checksummed per dataset,
-    fsynced and renamed)."""
+    """Merge the batch files into DIR/sweep.h5, streamed: batch by batch into chunked datasets
+    (/q (P, R, n_times, N+2), /forces (P, R, n_times, 4), /status, /newton_max, /class and
+    /features/* (P, R)), each batch classified on its own (``store.write_classes`` rules), so that
+    the client holds one batch at a time whatever the sweep's size.  Written to a temporary name,
+    checksummed per dataset (block by block), fsynced and renamed."""
     import warp as wp
 
+    from .classify import CLASS_CODES, classify
     from .engine import STATUS_MESSAGES
+    from .store import add_checksums, durable_replace
 
     pts = sweep.points
     P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
     uniform = np.linspace(0.0, 1.0, sweep.scene.output_times)     # output.times records, stored as these
-    with h5py.File(out / "batches" / "batch_00000.h5", "r") as h:  # grid times of every record (log ones too)
+    with h5py.File(batch_path(out, 0), "r") as h:                  # grid times of every record (log ones too)
         tau = h["tau"][()] if "tau" in h else uniform.copy()
     tau[np.searchsorted(tau, uniform - 1e-12)] = uniform
     nt = len(tau)
-    q = np.full((P, R, nt, n + 2), np.nan)
-    forces = np.full((P, R, nt, 4), np.nan)
-    status = np.full((P, R), -1, dtype=np.int32)
-    newton = np.zeros((P, R), dtype=np.int32)
+    contact = sweep.scene.contact
     devices = set()
-    for b, _, _ in _batches(sweep):
-        with h5py.File(out / "batches" / f"batch_{b:05d}.h5", "r") as h:
-            if h["q"].shape[1] != nt:
-                raise SceneError(f"batch {b} has {h['q'].shape[1]} records, batch 0 has {nt}: batch files "
-                                 "of different versions; use another --out")
-            pi, ri = h["point"][()], h["run"][()]
-            q[pi, ri], forces[pi, ri], status[pi, ri] = h["q"][()], h["forces"][()], h["status"][()]
-            newton[pi, ri] = h["newton_max"][()]
-            devices.add(str(h.attrs["device"]))
     final = out / "sweep.h5"
     tmp = out / "sweep.h5.partial"
     with h5py.File(tmp, "w") as h:
@@ -381,22 +377,40 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         for k, v in sweep.axes.items():
             h[f"axes/{k}"] = v
         h["tau"] = tau
-        h["q"], h["forces"], h["status"], h["newton_max"] = q, forces, status, newton
-        h["status"].attrs["codes"] = json.dumps(STATUS_MESSAGES)
-        _classify_into(h, q, status, sweep.scene.contact)
+
+        def records(name, width):
+            per_run = nt * width * 8
+            rows = int(min(R, max(1, CHUNK_BYTES // per_run)))
+            return h.create_dataset(name, (P, R, nt, width), dtype=np.float64, chunks=(1, rows, nt, width),
+                                    fillvalue=np.nan, compression="gzip", compression_opts=1, shuffle=True)
+        dq, df = records("q", n + 2), records("forces", 4)
+        ds = h.create_dataset("status", (P, R), dtype=np.int32, fillvalue=-1)
+        dn = h.create_dataset("newton_max", (P, R), dtype=np.int32, fillvalue=0)
+        per_run = {}                                                 # class and features, (P, R) each
+        for b, _, _ in _batches(sweep):
+            with h5py.File(batch_path(out, b), "r") as hb:
+                if hb["q"].shape[1] != nt:
+                    raise SceneError(f"batch {b} has {hb['q'].shape[1]} records, batch 0 has {nt}: batch "
+                                     "files of different versions; use another --out")
+                pi, ri = hb["point"][()], hb["run"][()]
+                q, fo, st, nw = hb["q"][()], hb["forces"][()], hb["status"][()], hb["newton_max"][()]
+                devices.add(str(hb.attrs["device"]))
+            cls, feats = classify(tau, q, st, contact_range=None if contact is None else contact[0])
+            feats = {"class": cls, **{f"features/{k}": v for k, v in feats.items()}}
+            for key, v in feats.items():
+                if key not in per_run:
+                    per_run[key] = h.create_dataset(key, (P, R), dtype=np.asarray(v).dtype)
+            for p in np.unique(pi):                  # a batch is a contiguous range of (point, run)
+                sel = np.nonzero(pi == p)[0]
+                r0, r1 = int(ri[sel[0]]), int(ri[sel[-1]]) + 1
+                dq[p, r0:r1], df[p, r0:r1], ds[p, r0:r1], dn[p, r0:r1] = q[sel], fo[sel], st[sel], nw[sel]
+                for key, v in feats.items():
+                    per_run[key][p, r0:r1] = np.asarray(v)[sel]
+        ds.attrs["codes"] = json.dumps(STATUS_MESSAGES)
+        h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
         h.attrs.update({"sweep_digest": sweep.digest, "definition": json.dumps(sweep.definition, default=str),
                         "warp_filament_version": __version__, "warp_version": wp.config.version,
                         "devices": json.dumps(sorted(devices)), "first_step": first_step,
                         "runs_per_point": R})
-        from .store import add_checksums
         add_checksums(h)
-    from .store import durable_replace
     return durable_replace(tmp, final, "assemble")
-
-
-def _classify_into(h, q, status, contact=None):
-    """/class (P, R) codes and /features/* (``store.write_classes``; contact: the scene's (range,
-    strength) or None)."""
-    from .store import write_classes
-
-    write_classes(h, np.asarray(h["tau"][()]), q, status, contact_range=None if contact is None else contact[0])

@@ -1,0 +1,58 @@
+"""The merged sweep store is streamed: the client's peak memory does not grow with the sweep."""
+import tracemalloc
+from types import SimpleNamespace
+
+import h5py
+import numpy as np
+
+from warp_filament.store import verify
+from warp_filament.sweep import _batches, _write_batch, assemble, batch_path, sweep_from_dict
+
+
+def synthetic_sweep(out, runs_per_point, batch=500, n=8, times=3, points=4):
+    """A sweep and its batch files of random records (no engine run): the merge step alone."""
+    sw = sweep_from_dict({"filament": {"n_segments": n}, "output": {"times": times},
+                          "sweep": {"runs_per_point": runs_per_point, "batch_runs": batch,
+                                    "axes": {"bu": {"log": [1.0, 100.0, points]}}}})
+    rng = np.random.default_rng(runs_per_point)
+    for b, pi, ri in _batches(sw):
+        m = len(pi)
+        r = SimpleNamespace(tau=np.linspace(0.0, 1.0, times), q=rng.normal(0.0, 0.3, (m, times, n + 2)),
+                            forces=rng.normal(size=(m, times, 4)), status=np.zeros(m, dtype=np.int32),
+                            newton_max=np.full(m, 3, dtype=np.int32), device="cpu", wall_s=0.0,
+                            info={"steps_total": 1})
+        _write_batch(batch_path(out, b), pi, ri, r, sw.digest)
+    return sw
+
+
+def peak_of_assembly(sw, out):
+    tracemalloc.start()
+    path = assemble(sw, out, 1e-18)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    return path, peak
+
+
+def test_merged_store_memory_is_bounded_while_the_sweep_grows_tenfold(tmp_path, monkeypatch):
+    from warp_filament import store
+
+    monkeypatch.setattr(store, "CHECKSUM_BLOCK", 1 << 16)   # 64 kB read at a time (default 32 MB)
+    small, big = tmp_path / "small", tmp_path / "big"
+    sw1 = synthetic_sweep(small, 250)                       # 1000 runs, 2 batches
+    sw10 = synthetic_sweep(big, 2500)                       # 10 000 runs, 20 batches
+    path1, peak1 = peak_of_assembly(sw1, small)
+    path10, peak10 = peak_of_assembly(sw10, big)
+    records10 = 10_000 * 3 * (8 + 2 + 4) * 8                # bytes of /q and /forces of the big sweep
+    assert peak10 < 1.5 * peak1, (peak1, peak10)            # one batch at a time, not the sweep
+    print(f"assembly peaks: {peak1 / 1e6:.2f} MB (1000 runs), {peak10 / 1e6:.2f} MB (10 000 runs)")
+    assert peak10 < 0.5 * records10, (peak10, records10)
+    for path, sw, out in ((path1, sw1, small), (path10, sw10, big)):
+        assert verify(path) is None
+        with h5py.File(path) as h:                          # every batch landed where it belongs
+            q, cls = h["q"], h["class"][()]
+            assert q.chunks is not None and q.shape == (4, sw.runs_per_point, 3, 10)
+            assert np.all(h["status"][()] == 0) and np.all(cls >= 0)
+            for b, pi, ri in _batches(sw):
+                with h5py.File(batch_path(out, b)) as hb:
+                    np.testing.assert_array_equal(q[pi[0], ri[0]], hb["q"][0])
+                    np.testing.assert_array_equal(q[pi[-1], ri[-1]], hb["q"][-1])
