@@ -91,3 +91,14 @@ def test_plot_cli_rejects_wrong_store(stores, tmp_path):
     p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "plot", "fourier", str(sweep_store),
                         "--out", str(tmp_path / "x.png")], capture_output=True, text=True)
     assert p.returncode == 2 and "sweep store" in p.stderr
+
+
+def test_plots_leave_the_backend_and_pyplot_alone(stores, tmp_path):
+    """A notebook user's backend is not switched and pyplot is not imported by a plot."""
+    code = ("import sys, matplotlib; matplotlib.use('pdf'); from warp_filament.plots import plot; "
+            f"plot('shapes', {str(stores[0])!r}, {str(tmp_path / 'x.png')!r}); "
+            "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split()[-2:] == ["pdf", "False"], p.stdout
+    assert (tmp_path / "x.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

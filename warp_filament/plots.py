@@ -1,4 +1,5 @@
-"""Figures from stores (matplotlib, Agg backend): the paper's panels.
+"""Figures from stores (matplotlib ``Figure`` objects, saved as PNG; pyplot and the backend are left
+alone): the paper's panels.
 
 Run stores (``warp-filament run``): ``shapes`` (snapshots), ``fourier`` (the (a_1, a_2) paper
 amplitudes along each run), ``fourier3d`` (a_1, a_2, a_3), ``modes`` (heatmaps of |b_k| over
@@ -23,11 +24,36 @@ KINDS = ("shapes", "fourier", "fourier3d", "modes", "forces", "peaks", "classes"
          "noisemap")
 
 
+class _Figures:
+    """The few pyplot calls these plots make, on matplotlib ``Figure`` objects: no pyplot, no global
+    figure state and no backend switch, so a notebook user's backend is left as it is."""
+
+    @staticmethod
+    def subplots(*args, figsize=None, **kw):
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=figsize)
+        return fig, fig.subplots(*args, **kw)
+
+    @staticmethod
+    def figure(figsize=None):
+        from matplotlib.figure import Figure
+
+        return Figure(figsize=figsize)
+
+    @staticmethod
+    def get_cmap(name):
+        import matplotlib
+
+        return matplotlib.colormaps[name]
+
+    @staticmethod
+    def close(fig):
+        """Nothing to release: a Figure not registered with pyplot is freed with its last reference."""
+
+
 def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
+    return _Figures
 
 
 def _run_store(path, point=None):
