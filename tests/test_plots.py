@@ -102,3 +102,11 @@ def test_plots_leave_the_backend_and_pyplot_alone(stores, tmp_path):
     assert p.returncode == 0, p.stderr
     assert p.stdout.split()[-2:] == ["pdf", "False"], p.stdout
     assert (tmp_path / "x.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_noisemap_cli_takes_the_map_file(stores, tmp_path):
+    path = noise_map_json(stores[1], tmp_path)
+    p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "plot", "noisemap", str(path),
+                        "--out", str(tmp_path / "m.png")], capture_output=True, text=True)
+    assert p.returncode == 0, p.stderr
+    assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

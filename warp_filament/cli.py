@@ -75,7 +75,7 @@ def _main(argv=None) -> int:
     g = sub.add_parser("plot", help="draw a figure from a run or sweep store")
     from .plots import KINDS
     g.add_argument("kind", choices=KINDS)
-    g.add_argument("store", help="HDF5 store written by run or sweep")
+    g.add_argument("store", help="HDF5 store written by run or sweep (noisemap: the JSON of bench/noise_map.py)")
     g.add_argument("--out", required=True, help="PNG file to write")
     g.add_argument("--point", type=int, default=None,
                    help="sweep store: draw the runs of this point (shapes: default one row per point)")
@@ -121,10 +121,13 @@ def _main(argv=None) -> int:
     if args.cmd == "rerun":
         return _rerun(args)
     if args.cmd == "plot":
-        from .plots import plot
-        from .validate import input_store, output_file
+        from .plots import JSON_KINDS, plot
+        from .validate import input_file, input_store, output_file
         try:
-            input_store(args.store, "store")
+            if args.kind in JSON_KINDS:
+                input_file(args.store, f"plot {args.kind}: map file")
+            else:
+                input_store(args.store, "store")
             output_file(args.out, overwrite=True)
             plot(args.kind, args.store, args.out, point=args.point)
         except _input_errors() as e:

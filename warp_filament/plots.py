@@ -22,6 +22,7 @@ from .fourier import dft_amplitudes, sine_amplitudes
 
 KINDS = ("shapes", "fourier", "fourier3d", "modes", "forces", "peaks", "classes", "regions", "forcemap",
          "noisemap")
+JSON_KINDS = ("noisemap",)      # plots of a JSON file of a bench script, not of a store
 
 
 class _Figures:
