@@ -257,7 +257,8 @@ def test_damaged_batch_is_named_and_recomputed(tmp_path):
     assert "batch_00001.h5: damaged" in log.getvalue() and "batch_00000" not in log.getvalue()
     assert store.verify(ref) is None and set(got) == set(want)
     for k in want:
-        assert np.array_equal(got[k], want[k], equal_nan=True), k
+        nan = np.asarray(want[k]).dtype.kind in "fc"
+        assert np.array_equal(got[k], want[k], equal_nan=nan), k
 
 
 def test_ctrl_c_stops_with_one_line(tmp_path):

@@ -14,7 +14,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [ensemble]   runs = 1
     [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
                  max_newton = 20, precision = "float64", solver = "chain"
-    [output]     times = 11, log_times = 0, forces = true
+    [output]     times = 11, log_times = 0, forces = true, keep = "all" (or "final")
 
 Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
 """
@@ -30,7 +30,7 @@ from .drive import PROTOCOLS
 from .schemes import SCHEMES
 
 
-from .validate import (ENDS, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, PRECISIONS, SOLVERS, SceneError, check_memory,
+from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, PRECISIONS, SOLVERS, SceneError, check_memory,
                        choice, effect_rules, flag, grid_rules, number, reach_rule, read_toml, record_count)
 
 
@@ -66,6 +66,7 @@ class Scene:
     output_times: int = 11
     output_log_times: int = 0             # extra records spaced in log time over the start
     output_forces: bool = True
+    output_keep: str = "all"              # "all" records, or "final": the last record (classes from all)
 
     def __post_init__(self):
         for name, value in validate(self).items():      # whole floats -> int, numpy scalars -> Python
@@ -115,7 +116,8 @@ TOML_KEYS = {
     "integrator": {"scheme": "scheme", "steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
                    "max_newton": "max_newton", "precision": "precision",
                    "solver": "solver"},
-    "output": {"times": "output_times", "log_times": "output_log_times", "forces": "output_forces"},
+    "output": {"times": "output_times", "log_times": "output_log_times", "forces": "output_forces",
+               "keep": "output_keep"},
 }
 FIELD_TO_KEY = {f: f"{tab}.{k}" for tab, keys in TOML_KEYS.items() for k, f in keys.items()}
 
@@ -217,6 +219,7 @@ def validate(s: Scene) -> dict:
     grid_rules(steps=steps, growth_m=m, first_step=first, n_times=times, log_times=log_times)
     put("max_newton", _num("max_newton", s.max_newton, lo=1, hi=1000, integer=True))
     flag("output.forces", s.output_forces)
+    choice("output.keep", s.output_keep, KEEP)
     if s.initial_file is not None and (not isinstance(s.initial_file, str) or not s.initial_file):
         raise SceneError(f"initial.file must be a path (a non-empty string), got {s.initial_file!r}")
     if s.initial_file is None and s.noise_variance == 0.0 and s.ends != "free":

@@ -148,12 +148,13 @@ def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
 
 
 def _write(tmp, scene, result, initial_q, wp, STATUS_MESSAGES):
+    keep = slice(None) if scene.output_keep == "all" else slice(-1, None)     # output.keep = "final"
     with h5py.File(tmp, "w") as f:
-        f["t"] = result.t[0]
-        f["tau"] = result.tau
-        f["q"] = result.q
+        f["t"] = result.t[0][keep]
+        f["tau"] = result.tau[keep]
+        f["q"] = result.q[:, keep]
         if scene.output_forces:
-            f["forces"] = result.forces
+            f["forces"] = result.forces[:, keep]
         st = f.create_dataset("status", data=result.status.astype(np.int32))
         st.attrs["codes"] = json.dumps(STATUS_MESSAGES)
         f["status_message"] = np.array([STATUS_MESSAGES.get(int(c), "unknown") for c in result.status],
@@ -169,9 +170,98 @@ def _write(tmp, scene, result, initial_q, wp, STATUS_MESSAGES):
             "steps_total": result.info["steps_total"], "wall_s": result.wall_s,
         })
         f["grid"] = result.grid
+        f.attrs["scene_json"] = json.dumps(scene.to_dict())
         write_classes(f, result.tau, result.q, result.status,
                       contact_range=None if scene.contact is None else scene.contact[0])
+        describe(f, ("run",), scene.n_segments)
         add_checksums(f)
+
+
+UNITS = {"t": "eta_perp L^4 / E_b", "tau": "t / t_final", "q": "L (x_1, y_1), rad (theta_1, alpha_j)",
+         "forces": "E_b / L^2", "initial_q": "L (x_1, y_1), rad (theta_1, alpha_j)", "grid": "t / t_final",
+         "status": "code (attribute codes)", "class": "code (attribute codes)", "newton_max": "iterations"}
+
+
+def describe(f, lead: tuple, n: int) -> None:
+    """Make a store self-describing: HDF5 dimension scales with labels on every record dataset and
+    a 'units' attribute (``UNITS``).  lead: the names of the leading dimensions, ("run",) for a run
+    store, ("point", "run") for a sweep store (whose /coords/<axis> (P,) are scales of "point"); the
+    record axis is "tau" (the /tau dataset), the last "component" (/component: x_1, y_1, theta_1,
+    alpha_2..alpha_N) or "force_component" (/force_component: f_0x, f_0y, f_Nx, f_Ny)."""
+    shape = f["q"].shape
+    scales = {}
+    for i, name in enumerate(lead):
+        if name not in f:
+            f[name] = np.arange(shape[i])
+        scales[name] = f[name]
+    if "component" not in f:
+        f["component"] = np.array(["x_1", "y_1", "theta_1"] + [f"alpha_{j}" for j in range(2, n + 1)],
+                                  dtype=h5py.string_dtype())
+        f["force_component"] = np.array(["f_0x", "f_0y", "f_Nx", "f_Ny"], dtype=h5py.string_dtype())
+    scales.update(tau=f["tau"], component=f["component"], force_component=f["force_component"])
+    for name, ds in scales.items():
+        ds.make_scale(name)
+
+    def attach(ds, names):
+        for i, name in enumerate(names):
+            ds.dims[i].label = name
+            ds.dims[i].attach_scale(scales[name])
+            if name == "point" and "coords" in f:
+                for c in f["coords"].values():
+                    ds.dims[i].attach_scale(c)
+    attach(f["q"], lead + ("tau", "component"))
+    if "forces" in f:
+        attach(f["forces"], lead + ("tau", "force_component"))
+    if "t" in f and f["t"].ndim == 1:
+        attach(f["t"], ("tau",))
+    for key in ("status", "newton_max", "class", "status_message"):
+        if key in f:
+            attach(f[key], lead)
+    if "initial_q" in f:
+        attach(f["initial_q"], lead + ("component",))
+    for ds in (f["features"].values() if "features" in f else ()):
+        attach(ds, lead)
+    for key, unit in UNITS.items():
+        if key in f:
+            f[key].attrs["units"] = unit
+
+
+def open_xarray(path):
+    """A run or sweep store as an ``xarray.Dataset`` (needs xarray: ``pip install xarray``), with the
+    dimensions and coordinates of its HDF5 dimension scales (``describe``): q (run, tau, component)
+    or (point, run, tau, component), forces, status, class, features/* as variables (named
+    'features/...'), the sweep axes as coordinates of point, units in each variable's attributes.
+    Reads everything into memory (numpy)."""
+    import xarray as xr
+
+    def text(v):
+        return np.array([x.decode() if isinstance(x, bytes) else x for x in v])
+
+    with h5py.File(path, "r") as f:
+        variables, coords = {}, {}
+
+        def visit(name, obj):
+            if not isinstance(obj, h5py.Dataset) or obj.ndim == 0:
+                return
+            labels = [d.label for d in obj.dims]
+            if obj.is_scale:
+                data = obj[()]
+                coords[name.split("/")[-1]] = (labels[0] or name.split("/")[-1],
+                                               text(data) if data.dtype.kind in "OS" else data)
+                return
+            if not all(labels):
+                return
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in obj.attrs.items()
+                     if k in ("units", "codes")}
+            variables[name] = (labels, obj[()], attrs)
+        f.visititems(visit)
+        for c in (f["coords"].values() if "coords" in f else ()):
+            coords[c.name.split("/")[-1]] = ("point", c[()])
+        ds = xr.Dataset({k: (d, v, a) for k, (d, v, a) in variables.items()},
+                        coords={k: v for k, v in coords.items()})
+        ds.attrs.update({k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
+                         if isinstance(v, (str, bytes, int, float))})
+    return ds
 
 
 def write_classes(h, tau, q, status, contact_range: float | None = None) -> None:

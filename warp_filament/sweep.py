@@ -352,13 +352,16 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     """Merge the batch files into DIR/sweep.h5, streamed: batch by batch into chunked datasets
     (/q (P, R, n_times, N+2), /forces (P, R, n_times, 4), /status, /newton_max, /class and
     /features/* (P, R)), each batch classified on its own (``store.write_classes`` rules), so that
-    the client holds one batch at a time whatever the sweep's size.  Written to a temporary name,
+    the client holds one batch at a time whatever the sweep's size.  output.keep = "final" keeps the
+    last record only (classes from all of them).  Self-describing (``store.describe``): dimension
+    scales point (with the sweep axes as /coords/<axis>), run, tau, component; units; the scene as
+    JSON in the 'scene_json' attribute.  Written to a temporary name,
     checksummed per dataset (block by block), fsynced and renamed."""
     import warp as wp
 
     from .classify import CLASS_CODES, classify
     from .engine import STATUS_MESSAGES
-    from .store import add_checksums, durable_replace
+    from .store import add_checksums, describe, durable_replace
 
     pts = sweep.points
     P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
@@ -366,7 +369,8 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     with h5py.File(batch_path(out, 0), "r") as h:                  # grid times of every record (log ones too)
         tau = h["tau"][()] if "tau" in h else uniform.copy()
     tau[np.searchsorted(tau, uniform - 1e-12)] = uniform
-    nt = len(tau)
+    keep = slice(None) if sweep.scene.output_keep == "all" else slice(-1, None)   # output.keep
+    nt = len(tau[keep])
     contact = sweep.scene.contact
     devices = set()
     final = out / "sweep.h5"
@@ -376,7 +380,9 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         h["points"].attrs["axes"] = json.dumps(sweep.names)
         for k, v in sweep.axes.items():
             h[f"axes/{k}"] = v
-        h["tau"] = tau
+        for j, k in enumerate(sweep.names):                          # each axis as a coordinate of point
+            h[f"coords/{k}"] = pts[:, j]
+        h["tau"] = tau[keep]
 
         def records(name, width):
             per_run = nt * width * 8
@@ -389,9 +395,9 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         per_run = {}                                                 # class and features, (P, R) each
         for b, _, _ in _batches(sweep):
             with h5py.File(batch_path(out, b), "r") as hb:
-                if hb["q"].shape[1] != nt:
-                    raise SceneError(f"batch {b} has {hb['q'].shape[1]} records, batch 0 has {nt}: batch "
-                                     "files of different versions; use another --out")
+                if hb["q"].shape[1] != len(tau):
+                    raise SceneError(f"batch {b} has {hb['q'].shape[1]} records, batch 0 has {len(tau)}: "
+                                     "batch files of different versions; use another --out")
                 pi, ri = hb["point"][()], hb["run"][()]
                 q, fo, st, nw = hb["q"][()], hb["forces"][()], hb["status"][()], hb["newton_max"][()]
                 devices.add(str(hb.attrs["device"]))
@@ -403,7 +409,8 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
             for p in np.unique(pi):                  # a batch is a contiguous range of (point, run)
                 sel = np.nonzero(pi == p)[0]
                 r0, r1 = int(ri[sel[0]]), int(ri[sel[-1]]) + 1
-                dq[p, r0:r1], df[p, r0:r1], ds[p, r0:r1], dn[p, r0:r1] = q[sel], fo[sel], st[sel], nw[sel]
+                dq[p, r0:r1], df[p, r0:r1] = q[sel][:, keep], fo[sel][:, keep]
+                ds[p, r0:r1], dn[p, r0:r1] = st[sel], nw[sel]
                 for key, v in feats.items():
                     per_run[key][p, r0:r1] = np.asarray(v)[sel]
         ds.attrs["codes"] = json.dumps(STATUS_MESSAGES)
@@ -411,6 +418,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         h.attrs.update({"sweep_digest": sweep.digest, "definition": json.dumps(sweep.definition, default=str),
                         "warp_filament_version": __version__, "warp_version": wp.config.version,
                         "devices": json.dumps(sorted(devices)), "first_step": first_step,
-                        "runs_per_point": R})
+                        "runs_per_point": R, "scene_json": json.dumps(sweep.scene.to_dict())})
+        describe(h, ("point", "run"), n)
         add_checksums(h)
     return durable_replace(tmp, final, "assemble")

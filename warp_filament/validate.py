@@ -44,6 +44,7 @@ SCHEME_NAMES = tuple(sorted(SCHEMES))
 PRECISIONS = ("float64", "float32")
 SOLVERS = ("chain", "dense")
 ENDS = ("driven", "free")
+KEEP = ("all", "final")          # output.keep: every record, or the last one only (classes from all)
 
 
 # ---------------------------------------------------------------- scalars
