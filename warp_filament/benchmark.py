@@ -75,8 +75,9 @@ def scratch_gib(runs, n, solver, precision):
 
 
 def main(argv=None):
-    p = argparse.ArgumentParser(prog="warp-filament bench", description=__doc__,
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    from .cli import _Parser          # one-line argument errors, exit 2
+
+    p = _Parser(prog="warp-filament bench", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--device", default=None)
     p.add_argument("--runs", type=int, nargs="+", default=[1000])
     p.add_argument("--n", type=int, nargs="+", default=[30])
@@ -88,6 +89,9 @@ def main(argv=None):
     p.add_argument("--max-gib", type=float, default=24.0)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
+    if args.json:                     # checked before the measurements, not after
+        from .validate import output_file
+        output_file(args.json, overwrite=True, what="--json")
     wp.config.quiet = True
     wp.init()
     dev = args.device or ("cuda" if wp.is_cuda_available() else "cpu")

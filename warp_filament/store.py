@@ -3,13 +3,23 @@
 Layout: /t (n_times) physical times, /tau (n_times) = t / t_final, /q (runs, n_times, N+2) in the
 order (x_1, y_1, theta_1, alpha_2..alpha_N), /forces (runs, n_times, 4) = (f_0x, f_0y, f_Nx, f_Ny),
 /status (runs,) int codes (attribute 'codes' maps them), /status_message (runs,) strings,
-/newton_max (runs,), /initial_q (runs, N+2), /scene attributes (every Scene field, None as "")
+/newton_max (runs,), /initial_q (runs, N+2), /class (runs,) final-shape codes and /features/*
+(runs,) as in sweep stores (``write_classes``), /scene attributes (every Scene field, None as "")
 and root attributes with the provenance (code and Warp versions, device, scheme, wall time).
+
+Durability (shared with the sweep's batch files and merged store): ``durable_replace`` fsyncs the
+temporary file, renames it and fsyncs the folder, so a store that has its final name is complete on
+disk; every dataset carries a ``sha256`` attribute (``add_checksums``) of its content, which
+``verify`` recomputes to tell a damaged or truncated file from a good one.  ``fault_point`` lets the
+fault-injection tests kill the process (SIGKILL) at a named point of a write (environment variable
+WARP_FILAMENT_FAULT = "name" or "name@k": the k-th time that point is reached).
 """
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+import signal
 from pathlib import Path
 
 import h5py
@@ -18,22 +28,133 @@ import numpy as np
 from . import __version__
 
 
+FAULT_ENV = "WARP_FILAMENT_FAULT"
+_fault_counts: dict = {}
+
+
+def fault_point(name: str) -> None:
+    """Kill this process with SIGKILL when WARP_FILAMENT_FAULT names this point (fault-injection tests;
+    "name@k": on its k-th passage).  Does nothing otherwise."""
+    want = os.environ.get(FAULT_ENV)
+    if not want:
+        return
+    point, _, k = want.partition("@")
+    if point != name:
+        return
+    _fault_counts[name] = _fault_counts.get(name, 0) + 1
+    if _fault_counts[name] >= (int(k) if k else 1):
+        os.kill(os.getpid(), signal.SIGKILL)
+
+
+def fsync_dir(folder) -> None:
+    """fsync a folder, so that a rename in it is on disk."""
+    try:
+        fd = os.open(folder, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def durable_replace(tmp, final, fault: str = "store") -> Path:
+    """fsync ``tmp``, rename it to ``final``, fsync the folder."""
+    tmp, final = Path(tmp), Path(final)
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    fault_point(f"{fault}:written")
+    os.replace(tmp, final)
+    fsync_dir(final.parent)
+    fault_point(f"{fault}:renamed")
+    return final
+
+
+CHECKSUM_BLOCK = 32 << 20      # bytes of a dataset read at a time to checksum it
+
+
+def checksum(data) -> str:
+    """sha256 of a dataset's content: dtype, shape and bytes (strings: their UTF-8 bytes).  data: an
+    array, or an h5py dataset, read block by block along its first axis (bounded memory; the same
+    digest as the whole array's)."""
+    if isinstance(data, h5py.Dataset):
+        if data.ndim >= 1 and data.size and data.dtype.kind in "biuf":
+            h = hashlib.sha256(f"{data.dtype.str}{data.shape}".encode())
+            row = data.dtype.itemsize * int(np.prod(data.shape[1:]))
+            step = max(1, CHECKSUM_BLOCK // max(1, row))
+            for i in range(0, data.shape[0], step):
+                h.update(np.ascontiguousarray(data[i:i + step]).tobytes())
+            return h.hexdigest()
+        data = data[()]
+    arr = np.asarray(data)
+    h = hashlib.sha256(f"{arr.dtype.str if arr.dtype != object else 'str'}{arr.shape}".encode())
+    if arr.dtype == object or arr.dtype.kind in "SU":
+        for x in arr.reshape(-1):
+            h.update((x if isinstance(x, bytes) else str(x).encode()) + b"\0")
+    else:
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def add_checksums(f) -> None:
+    """Attach a ``sha256`` attribute to every dataset of the open h5py file ``f``."""
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            obj.attrs["sha256"] = checksum(obj)
+    f.visititems(visit)
+    f.attrs["checksums"] = "sha256 of each dataset's content in its 'sha256' attribute"
+
+
+def verify(path, require=True) -> str | None:
+    """None when ``path`` opens as HDF5 and every dataset matches its ``sha256`` attribute, else a
+    one-line description of the damage.  require: a dataset without a checksum is damage too."""
+    try:
+        with h5py.File(path, "r") as f:
+            bad = []
+
+            def visit(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    want = obj.attrs.get("sha256")
+                    if want is None:
+                        if require:
+                            bad.append(f"/{name} has no checksum")
+                    elif checksum(obj) != (want.decode() if isinstance(want, bytes) else want):
+                        bad.append(f"/{name} fails its checksum")
+            f.visititems(visit)
+    except Exception as e:       # truncated, not HDF5, unreadable chunk: damaged either way
+        return f"cannot be read ({str(e).splitlines()[0] if str(e) else type(e).__name__})"
+    return "; ".join(bad) if bad else None
+
+
 def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
-    """Write the store atomically; refuses an existing path unless overwrite."""
+    """Write the store atomically and durably (``durable_replace``, a ``sha256`` per dataset); refuses
+    an existing path unless overwrite, a folder, or a missing parent folder (``validate.output_file``).
+    A failed write leaves no temporary file."""
     import warp as wp
 
     from .engine import STATUS_MESSAGES
+    from .validate import output_file
 
-    path = Path(path)
-    if path.exists() and not overwrite:
-        raise FileExistsError(f"{path} exists; pass --overwrite (overwrite=True) to replace it")
+    path = output_file(path, overwrite=overwrite)
     tmp = path.with_name(path.name + ".partial")
+    try:
+        _write(tmp, scene, result, initial_q, wp, STATUS_MESSAGES)
+        return durable_replace(tmp, path, "store")
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _write(tmp, scene, result, initial_q, wp, STATUS_MESSAGES):
+    keep = slice(None) if scene.output_keep == "all" else slice(-1, None)     # output.keep = "final"
     with h5py.File(tmp, "w") as f:
-        f["t"] = result.t[0]
-        f["tau"] = result.tau
-        f["q"] = result.q
+        f["t"] = result.t[0][keep]
+        f["tau"] = result.tau[keep]
+        f["q"] = result.q[:, keep]
         if scene.output_forces:
-            f["forces"] = result.forces
+            f["forces"] = result.forces[:, keep]
         st = f.create_dataset("status", data=result.status.astype(np.int32))
         st.attrs["codes"] = json.dumps(STATUS_MESSAGES)
         f["status_message"] = np.array([STATUS_MESSAGES.get(int(c), "unknown") for c in result.status],
@@ -49,8 +170,115 @@ def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
             "steps_total": result.info["steps_total"], "wall_s": result.wall_s,
         })
         f["grid"] = result.grid
-    os.replace(tmp, path)
-    return path
+        f.attrs["scene_json"] = json.dumps(scene.to_dict())
+        write_classes(f, result.tau, result.q, result.status,
+                      contact_range=None if scene.contact is None else scene.contact[0])
+        describe(f, ("run",), scene.n_segments)
+        add_checksums(f)
+
+
+UNITS = {"t": "eta_perp L^4 / E_b", "tau": "t / t_final", "q": "L (x_1, y_1), rad (theta_1, alpha_j)",
+         "forces": "E_b / L^2", "initial_q": "L (x_1, y_1), rad (theta_1, alpha_j)", "grid": "t / t_final",
+         "status": "code (attribute codes)", "class": "code (attribute codes)", "newton_max": "iterations"}
+
+
+def describe(f, lead: tuple, n: int) -> None:
+    """Make a store self-describing: HDF5 dimension scales with labels on every record dataset and
+    a 'units' attribute (``UNITS``).  lead: the names of the leading dimensions, ("run",) for a run
+    store, ("point", "run") for a sweep store (whose /coords/<axis> (P,) are scales of "point"); the
+    record axis is "tau" (the /tau dataset), the last "component" (/component: x_1, y_1, theta_1,
+    alpha_2..alpha_N) or "force_component" (/force_component: f_0x, f_0y, f_Nx, f_Ny)."""
+    shape = f["q"].shape
+    scales = {}
+    for i, name in enumerate(lead):
+        if name not in f:
+            f[name] = np.arange(shape[i])
+        scales[name] = f[name]
+    if "component" not in f:
+        f["component"] = np.array(["x_1", "y_1", "theta_1"] + [f"alpha_{j}" for j in range(2, n + 1)],
+                                  dtype=h5py.string_dtype())
+        f["force_component"] = np.array(["f_0x", "f_0y", "f_Nx", "f_Ny"], dtype=h5py.string_dtype())
+    scales.update(tau=f["tau"], component=f["component"], force_component=f["force_component"])
+    for name, ds in scales.items():
+        ds.make_scale(name)
+
+    def attach(ds, names):
+        for i, name in enumerate(names):
+            ds.dims[i].label = name
+            ds.dims[i].attach_scale(scales[name])
+            if name == "point" and "coords" in f:
+                for c in f["coords"].values():
+                    ds.dims[i].attach_scale(c)
+    attach(f["q"], lead + ("tau", "component"))
+    if "forces" in f:
+        attach(f["forces"], lead + ("tau", "force_component"))
+    if "t" in f and f["t"].ndim == 1:
+        attach(f["t"], ("tau",))
+    for key in ("status", "newton_max", "class", "status_message"):
+        if key in f:
+            attach(f[key], lead)
+    if "initial_q" in f:
+        attach(f["initial_q"], lead + ("component",))
+    for ds in (f["features"].values() if "features" in f else ()):
+        attach(ds, lead)
+    for key, unit in UNITS.items():
+        if key in f:
+            f[key].attrs["units"] = unit
+
+
+def open_xarray(path):
+    """A run or sweep store as an ``xarray.Dataset`` (needs xarray: ``pip install xarray``), with the
+    dimensions and coordinates of its HDF5 dimension scales (``describe``): q (run, tau, component)
+    or (point, run, tau, component), forces, status, class, features/* as variables (named
+    'features/...'), the sweep axes as coordinates of point, units in each variable's attributes.
+    Reads everything into memory (numpy)."""
+    import xarray as xr
+
+    def text(v):
+        return np.array([x.decode() if isinstance(x, bytes) else x for x in v])
+
+    with h5py.File(path, "r") as f:
+        variables, coords = {}, {}
+
+        def visit(name, obj):
+            if not isinstance(obj, h5py.Dataset) or obj.ndim == 0:
+                return
+            labels = [d.label for d in obj.dims]
+            if obj.is_scale:
+                data = obj[()]
+                coords[name.split("/")[-1]] = (labels[0] or name.split("/")[-1],
+                                               text(data) if data.dtype.kind in "OS" else data)
+                return
+            if not all(labels):
+                return
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in obj.attrs.items()
+                     if k in ("units", "codes")}
+            variables[name] = (labels, obj[()], attrs)
+        f.visititems(visit)
+        for c in (f["coords"].values() if "coords" in f else ()):
+            coords[c.name.split("/")[-1]] = ("point", c[()])
+        ds = xr.Dataset({k: (d, v, a) for k, (d, v, a) in variables.items()},
+                        coords={k: v for k, v in coords.items()})
+        ds.attrs.update({k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
+                         if isinstance(v, (str, bytes, int, float))})
+    return ds
+
+
+def write_classes(h, tau, q, status, contact_range: float | None = None) -> None:
+    """/class (...) final-shape codes (attribute 'codes': flip 0, loop 1, knot 2, unsettled 3) and
+    /features/* (``classify.classify``) into the open HDF5 file or group ``h``, for the records
+    q (..., n_times, N+2) with status (...) of a run store (runs,) or a sweep store (points, runs);
+    contact_range: the steric range of a scene with contact (the contact-aware class), else None."""
+    from .classify import CLASS_CODES, classify
+
+    q = np.asarray(q)
+    lead = q.shape[:-2]
+    cls, feats = classify(tau, q.reshape(-1, *q.shape[-2:]), np.asarray(status).reshape(-1),
+                          contact_range=contact_range)
+    h["class"] = np.asarray(cls).reshape(lead)
+    h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
+    for k, v in feats.items():
+        h[f"features/{k}"] = np.asarray(v).reshape(lead)
 
 
 def read(path) -> dict:
@@ -78,3 +306,34 @@ def scene_of(path):
             v = v.item()
         kw[k] = v
     return Scene(**kw)
+
+
+def datasets(path) -> dict:
+    """{'/name': array} of every dataset of an HDF5 file (groups walked: /features/*, ...)."""
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out["/" + name] = obj[()]
+        f.visititems(visit)
+    return out
+
+
+def compare(a, b) -> list[str]:
+    """Names of the datasets that differ between two stores (content, dtype or shape; NaN equal to
+    NaN), or that only one of them holds: q, forces, status, newton_max, class, features/*, ... ."""
+    da, db = datasets(a), datasets(b)
+    differ = []
+    for name in sorted(set(da) | set(db)):
+        if name not in da or name not in db:
+            differ.append(f"{name} (only in {a if name in da else b})")
+            continue
+        x, y = np.asarray(da[name]), np.asarray(db[name])
+        if x.shape != y.shape or x.dtype.kind != y.dtype.kind:
+            differ.append(name)
+        elif x.dtype.kind in "fc":
+            if not np.array_equal(x, y, equal_nan=True):
+                differ.append(name)
+        elif not np.array_equal(x, y):
+            differ.append(name)
+    return differ

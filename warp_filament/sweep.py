@@ -21,21 +21,25 @@ from __future__ import annotations
 import hashlib
 import itertools
 import json
+import math
 import os
+import socket
 import sys
 import time
-import tomllib
-from dataclasses import dataclass
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, replace
+from functools import cached_property
 from pathlib import Path
 
 import h5py
 import numpy as np
 
-from . import __version__
-from .api import noise_seeds
+from . import __version__, validate
+from .api import noise_seeds, run_params, simulate_kwargs
 from .engine import simulate
 from .scene import Scene, SceneError, noise, scene_from_dict
 
+MAX_AXIS, MAX_POINTS = validate.MAX_AXIS, validate.MAX_POINTS
 AXES = {"bu": "bu", "a": "a", "c": "clamp", "gamma": "gamma", "t_final": "t_final"}
 
 
@@ -62,22 +66,35 @@ class Sweep:
         return hashlib.sha256(json.dumps(self.definition, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def point_scene(self, p: np.ndarray) -> Scene:
-        kw = self.scene.to_dict()
-        kw["runs"] = self.runs_per_point
+        kw = {"runs": self.runs_per_point}
         for name, value in zip(self.names, p):
             kw[AXES[name]] = float(value)
-        return Scene(**kw)
+        return replace(self.scene, **kw)          # validated again (Scene.__post_init__)
+
+    @cached_property
+    def point_scenes(self) -> list[Scene]:
+        """The validated scene of every point (P,), built once: runs differ only by their noise."""
+        return [self.point_scene(p) for p in self.points]
 
 
 def _axis(name: str, spec) -> np.ndarray:
+    """Values of one axis: a non-empty list of finite numbers, or {log|lin = [lo, hi, n]} with finite
+    bounds (positive for log) and an integer count 1 <= n <= validate.MAX_AXIS (checked before the
+    values are generated)."""
     where = f"sweep.axes.{name}"
     if isinstance(spec, list):
-        vals = np.array(spec, dtype=float)
+        if not spec:
+            raise SceneError(f"{where}: needs at least one finite value")
+        if len(spec) > MAX_AXIS:
+            raise SceneError(f"{where}: {len(spec)} values; at most {MAX_AXIS} per axis")
+        vals = np.array([validate.number(f"{where}[{i}]", v) for i, v in enumerate(spec)], dtype=float)
     elif isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in ("log", "lin"):
         kind, args = next(iter(spec.items()))
-        if not (isinstance(args, list) and len(args) == 3 and float(args[2]).is_integer() and args[2] >= 1):
-            raise SceneError(f"{where}: {{{kind} = [lo, hi, n]}} needs two numbers and a count")
-        lo, hi, n = float(args[0]), float(args[1]), int(args[2])
+        if not (isinstance(args, list) and len(args) == 3):
+            raise SceneError(f"{where}: {{{kind} = [lo, hi, n]}} needs two numbers and a count, got {args!r}")
+        lo = validate.number(f"{where}.{kind}[0] (lo)", args[0])
+        hi = validate.number(f"{where}.{kind}[1] (hi)", args[1])
+        n = validate.number(f"{where}.{kind}[2] (count)", args[2], lo=1, hi=MAX_AXIS, integer=True)
         if kind == "log":
             if lo <= 0 or hi <= 0:
                 raise SceneError(f"{where}: log range needs positive bounds, got {lo}, {hi}")
@@ -85,13 +102,20 @@ def _axis(name: str, spec) -> np.ndarray:
         else:
             vals = np.linspace(lo, hi, n)
     else:
-        raise SceneError(f"{where}: give a list of values or {{log = [lo, hi, n]}} / {{lin = [lo, hi, n]}}")
+        raise SceneError(f"{where}: give a list of values or {{log = [lo, hi, n]}} / {{lin = [lo, hi, n]}}, "
+                         f"got {validate._short(spec)}")
     if vals.size == 0 or not np.all(np.isfinite(vals)):
         raise SceneError(f"{where}: needs at least one finite value")
     return vals
 
 
 def sweep_from_dict(d: dict) -> Sweep:
+    """Build and check a sweep: the scene tables (``scene_from_dict``), the [sweep] keys (integers
+    runs_per_point, batch_runs >= 1; whole floats accepted), the axes (``_axis``), the sizes (points
+    <= validate.MAX_POINTS, runs < 2**31, the merged records fit the host memory: checked before any
+    point is built), and every point as a valid scene."""
+    if not isinstance(d, dict):
+        raise SceneError("a sweep file must be a TOML table")
     d = dict(d)
     sw = d.pop("sweep", None)
     if not isinstance(sw, dict):
@@ -114,34 +138,56 @@ def sweep_from_dict(d: dict) -> Sweep:
     if "bu" in axes:
         d["drive"] = {**d["drive"], "bu": float(axes["bu"][0])}
     base = scene_from_dict(d)
-    rpp = sw.get("runs_per_point", base.runs)
-    bat = sw.get("batch_runs", 20000)
-    for key, v in (("runs_per_point", rpp), ("batch_runs", bat)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-            raise SceneError(f"sweep.{key} must be a positive integer, got {v!r}")
+    rpp = validate.integer("sweep.runs_per_point", sw.get("runs_per_point", base.runs), lo=1)
+    bat = validate.integer("sweep.batch_runs", sw.get("batch_runs", 20000), lo=1)
     if base.initial_file is not None:
         raise SceneError("initial.file is not supported in sweeps (each point draws the scene's noise)")
+    n_points = math.prod(len(v) for v in axes.values())
+    if n_points > MAX_POINTS:
+        raise SceneError(f"sweep.axes: {n_points} points (the product of the axis lengths); at most {MAX_POINTS}")
+    if n_points * rpp > validate.MAX_INDEX:
+        raise SceneError(f"sweep.runs_per_point = {rpp}: {n_points} points x {rpp} runs = {n_points * rpp} runs; "
+                         f"at most {validate.MAX_INDEX}")
+    validate.check_memory(n_points * rpp, base.n_segments, base.output_times, 0,
+                          runs_key=f"sweep.runs_per_point ({n_points} points x {rpp} runs)")
+    validate.check_memory(min(bat, n_points * rpp), base.n_segments, base.output_times, base.n_steps,
+                          runs_key="sweep.batch_runs")
     sweep = Sweep(base, axes, rpp, bat, definition={"scene": {k: v for k, v in d.items()}, "sweep": sw})
-    for p in sweep.points:          # every point must be a valid scene
-        sweep.point_scene(p)
+    sweep.point_scenes              # every point must be a valid scene
     return sweep
 
 
 def load_sweep(path) -> Sweep:
-    path = Path(path)
-    try:
-        d = tomllib.loads(path.read_text())
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{path}: not valid TOML: {e}") from None
-    return sweep_from_dict(d)
+    """Read and check a sweep file (``validate.read_toml``, ``sweep_from_dict``)."""
+    return sweep_from_dict(validate.read_toml(path, "sweep"))
+
+
+def preflight_sweep(sweep: Sweep, out_dir, *, device=None) -> dict:
+    """Before a sweep computes: ``out_dir`` is (or can be made) a writable folder, the disk has room
+    for the batch files and the merged store, the device name is valid and one batch fits the host
+    memory and one run the device.  Writes nothing.  Returns the estimates (runs, disk_bytes)."""
+    from .engine import memory_budget, pick_device
+
+    validate.output_dir(out_dir)
+    dev = pick_device(device)
+    runs = len(sweep.points) * sweep.runs_per_point
+    base = sweep.scene
+    validate.check_memory(min(sweep.batch_runs, runs), base.n_segments, base.output_times, base.n_steps,
+                          precision=base.precision, solver=base.solver, contact=base.contact is not None,
+                          device=dev, device_budget=memory_budget(dev), runs_key="sweep.batch_runs")
+    need = validate.sweep_bytes(runs, base.n_segments, base.output_times)
+    done = Path(out_dir) / "batches"
+    if done.is_dir():
+        need -= sum(f.stat().st_size for f in done.glob("batch_*.h5"))
+    validate.check_disk(out_dir, max(need, 0))
+    return {"runs": runs, "disk_bytes": validate.sweep_bytes(runs, base.n_segments, base.output_times)}
 
 
 def _batches(sweep: Sweep):
     """Yield (batch index, point index array, run index array) over the flattened (point, run) pairs."""
     total = len(sweep.points) * sweep.runs_per_point
-    for b, start in enumerate(range(0, total, sweep.batch_runs)):
-        flat = np.arange(start, min(start + sweep.batch_runs, total))
-        yield b, flat // sweep.runs_per_point, flat % sweep.runs_per_point
+    for b in range(-(-total // sweep.batch_runs)):
+        yield (b, *_batch_pairs(sweep, b))
 
 
 def _first_step(sweep: Sweep) -> float:
@@ -150,83 +196,183 @@ def _first_step(sweep: Sweep) -> float:
 
     if sweep.scene.first_step is not None:
         return sweep.scene.first_step
-    return min(first_step(sweep.point_scene(p)) for p in sweep.points)
+    return min(first_step(s) for s in sweep.point_scenes)
 
 
-def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=sys.stderr) -> Path:
-    """Run (or resume) a sweep into out_dir; returns the path of the assembled store."""
+_PLANS: dict = {}
+
+
+def _sweep_plan(sweep: Sweep) -> tuple[float, np.ndarray, dict]:
+    """(first step in units of t_final, per-point parameters (P, 5) of ``api.run_params``, the
+    ``engine.simulate`` keywords shared by every point): the one grid and engine call of the whole
+    sweep, a function of its definition only (cached per process by the definition's digest)."""
+    if sweep.digest not in _PLANS:
+        scenes = sweep.point_scenes
+        fs = _first_step(sweep)
+        steps = max(s.n_steps for s in scenes)                   # one grid for the whole sweep
+        params = np.array([run_params(s) for s in scenes], dtype=np.float64)
+        _PLANS[sweep.digest] = (fs, params, simulate_kwargs(scenes[0], first_step=fs, steps=steps))
+    return _PLANS[sweep.digest]
+
+
+def _batch_pairs(sweep: Sweep, b: int) -> tuple[np.ndarray, np.ndarray]:
+    """(point index, run index) arrays of batch ``b`` (flattened pairs b * batch_runs onwards)."""
+    total = len(sweep.points) * sweep.runs_per_point
+    if not (isinstance(b, (int, np.integer)) and 0 <= b * sweep.batch_runs < total):
+        raise ValueError(f"batch index {b!r} is outside the sweep's {-(-total // sweep.batch_runs)} batches")
+    flat = np.arange(b * sweep.batch_runs, min((b + 1) * sweep.batch_runs, total))
+    return flat // sweep.runs_per_point, flat % sweep.runs_per_point
+
+
+def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
+    """Integrate batch ``b``: returns (point index (n,), run index (n,), engine.BatchResult).
+    Per-run parameters come from the point table of ``_sweep_plan`` by indexing, the noise of the
+    batch's distinct run indices (run j: the scene's noise of run j); the engine call is
+    ``api.simulate_kwargs`` of the point scene (the same as ``api.run``)."""
+    pi, ri = _batch_pairs(sweep, b)
+    _, params, kwargs = _sweep_plan(sweep)
+    base = sweep.scene
+    runs, inv = np.unique(ri, return_inverse=True)
+    theta0 = np.cumsum(noise(base, runs), axis=1)[inv]
+    r = simulate(theta0, np.zeros((len(pi), 2)), *params[pi].T, **kwargs,
+                 noise_seeds=noise_seeds(base, runs)[inv], device=device)
+    return pi, ri, r
+
+
+def _write_batch(f: Path, pi, ri, r, digest: str) -> Path:
+    """One batch file: /point, /run (n,), /tau, /q (n, times, N+2), /forces (n, times, 4), /status,
+    /newton_max (n,), each with its checksum, written to a temporary name unique to this process (two
+    processes that compute the same batch, a rerun after a presumed-dead worker, cannot mix their
+    bytes), fsynced and renamed to f (``store.durable_replace``)."""
+    from .store import add_checksums, durable_replace
+
+    f.parent.mkdir(parents=True, exist_ok=True)
+    tmp = f.with_name(f"{f.name}.{socket.gethostname()}-{os.getpid()}.partial")
+    try:
+        with h5py.File(tmp, "w") as h:
+            h["point"], h["run"] = pi, ri
+            h["tau"] = r.tau
+            h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
+            h["newton_max"] = r.newton_max
+            h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
+                            "steps_total": r.info["steps_total"], "host": socket.gethostname(),
+                            "pid": os.getpid()})
+            add_checksums(h)
+        durable_replace(tmp, f, "batch")
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return f
+
+
+def batch_path(out_dir, b: int) -> Path:
+    return Path(out_dir) / "batches" / f"batch_{b:05d}.h5"
+
+
+def run_batch(sweep: Sweep, b: int, out_dir, *, device: str | None = None) -> Path:
+    """Integrate batch ``b`` of the sweep and write ``out_dir/batches/batch_NNNNN.h5``
+    (``compute_batch`` + ``_write_batch``).  Pure: the result depends on (sweep definition, b) only --
+    not on the process, the other batches or the batch count -- so any worker may run it; returns
+    the file's path."""
+    pi, ri, r = compute_batch(sweep, b, device=device)
+    return _write_batch(batch_path(out_dir, b), pi, ri, r, sweep.digest)
+
+
+def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) -> Path:
+    """Run (or resume) a sweep into out_dir; returns the path of the assembled store.
+
+    Checked first (``preflight_sweep``).  On resume every batch file already there is verified
+    (``store.verify``: it opens, and each dataset matches its checksum); a damaged one is reported by
+    name on ``stream``, removed and computed again; leftover temporary files are removed.  Batches
+    run one after another (``compute_batch``); a helper thread writes batch i while batch i+1 runs
+    (one write in flight).  ``cluster.run_sweep_distributed`` runs them on Dask workers."""
+    stream = sys.stderr if stream is None else stream
     out = Path(out_dir)
+    preflight_sweep(sweep, out, device=device)
     (out / "batches").mkdir(parents=True, exist_ok=True)
+    for stale in (out / "batches").glob("*.partial"):
+        stale.unlink(missing_ok=True)
     batches = list(_batches(sweep))
-    fs = _first_step(sweep)
-    pts = sweep.points
-    steps = max(sweep.point_scene(p).n_steps for p in pts)      # one grid for the whole sweep
-    total_runs = len(pts) * sweep.runs_per_point
+    fs = _sweep_plan(sweep)[0]
+    total_runs = len(sweep.points) * sweep.runs_per_point
     done_runs = 0
     todo = []
     for b, pi, ri in batches:
-        f = out / "batches" / f"batch_{b:05d}.h5"
-        if f.exists():
-            with h5py.File(f, "r") as h:
-                if h.attrs.get("sweep_digest") != sweep.digest:
-                    raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
+        f = batch_path(out, b)
+        if f.exists() and _batch_ok(f, sweep, stream):
             done_runs += len(pi)
         else:
             todo.append((b, pi, ri, f))
     t0 = time.perf_counter()
     new_runs = 0
-    base = sweep.scene
-    for b, pi, ri, f in todo:
-        scenes = [sweep.point_scene(pts[p]) for p in pi]
-        theta0 = np.cumsum(noise(base, ri), axis=1)
-        par = {k: np.array([getattr(s, k) for s in scenes]) for k in ("bu", "a", "gamma")}
-        par["clamp"] = np.array([s.clamp or 0.0 for s in scenes])
-        par["t_final"] = np.array([s.t_end for s in scenes])
-        r = simulate(theta0, np.zeros((len(pi), 2)), par["bu"], par["a"], par["clamp"], par["gamma"], par["t_final"],
-                     scheme=base.scheme, steps=steps, first_step=fs, growth_m=base.growth_m,
-                     n_times=base.output_times, precision=base.precision, solver=base.solver, device=device,
-                     protocol=base.protocol, protocol_time=base.protocol_time, forces=base.output_forces,
-                     ends=base.ends, flow=base.flow_gradient, kt=base.kt or 0.0, noise_seeds=noise_seeds(base, ri),
-                     contact=base.contact,
-                     max_newton=base.max_newton, clamp_on=base.clamp is not None or "c" in sweep.axes)
-        tmp = f.with_name(f.name + ".partial")
-        with h5py.File(tmp, "w") as h:
-            h["point"], h["run"] = pi, ri
-            h["q"], h["forces"], h["status"] = r.q, r.forces, r.status
-            h["newton_max"] = r.newton_max
-            h.attrs.update({"sweep_digest": sweep.digest, "device": r.device, "wall_s": r.wall_s,
-                            "steps_total": r.info["steps_total"]})
-        os.replace(tmp, f)
-        new_runs += len(pi)
-        done_runs += len(pi)
-        el = time.perf_counter() - t0
-        rate = new_runs / el
-        left = (total_runs - done_runs) / rate if rate > 0 else float("nan")
-        stream.write(f"  {done_runs}/{total_runs} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left\n")
-        stream.flush()
+    with ThreadPoolExecutor(max_workers=1) as writer:
+        pending = None
+        for b, pi, ri, f in todo:
+            pi, ri, r = compute_batch(sweep, b, device=device)
+            if pending is not None:
+                pending.result()                                   # the previous batch is on disk
+            pending = writer.submit(_write_batch, f, pi, ri, r, sweep.digest)
+            new_runs += len(pi)
+            done_runs += len(pi)
+            el = time.perf_counter() - t0
+            rate = new_runs / el
+            left = (total_runs - done_runs) / rate if rate > 0 else float("nan")
+            stream.write(f"  {done_runs}/{total_runs} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left\n")
+            stream.flush()
+        if pending is not None:
+            pending.result()
     return assemble(sweep, out, fs)
 
 
+def _batch_ok(f: Path, sweep: Sweep, stream) -> bool:
+    """A batch file already on disk: True when it is sound and of this sweep; a damaged one (cannot be
+    opened, a dataset fails its checksum) is reported by name, removed, and False returned; one of
+    another sweep definition is refused (SceneError)."""
+    from .store import verify
+
+    damage = verify(f, require=False)          # files of earlier versions have no checksums
+    if damage is None:
+        with h5py.File(f, "r") as h:
+            missing = [k for k in ("point", "run", "q", "forces", "status", "newton_max") if k not in h]
+            if not missing and h.attrs.get("sweep_digest") != sweep.digest:
+                raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
+        damage = f"no /{', /'.join(missing)}" if missing else None
+    if damage is None:
+        return True
+    stream.write(f"  {f}: damaged ({damage}); computing it again\n")
+    stream.flush()
+    f.unlink()
+    return False
+
+
+CHUNK_BYTES = 4 << 20      # target size of one HDF5 chunk of the merged store's record datasets
+
+
 def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
-    """Merge the batch files into DIR/sweep.h5 (written to a temporary name, then renamed)."""
+    """Merge the batch files into DIR/sweep.h5, streamed: batch by batch into chunked datasets
+    (/q (P, R, n_times, N+2), /forces (P, R, n_times, 4), /status, /newton_max, /class and
+    /features/* (P, R)), each batch classified on its own (``store.write_classes`` rules), so that
+    the client holds one batch at a time whatever the sweep's size.  output.keep = "final" keeps the
+    last record only (classes from all of them).  Self-describing (``store.describe``): dimension
+    scales point (with the sweep axes as /coords/<axis>), run, tau, component; units; the scene as
+    JSON in the 'scene_json' attribute.  Written to a temporary name,
+    checksummed per dataset (block by block), fsynced and renamed."""
     import warp as wp
 
+    from .classify import CLASS_CODES, classify
     from .engine import STATUS_MESSAGES
+    from .store import add_checksums, describe, durable_replace
 
     pts = sweep.points
     P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
-    nt = sweep.scene.output_times
-    q = np.full((P, R, nt, n + 2), np.nan)
-    forces = np.full((P, R, nt, 4), np.nan)
-    status = np.full((P, R), -1, dtype=np.int32)
-    newton = np.zeros((P, R), dtype=np.int32)
+    uniform = np.linspace(0.0, 1.0, sweep.scene.output_times)     # output.times records, stored as these
+    with h5py.File(batch_path(out, 0), "r") as h:                  # grid times of every record (log ones too)
+        tau = h["tau"][()] if "tau" in h else uniform.copy()
+    tau[np.searchsorted(tau, uniform - 1e-12)] = uniform
+    keep = slice(None) if sweep.scene.output_keep == "all" else slice(-1, None)   # output.keep
+    nt = len(tau[keep])
+    contact = sweep.scene.contact
     devices = set()
-    for b, _, _ in _batches(sweep):
-        with h5py.File(out / "batches" / f"batch_{b:05d}.h5", "r") as h:
-            pi, ri = h["point"][()], h["run"][()]
-            q[pi, ri], forces[pi, ri], status[pi, ri] = h["q"][()], h["forces"][()], h["status"][()]
-            newton[pi, ri] = h["newton_max"][()]
-            devices.add(str(h.attrs["device"]))
     final = out / "sweep.h5"
     tmp = out / "sweep.h5.partial"
     with h5py.File(tmp, "w") as h:
@@ -234,28 +380,45 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         h["points"].attrs["axes"] = json.dumps(sweep.names)
         for k, v in sweep.axes.items():
             h[f"axes/{k}"] = v
-        h["tau"] = np.linspace(0.0, 1.0, nt)
-        h["q"], h["forces"], h["status"], h["newton_max"] = q, forces, status, newton
-        h["status"].attrs["codes"] = json.dumps(STATUS_MESSAGES)
-        _classify_into(h, q, status)
+        for j, k in enumerate(sweep.names):                          # each axis as a coordinate of point
+            h[f"coords/{k}"] = pts[:, j]
+        h["tau"] = tau[keep]
+
+        def records(name, width):
+            per_run = nt * width * 8
+            rows = int(min(R, max(1, CHUNK_BYTES // per_run)))
+            return h.create_dataset(name, (P, R, nt, width), dtype=np.float64, chunks=(1, rows, nt, width),
+                                    fillvalue=np.nan, compression="gzip", compression_opts=1, shuffle=True)
+        dq, df = records("q", n + 2), records("forces", 4)
+        ds = h.create_dataset("status", (P, R), dtype=np.int32, fillvalue=-1)
+        dn = h.create_dataset("newton_max", (P, R), dtype=np.int32, fillvalue=0)
+        per_run = {}                                                 # class and features, (P, R) each
+        for b, _, _ in _batches(sweep):
+            with h5py.File(batch_path(out, b), "r") as hb:
+                if hb["q"].shape[1] != len(tau):
+                    raise SceneError(f"batch {b} has {hb['q'].shape[1]} records, batch 0 has {len(tau)}: "
+                                     "batch files of different versions; use another --out")
+                pi, ri = hb["point"][()], hb["run"][()]
+                q, fo, st, nw = hb["q"][()], hb["forces"][()], hb["status"][()], hb["newton_max"][()]
+                devices.add(str(hb.attrs["device"]))
+            cls, feats = classify(tau, q, st, contact_range=None if contact is None else contact[0])
+            feats = {"class": cls, **{f"features/{k}": v for k, v in feats.items()}}
+            for key, v in feats.items():
+                if key not in per_run:
+                    per_run[key] = h.create_dataset(key, (P, R), dtype=np.asarray(v).dtype)
+            for p in np.unique(pi):                  # a batch is a contiguous range of (point, run)
+                sel = np.nonzero(pi == p)[0]
+                r0, r1 = int(ri[sel[0]]), int(ri[sel[-1]]) + 1
+                dq[p, r0:r1], df[p, r0:r1] = q[sel][:, keep], fo[sel][:, keep]
+                ds[p, r0:r1], dn[p, r0:r1] = st[sel], nw[sel]
+                for key, v in feats.items():
+                    per_run[key][p, r0:r1] = np.asarray(v)[sel]
+        ds.attrs["codes"] = json.dumps(STATUS_MESSAGES)
+        h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
         h.attrs.update({"sweep_digest": sweep.digest, "definition": json.dumps(sweep.definition, default=str),
                         "warp_filament_version": __version__, "warp_version": wp.config.version,
                         "devices": json.dumps(sorted(devices)), "first_step": first_step,
-                        "runs_per_point": R})
-    os.replace(tmp, final)
-    return final
-
-
-def _classify_into(h, q, status):
-    """/class (P, R) codes and /features/* when the classifier is available."""
-    try:
-        from .classify import CLASS_CODES, classify
-    except ImportError:
-        return
-    P, R = status.shape
-    tau = np.asarray(h["tau"][()])
-    cls, feats = classify(tau, q.reshape(P * R, *q.shape[2:]), status.reshape(-1))
-    h["class"] = np.asarray(cls).reshape(P, R)
-    h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
-    for k, v in feats.items():
-        h[f"features/{k}"] = np.asarray(v).reshape(P, R)
+                        "runs_per_point": R, "scene_json": json.dumps(sweep.scene.to_dict())})
+        describe(h, ("point", "run"), n)
+        add_checksums(h)
+    return durable_replace(tmp, final, "assemble")
