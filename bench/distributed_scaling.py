@@ -32,9 +32,14 @@ from warp_filament.sweep import _first_step, assemble, load_sweep, run_sweep, sw
 
 
 def datasets(path) -> dict:
+    """Every dataset's content: raw bytes (strings: their list, not the object pointers)."""
     out = {}
+
+    def content(v):
+        a = v[()]
+        return a.tolist() if a.dtype == object else a.tobytes()
     with h5py.File(path, "r") as f:
-        f.visititems(lambda k, v: out.__setitem__(k, v[()].tobytes()) if isinstance(v, h5py.Dataset) else None)
+        f.visititems(lambda k, v: out.__setitem__(k, content(v)) if isinstance(v, h5py.Dataset) else None)
     return out
 
 
