@@ -31,16 +31,7 @@ from warp_filament import cluster  # noqa: E402
 from warp_filament.sweep import _first_step, assemble, load_sweep, run_sweep, sweep_from_dict  # noqa: E402
 
 
-def datasets(path) -> dict:
-    """Every dataset's content: raw bytes (strings: their list, not the object pointers)."""
-    out = {}
-
-    def content(v):
-        a = v[()]
-        return a.tolist() if a.dtype == object else a.tobytes()
-    with h5py.File(path, "r") as f:
-        f.visititems(lambda k, v: out.__setitem__(k, content(v)) if isinstance(v, h5py.Dataset) else None)
-    return out
+from warp_filament.store import fingerprint as datasets  # noqa: E402  (every dataset, bit for bit)
 
 
 def warm_definition(sweep):

@@ -54,17 +54,7 @@ def spec(tmp_path, batch):
     return p
 
 
-def datasets(path) -> dict:
-    """Every dataset of an HDF5 file: name -> (dtype, shape, raw bytes; strings: their list)."""
-    out = {}
-
-    def content(v):
-        a = v[()]
-        return a.tolist() if a.dtype == object else a.tobytes()
-    with h5py.File(path, "r") as f:
-        f.visititems(lambda k, v: out.__setitem__(k, (v.dtype, v.shape, content(v)))
-                     if isinstance(v, h5py.Dataset) else None)
-    return out
+from warp_filament.store import fingerprint as datasets  # noqa: E402  (every dataset, bit for bit)
 
 
 def assert_identical(got_path, ref):

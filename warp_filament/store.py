@@ -319,6 +319,21 @@ def datasets(path) -> dict:
     return out
 
 
+def fingerprint(path) -> dict:
+    """{'name': (dtype, shape, content)} of every dataset of an HDF5 file, bit for bit: the raw bytes
+    of numeric data (NaN payloads included), the values of strings.  Two stores are identical in
+    every dataset when their fingerprints are equal."""
+    out = {}
+
+    def visit(name, obj):
+        if isinstance(obj, h5py.Dataset):
+            a = obj[()]
+            out[name] = (obj.dtype, obj.shape, a.tolist() if np.asarray(a).dtype == object else np.asarray(a).tobytes())
+    with h5py.File(path, "r") as f:
+        f.visititems(visit)
+    return out
+
+
 def compare(a, b) -> list[str]:
     """Names of the datasets that differ between two stores (content, dtype or shape; NaN equal to
     NaN), or that only one of them holds: q, forces, status, newton_max, class, features/*, ... ."""
