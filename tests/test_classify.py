@@ -6,6 +6,7 @@ s = (i - 1/2) h: q = (x_1, y_1, theta_1, diff(theta)).
 import numpy as np
 import pytest
 
+from classify_reference import pairwise_crossings, reference_classify
 from warp_filament.classify import (CLASS_CODES, classify, features, fourier_class, self_crossings,
                                     settle_ratio)
 from warp_filament.diagnostics import nodes, segment_angles
@@ -150,6 +151,73 @@ def test_self_crossings_simple_and_degenerate_cases():
     assert self_crossings(np.zeros((3, 2))) == 0
 
 
+def awkward_polylines(rng, count, m):
+    """(count, m, 2) polylines built to sit on the edge cases: nodes on a small integer lattice
+    (exactly collinear triples, nodes exactly on other segments, repeated nodes, collinear
+    overlaps: orientations exactly 0), lattice nodes nudged by +-1e-12 scale offsets (orientations
+    at the tolerance), curls of many turns, and NaN / inf coordinates."""
+    xy = rng.integers(-2, 3, size=(count, m, 2)).astype(np.float64)
+    kind = rng.integers(0, 5, count)
+    nudge = rng.choice([-2e-12, -1e-12, -5e-13, 5e-13, 1e-12, 2e-12], size=(count, m, 2))
+    xy[kind == 1] += nudge[kind == 1] * rng.integers(0, 2, size=(count, m, 1))[kind == 1]
+    s = np.linspace(0, 1, m)[None, :]
+    turns = rng.uniform(0.5, 6, (count, 1))
+    curl = np.stack([s * rng.uniform(0, 2, (count, 1)) + 0.3 * np.cos(2 * np.pi * turns * s),
+                     0.3 * np.sin(2 * np.pi * turns * s)], axis=-1)
+    xy[kind == 2] = curl[kind == 2]
+    xy[kind == 3] = np.cumsum(rng.normal(size=(count, m, 2)), axis=1)[kind == 3]
+    bad = kind == 4
+    xy[bad, rng.integers(0, m, bad.sum()), rng.integers(0, 2, bad.sum())] = rng.choice([np.nan, np.inf, -np.inf],
+                                                                                         bad.sum())
+    return xy
+
+
+@pytest.mark.parametrize("m", [3, 4, 5, 8, 13, 31, 61])
+def test_vectorised_self_crossings_equal_the_pairwise_reference(m):
+    rng = np.random.default_rng(m)
+    xy = awkward_polylines(rng, 3000, m)
+    want = pairwise_crossings(xy)
+    if m >= 8:
+        assert np.count_nonzero(want) > 300 and want.max() >= 3     # the sample exercises crossings
+    np.testing.assert_array_equal(self_crossings(xy), want)
+    np.testing.assert_array_equal(self_crossings(xy, block=1), want)          # one polyline per group
+    np.testing.assert_array_equal(self_crossings(xy.reshape(30, 100, m, 2)), want.reshape(30, 100))
+    for tol in (0.0, 1e-3):
+        np.testing.assert_array_equal(self_crossings(xy, tol=tol), pairwise_crossings(xy, tol=tol))
+
+
+@pytest.mark.parametrize("times, n", [(2, 3), (4, 30), (3, 61)])
+def test_classify_equals_the_previous_classifier(times, n):
+    """Same classes and features, bit for bit, as the previous implementation
+    (tests/classify_reference.py, the settle measure relative to x_1: ``settle_body=False``) on
+    random ensembles with NaN and inf runs and failed statuses."""
+    rng = np.random.default_rng(5 + n)
+    runs = 3000
+    s = (np.arange(1, n) / n)[None, None, :]
+    scale = 10.0 ** rng.uniform(-2, 1.5, (runs, 1, 1))
+    k = scale * (rng.normal(1, 1, (runs, 1, 1)) + rng.normal(0, 2, (runs, 1, 1)) * np.sin(np.pi * s)
+                 + 0.3 * rng.normal(size=(runs, times, n - 1)))
+    q = np.concatenate([rng.normal(size=(runs, times, 2)), rng.uniform(-3, 3, (runs, times, 1)), k / n], axis=-1)
+    q[:50, -1] = q[:50, -2]                                  # no motion: settle ratio 0
+    q[rng.random(runs) < 0.02, rng.integers(0, times), rng.integers(0, n + 2)] = np.nan
+    q[rng.random(runs) < 0.01, 0, 2] = np.inf
+    status = (rng.random(runs) < 0.02).astype(np.int32)
+    t = np.linspace(0.0, 0.09, times)
+    got_cls, got = classify(t, q, status, settle_body=False)
+    want_cls, want = reference_classify(t, q, status)
+    np.testing.assert_array_equal(got.pop("settle_ratio_x1"), want["settle_ratio"])
+    if n >= 30:
+        assert len(set(want_cls.tolist())) == 4              # every class occurs
+    np.testing.assert_array_equal(got_cls, want_cls)
+    assert got.keys() == want.keys()
+    for key in want:
+        assert got[key].dtype == want[key].dtype and got[key].shape == want[key].shape, key
+        np.testing.assert_array_equal(got[key], want[key], err_msg=key)
+    for tol in (0.5, 10.0):
+        np.testing.assert_array_equal(classify(t, q, status, settle_tol=tol, u_ratio=0.0, settle_body=False)[0],
+                                      reference_classify(t, q, status, settle_tol=tol, u_ratio=0.0)[0])
+
+
 # ---------------------------------------------------------------- classify on hand-built shapes
 
 @pytest.mark.parametrize("phi", [2.2, np.pi])
@@ -237,8 +305,9 @@ def test_settle_ratio_ignores_translation_and_the_drive():
     q1[:2] += [0.3, 0.0]
     assert settle_ratio(records(q1, q0)).tolist() == [0.0]
     # ends approaching: shorter chord, same circular-arc family
-    r = settle_ratio(records(arch(phi=2.25, x1=(0.95, 0.0)), arch(phi=2.2)))
-    assert 1.0 <= r < 3.0
+    rec = records(arch(phi=2.25, x1=(0.95, 0.0)), arch(phi=2.2))
+    assert 1.0 <= settle_ratio(rec, body=False) < 3.0          # relative to x_1: node N+1 counts
+    assert 0.0 < settle_ratio(rec) <= settle_ratio(rec, body=False)   # body frame: never more
 
 
 # ---------------------------------------------------------------- Fourier diagnostics
