@@ -223,6 +223,13 @@ def test_run_exit_status_flags_and_rerun_names_every_differing_dataset(tmp_path)
     assert rc == EXIT_FLAGGED and np.any(store.read(tmp_path / "bad.h5")["status"] != 0)
     rc, _ = cli("run", tmp_path / "bad.toml", "--out", tmp_path / "bad2.h5", "--device", "cpu", "--allow-flagged")
     assert rc == 0
+    # a sweep with flagged runs: the store is written, exit 3 unless --allow-flagged
+    sweep = FLAGGED_SCENE.replace("[ensemble]\nruns = 3\n", "") + "[sweep]\nruns_per_point = 2\n[sweep.axes]\nbu = [5.0]\n"
+    (tmp_path / "bad_sweep.toml").write_text(sweep)
+    rc, _ = cli("sweep", tmp_path / "bad_sweep.toml", "--out", tmp_path / "sw", "--device", "cpu")
+    assert rc == EXIT_FLAGGED and np.any(store.datasets(tmp_path / "sw" / "sweep.h5")["/status"] != 0)
+    rc, _ = cli("sweep", tmp_path / "bad_sweep.toml", "--out", tmp_path / "sw", "--device", "cpu", "--allow-flagged")
+    assert rc == 0                                      # resumed: nothing recomputed, same store
     # rerun: identical, leaves no temporary file
     tmpdir = Path(tempfile.gettempdir())
     before = set(tmpdir.glob("wf_rerun_*"))

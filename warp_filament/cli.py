@@ -1,8 +1,9 @@
 """Command line: ``warp-filament run SCENE.toml --out FILE.h5 [--device cpu|cuda]``.
 
 Exit status: 0 done; 1 ``rerun``: the new store differs from the old one (the differing datasets are
-named); 2 bad input (one line on stderr naming the field or path; nothing written); 3 ``run``: some
-runs were flagged (non-zero /status; the store is written; ``--allow-flagged`` gives 0); 130
+named); 2 bad input (one line on stderr naming the field or path; nothing written); 3 ``run`` or
+``sweep``: some runs were flagged (non-zero /status; the store is written; ``--allow-flagged``
+gives 0); 130
 interrupted (Ctrl-C; a sweep or map resumes with the same command).
 """
 from __future__ import annotations
@@ -61,6 +62,7 @@ def _main(argv=None) -> int:
     w.add_argument("--device", default=None, help="cpu or cuda (default: cuda if present, else cpu)")
     _cluster_options(w)
     w.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
+    w.add_argument("--allow-flagged", action="store_true", help="exit 0 even when runs were flagged (else 3)")
     mp = sub.add_parser("map", help="locate coexistence zones along Bu by adaptive refinement")
     mp.add_argument("mapfile", help="TOML: a scene plus a [map] table")
     mp.add_argument("--out", required=True, help="output folder (map.json, one sweep per round)")
@@ -241,8 +243,12 @@ def _sweep(args) -> int:
             path = run_sweep(sw, args.out, device=args.device)
     except _input_errors() as e:
         return _fail(e)
-    print(f"-> {path}")
-    return EXIT_OK
+    import h5py
+
+    with h5py.File(path, "r") as h:
+        bad = int(np.count_nonzero(h["status"][()]))
+    print(f"-> {path}" + (f"  ({bad} runs flagged: see /status; their class is unsettled)" if bad else ""))
+    return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
 
 
 if __name__ == "__main__":
