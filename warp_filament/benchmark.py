@@ -71,7 +71,7 @@ def buckled(runs, n, dev, precision, solver):
 
 def scratch_gib(runs, n, solver, precision):
     per = (16 * max(n, 4) if solver != "dense" else (n + 2) ** 2) + 30 * (n + 2)
-    return runs * per * (8 if precision == "float64" else 4) / 2**30
+    return runs * per * (4 if precision == "float32" else 8) / 2**30
 
 
 def main(argv=None):

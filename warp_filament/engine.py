@@ -110,7 +110,7 @@ def bytes_per_run(n: int, n_records: int, precision: str = "float64", solver: st
     m = n + 2
     words = (K.HISTORY + 12) * n + 2 * K.HISTORY + 2 * m + 16 + n_records * (m + 4) + (5 * (n + 1) if contact else 0)
     words += int(np.prod(K.factor_shape(n, solver)))
-    return words * (8 if precision == "float64" else 4) + (m if solver == "dense" else 1) * 4 + 8
+    return words * (4 if precision == "float32" else 8) + (m if solver == "dense" else 1) * 4 + 8
 
 
 def memory_budget(device: str, fraction: float = 0.8) -> int:
@@ -189,7 +189,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              contact=None, fused: bool | None = None, block_dim: int | None = None, max_bytes: int | None = None,
              progress=None, chunk_steps: int = 250, storage: str | None = None,
              factor_precision: str | None = None, reuse_first: bool | None = None,
-             onchip_layout: str = "full") -> BatchResult:
+             onchip_layout: str = "full", mixed_switch: float = 0.02,
+             mixed_newton_rtol: float | None = None) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
     compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
@@ -242,8 +243,11 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     validate.check_memory(runs, n, validate.record_count(n_times, log_times), steps, precision=precision,
                           solver=solver, contact=contact is not None, device=device,
                           device_budget=memory_budget(device) if max_bytes is None else None)
+    mixed = precision == "mixed"              # float64 through the singular start, float32 after
+    first_precision = "float64" if mixed else precision
+    rtol_of = {"float64": 1e-10, "float32": 1e-5}
     if newton_rtol is None:
-        newton_rtol = 1e-10 if precision == "float64" else 1e-5
+        newton_rtol = rtol_of[first_precision]
     gflow = np.zeros(4) if flow is None else np.asarray(flow, dtype=np.float64).reshape(4)
     switches = kernel_switches(clamp_on=clamp_on, protocol=protocol, forces=forces, ends=ends, flow=flow, kt=kt,
                                contact=contact)
@@ -258,40 +262,57 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     rec = record_steps(grid, n_times, log_times)
     if fused is None:
         fused = device.startswith("cuda")
-    if storage is None:
-        storage = "shared" if device.startswith("cuda") and onchip_auto(n, precision, solver, switches) else "global"
-    if reuse_first is None:
-        reuse_first = storage == "shared"
-    variant = dict(n=n, precision=precision, reuse_jacobian=bool(reuse_jacobian),
-                   closed_jacobian=bool(closed_jacobian), solver=solver, fused=bool(fused), **switches)
-    if storage != "global" or reuse_first:
-        variant.update(storage=storage, factor_precision=factor_precision, reuse_first=bool(reuse_first),
-                       block=int(block_dim or 0) if storage == "shared" else 0)
-        if storage == "shared" and onchip_layout != "full":
-            variant.update(layout=onchip_layout)
-    k = K.build(**variant)
-    precompile(variant)
+    def kernels(prec):
+        """The kernels of this batch in precision ``prec`` (storage, reuse and layout decided here)."""
+        store = storage
+        if store is None:
+            store = "shared" if device.startswith("cuda") and onchip_auto(n, prec, solver, switches) else "global"
+        reuse = store == "shared" if reuse_first is None else reuse_first
+        variant = dict(n=n, precision=prec, reuse_jacobian=bool(reuse_jacobian),
+                       closed_jacobian=bool(closed_jacobian), solver=solver, fused=bool(fused), **switches)
+        if store != "global" or reuse:
+            variant.update(storage=store, factor_precision=factor_precision, reuse_first=bool(reuse),
+                           block=int(block_dim or 0) if store == "shared" else 0)
+            if store == "shared" and onchip_layout != "full":
+                variant.update(layout=onchip_layout)
+        kk = K.build(**variant)
+        precompile(variant)
+        return kk, reuse
+    k, reuse_used = kernels(first_precision)
+    after = None
+    if mixed:                                 # the switch: the first grid point at or after tau_switch
+        k32, _ = kernels("float32")
+        sw = int(np.searchsorted(grid, mixed_switch, side="left"))
+        if not 0 < sw < len(grid) - 1:
+            raise validate.SceneError(f"simulate: mixed_switch = {mixed_switch!r} must lie inside the run "
+                                      f"(0, 1) of rescaled time, past the first step")
+        after = dict(k=k32, step=sw, newton_rtol=rtol_of["float32"] if mixed_newton_rtol is None else mixed_newton_rtol,
+                     block_dim=int(k32.block or block_dim or 256))
     block_dim = k.block or block_dim or 256
     tables = dict(grid=grid, cder=cder, cpred=cpred, order=order, rec=rec,
                   dsp=drive.displacement(protocol, protocol_time, grid), spd=drive.speed(protocol, protocol_time, grid),
                   flow=gflow, kt=kt, contact=np.zeros(2) if contact is None else np.asarray(contact, dtype=np.float64),
                   block_dim=int(block_dim), max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep)
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)
-    fit = max(1, budget // bytes_per_run(n, len(rec), precision, solver, switches["contact"]))
+    fit = max(1, budget // bytes_per_run(n, len(rec), first_precision, solver, switches["contact"]))
     parts = []
     for lo in range(0, runs, fit):
         sl = slice(lo, min(lo + fit, runs))
         prog = None if progress is None else (lambda d, t, sl=sl: progress(sl.start * t + d * (sl.stop - sl.start),
                                                                            runs * t))
-        parts.append(_run_batch(k, device, precision, solver, tables, theta0[sl], x1[sl],
-                                {key: v[sl] for key, v in per_run.items()}, noise_seeds[sl], prog, chunk_steps))
+        parts.append(_run_batch(k, device, first_precision, solver, tables, theta0[sl], x1[sl],
+                                {key: v[sl] for key, v in per_run.items()}, noise_seeds[sl], prog, chunk_steps,
+                                after=after))
     tau = grid[rec]
     info = {"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
             "protocol": protocol, "ends": ends, "first_step": first_step, "growth_m": m,
             "contact": None if contact is None else [float(v) for v in contact],
             "fused": bool(fused) or k.storage == "shared",
-            "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_first),
+            "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_used),
             "onchip_layout": getattr(k, "layout", "full")}
+    if mixed:
+        info.update(mixed_switch_step=after["step"], mixed_switch_tau=float(grid[after["step"]]),
+                    storage_after=after["k"].storage)
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
     q, f, st, nm = (np.concatenate([p[i] for p in parts]) for i in range(4))
@@ -299,76 +320,115 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
                        newton_max=nm, grid=grid, wall_s=sum(p[4] for p in parts), device=device, info=info)
 
 
-def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seeds, progress, chunk_steps):
+def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seeds, progress, chunk_steps,
+               after=None):
     """One device batch on the kernels ``k`` and the host tables ``tb`` of ``simulate``.
-    Returns (q, forces, status, newton_max, wall_s) as numpy arrays (float64 records)."""
+    after: None, or {k, step, newton_rtol, block_dim}: from grid point ``step`` on, continue on the
+    kernels ``k`` (float32) from the state reached (the mixed scheme; the state that persists
+    between launches -- angles, history rings, end offsets, status, iteration counts -- is converted,
+    the per-iteration scratch made anew).  Returns (q, forces, status, newton_max, wall_s) as numpy
+    arrays (float64 records)."""
     runs, n = theta0.shape
-    npdt = np.float64 if precision == "float64" else np.float32
-    S = k.scalar
     M = n + 2
     rec = tb["rec"]
     with wp.ScopedDevice(device):
-        def arr(x):
-            return wp.array(np.ascontiguousarray(x, dtype=npdt), dtype=S)
-
         run_major = not wp.get_device(device).is_cuda
 
-        def scratch(*shape, dtype=S):
-            """Per-run work array indexed [..., run]: run index fastest on the GPU (coalesced
-            across threads), slowest on the CPU (one thread walks one run's data contiguously)."""
-            if not run_major:
-                return wp.zeros(shape, dtype=dtype)
-            a = wp.zeros((shape[-1],) + shape[:-1], dtype=dtype)
-            return a.transpose(tuple(range(1, len(shape))) + (0,))
+        def alloc(kk, state=None):
+            """Device arrays of the kernels kk: tables and per-run parameters in kk's precision, the
+            persistent state from ``state`` (numpy, a previous alloc's) or zeros, fresh scratch."""
+            S = kk.scalar
+            npdt = np.float64 if S == wp.float64 else np.float32
 
-        th = scratch(n, runs)
-        th.assign(arr(theta0.T))
-        par = {key: arr(v) for key, v in per_run.items()}
-        x1d = arr(x1.T)
-        hist = scratch(K.HISTORY, n, runs)
-        xs = scratch(K.HISTORY, 2, runs)
-        lam = scratch(K.HISTORY, 2, runs)
-        g0 = scratch(2, runs)
-        status = wp.zeros(runs, dtype=int)
-        iters = wp.zeros(runs, dtype=int)
-        om, bvec, cs, sn = scratch(n, runs), scratch(n, runs), scratch(n, runs), scratch(n, runs)
-        fx, fy, tq = scratch(n, runs), scratch(n, runs), scratch(n, runs)
-        dfx, dfy, dtq = scratch(n, runs), scratch(n, runs), scratch(n, runs)
-        res, x = scratch(M, runs), scratch(M, runs)
-        jac = scratch(*K.factor_shape(n, solver), runs)
-        piv = scratch(M if solver == "dense" else 1, runs, dtype=int)
-        ctc = scratch(5, n + 1, runs) if k.contact else scratch(1, 1, 1)
-        cpar_d = arr(tb["contact"])
-        common_rate = [om, cs, sn, fx, fy, tq, res, x, jac, piv, ctc, cpar_d]
-        q_out = wp.zeros((runs, len(rec), M), dtype=S)
-        f_out = wp.zeros((runs, len(rec), 4), dtype=S)
-        tau_d, cder_d, cpred_d = arr(tb["grid"]), arr(tb["cder"]), arr(tb["cpred"])
-        dsp_d, spd_d, flw_d = arr(tb["dsp"]), arr(tb["spd"]), arr(tb["flow"])
-        order_d = wp.array(tb["order"], dtype=int)
-        seeds_d = wp.array(noise_seeds.astype(np.int32), dtype=int)
+            def arr(x):
+                return wp.array(np.ascontiguousarray(x, dtype=npdt), dtype=S)
 
+            def scratch(*shape, dtype=S):
+                """Per-run work array indexed [..., run]: run index fastest on the GPU (coalesced
+                across threads), slowest on the CPU (one thread walks one run's data contiguously)."""
+                if not run_major:
+                    return wp.zeros(shape, dtype=dtype)
+                a = wp.zeros((shape[-1],) + shape[:-1], dtype=dtype)
+                return a.transpose(tuple(range(1, len(shape))) + (0,))
+
+            d = {"S": S, "arr": arr}
+            d["th"] = scratch(n, runs)
+            d["hist"] = scratch(K.HISTORY, n, runs)
+            d["xs"] = scratch(K.HISTORY, 2, runs)
+            d["lam"] = scratch(K.HISTORY, 2, runs)
+            d["g0"] = scratch(2, runs)
+            d["status"] = wp.zeros(runs, dtype=int)
+            d["iters"] = wp.zeros(runs, dtype=int)
+            if state is not None:
+                for key in ("th", "hist", "xs", "lam", "g0"):
+                    d[key].assign(arr(state[key]))
+                for key in ("status", "iters"):
+                    d[key].assign(wp.array(state[key], dtype=int))
+            d["par"] = {key: arr(v) for key, v in per_run.items()}
+            d["x1d"] = arr(x1.T)
+            d["om"], d["bvec"], d["cs"], d["sn"] = (scratch(n, runs) for _ in range(4))
+            d["fx"], d["fy"], d["tq"] = (scratch(n, runs) for _ in range(3))
+            d["dfx"], d["dfy"], d["dtq"] = (scratch(n, runs) for _ in range(3))
+            d["res"], d["x"] = scratch(M, runs), scratch(M, runs)
+            d["jac"] = scratch(*K.factor_shape(n, solver), runs)
+            d["piv"] = scratch(M if solver == "dense" else 1, runs, dtype=int)
+            d["ctc"] = scratch(5, n + 1, runs) if kk.contact else scratch(1, 1, 1)
+            d["cpar"] = arr(tb["contact"])
+            d["q_out"] = wp.zeros((runs, len(rec), M), dtype=S)
+            d["f_out"] = wp.zeros((runs, len(rec), 4), dtype=S)
+            d["tau"], d["cder"], d["cpred"] = arr(tb["grid"]), arr(tb["cder"]), arr(tb["cpred"])
+            d["dsp"], d["spd"], d["flw"] = arr(tb["dsp"]), arr(tb["spd"]), arr(tb["flow"])
+            d["order"] = wp.array(tb["order"], dtype=int)
+            d["seeds"] = wp.array(noise_seeds.astype(np.int32), dtype=int)
+            return d
+
+        def common_rate(d):
+            return [d[key] for key in ("om", "cs", "sn", "fx", "fy", "tq", "res", "x", "jac", "piv", "ctc", "cpar")]
+
+        cur = alloc(k)
+        cur["th"].assign(cur["arr"](theta0.T))
+        kk, rtol, bdim = k, tb["newton_rtol"], tb["block_dim"]
         t_start = time.perf_counter()
-        wp.launch(k.init, dim=runs, inputs=[th, x1d, xs, flw_d, spd_d, par["bu"], par["a"], par["clamp"],
-                                            par["gamma"], lam, g0, hist, status] + common_rate)
+        par = cur["par"]
+        wp.launch(kk.init, dim=runs, inputs=[cur["th"], cur["x1d"], cur["xs"], cur["flw"], cur["spd"], par["bu"],
+                                             par["a"], par["clamp"], par["gamma"], cur["lam"], cur["g0"], cur["hist"],
+                                             cur["status"]] + common_rate(cur))
+        phases = [cur]                   # the arrays of each precision phase, and the record slots each filled
+        filled = {id(cur): []}
 
         def do_record(j, step):
-            wp.launch(k.record, dim=runs, inputs=[int(step), int(j), tau_d, dsp_d, spd_d, par["bu"], par["a"], par["clamp"],
-                                                  par["gamma"], par["t_final"], x1d, hist, status, xs, flw_d, q_out, f_out,
-                                                  th] + common_rate)
+            d, par = cur, cur["par"]
+            wp.launch(kk.record, dim=runs, inputs=[int(step), int(j), d["tau"], d["dsp"], d["spd"], par["bu"], par["a"],
+                                                   par["clamp"], par["gamma"], par["t_final"], d["x1d"], d["hist"],
+                                                   d["status"], d["xs"], d["flw"], d["q_out"], d["f_out"],
+                                                   d["th"]] + common_rate(d))
+            filled[id(d)].append(j)
 
         do_record(0, 0)
         total = int(rec[-1])
+        switch = None if after is None else int(after["step"])
         for j in range(1, len(rec)):
             begin = int(rec[j - 1])
             while begin < rec[j]:
+                if switch is not None and begin == switch:          # mixed scheme: on to float32
+                    state = {key: cur[key].numpy() for key in ("th", "hist", "xs", "lam", "g0", "status", "iters")}
+                    kk, rtol, bdim = after["k"], after["newton_rtol"], after["block_dim"]
+                    cur = alloc(kk, state)
+                    phases.append(cur)
+                    filled[id(cur)] = []
+                    switch = None
                 end = min(int(rec[j]), begin + chunk_steps)
-                wp.launch(k.advance, dim=runs, block_dim=tb["block_dim"], inputs=[begin, end, tau_d, dsp_d, spd_d, x1d, xs, flw_d, S(tb["kt"]),
-                                                       seeds_d, cder_d, cpred_d, order_d,
-                                                       par["bu"], par["a"], par["clamp"], par["gamma"],
-                                                       par["t_final"], g0, int(tb["max_newton"]), S(tb["newton_rtol"]),
-                                                       S(tb["newton_keep"]), th, hist, lam, status, iters, om, bvec,
-                                                       cs, sn, fx, fy, tq, dfx, dfy, dtq, res, x, jac, piv, ctc,
-                                                       cpar_d])
+                if switch is not None and begin < switch < end:
+                    end = switch
+                d, par, S = cur, cur["par"], cur["S"]
+                wp.launch(kk.advance, dim=runs, block_dim=bdim,
+                          inputs=[begin, end, d["tau"], d["dsp"], d["spd"], d["x1d"], d["xs"], d["flw"], S(tb["kt"]),
+                                  d["seeds"], d["cder"], d["cpred"], d["order"],
+                                  par["bu"], par["a"], par["clamp"], par["gamma"],
+                                  par["t_final"], d["g0"], int(tb["max_newton"]), S(rtol),
+                                  S(tb["newton_keep"]), d["th"], d["hist"], d["lam"], d["status"], d["iters"], d["om"],
+                                  d["bvec"], d["cs"], d["sn"], d["fx"], d["fy"], d["tq"], d["dfx"], d["dfy"], d["dtq"],
+                                  d["res"], d["x"], d["jac"], d["piv"], d["ctc"], d["cpar"]])
                 begin = end
                 if progress is not None:
                     wp.synchronize_device(device)
@@ -376,5 +436,10 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
             do_record(j, rec[j])
         wp.synchronize_device(device)
         wall = time.perf_counter() - t_start
-        return (q_out.numpy().astype(np.float64), f_out.numpy().astype(np.float64), status.numpy(),
-                iters.numpy(), wall)
+        q = np.empty((runs, len(rec), M))
+        f = np.empty((runs, len(rec), 4))
+        for d in phases:
+            slots = filled[id(d)]
+            q[:, slots] = d["q_out"].numpy()[:, slots]
+            f[:, slots] = d["f_out"].numpy()[:, slots]
+        return q, f, cur["status"].numpy(), cur["iters"].numpy(), wall

@@ -41,7 +41,7 @@ MAX_AXIS = 10**6               # values on one sweep axis
 MAX_POINTS = 10**6             # points of a sweep (product of the axes; each is checked as a scene)
 MAX_SEGMENTS = 100_000
 SCHEME_NAMES = tuple(sorted(SCHEMES))
-PRECISIONS = ("float64", "float32")
+PRECISIONS = ("float64", "float32", "mixed")   # mixed: float64 through the singular start, float32 after
 SOLVERS = ("chain", "dense")
 ENDS = ("driven", "free")
 KEEP = ("all", "final")          # output.keep: every record, or the last one only (classes from all)
@@ -371,7 +371,7 @@ def check_memory(runs: int, n: int, n_records: int, steps: int, *, precision: st
         return
     from .engine import bytes_per_run
 
-    word = 8 if precision == "float64" else 4
+    word = 4 if precision == "float32" else 8
     tables = 20 * (steps + 256) * word
     one = bytes_per_run(n, n_records, precision, solver, contact)
     if one + tables > device_budget:
