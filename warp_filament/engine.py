@@ -412,6 +412,8 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
             while begin < rec[j]:
                 if switch is not None and begin == switch:          # mixed scheme: on to float32
                     state = {key: cur[key].numpy() for key in ("th", "hist", "xs", "lam", "g0", "status", "iters")}
+                    for key in [key for key in cur if key not in ("q_out", "f_out")]:
+                        del cur[key]                # only the records of the float64 phase stay on the device
                     kk, rtol, bdim = after["k"], after["newton_rtol"], after["block_dim"]
                     cur = alloc(kk, state)
                     phases.append(cur)
