@@ -17,7 +17,6 @@ import argparse
 import json
 import time
 
-import numpy as np
 
 from warp_filament import Scene, run
 from warp_filament.classify import CLASS_NAMES, classify

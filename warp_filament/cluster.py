@@ -205,13 +205,13 @@ def batch_task(definition: dict, digest: str, b: int, out_dir: str, device: str 
     import h5py
     import warp as wp
 
-    from .sweep import run_batch
+    from .sweep import batch_path, run_batch
 
     wp.config.log_level = wp.LOG_WARNING        # one banner per worker process would bury the progress line
     dev = device or os.environ.get(DEVICE_ENV) or None
     try:
         sweep = _sweep_of(definition, digest)
-        f = Path(out_dir) / "batches" / f"batch_{b:05d}.h5"
+        f = batch_path(out_dir, b)
         if f.exists():                   # written meanwhile (a presumed-dead worker, another client)
             with h5py.File(f, "r") as h:
                 if h.attrs.get("sweep_digest") != digest:
@@ -234,11 +234,11 @@ def _pending(sweep, out: Path):
     """(runs already on disk, [(batch index, runs)] still to compute) of a sweep in out."""
     import h5py
 
-    from .sweep import _batches
+    from .sweep import _batches, batch_path
 
     done, todo = 0, []
     for b, pi, _ in _batches(sweep):
-        f = out / "batches" / f"batch_{b:05d}.h5"
+        f = batch_path(out, b)
         if f.exists():
             with h5py.File(f, "r") as h:
                 if h.attrs.get("sweep_digest") != sweep.digest:

@@ -393,8 +393,7 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
         wp.launch(kk.init, dim=runs, inputs=[cur["th"], cur["x1d"], cur["xs"], cur["flw"], cur["spd"], par["bu"],
                                              par["a"], par["clamp"], par["gamma"], cur["lam"], cur["g0"], cur["hist"],
                                              cur["status"]] + common_rate(cur))
-        phases = [cur]                   # the arrays of each precision phase, and the record slots each filled
-        filled = {id(cur): []}
+        phases = [(cur, [])]             # (arrays of a precision phase, the record slots it filled)
 
         def do_record(j, step):
             d, par = cur, cur["par"]
@@ -402,7 +401,7 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
                                                    par["clamp"], par["gamma"], par["t_final"], d["x1d"], d["hist"],
                                                    d["status"], d["xs"], d["flw"], d["q_out"], d["f_out"],
                                                    d["th"]] + common_rate(d))
-            filled[id(d)].append(j)
+            phases[-1][1].append(j)
 
         do_record(0, 0)
         total = int(rec[-1])
@@ -416,8 +415,7 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
                         del cur[key]                # only the records of the float64 phase stay on the device
                     kk, rtol, bdim = after["k"], after["newton_rtol"], after["block_dim"]
                     cur = alloc(kk, state)
-                    phases.append(cur)
-                    filled[id(cur)] = []
+                    phases.append((cur, []))
                     switch = None
                 end = min(int(rec[j]), begin + chunk_steps)
                 if switch is not None and begin < switch < end:
@@ -440,8 +438,7 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
         wall = time.perf_counter() - t_start
         q = np.empty((runs, len(rec), M))
         f = np.empty((runs, len(rec), 4))
-        for d in phases:
-            slots = filled[id(d)]
+        for d, slots in phases:
             q[:, slots] = d["q_out"].numpy()[:, slots]
             f[:, slots] = d["f_out"].numpy()[:, slots]
         return q, f, cur["status"].numpy(), cur["iters"].numpy(), wall

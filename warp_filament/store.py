@@ -4,7 +4,7 @@ Layout: /t (n_times) physical times, /tau (n_times) = t / t_final, /q (runs, n_t
 order (x_1, y_1, theta_1, alpha_2..alpha_N), /forces (runs, n_times, 4) = (f_0x, f_0y, f_Nx, f_Ny),
 /status (runs,) int codes (attribute 'codes' maps them), /status_message (runs,) strings,
 /newton_max (runs,), /initial_q (runs, N+2), /class (runs,) final-shape codes and /features/*
-(runs,) as in sweep stores (``write_classes``), /scene attributes (every Scene field, None as "")
+(runs,) as in sweep stores (``class_datasets``), /scene attributes (every Scene field, None as "")
 and root attributes with the provenance (code and Warp versions, device, scheme, wall time).
 
 Durability (shared with the sweep's batch files and merged store): ``durable_replace`` fsyncs the
@@ -171,8 +171,7 @@ def _write(tmp, scene, result, initial_q, wp, STATUS_MESSAGES):
         })
         f["grid"] = result.grid
         f.attrs["scene_json"] = json.dumps(scene.to_dict())
-        write_classes(f, result.tau, result.q, result.status,
-                      contact_range=None if scene.contact is None else scene.contact[0])
+        write_classes(f, result.tau, result.q, result.status, scene.contact)
         describe(f, ("run",), scene.n_segments)
         add_checksums(f)
 
@@ -264,21 +263,25 @@ def open_xarray(path):
     return ds
 
 
-def write_classes(h, tau, q, status, contact_range: float | None = None) -> None:
-    """/class (...) final-shape codes (attribute 'codes': flip 0, loop 1, knot 2, unsettled 3) and
-    /features/* (``classify.classify``) into the open HDF5 file or group ``h``, for the records
-    q (..., n_times, N+2) with status (...) of a run store (runs,) or a sweep store (points, runs);
-    contact_range: the steric range of a scene with contact (the contact-aware class), else None."""
-    from .classify import CLASS_CODES, classify
+def class_datasets(tau, q, status, contact=None) -> dict:
+    """{'class': codes, 'features/<name>': values} of the records q (runs, n_times, N+2) with
+    status (runs,) (``classify.classify``; contact: the scene's (range, strength) for the
+    contact-aware class, or None): what a store holds per run, for ``write_classes`` and the
+    batch-by-batch merge of ``sweep.assemble``."""
+    from .classify import classify
 
-    q = np.asarray(q)
-    lead = q.shape[:-2]
-    cls, feats = classify(tau, q.reshape(-1, *q.shape[-2:]), np.asarray(status).reshape(-1),
-                          contact_range=contact_range)
-    h["class"] = np.asarray(cls).reshape(lead)
+    cls, feats = classify(tau, q, status, contact_range=None if contact is None else contact[0])
+    return {"class": cls, **{f"features/{k}": v for k, v in feats.items()}}
+
+
+def write_classes(h, tau, q, status, contact=None) -> None:
+    """/class (runs,) final-shape codes (attribute 'codes': flip 0, loop 1, knot 2, unsettled 3) and
+    /features/* (``class_datasets``) of a run store, into the open HDF5 file ``h``."""
+    from .classify import CLASS_CODES
+
+    for key, v in class_datasets(tau, q, status, contact).items():
+        h[key] = np.asarray(v)
     h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
-    for k, v in feats.items():
-        h[f"features/{k}"] = np.asarray(v).reshape(lead)
 
 
 def read(path) -> dict:
@@ -320,18 +323,11 @@ def datasets(path) -> dict:
 
 
 def fingerprint(path) -> dict:
-    """{'name': (dtype, shape, content)} of every dataset of an HDF5 file, bit for bit: the raw bytes
-    of numeric data (NaN payloads included), the values of strings.  Two stores are identical in
-    every dataset when their fingerprints are equal."""
-    out = {}
-
-    def visit(name, obj):
-        if isinstance(obj, h5py.Dataset):
-            a = obj[()]
-            out[name] = (obj.dtype, obj.shape, a.tolist() if np.asarray(a).dtype == object else np.asarray(a).tobytes())
-    with h5py.File(path, "r") as f:
-        f.visititems(visit)
-    return out
+    """{'/name': (dtype, shape, content)} of every dataset of an HDF5 file, bit for bit: the raw
+    bytes of numeric data (NaN payloads included), the values of strings (``datasets``).  Two
+    stores are identical in every dataset when their fingerprints are equal."""
+    return {k: (v.dtype, v.shape, v.tolist() if v.dtype == object else v.tobytes())
+            for k, v in ((k, np.asarray(v)) for k, v in datasets(path).items())}
 
 
 def compare(a, b) -> list[str]:

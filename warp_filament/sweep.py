@@ -351,7 +351,7 @@ CHUNK_BYTES = 4 << 20      # target size of one HDF5 chunk of the merged store's
 def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     """Merge the batch files into DIR/sweep.h5, streamed: batch by batch into chunked datasets
     (/q (P, R, n_times, N+2), /forces (P, R, n_times, 4), /status, /newton_max, /class and
-    /features/* (P, R)), each batch classified on its own (``store.write_classes`` rules), so that
+    /features/* (P, R)), each batch classified on its own (``store.class_datasets``), so that
     the client holds one batch at a time whatever the sweep's size.  output.keep = "final" keeps the
     last record only (classes from all of them).  Self-describing (``store.describe``): dimension
     scales point (with the sweep axes as /coords/<axis>), run, tau, component; units; the scene as
@@ -359,9 +359,9 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     checksummed per dataset (block by block), fsynced and renamed."""
     import warp as wp
 
-    from .classify import CLASS_CODES, classify
+    from .classify import CLASS_CODES
     from .engine import STATUS_MESSAGES
-    from .store import add_checksums, describe, durable_replace
+    from .store import add_checksums, class_datasets, describe, durable_replace
 
     pts = sweep.points
     P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
@@ -401,8 +401,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                 pi, ri = hb["point"][()], hb["run"][()]
                 q, fo, st, nw = hb["q"][()], hb["forces"][()], hb["status"][()], hb["newton_max"][()]
                 devices.add(str(hb.attrs["device"]))
-            cls, feats = classify(tau, q, st, contact_range=None if contact is None else contact[0])
-            feats = {"class": cls, **{f"features/{k}": v for k, v in feats.items()}}
+            feats = class_datasets(tau, q, st, contact)
             for key, v in feats.items():
                 if key not in per_run:
                     per_run[key] = h.create_dataset(key, (P, R), dtype=np.asarray(v).dtype)
