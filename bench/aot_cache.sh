@@ -1,26 +1,49 @@
 #!/usr/bin/env bash
 # Prepare, on a machine without a GPU, the CUDA kernel cache that bench/gpu_session.sh loads on the
 # GPU machine instead of compiling each kernel variant there (25-35 s per module).  Runs the CPU
-# version of every GPU part at toy sizes with WARP_FILAMENT_AOT_ARCH set (engine.precompile), so the
-# variants are exactly those the parts build, and packs .device/aot.tar.xz.
-#   usage: bash bench/aot_cache.sh [ARCH]      (90: H100 / H200)
+# version of the named GPU parts at toy sizes with WARP_FILAMENT_AOT_ARCH set (engine.precompile,
+# engine3d.precompile3d), so the variants are exactly those the parts build, and packs .device/aot.tar.xz.
+#   usage: bash bench/aot_cache.sh [ARCH [PARTS]]      (90: H100 / H200; PARTS as in gpu_session.sh)
+#   session 3: bash bench/aot_cache.sh 90 "fig6both treeab onchip6 lean thr3d fig6_3d"
 set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
 export WARP_FILAMENT_AOT_DIR=$PWD/.aotcache
-rm -rf "$WARP_FILAMENT_AOT_DIR"
+export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}   # this tree, not an installed copy
+PARTS=${2:-"thr demo fig6 effects wp stat stab"}
+[ -n "${AOT_KEEP:-}" ] || rm -rf "$WARP_FILAMENT_AOT_DIR"   # AOT_KEEP=1: add to the tree
 b() { python3 -m warp_filament.cli bench --device cpu --runs 8 --steps 20 "$@" > /dev/null; }
-b --solver chain chain-unfused dense
-b --solver chain chain-unfused dense --precision float32
-b --solver chain --n 10 100 200
-python3 -m warp_filament.cli run sweeps/demo.toml --out /tmp/aot_demo.h5 --device cpu --overwrite > /dev/null
-printf '[integrator]\nscheme = "bdf3"\nsteps = 200\n[output]\ntimes = 11\n[sweep]\nruns_per_point = 1\n[sweep.axes]\nbu = [1.0, 10.0]\n' > /tmp/aot_sweep.toml
-rm -rf /tmp/aot_sweep && python3 -m warp_filament.cli sweep /tmp/aot_sweep.toml --out /tmp/aot_sweep --device cpu > /dev/null 2>&1
-python3 bench/effects_cost.py --runs 2 --steps 20 --repeat 1 > /dev/null
-python3 bench/work_precision.py --bu 10 --clamp 0 100 --batch 1 --no-scipy --refs out/wp_refs.npz \
-    --csv /tmp/aot_wp.csv --png /tmp/aot_wp.png > /dev/null
-python3 bench/statistics_accuracy.py --bu 10 --runs 2 --steps 2000 --fp32-steps 2000 > /dev/null
-python3 -m pytest -q -x tests/test_stability.py tests/test_physics.py -k "not cuda" > /dev/null
-python3 bench/stability.py --device cpu --no-scan --no-n200 --out /tmp/aot_stab.md > /dev/null
+toy() {   # toy copy of sweep file $1 (2 Bu values, 1 run each, 300 steps) run on the CPU
+  sed -e 's/^runs_per_point = .*/runs_per_point = 1/' -e 's/^bu = .*/bu = [1.0, 10.0]/' -e 's/^a = {.*/a = [0.0, 0.5]/' \
+      -e 's/^scheme = "bdf3"/scheme = "bdf3"\nsteps = 300/' "$1" > /tmp/aot_toy.toml
+  rm -rf /tmp/aot_toy && python3 -m warp_filament.cli sweep /tmp/aot_toy.toml --out /tmp/aot_toy --device cpu > /dev/null 2>&1 || true
+}
+for part in $PARTS; do
+  echo "aot part $part $(date +%T)"
+  case $part in
+    thr)  b --solver chain chain-unfused dense
+          b --solver chain chain-unfused dense --precision float32
+          b --solver chain --n 10 100 200 ;;
+    demo) python3 -m warp_filament.cli run sweeps/demo.toml --out /tmp/aot_demo.h5 --device cpu --overwrite > /dev/null ;;
+    fig6) toy sweeps/paper_fig6_left.toml ;;
+    fig6both) toy sweeps/paper_fig6_left.toml; toy sweeps/paper_fig6_right_full.toml ;;
+    fig6_3d) toy sweeps/paper_fig6_left_3d.toml ;;
+    effects) python3 bench/effects_cost.py --runs 2 --steps 20 --repeat 1 > /dev/null ;;
+    wp)   python3 bench/work_precision.py --bu 10 --clamp 0 100 --batch 1 --no-scipy --refs out/wp_refs.npz \
+              --csv /tmp/aot_wp.csv --png /tmp/aot_wp.png > /dev/null ;;
+    stat) python3 bench/statistics_accuracy.py --bu 10 --runs 2 --steps 2000 --fp32-steps 2000 > /dev/null ;;
+    stab) python3 -m pytest -q -x tests/test_stability.py tests/test_physics.py -k "not cuda" > /dev/null
+          python3 bench/stability.py --device cpu --no-scan --no-n200 --out /tmp/aot_stab.md > /dev/null ;;
+    treeab) for prec in float64 float32; do
+              b --solver chain-fused chain --precision $prec
+              [ -d .device/old ] && PYTHONPATH=$PWD/.device/old python3 -c "import sys; sys.path.insert(0, '$PWD/.device/old'); from warp_filament.benchmark import main; main(['--device', 'cpu', '--runs', '8', '--steps', '20', '--solver', 'chain-fused', 'chain', '--precision', '$prec'])" > /dev/null
+            done ;;
+    onchip6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global onchip onchip-nr leangt leangt-nr > /dev/null ;;
+    lean) b --solver chain-fused chain-onchip chain-onchip-leangt --n 10 30 100 200
+          b --solver chain-fused chain-onchip chain-onchip-leangt --precision float32 ;;
+    thr3d) python3 bench/throughput3d.py --device cpu --n 10 30 100 --runs 2 --steps 500 --repeats 1 \
+              --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" > /dev/null ;;
+  esac
+done
 mkdir -p .device
 tar -cJf .device/aot.tar.xz -C "$WARP_FILAMENT_AOT_DIR" .
 ls -la .device/aot.tar.xz

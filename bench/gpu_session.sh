@@ -48,6 +48,19 @@ for part in $PARTS; do
     # carried), interleaved processes, best of 2 (bench/tree_ab.py)
     treeab) timeout ${TREEAB_LIMIT:-150} python3 bench/tree_ab.py .device/old . --device cuda --solver chain-fused chain \
               --precision float64 float32 --runs 100000 --steps 200 --reps 2 --json "$OUT/tree_ab.json" ;;
+    # session 3: the on-chip layouts on the Fig. 6 batch (reuse on/off: the extra flagged runs), lean-global-t
+    # at other N, batches and fp32, 3D beside 2D, the 3D Fig. 6 sweep
+    onchip6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global onchip onchip-nr leangt leangt-nr \
+              --json "$OUT/onchip_fig6.json" ;;
+    lean) B="python3 -m warp_filament.cli bench --device cuda --steps 200"
+          $B --solver chain-fused chain-onchip chain-onchip-leangt --n 10 30 100 200 --runs 100000 --json "$OUT/lean_n.json"
+          $B --solver chain-fused chain-onchip chain-onchip-leangt --runs 10000 1000000 --json "$OUT/lean_batch.json"
+          $B --solver chain-fused chain-onchip chain-onchip-leangt --runs 10000 100000 1000000 --precision float32 --json "$OUT/lean_fp32.json" ;;
+    thr3d) timeout ${THR3D_LIMIT:-240} python3 bench/throughput3d.py --device cuda --n 10 30 100 --runs 10000 100000 --steps 500 \
+              --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" --out "$OUT/thr3d.json" ;;
+    fig6_3d) s=$(date +%s.%N); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left_3d.toml --out /tmp/fig6_3d --device cuda 2>&1 | tail -2
+          echo "fig6_3d wall $(python3 -c "print(round($(date +%s.%N) - $s, 1))") s"
+          [ -f /tmp/fig6_3d/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6_3d/sweep.h5 --json "$OUT/fig6_3d_summary.json" | tail -45 ;;
     published) s=$(date +%s); timeout 300 python3 -m warp_filament.cli sweep sweeps/paper_fig6_left_published.toml --out /tmp/fig6p --device cuda 2>&1 | tail -1
           echo "published wall $(( $(date +%s) - s )) s"
           [ -f /tmp/fig6p/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6p/sweep.h5 --json "$OUT/fig6_published_summary.json" --png "$OUT/fig6_published.png" | head -45 ;;

@@ -25,7 +25,9 @@ from warp_filament.stats import changed_fraction
 from warp_filament.sweep import _batch_pairs, _sweep_plan, load_sweep
 
 VARIANTS = {"global": dict(storage="global"), "auto": dict(storage=None), "mixed": dict(precision="mixed"),
-            "onchip": dict(storage="shared"), "onchip-nr": dict(storage="shared", reuse_first=False)}
+            "onchip": dict(storage="shared"), "onchip-nr": dict(storage="shared", reuse_first=False),
+            "leangt": dict(storage="shared", onchip_layout="lean-global-t"),
+            "leangt-nr": dict(storage="shared", onchip_layout="lean-global-t", reuse_first=False)}
 
 
 def main():

@@ -29,7 +29,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--n", type=int, nargs="+", default=[10, 20, 30])
-    ap.add_argument("--runs", type=int, default=8)
+    ap.add_argument("--runs", type=int, nargs="+", default=[8])
+    ap.add_argument("--engines", nargs="+", default=None, help="labels to run (default all), e.g. '2d chain'")
     ap.add_argument("--steps", type=int, default=500)
     ap.add_argument("--bu", type=float, default=10.0)
     ap.add_argument("--repeats", type=int, default=2)
@@ -37,7 +38,7 @@ def main(argv=None):
     a = ap.parse_args(argv)
     rows = []
     kw = dict(steps=a.steps, growth_m=16, n_times=11, device=a.device)
-    for n in a.n:
+    for n, runs in [(n, runs) for n in a.n for runs in a.runs]:
         for label, fn in [
             ("2d chain", lambda al, be: simulate(np.cumsum(al, 1), np.zeros((len(al), 2)), a.bu, 0.0, 0.0, 0.5,
                                                  0.9 / a.bu, solver="chain", **kw)),
@@ -49,25 +50,30 @@ def main(argv=None):
                                                              0.0, 0.0, 0.5, 0.9 / a.bu, **kw)),
             ("3d dense, 3d noise", lambda al, be: simulate3d(start_quaternions(al, be), np.zeros((len(al), 3)), a.bu,
                                                              0.0, 0.0, 0.5, 0.9 / a.bu, solver="dense", **kw))]:
+            if a.engines and label not in a.engines:
+                continue
             al, be = case(n, 1)
             fn(al, be)                                   # compile / load
-            al, be = case(n, a.runs, seed=1)
-            walls, newton, ok, steps = [], 0, 0, 0
+            al, be = case(n, runs, seed=1)
+            walls, kwalls, newton, ok, steps = [], [], 0, 0, 0
             for _ in range(a.repeats):
                 t0 = time.perf_counter()
                 r = fn(al, be)
                 walls.append(time.perf_counter() - t0)
+                kwalls.append(r.wall_s)
                 newton = int(r.newton_max.max())
                 ok = int(np.count_nonzero(r.status == 0))
                 steps = int(r.info["steps_total"])
-            wall = min(walls)
-            rows.append(dict(n=n, engine=label, runs=a.runs, steps_total=steps, wall_s=wall,
-                             filament_steps_per_s=a.runs * steps / wall, us_per_filament_step=1e6 * wall / (a.runs * steps),
+            wall, kwall = min(walls), min(kwalls)
+            rows.append(dict(n=n, engine=label, runs=runs, steps_total=steps, wall_s=wall, kernel_wall_s=kwall,
+                             filament_steps_per_s=runs * steps / wall, us_per_filament_step=1e6 * wall / (runs * steps),
+                             kernel_filament_steps_per_s=runs * steps / kwall,
                              newton_max=newton, runs_ok=ok))
-            print(f"N={n:3d} {label:24s} {rows[-1]['filament_steps_per_s']:10.4g} filament-steps/s "
-                  f"({rows[-1]['us_per_filament_step']:8.1f} us each), newton_max {newton}, ok {ok}/{a.runs}", flush=True)
+            print(f"N={n:3d} runs={runs:7d} {label:24s} {rows[-1]['filament_steps_per_s']:10.4g} filament-steps/s "
+                  f"({rows[-1]['us_per_filament_step']:8.1f} us each), newton_max {newton}, ok {ok}/{runs}", flush=True)
     out = dict(device=a.device, machine=platform.processor() or platform.machine(), bu=a.bu, steps=a.steps,
-               note="wall of simulate() after a warm-up call (compile excluded), best of repeats", rows=rows)
+               note="wall of simulate() after a warm-up call (compile excluded), best of repeats; kernel_: the stepping "
+               "launches only (result.wall_s, no allocation or copies)", rows=rows)
     if a.out:
         with open(a.out, "w") as f:
             json.dump(out, f, indent=1)

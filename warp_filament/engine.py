@@ -146,10 +146,6 @@ def precompile(variant: dict) -> None:
     if not arch or key in _precompiled:
         return
     _precompiled.add(key)
-    import shutil
-    import tempfile
-
-    root = os.path.join(os.environ.get(AOT_DIR_ENV, ".aotcache"), wp.config.version)
     fusable = effects.fusable(variant["solver"], variant)
     todo = [{**variant, "fused": fused} for fused in sorted({variant["fused"], True} if fusable else {variant["fused"]})]
     if variant.get("storage") is None and onchip_auto(variant["n"], variant["precision"], variant["solver"], variant):
@@ -158,6 +154,16 @@ def precompile(variant: dict) -> None:
     for v in todo:
         k = K.build(**v)
         modules += [m for m in (k.init.module, k.advance.module, k.record.module) if m not in modules]
+    compile_aot(modules, arch)
+
+
+def compile_aot(modules, arch) -> None:
+    """Compile Warp ``modules`` for CUDA architecture ``arch`` as cubin and PTX into the kernel-cache
+    tree under WARP_FILAMENT_AOT_DIR (the layout a GPU machine's kernel cache loads)."""
+    import shutil
+    import tempfile
+
+    root = os.path.join(os.environ.get(AOT_DIR_ENV, ".aotcache"), wp.config.version)
     for mod in modules:
         with tempfile.TemporaryDirectory() as tmp:
             for use_ptx in (False, True):

@@ -7,6 +7,7 @@ schemes.py), so a 3D batch runs on the same time grid as a 2D one.
 """
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import dataclass, field
 
@@ -14,7 +15,8 @@ import numpy as np
 import warp as wp
 
 from . import schemes
-from .engine import STATUS_MESSAGES, auto_first_step, pick_device, record_steps
+from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, _precompiled, auto_first_step, compile_aot, pick_device,
+                     record_steps)
 from .grid import make_grid
 from .kernels import rod3d as K3
 from .validate import SceneError
@@ -90,6 +92,17 @@ def _per_run(name, value, runs):
     return arr
 
 
+def precompile3d(k) -> None:
+    """With WARP_FILAMENT_AOT_ARCH set, compile the 3D kernels ``k`` (``kernels.rod3d.build``) ahead of
+    time for that GPU (``engine.precompile`` for 2D)."""
+    arch = os.environ.get(AOT_ARCH_ENV)
+    mods = list(dict.fromkeys(m.module for m in (k.init, k.advance, k.record)))
+    key = (arch, tuple(m.name for m in mods))
+    if arch and key not in _precompiled:
+        _precompiled.add(key)
+        compile_aot(mods, arch)
+
+
 def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, twist_ratio=1.0,
                spin_drag=DEFAULT_SPIN_DRAG, end_moment=0.0, twist_bc: str = "free", scheme: str = "bdf3",
                steps: int = 2000, first_step: float | None = None, growth_m: int | None = None, n_times: int = 11,
@@ -155,6 +168,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
     rec = record_steps(grid, n_times, log_times)
     k = K3.build(n, precision, clamp=bool(clamp_on), held=held, moment=moment, forces=bool(forces),
                  reuse_jacobian=bool(reuse_jacobian), solver=solver)
+    precompile3d(k)
     M = k.unknowns
     S = k.scalar
     npdt = np.float64 if precision == "float64" else np.float32
