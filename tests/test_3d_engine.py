@@ -8,7 +8,7 @@ from scipy.integrate import simpson
 
 from warp_filament import reference3d as R3
 from warp_filament.engine import simulate
-from warp_filament.engine3d import simulate3d, start_quaternions
+from warp_filament.engine3d import bytes_per_run3d, simulate3d, start_quaternions
 from warp_filament.kernels import rod3d as K3
 
 N = 30
@@ -321,3 +321,20 @@ def test_cuda_memory_order_gives_the_same_bits(solver, twist_bc):
     c = simulate3d(p0[1:2], x1[1:2], 10.0, 0.3, 1.0, 0.5, 0.02, run_fastest=True,
                    **{**kw, "twist_ratio": 1.0})
     np.testing.assert_array_equal(c.nodes[0], a.nodes[1])
+
+
+def test_a_batch_larger_than_the_memory_budget_runs_as_sub_batches():
+    """max_bytes that holds two runs: a batch of five runs as three sub-batches on the batch's grid,
+    bit-identical to the whole batch (different parameters per run, first_step from the whole batch)."""
+    n, runs = 8, 5
+    rng = np.random.default_rng(3)
+    p0 = start_quaternions(rng.normal(0, 1e-3, (runs, n)), rng.normal(0, 1e-3, (runs, n)))
+    bu = [5.0, 8.0, 10.0, 12.0, 20.0]
+    kw = dict(steps=60, growth_m=8, n_times=3, device="cpu")
+    whole = simulate3d(p0, np.zeros((runs, 3)), bu, 0.2, 0.0, 0.5, 0.02, **kw)
+    per = bytes_per_run3d(n, len(whole.tau))
+    split = simulate3d(p0, np.zeros((runs, 3)), bu, 0.2, 0.0, 0.5, 0.02, max_bytes=2 * per + 1, **kw)
+    assert split.info["sub_batches"] == 3 and "sub_batches" not in whole.info
+    assert np.all(whole.status == 0)
+    for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max"):
+        np.testing.assert_array_equal(getattr(split, key), getattr(whole, key))

@@ -15,8 +15,8 @@ import numpy as np
 import warp as wp
 
 from . import schemes
-from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, _precompiled, auto_first_step, compile_aot, pick_device,
-                     record_steps)
+from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, _precompiled, auto_first_step, compile_aot, memory_budget,
+                     pick_device, record_steps)
 from .grid import make_grid
 from .kernels import rod3d as K3
 from .validate import SceneError
@@ -92,6 +92,17 @@ def _per_run(name, value, runs):
     return arr
 
 
+def bytes_per_run3d(n: int, n_records: int, precision: str = "float64", solver: str = "chain",
+                    held: bool = False) -> int:
+    """Device memory one 3D run needs (bytes): state, history rings, per-link scratch, the chain's
+    3x3 factors (or the dense matrix and pivots) and the records, as ``simulate3d`` allocates them."""
+    m = K3.unknowns(n, held)
+    words = 4 * n * (1 + K3.HISTORY) + 6 * K3.HISTORY + 3 + 21 * n + 3 * (n + 1) + 2 * m + 11
+    words += m * m if solver == "dense" else 39 * n + (6 * n if held else 6)
+    words += n_records * (4 * n + 3 * (n + 1) + 3 * n + 6)
+    return words * (8 if precision == "float64" else 4) + 4 * (2 + (m if solver == "dense" else 0))
+
+
 def precompile3d(k) -> None:
     """With WARP_FILAMENT_AOT_ARCH set, compile the 3D kernels ``k`` (``kernels.rod3d.build``) ahead of
     time for that GPU (``engine.precompile`` for 2D)."""
@@ -109,7 +120,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
                log_times: int = 0, precision: str = "float64", device: str | None = None, max_newton: int = 20,
                newton_rtol: float | None = None, newton_keep: float = 0.05, clamp_on: bool | None = None,
                forces: bool = True, reuse_jacobian: bool = True, solver: str = "chain", chunk_steps: int = 250,
-               progress=None, run_fastest: bool | None = None) -> BatchResult3D:
+               progress=None, run_fastest: bool | None = None, max_bytes: int | None = None) -> BatchResult3D:
     """Integrate a batch of 3D filaments.  p0: (runs, N, 4) link quaternions at t = 0
     (``start_quaternions``); x1: (runs, 3) proximal end; bu, a, clamp (C), gamma, t_final, twist_ratio,
     spin_drag (zeta), end_moment (M, free twist only): scalars or (runs,) arrays; twist_bc "free" or
@@ -119,7 +130,9 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
     (LU with pivoting, O(N^3), simplified Newton with reuse_jacobian).  run_fastest: memory order of
     the per-run scratch, run index fastest (None: on CUDA, coalesced across threads) or slowest (the
     CPU default: one thread walks its run's data contiguously); the numbers do not depend on it
-    (tests run the CUDA order on the CPU).  Returns a BatchResult3D."""
+    (tests run the CUDA order on the CPU).  max_bytes: device memory the batch may use (default 80 %
+    of the free memory, ``engine.memory_budget``); a larger batch runs as consecutive sub-batches on
+    the same grid (the same numbers: runs are independent).  Returns a BatchResult3D."""
     p0 = np.asarray(p0, dtype=np.float64)
     if p0.ndim != 3 or p0.shape[2] != 4 or p0.shape[1] < 3:
         raise SceneError(f"simulate3d: p0 must have shape (runs, N >= 3, 4), got {p0.shape}")
@@ -128,7 +141,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
     nrm = np.linalg.norm(p0, axis=2, keepdims=True)
     if np.any(np.abs(nrm - 1.0) > 1e-6):
         raise SceneError("simulate3d: p0 must hold unit quaternions")
-    p0 = p0 / nrm
+    p_given, p0 = p0, p0 / nrm
     runs, n, _ = p0.shape
     x1 = np.asarray(x1, dtype=np.float64).reshape(runs, 3) if np.size(x1) == 3 * runs else None
     if x1 is None:
@@ -166,6 +179,27 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
     grid = make_grid(steps, first_step, m, n_times)
     cder, cpred, order = schemes.tables(scheme, grid)
     rec = record_steps(grid, n_times, log_times)
+    budget = memory_budget(device) if max_bytes is None else int(max_bytes)
+    fit = max(1, budget // bytes_per_run3d(n, len(rec), precision, solver, held))
+    if runs > fit:                           # consecutive sub-batches on the batch's grid
+        parts = []
+        for lo in range(0, runs, fit):
+            sl = slice(lo, min(lo + fit, runs))
+            prog = None if progress is None else (lambda d, t, sl=sl: progress(sl.start * t + d * (sl.stop - sl.start),
+                                                                               runs * t))
+            parts.append(simulate3d(
+                p_given[sl], x1[sl], *(per[k][sl] for k in ("bu", "a", "clamp", "gamma", "t_final")),
+                twist_ratio=per["twist_ratio"][sl], spin_drag=per["spin_drag"][sl], end_moment=per["end_moment"][sl],
+                twist_bc=twist_bc, scheme=scheme, steps=steps, first_step=first_step, growth_m=m, n_times=n_times,
+                log_times=log_times, precision=precision, device=device, max_newton=max_newton,
+                newton_rtol=newton_rtol, newton_keep=newton_keep, clamp_on=clamp_on, forces=forces,
+                reuse_jacobian=reuse_jacobian, solver=solver, chunk_steps=chunk_steps, progress=prog,
+                run_fastest=run_fastest, max_bytes=1 << 62))
+        cat = {key: np.concatenate([getattr(r, key) for r in parts])
+               for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max")}
+        info = {**parts[0].info, "sub_batches": len(parts), "runs_per_sub_batch": fit}
+        return BatchResult3D(tau=parts[0].tau, grid=grid, wall_s=sum(r.wall_s for r in parts), device=device,
+                             info=info, **cat)
     k = K3.build(n, precision, clamp=bool(clamp_on), held=held, moment=moment, forces=bool(forces),
                  reuse_jacobian=bool(reuse_jacobian), solver=solver)
     precompile3d(k)
