@@ -56,7 +56,7 @@ for part in $PARTS; do
           $B --solver chain-fused chain-onchip chain-onchip-leangt --n 10 30 100 200 --runs 100000 --json "$OUT/lean_n.json"
           $B --solver chain-fused chain-onchip chain-onchip-leangt --runs 10000 1000000 --json "$OUT/lean_batch.json"
           $B --solver chain-fused chain-onchip chain-onchip-leangt --runs 10000 100000 1000000 --precision float32 --json "$OUT/lean_fp32.json" ;;
-    thr3d) timeout ${THR3D_LIMIT:-240} python3 bench/throughput3d.py --device cuda --n 10 30 100 --runs 10000 100000 --steps 500 \
+    thr3d) timeout ${THR3D_LIMIT:-240} python3 bench/throughput3d.py --device cuda --n 30 10 100 --runs 10000 100000 --steps 500 \
               --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" --out "$OUT/thr3d.json" ;;
     fig6_3d) s=$(date +%s.%N); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left_3d.toml --out /tmp/fig6_3d --device cuda 2>&1 | tail -2
           echo "fig6_3d wall $(python3 -c "print(round($(date +%s.%N) - $s, 1))") s"

@@ -37,6 +37,14 @@ def main(argv=None):
     ap.add_argument("--out", default=None)
     a = ap.parse_args(argv)
     rows = []
+
+    def save():                                      # after every row: a timed-out run keeps what it measured
+        if a.out:
+            with open(a.out, "w") as f:
+                json.dump(dict(device=a.device, machine=platform.processor() or platform.machine(), bu=a.bu,
+                               steps=a.steps, note="wall of simulate() after a warm-up call (compile excluded), best "
+                               "of repeats; kernel_: the stepping launches only (result.wall_s, no allocation or "
+                               "copies)", rows=rows), f, indent=1)
     kw = dict(steps=a.steps, growth_m=16, n_times=11, device=a.device)
     for n, runs in [(n, runs) for n in a.n for runs in a.runs]:
         for label, fn in [
@@ -71,12 +79,7 @@ def main(argv=None):
                              newton_max=newton, runs_ok=ok))
             print(f"N={n:3d} runs={runs:7d} {label:24s} {rows[-1]['filament_steps_per_s']:10.4g} filament-steps/s "
                   f"({rows[-1]['us_per_filament_step']:8.1f} us each), newton_max {newton}, ok {ok}/{runs}", flush=True)
-    out = dict(device=a.device, machine=platform.processor() or platform.machine(), bu=a.bu, steps=a.steps,
-               note="wall of simulate() after a warm-up call (compile excluded), best of repeats; kernel_: the stepping "
-               "launches only (result.wall_s, no allocation or copies)", rows=rows)
-    if a.out:
-        with open(a.out, "w") as f:
-            json.dump(out, f, indent=1)
+            save()
     return 0
 
 
