@@ -38,8 +38,8 @@ for part in $PARTS; do
               [ -d .device/old ] && PYTHONPATH=$PWD/.device/old python3 -c "import sys; sys.path.insert(0, '$PWD/.device/old'); from warp_filament.benchmark import main; main(['--device', 'cpu', '--runs', '8', '--steps', '20', '--solver', 'chain-fused', 'chain', '--precision', '$prec'])" > /dev/null
             done ;;
     onchip6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global onchip onchip-nr leangt leangt-nr > /dev/null ;;
-    lean) b --solver chain-fused chain-onchip chain-onchip-leangt --n 10 30 100 200
-          b --solver chain-fused chain-onchip chain-onchip-leangt --precision float32 ;;
+    lean) b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --n 10 30 100 200
+          b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --precision float32 ;;
     thr3d) python3 bench/throughput3d.py --device cpu --n 10 30 100 --runs 2 --steps 500 --repeats 1 \
               --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" > /dev/null ;;
   esac

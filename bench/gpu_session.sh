@@ -53,9 +53,9 @@ for part in $PARTS; do
     onchip6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global onchip onchip-nr leangt leangt-nr \
               --json "$OUT/onchip_fig6.json" ;;
     lean) B="python3 -m warp_filament.cli bench --device cuda --steps 200"
-          $B --solver chain-fused chain-onchip chain-onchip-leangt --n 10 30 100 200 --runs 100000 --json "$OUT/lean_n.json"
-          $B --solver chain-fused chain-onchip chain-onchip-leangt --runs 10000 1000000 --json "$OUT/lean_batch.json"
-          $B --solver chain-fused chain-onchip chain-onchip-leangt --runs 10000 100000 1000000 --precision float32 --json "$OUT/lean_fp32.json" ;;
+          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 30 100 200 --runs 100000 --json "$OUT/lean_n.json"
+          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt --runs 10000 1000000 --json "$OUT/lean_batch.json"
+          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt --runs 10000 100000 1000000 --precision float32 --json "$OUT/lean_fp32.json" ;;
     thr3d) timeout ${THR3D_LIMIT:-240} python3 bench/throughput3d.py --device cuda --n 30 10 100 --runs 10000 100000 --steps 500 \
               --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" --out "$OUT/thr3d.json" ;;
     fig6_3d) s=$(date +%s.%N); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left_3d.toml --out /tmp/fig6_3d --device cuda 2>&1 | tail -2

@@ -149,7 +149,7 @@ def precompile(variant: dict) -> None:
     fusable = effects.fusable(variant["solver"], variant)
     todo = [{**variant, "fused": fused} for fused in sorted({variant["fused"], True} if fusable else {variant["fused"]})]
     if variant.get("storage") is None and onchip_auto(variant["n"], variant["precision"], variant["solver"], variant):
-        todo.append({**variant, "fused": True, "storage": "shared", "reuse_first": True})   # CUDA's automatic choice
+        todo.append({**variant, "fused": True, "storage": "shared", "reuse_first": False})   # CUDA's automatic choice
     modules = []
     for v in todo:
         k = K.build(**v)
@@ -206,8 +206,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     default float32), "global" in global memory; None: "shared" on CUDA where
     ``engine.onchip_auto`` says it fits and is faster, else "global" (where it does not fit, "shared"
     falls back to the global fused kernel; ``info["storage"]`` says what ran).  reuse_first:
-    simplified Newton keeps the first factorisation at iteration 2 as well (None: on with the
-    on-chip kernel).  onchip_layout: what the on-chip kernel holds per link (``kernels.onchip_bytes``).
+    simplified Newton keeps the first factorisation at iteration 2 as well (None: off; +4 % on chip
+    on an H100, but on the Fig. 6 batch it moves 5 of 20 000 final classes and flags 5 more runs,
+    docs/performance.md).  onchip_layout: what the on-chip kernel holds per link (``kernels.onchip_bytes``).
     Every argument is checked first by ``validate.simulate_args`` (shapes, dtypes and ranges of the
     per-run arrays, integer counts, known names, the effect rules; SceneError, a ValueError, with the
     scene's message for the field), and the batch by ``validate.check_memory`` (records in host
@@ -261,7 +262,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         store = storage
         if store is None:
             store = "shared" if device.startswith("cuda") and onchip_auto(n, prec, solver, switches) else "global"
-        reuse = store == "shared" if reuse_first is None else reuse_first
+        reuse = bool(reuse_first)
         variant = dict(n=n, precision=prec, reuse_jacobian=bool(reuse_jacobian),
                        closed_jacobian=bool(closed_jacobian), solver=solver, fused=bool(fused), **switches)
         if store != "global" or reuse:
