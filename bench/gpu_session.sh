@@ -50,7 +50,7 @@ for part in $PARTS; do
               --precision float64 float32 --runs 100000 --steps 200 --reps 2 --json "$OUT/tree_ab.json" ;;
     # session 3: the on-chip layouts on the Fig. 6 batch (reuse on/off: the extra flagged runs), lean-global-t
     # at other N, batches and fp32, 3D beside 2D, the 3D Fig. 6 sweep
-    onchip6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global onchip onchip-nr leangt leangt-nr \
+    onchip6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants ${ONCHIP6_VARIANTS:-global auto leangt} \
               --json "$OUT/onchip_fig6.json" ;;
     lean) B="python3 -m warp_filament.cli bench --device cuda --steps 200"
           $B --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 30 100 200 --runs 100000 --json "$OUT/lean_n.json"
