@@ -214,20 +214,26 @@ def forces(path, png, runs=8, point=None):
 
 
 def classes(path, png):
-    from .classify import CLASS_NAMES
+    """Class frequencies (95 % Wilson bands) against the first axis of a sweep store: the planar
+    classes, or for a 3D store (/quaternions) flip / loop / pseudo_knot / true_knot / unsettled."""
+    from .classify import CLASS_CODES, CLASS_NAMES
     from .stats import class_frequencies
 
     with h5py.File(path, "r") as f:
         pts = f["points"][()]
         axes = json.loads(f["points"].attrs["axes"])
         cls = f["class"][()]
-    fr = class_frequencies(cls, n_classes=len(CLASS_NAMES))
+        shown = ("flip", "loop", "pseudo_knot", "true_knot", "unsettled") if "quaternions" in f else CLASS_NAMES
+    fr = class_frequencies(cls, n_classes=max(CLASS_CODES.values()) + 1)
+    colour = {"flip": "tab:blue", "loop": "tab:red", "knot": "tab:green", "unsettled": "0.5",
+              "pseudo_knot": "tab:orange", "true_knot": "tab:purple"}
     plt = _plt()
     x = pts[:, 0]
     fig, ax = plt.subplots(figsize=(7, 3.5))
-    for j, (c, col) in enumerate(zip(CLASS_NAMES, ("tab:blue", "tab:red", "tab:green", "0.5"))):
-        ax.plot(x, fr.fractions[:, j], "o-", ms=3, color=col, label=c)
-        ax.fill_between(x, fr.low[:, j], fr.high[:, j], color=col, alpha=0.2)
+    for c in shown:
+        j = CLASS_CODES[c]
+        ax.plot(x, fr.fractions[:, j], "o-", ms=3, color=colour[c], label=c)
+        ax.fill_between(x, fr.low[:, j], fr.high[:, j], color=colour[c], alpha=0.2)
     if np.all(x > 0) and x.max() / x.min() > 20:
         ax.set_xscale("log")
     ax.set_xlabel(axes[0])
