@@ -44,8 +44,9 @@ for part in $PARTS; do
           [ -f /tmp/$f/sweep.h5 ] && python3 bench/phase_summary.py /tmp/$f/sweep.h5 --json "$OUT/${f}_summary.json" > /dev/null
           rm -rf /tmp/$f/batches
         done ;;
-    # the kernels package refactor against the tree before it (git archive ... warp_filament | tar -x -C .device/old,
-    # carried), interleaved processes, best of 2 (bench/tree_ab.py)
+    # the kernels package refactor against the tree before it, interleaved processes, best of 2 (bench/tree_ab.py);
+    # .device/old, carried: git archive 7dd3486 warp_filament kernels | tar -x -C .device/old, then the symlink
+    # .device/old/warp_filament/kernels replaced by the folder (links are not carried)
     treeab) timeout ${TREEAB_LIMIT:-150} python3 bench/tree_ab.py .device/old . --device cuda --solver chain-fused chain \
               --precision float64 float32 --runs 100000 --steps 200 --reps 2 --json "$OUT/tree_ab.json" ;;
     # session 3: the on-chip layouts on the Fig. 6 batch (reuse on/off: the extra flagged runs), lean-global-t
