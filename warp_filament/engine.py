@@ -103,6 +103,14 @@ def bytes_per_run(n: int, n_records: int, precision: str = "float64", solver: st
     return words * (4 if precision == "float32" else 8) + (m if solver == "dense" else 1) * 4 + 8
 
 
+def sub_progress(progress, sl: slice, runs: int):
+    """The progress callback (done, total) of sub-batch ``sl`` of a ``runs``-run batch, reported as
+    filament-steps of the whole batch (None stays None)."""
+    if progress is None:
+        return None
+    return lambda d, t: progress(sl.start * t + d * (sl.stop - sl.start), runs * t)
+
+
 def memory_budget(device: str, fraction: float = 0.8) -> int:
     """Bytes a batch may use on ``device``: ``fraction`` of its free memory (CPU: of MemAvailable)."""
     if device.startswith("cuda"):
@@ -293,8 +301,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     parts = []
     for lo in range(0, runs, fit):
         sl = slice(lo, min(lo + fit, runs))
-        prog = None if progress is None else (lambda d, t, sl=sl: progress(sl.start * t + d * (sl.stop - sl.start),
-                                                                           runs * t))
+        prog = sub_progress(progress, sl, runs)
         parts.append(_run_batch(k, device, first_precision, solver, tables, theta0[sl], x1[sl],
                                 {key: v[sl] for key, v in per_run.items()}, noise_seeds[sl], prog, chunk_steps,
                                 after=after))

@@ -16,7 +16,7 @@ import warp as wp
 
 from . import schemes
 from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, _precompiled, auto_first_step, compile_aot, memory_budget,
-                     pick_device, record_steps)
+                     pick_device, record_steps, sub_progress)
 from .grid import make_grid
 from .kernels import rod3d as K3
 from .validate import SceneError
@@ -185,15 +185,14 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
         parts = []
         for lo in range(0, runs, fit):
             sl = slice(lo, min(lo + fit, runs))
-            prog = None if progress is None else (lambda d, t, sl=sl: progress(sl.start * t + d * (sl.stop - sl.start),
-                                                                               runs * t))
             parts.append(simulate3d(
                 p_given[sl], x1[sl], *(per[k][sl] for k in ("bu", "a", "clamp", "gamma", "t_final")),
                 twist_ratio=per["twist_ratio"][sl], spin_drag=per["spin_drag"][sl], end_moment=per["end_moment"][sl],
                 twist_bc=twist_bc, scheme=scheme, steps=steps, first_step=first_step, growth_m=m, n_times=n_times,
                 log_times=log_times, precision=precision, device=device, max_newton=max_newton,
                 newton_rtol=newton_rtol, newton_keep=newton_keep, clamp_on=clamp_on, forces=forces,
-                reuse_jacobian=reuse_jacobian, solver=solver, chunk_steps=chunk_steps, progress=prog,
+                reuse_jacobian=reuse_jacobian, solver=solver, chunk_steps=chunk_steps,
+                progress=sub_progress(progress, sl, runs),
                 run_fastest=run_fastest, max_bytes=1 << 62))
         cat = {key: np.concatenate([getattr(r, key) for r in parts])
                for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max")}
