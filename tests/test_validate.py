@@ -29,7 +29,9 @@ FLAGGED_SCENE = OK_SCENE.replace("steps = 200", "steps = 40").replace("growth_m 
 
 
 def env():
-    return {**os.environ, "PYTHONPATH": str(ROOT), "WARP_CACHE_PATH": os.environ.get("WARP_CACHE_PATH", "")}
+    """The child's environment: this tree first on the path, the parent's Warp kernel cache (an empty
+    WARP_CACHE_PATH would make Warp cache into the working directory)."""
+    return {**os.environ, "PYTHONPATH": str(ROOT)}
 
 
 def th(runs=2, n=6, seed=0):
