@@ -13,6 +13,7 @@ from scipy.integrate import simpson
 from warp_filament import reference3d as R3
 from warp_filament.engine import simulate
 from warp_filament.engine3d import simulate3d, start_quaternions
+from warp_filament.reference import euler_load
 
 N = 30
 
@@ -23,19 +24,6 @@ def noise(n=N, seed=1, var=1e-14, var_z=None):
     vz = var if var_z is None else var_z
     be = rng.normal(0, np.sqrt(vz), n)[None] if vz > 0 else np.zeros((1, n))
     return start_quaternions(al, be), al
-
-
-def euler_load(clamp, n=N):
-    h = 1.0 / n
-    k = np.zeros((n, n))
-    for j in range(1, n):
-        k[j, j] += 1 / h
-        k[j - 1, j - 1] += 1 / h
-        k[j, j - 1] -= 1 / h
-        k[j - 1, j] -= 1 / h
-    k[0, 0] += clamp
-    basis = np.linalg.qr(np.concatenate([np.ones((n, 1)), np.eye(n)[:, : n - 1]], axis=1))[0][:, 1:]
-    return float(np.linalg.eigvalsh(basis.T @ k @ basis).min() / h)
 
 
 def main(argv=None):
@@ -71,7 +59,7 @@ def main(argv=None):
     # Euler, Greenhill
     eu = []
     for c in (0.0, 100.0):
-        pc = euler_load(c)
+        pc = euler_load(N, c)
         p0, _ = noise()
         for bu_, tf in [(1e-3, 1.0), (1e-4, 10.0)]:
             r = simulate3d(p0, np.zeros((1, 3)), bu_, 0.0, c, 0.5, tf, steps=400, growth_m=16, n_times=11, device="cpu",

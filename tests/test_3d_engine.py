@@ -10,6 +10,7 @@ from warp_filament import reference3d as R3
 from warp_filament.engine import simulate
 from warp_filament.engine3d import bytes_per_run3d, simulate3d, start_quaternions
 from warp_filament.kernels import rod3d as K3
+from warp_filament.reference import euler_load
 
 N = 30
 
@@ -180,26 +181,11 @@ def test_energy_balance_on_the_records(moment, bc):
     assert abs(lhs - rhs) < 1e-4 * simpson(np.abs(pw[i0:]), x=t[i0:]), (lhs, rhs)
 
 
-def discrete_euler_load(clamp, n=N):
-    """Smallest load P with K theta = h P theta on {sum theta = 0} (tests/test_physics.py's theory:
-    pinned-pinned ends on the axis, the chain's bending stiffness 1/h per joint, C on link 1)."""
-    h = 1.0 / n
-    k = np.zeros((n, n))
-    for j in range(1, n):
-        k[j, j] += 1 / h
-        k[j - 1, j - 1] += 1 / h
-        k[j, j - 1] -= 1 / h
-        k[j - 1, j] -= 1 / h
-    k[0, 0] += clamp
-    basis = np.linalg.qr(np.concatenate([np.ones((n, 1)), np.eye(n)[:, : n - 1]], axis=1))[0][:, 1:]
-    return np.linalg.eigvalsh(basis.T @ k @ basis).min() / h
-
-
 @pytest.mark.parametrize("clamp", [0.0, 100.0])
 def test_compressive_force_approaches_euler_load_at_low_bu(clamp):
     """3D noise (the buckling plane is free): the compressive force after buckling tends to the
     discrete Euler load from above as Bu -> 0 (isotropic bending; the clamp holds all three angles)."""
-    pc = discrete_euler_load(clamp)
+    pc = euler_load(N, clamp)
     p0, _ = noise3d()
     excess = []
     for bu, t_final in [(1e-3, 1.0), (1e-4, 10.0)]:

@@ -5,7 +5,7 @@ import pytest
 from conftest import noise_state
 from warp_filament.diagnostics import elastic_energy, end_error, nodes
 from warp_filament.engine import simulate
-from warp_filament.reference import dissipation, rates
+from warp_filament.reference import dissipation, euler_load, rates
 
 N = 30
 H = 1.0 / N
@@ -45,27 +45,9 @@ def test_energy_balance_and_contact_forces():
     assert abs(lhs - rhs) < 2e-3 * scale, (lhs, rhs, scale)
 
 
-def discrete_euler_load(clamp):
-    """Smallest load P with K theta = h P theta on {sum theta = 0} (pinned-pinned ends at y = 0).
-
-    Linearising the torque balances about the straight state under an end load P gives
-    K theta = h P theta + h f_y 1, K the chain's bending stiffness (1/h on the joints, C on theta_1).
-    Continuum limits: pi^2 = 9.8696 (pinned), 20.19 (clamped-pinned); N = 30 gives 9.8606 (C = 0)
-    and 20.42 (C = 100: the rigid first segment stiffens the clamped end)."""
-    k = np.zeros((N, N))
-    for j in range(1, N):
-        k[j, j] += 1 / H
-        k[j - 1, j - 1] += 1 / H
-        k[j, j - 1] -= 1 / H
-        k[j - 1, j] -= 1 / H
-    k[0, 0] += clamp
-    basis = np.linalg.qr(np.concatenate([np.ones((N, 1)), np.eye(N)[:, : N - 1]], axis=1))[0][:, 1:]
-    return np.linalg.eigvalsh(basis.T @ k @ basis).min() / H
-
-
 @pytest.mark.parametrize("clamp", [0.0, 100.0])
 def test_compressive_force_approaches_euler_load_at_low_bu(clamp):
-    pc = discrete_euler_load(clamp)
+    pc = euler_load(N, clamp)
     assert abs(pc - (np.pi**2 if clamp == 0 else 20.42)) < (0.02 if clamp == 0 else 0.05)
     th, x1 = noise_state()
     excess = []

@@ -128,6 +128,23 @@ def rates(q, n, gamma, bu, a, clamp, contact=None):
     return x[: n + 2], x[n + 2:]
 
 
+def euler_load(n: int, clamp: float = 0.0) -> float:
+    """Euler buckling load of the N-link chain (units of model.md, bending stiffness 1): the smallest P
+    with K theta = h P theta on {sum theta = 0}, the torque balances linearised about the straight
+    state with both ends on the axis; K the chain's bending stiffness (1/h per joint, C on link 1).
+    Continuum limits pi^2 (pinned) and 20.19 (clamped-pinned); N = 30: 9.8606 (C = 0), 20.42 (C = 100)."""
+    h = 1.0 / n
+    k = np.zeros((n, n))
+    for j in range(1, n):
+        k[j, j] += 1 / h
+        k[j - 1, j - 1] += 1 / h
+        k[j, j - 1] -= 1 / h
+        k[j - 1, j] -= 1 / h
+    k[0, 0] += clamp
+    basis = np.linalg.qr(np.concatenate([np.ones((n, 1)), np.eye(n)[:, : n - 1]], axis=1))[0][:, 1:]
+    return float(np.linalg.eigvalsh(basis.T @ k @ basis).min() / h)
+
+
 def dissipation(q: np.ndarray, qdot: np.ndarray, n: int, gamma: float) -> float:
     """Viscous dissipation -sum_i (F_i . v_i + tau_i omega_i) >= 0 at state q with rates qdot."""
     F, tau, v, om, _ = drag_maps(q, n, gamma)
