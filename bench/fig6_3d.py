@@ -24,13 +24,12 @@ import numpy as np
 
 from warp_filament import validate
 from warp_filament.classify import CLASS_CODES as CODES_2D
+from warp_filament.classify import CLASS_NAMES as NAMES_2D
+from warp_filament.classify import CLASS_NAMES_3D as NAMES_3D
 from warp_filament.classify import classify as classify_2d
 from warp_filament.stats import wilson_interval
 from warp_filament.sweep import _batch_pairs, compute_batch, sweep_from_dict
 from warp_filament.topology import classify as classify_3d
-
-NAMES_2D = ["flip", "loop", "knot", "unsettled"]
-NAMES_3D = ["flip", "loop", "pseudo_knot", "true_knot", "unsettled"]
 
 
 def counts(cls, pi, npts, codes, names):

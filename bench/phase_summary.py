@@ -10,7 +10,7 @@ import json
 import h5py
 import numpy as np
 
-from warp_filament.classify import CLASS_CODES, CLASS_NAMES
+from warp_filament.classify import CLASS_CODES, store_class_names
 from warp_filament.stats import class_frequencies
 
 
@@ -21,14 +21,15 @@ def summarise(path):
         cls = f["class"][()]
         status = f["status"][()]
         attrs = {k: (v.item() if hasattr(v, "item") else v) for k, v in f.attrs.items()}
-        names = tuple(sorted(CLASS_CODES, key=CLASS_CODES.get)) if "quaternions" in f else CLASS_NAMES   # 3D: all codes
-    fr = class_frequencies(cls, n_classes=len(names))
+        names = store_class_names(f)
+    fr = class_frequencies(cls, n_classes=max(CLASS_CODES.values()) + 1)
     rows = []
     for i, p in enumerate(pts):
         row = {name: float(v) for name, v in zip(axes, p)}
         row["runs"] = int(fr.n[i])
         row["failed"] = int(np.count_nonzero(status[i]))
-        for j, c in enumerate(names):
+        for c in names:
+            j = CLASS_CODES[c]
             row[c] = [int(fr.counts[i, j]), float(fr.fractions[i, j]), float(fr.low[i, j]), float(fr.high[i, j])]
         rows.append(row)
     return axes, rows, attrs

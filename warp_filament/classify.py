@@ -58,6 +58,13 @@ from .fourier import dft_amplitudes, sine_amplitudes
 
 CLASS_CODES = {"flip": 0, "loop": 1, "knot": 2, "unsettled": 3, "pseudo_knot": 4, "true_knot": 5}
 CLASS_NAMES = ("flip", "loop", "knot", "unsettled")       # planar classes, CLASS_NAMES[code]
+CLASS_NAMES_3D = ("flip", "loop", "pseudo_knot", "true_knot", "unsettled")   # 3D classes (topology.classify)
+
+
+def store_class_names(f) -> tuple:
+    """The class names of an open run or sweep store ``f`` (h5py): the 3D ones for a 3D store (it holds
+    /quaternions), else the planar ones; their codes are CLASS_CODES[name]."""
+    return CLASS_NAMES_3D if "quaternions" in f else CLASS_NAMES
 
 SETTLE_TOL = 3.0      # node speed relative to x_1, in units of the imposed end speed (module docstring)
 U_RATIO = 0.5         # |net turning| / total |turning| above which a crossing-free shape is a U (flip)

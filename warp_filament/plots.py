@@ -216,14 +216,14 @@ def forces(path, png, runs=8, point=None):
 def classes(path, png):
     """Class frequencies (95 % Wilson bands) against the first axis of a sweep store: the planar
     classes, or for a 3D store (/quaternions) flip / loop / pseudo_knot / true_knot / unsettled."""
-    from .classify import CLASS_CODES, CLASS_NAMES
+    from .classify import CLASS_CODES, store_class_names
     from .stats import class_frequencies
 
     with h5py.File(path, "r") as f:
         pts = f["points"][()]
         axes = json.loads(f["points"].attrs["axes"])
         cls = f["class"][()]
-        shown = ("flip", "loop", "pseudo_knot", "true_knot", "unsettled") if "quaternions" in f else CLASS_NAMES
+        shown = store_class_names(f)
     fr = class_frequencies(cls, n_classes=max(CLASS_CODES.values()) + 1)
     colour = {"flip": "tab:blue", "loop": "tab:red", "knot": "tab:green", "unsettled": "0.5",
               "pseudo_knot": "tab:orange", "true_knot": "tab:purple"}
