@@ -133,6 +133,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
     (tests run the CUDA order on the CPU).  max_bytes: device memory the batch may use (default 80 %
     of the free memory, ``engine.memory_budget``); a larger batch runs as consecutive sub-batches on
     the same grid (the same numbers: runs are independent).  Returns a BatchResult3D."""
+    given = dict(locals())                   # the call's arguments, for sub-batches (below)
     p0 = np.asarray(p0, dtype=np.float64)
     if p0.ndim != 3 or p0.shape[2] != 4 or p0.shape[1] < 3:
         raise SceneError(f"simulate3d: p0 must have shape (runs, N >= 3, 4), got {p0.shape}")
@@ -141,7 +142,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
     nrm = np.linalg.norm(p0, axis=2, keepdims=True)
     if np.any(np.abs(nrm - 1.0) > 1e-6):
         raise SceneError("simulate3d: p0 must hold unit quaternions")
-    p_given, p0 = p0, p0 / nrm
+    p0 = p0 / nrm
     runs, n, _ = p0.shape
     x1 = np.asarray(x1, dtype=np.float64).reshape(runs, 3) if np.size(x1) == 3 * runs else None
     if x1 is None:
@@ -185,15 +186,10 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
         parts = []
         for lo in range(0, runs, fit):
             sl = slice(lo, min(lo + fit, runs))
-            parts.append(simulate3d(
-                p_given[sl], x1[sl], *(per[k][sl] for k in ("bu", "a", "clamp", "gamma", "t_final")),
-                twist_ratio=per["twist_ratio"][sl], spin_drag=per["spin_drag"][sl], end_moment=per["end_moment"][sl],
-                twist_bc=twist_bc, scheme=scheme, steps=steps, first_step=first_step, growth_m=m, n_times=n_times,
-                log_times=log_times, precision=precision, device=device, max_newton=max_newton,
-                newton_rtol=newton_rtol, newton_keep=newton_keep, clamp_on=clamp_on, forces=forces,
-                reuse_jacobian=reuse_jacobian, solver=solver, chunk_steps=chunk_steps,
-                progress=sub_progress(progress, sl, runs),
-                run_fastest=run_fastest, max_bytes=1 << 62))
+            parts.append(simulate3d(**{
+                **given, **{key: v[sl] for key, v in per.items()}, "p0": np.asarray(given["p0"], np.float64)[sl],
+                "x1": x1[sl], "first_step": first_step, "clamp_on": clamp_on, "device": device,
+                "progress": sub_progress(progress, sl, runs), "max_bytes": 1 << 62}))
         cat = {key: np.concatenate([getattr(r, key) for r in parts])
                for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max")}
         info = {**parts[0].info, "sub_batches": len(parts), "runs_per_sub_batch": fit}
