@@ -33,10 +33,8 @@ for part in $PARTS; do
     stat) python3 bench/statistics_accuracy.py --bu 10 --runs 2 --steps 2000 --fp32-steps 2000 > /dev/null ;;
     stab) python3 -m pytest -q -x tests/test_stability.py tests/test_physics.py -k "not cuda" > /dev/null
           python3 bench/stability.py --device cpu --no-scan --no-n200 --out /tmp/aot_stab.md > /dev/null ;;
-    treeab) for prec in float64 float32; do
-              b --solver chain-fused chain --precision $prec
-              [ -d .device/old ] && PYTHONPATH=$PWD/.device/old python3 -c "import sys; sys.path.insert(0, '$PWD/.device/old'); from warp_filament.benchmark import main; main(['--device', 'cpu', '--runs', '8', '--steps', '20', '--solver', 'chain-fused', 'chain', '--precision', '$prec'])" > /dev/null
-            done ;;
+    treeab) [ -d .device/old ] && python3 bench/tree_ab.py .device/old . --device cpu --solver chain-fused chain \
+              --precision float64 float32 --runs 8 --steps 20 --reps 1 > /dev/null ;;
     onchip6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global onchip onchip-nr leangt leangt-nr > /dev/null ;;
     lean) b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --n 10 30 100 200
           b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --precision float32 ;;
