@@ -11,6 +11,16 @@ export WARP_CACHE_PATH=/tmp/warpcache
 for f in /tmp/wz/aot.tar.xz .device/aot.tar.xz; do
   [ -f "$f" ] && [ ! -f /tmp/warpcache/.aot ] && mkdir -p /tmp/warpcache && tar -xJf "$f" -C /tmp/warpcache && touch /tmp/warpcache/.aot && echo "kernel cache from $f"
 done
+# sweeps/NAME.toml for each NAME, each timed from process start to the merged store with classes
+# (wall printed; class summary in $OUT/NAME_summary.json; batch files removed)
+timed_sweeps() {
+  for f in "$@"; do
+    s=$(date +%s.%N); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/$f.toml --out /tmp/$f --device cuda 2>&1 | tail -2
+    echo "$f wall $(python3 -c "print(round($(date +%s.%N) - $s, 1))") s"
+    [ -f /tmp/$f/sweep.h5 ] && python3 bench/phase_summary.py /tmp/$f/sweep.h5 --json "$OUT/${f}_summary.json" > /dev/null
+    rm -rf /tmp/$f/batches
+  done
+}
 for part in $PARTS; do
   echo "=== $part $(date +%T)"
   case $part in
@@ -38,12 +48,7 @@ for part in $PARTS; do
           echo "fig6r wall $(( $(date +%s) - s )) s"
           [ -f /tmp/fig6r/sweep.h5 ] && python3 -m warp_filament.cli plot regions /tmp/fig6r/sweep.h5 --out "$OUT/fig6_right_regions.png" && python3 bench/phase_summary.py /tmp/fig6r/sweep.h5 --json "$OUT/fig6r_summary.json" > /dev/null ;;
     # the paper's whole Fig. 6, each panel timed from process start to the merged store with classes
-    fig6both) for f in paper_fig6_left paper_fig6_right_full; do
-          s=$(date +%s.%N); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/$f.toml --out /tmp/$f --device cuda 2>&1 | tail -2
-          echo "$f wall $(python3 -c "print(round($(date +%s.%N) - $s, 1))") s"
-          [ -f /tmp/$f/sweep.h5 ] && python3 bench/phase_summary.py /tmp/$f/sweep.h5 --json "$OUT/${f}_summary.json" > /dev/null
-          rm -rf /tmp/$f/batches
-        done ;;
+    fig6both) timed_sweeps paper_fig6_left paper_fig6_right_full ;;
     # the kernels package refactor against the tree before it, interleaved processes, best of 2 (bench/tree_ab.py);
     # .device/old, carried: git archive 7dd3486 warp_filament kernels | tar -x -C .device/old, then the symlink
     # .device/old/warp_filament/kernels replaced by the folder (links are not carried)
@@ -59,9 +64,7 @@ for part in $PARTS; do
           $B --solver chain-fused chain-onchip-nr chain-onchip-leangt --runs 10000 100000 1000000 --precision float32 --json "$OUT/lean_fp32.json" ;;
     thr3d) timeout ${THR3D_LIMIT:-240} python3 bench/throughput3d.py --device cuda --n 30 10 100 --runs 10000 100000 --steps 500 \
               --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" --out "$OUT/thr3d.json" ;;
-    fig6_3d) s=$(date +%s.%N); timeout ${FIG6_LIMIT:-300} python3 -m warp_filament.cli sweep sweeps/paper_fig6_left_3d.toml --out /tmp/fig6_3d --device cuda 2>&1 | tail -2
-          echo "fig6_3d wall $(python3 -c "print(round($(date +%s.%N) - $s, 1))") s"
-          [ -f /tmp/fig6_3d/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6_3d/sweep.h5 --json "$OUT/fig6_3d_summary.json" | tail -45 ;;
+    fig6_3d) timed_sweeps paper_fig6_left_3d ;;
     published) s=$(date +%s); timeout 300 python3 -m warp_filament.cli sweep sweeps/paper_fig6_left_published.toml --out /tmp/fig6p --device cuda 2>&1 | tail -1
           echo "published wall $(( $(date +%s) - s )) s"
           [ -f /tmp/fig6p/sweep.h5 ] && python3 bench/phase_summary.py /tmp/fig6p/sweep.h5 --json "$OUT/fig6_published_summary.json" --png "$OUT/fig6_published.png" | head -45 ;;
