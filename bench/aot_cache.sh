@@ -35,7 +35,7 @@ for part in $PARTS; do
           python3 bench/stability.py --device cpu --no-scan --no-n200 --out /tmp/aot_stab.md > /dev/null ;;
     treeab) [ -d .device/old ] && python3 bench/tree_ab.py .device/old . --device cpu --solver chain-fused chain \
               --precision float64 float32 --runs 8 --steps 20 --reps 1 > /dev/null ;;
-    onchip6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global onchip onchip-nr leangt leangt-nr > /dev/null ;;
+    onchip6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto onchip onchip-nr leangt > /dev/null ;;
     lean) b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --n 10 30 100 200
           b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --precision float32 ;;
     thr3d) python3 bench/throughput3d.py --device cpu --n 10 30 100 --runs 2 --steps 500 --repeats 1 \

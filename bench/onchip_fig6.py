@@ -26,8 +26,7 @@ from warp_filament.sweep import _batch_pairs, _sweep_plan, load_sweep
 
 VARIANTS = {"global": dict(storage="global"), "auto": dict(storage=None), "mixed": dict(precision="mixed"),
             "onchip": dict(storage="shared"), "onchip-nr": dict(storage="shared", reuse_first=False),
-            "leangt": dict(storage="shared", onchip_layout="lean-global-t"),
-            "leangt-nr": dict(storage="shared", onchip_layout="lean-global-t", reuse_first=False)}
+            "leangt": dict(storage="shared", onchip_layout="lean-global-t")}      # lean layouts refactor at every iteration: reuse does not apply
 
 
 def main():
