@@ -1,7 +1,7 @@
 """The paper's Fig. 6 left batch (``sweeps/paper_fig6_left.toml``: 40 Bu x 500 runs, one batch) run
 three ways on one device, side by side in one process: the global fused chain kernel
-(storage "global"), the engine's automatic choice (on CUDA: the on-chip kernel, factors in fp32,
-first factorisation reused) and precision "mixed" (float64 to rescaled time 0.02, float32 after).
+(storage "global"), the engine's automatic choice (on CUDA: the on-chip kernel, factors in fp32;
+the first factorisation was reused until session 3, no longer) and precision "mixed" (float64 to rescaled time 0.02, float32 after).
 Reports, against the global kernel, the runs whose class changed (95 % Wilson interval), class and
 unsettled counts per variant, the Newton-iteration maxima (histogram), the largest final node
 difference and the wall time of each (the first call of each variant includes its kernel load).
@@ -25,8 +25,8 @@ from warp_filament.stats import changed_fraction
 from warp_filament.sweep import _batch_pairs, _sweep_plan, load_sweep
 
 VARIANTS = {"global": dict(storage="global"), "auto": dict(storage=None), "mixed": dict(precision="mixed"),
-            "onchip": dict(storage="shared"), "onchip-nr": dict(storage="shared", reuse_first=False),
-            "leangt": dict(storage="shared", onchip_layout="lean-global-t")}      # lean layouts refactor at every iteration: reuse does not apply
+            "onchip": dict(storage="shared", reuse_first=True), "onchip-nr": dict(storage="shared", reuse_first=False),
+            "leangt": dict(storage="shared", onchip_layout="lean-global-t")}   # lean: every iteration refactors
 
 
 def main():
@@ -35,7 +35,8 @@ def main():
     p.add_argument("--runs", type=int, default=None, help="runs per point (default: the sweep's)")
     p.add_argument("--device", default=None)
     p.add_argument("--variants", nargs="+", default=["global", "auto", "mixed"],
-                   help=f"of {list(VARIANTS)} (onchip: forced on-chip, as auto picks on CUDA; -nr: no reuse)")
+                   help=f"of {list(VARIANTS)} (onchip: forced on-chip with reuse_first, as auto picked before session 3; "
+                        "-nr: no reuse, as auto picks on CUDA now)")
     p.add_argument("--json", default=None)
     a = p.parse_args()
     sw = load_sweep(a.sweep)
