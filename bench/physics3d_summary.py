@@ -12,18 +12,11 @@ from scipy.integrate import simpson
 
 from warp_filament import reference3d as R3
 from warp_filament.engine import simulate
-from warp_filament.engine3d import simulate3d, start_quaternions
+from warp_filament.engine3d import gaussian_start, simulate3d, start_quaternions
 from warp_filament.reference import euler_load
 
 N = 30
 
-
-def noise(n=N, seed=1, var=1e-14, var_z=None):
-    rng = np.random.default_rng(seed)
-    al = rng.normal(0, np.sqrt(var), n)[None]
-    vz = var if var_z is None else var_z
-    be = rng.normal(0, np.sqrt(vz), n)[None] if vz > 0 else np.zeros((1, n))
-    return start_quaternions(al, be), al
 
 
 def main(argv=None):
@@ -34,7 +27,7 @@ def main(argv=None):
     # planar reduction
     rows = []
     for bu, aa, c in [(10.0, 0.3, 1.0), (300.0, 0.0, 100.0)]:
-        p0, al = noise(seed=3, var_z=0.0)
+        p0, al = gaussian_start(N, seed=3, var_z=0.0)
         kw = dict(steps=500, growth_m=16, n_times=11, device="cpu", newton_rtol=1e-13, clamp_on=True)
         r3 = simulate3d(p0, np.zeros((1, 3)), bu, aa, c, 0.5, 0.9 / bu, **kw)
         r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), bu, aa, c, 0.5, 0.9 / bu, **kw)
@@ -48,7 +41,7 @@ def main(argv=None):
     out["planar_vs_2d"] = rows
     # constraint
     bu = 10.0
-    p0, _ = noise(seed=4)
+    p0, _ = gaussian_start(N, seed=4)
     r = simulate3d(p0, np.zeros((1, 3)), bu, 0.3, 1.0, 0.5, 0.9 / bu, steps=500, growth_m=16, n_times=51,
                    device="cpu", twist_ratio=0.7)
     x = r.nodes[0]
@@ -60,7 +53,7 @@ def main(argv=None):
     eu = []
     for c in (0.0, 100.0):
         pc = euler_load(N, c)
-        p0, _ = noise()
+        p0, _ = gaussian_start(N)
         for bu_, tf in [(1e-3, 1.0), (1e-4, 10.0)]:
             r = simulate3d(p0, np.zeros((1, 3)), bu_, 0.0, c, 0.5, tf, steps=400, growth_m=16, n_times=11, device="cpu",
                            clamp_on=True)
@@ -68,7 +61,7 @@ def main(argv=None):
                            excess=float(r.forces[0, -1, 0] / pc - 1)))
     out["euler"] = eu
     gh = []
-    p0, _ = noise()
+    p0, _ = gaussian_start(N)
     for m in (0.0, 2.0, 4.0, 5.5):
         for bu_, tf in [(1e-3, 1.0), (1e-4, 10.0)]:
             r = simulate3d(p0, np.zeros((1, 3)), bu_, 0.0, 0.0, 0.5, tf, end_moment=m, steps=400, growth_m=16,

@@ -8,20 +8,12 @@ from scipy.integrate import simpson
 
 from warp_filament import reference3d as R3
 from warp_filament.engine import simulate
-from warp_filament.engine3d import bytes_per_run3d, simulate3d, start_quaternions
+from warp_filament.engine3d import bytes_per_run3d, gaussian_start, simulate3d, start_quaternions
 from warp_filament.kernels import rod3d as K3
 from warp_filament.reference import euler_load
 
 N = 30
 
-
-def noise3d(n=N, seed=1, var=1e-14, var_z=None):
-    """(p0 (1, n, 4), alpha (1, n)): the paper's noise in the plane and out of it."""
-    rng = np.random.default_rng(seed)
-    al = rng.normal(0.0, np.sqrt(var), n)[None]
-    vz = var if var_z is None else var_z
-    be = rng.normal(0.0, np.sqrt(vz), n)[None] if vz > 0 else np.zeros((1, n))
-    return start_quaternions(al, be), al
 
 
 def probe(k, chart, c0, p, pref, bv, lam, mu, prm, tgt):
@@ -85,7 +77,7 @@ def test_planar_start_reproduces_the_2d_engine(bu, a, clamp):
     """noise_variance_z = 0, free twist: the 3D engine's link angles and end forces equal the 2D
     engine's (same grid, scheme, Newton converged to 1e-13) to round-off, from the singular start
     through buckling; nothing leaves the plane."""
-    p0, al = noise3d(seed=3, var_z=0.0)
+    p0, al = gaussian_start(N, seed=3, var_z=0.0)
     kw = dict(steps=500, growth_m=16, n_times=11, device="cpu", newton_rtol=1e-13, clamp_on=True)
     r3 = simulate3d(p0, np.zeros((1, 3)), bu, a, clamp, 0.5, 0.9 / bu, **kw)
     r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), bu, a, clamp, 0.5, 0.9 / bu, **kw)
@@ -104,7 +96,7 @@ def test_end_positions_follow_the_drive_and_links_stay_rigid():
     """3D noise start: x_{N+1} - x_1 = (its start) - 2 Bu t e_x to round-off, unit links, orthonormal
     frames (d1 . t = 0)."""
     bu = 10.0
-    p0, _ = noise3d(seed=4)
+    p0, _ = gaussian_start(N, seed=4)
     r = simulate3d(p0, np.zeros((1, 3)), bu, 0.3, 1.0, 0.5, 0.9 / bu, steps=500, growth_m=16, n_times=51,
                    device="cpu", twist_ratio=0.7)
     assert r.status[0] == 0
@@ -186,7 +178,7 @@ def test_compressive_force_approaches_euler_load_at_low_bu(clamp):
     """3D noise (the buckling plane is free): the compressive force after buckling tends to the
     discrete Euler load from above as Bu -> 0 (isotropic bending; the clamp holds all three angles)."""
     pc = euler_load(N, clamp)
-    p0, _ = noise3d()
+    p0, _ = gaussian_start(N)
     excess = []
     for bu, t_final in [(1e-3, 1.0), (1e-4, 10.0)]:
         r = simulate3d(p0, np.zeros((1, 3)), bu, 0.0, clamp, 0.5, t_final, steps=400, growth_m=16, n_times=11,
@@ -202,7 +194,7 @@ def test_greenhill_twist_buckling_load():
     """Dead axial end couples +-M e_x, free twist, pinned ends: the buckling load drops by M^2 / 4
     (Greenhill: P + M^2 / 4 = pi^2, in units B = L = 1), measured at Bu = 1e-4 for M = 4 and 5.5
     against M = 0; each load above the theory by less than 0.5 %."""
-    p0, _ = noise3d()
+    p0, _ = gaussian_start(N)
     loads = {}
     for m in (0.0, 4.0, 5.5):
         r = simulate3d(p0, np.zeros((1, 3)), 1e-4, 0.0, 0.0, 0.5, 10.0, end_moment=m, steps=400, growth_m=16,
@@ -246,7 +238,7 @@ def test_chain_solver_matches_dense_lu(twist_bc, var):
     with full Newton both take the same iterations and give the same trajectories and forces to
     round-off, from the singular start through buckling (clamp, twist_ratio 0.7, asymmetry)."""
     n = 12
-    p0, _ = noise3d(n=n, seed=3, var=var)
+    p0, _ = gaussian_start(n=n, seed=3, var=var)
     kw = dict(steps=300, growth_m=16, n_times=5, device="cpu", newton_rtol=1e-12, clamp_on=True, twist_ratio=0.7,
               spin_drag=1e-2, twist_bc=twist_bc, reuse_jacobian=False)
     d = simulate3d(p0, np.zeros((1, 3)), 50.0, 0.3, 1.0, 0.6, 0.018, solver="dense", **kw)
@@ -274,7 +266,7 @@ def test_a_joint_folds_through_pi_as_in_2d():
     """N = 10 at Bu = 10 from a planar start folds its middle joint through pi near the end (2D joint
     angle up to 3.3): the joint rotation is continued past pi (docs/model3d.md), so the run goes on and
     follows the 2D engine to round-off through the crossing (measured 7e-13)."""
-    p0, al = noise3d(n=10, seed=1, var=1e-14, var_z=0.0)
+    p0, al = gaussian_start(n=10, seed=1, var=1e-14, var_z=0.0)
     kw = dict(steps=200, growth_m=16, n_times=201, device="cpu", newton_rtol=1e-13)
     r = simulate3d(p0, np.zeros((1, 3)), 10.0, 0.0, 0.0, 0.5, 0.09, **kw)
     r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), 10.0, 0.0, 0.0, 0.5, 0.09, **kw)

@@ -82,6 +82,17 @@ def start_quaternions(alpha: np.ndarray, beta: np.ndarray | None = None) -> np.n
     return p
 
 
+def gaussian_start(n: int, seed: int = 1, var: float = 1e-14, var_z: float | None = None):
+    """One run's paper-style noisy start: (p0 (1, n, 4) quaternions, alpha (1, n) in-plane joint angles),
+    joint angles Normal(0, var) in the plane and Normal(0, var_z) out of it (None: var; 0: planar),
+    from ``numpy.random.default_rng(seed)`` (checks and benches; scenes use ``scene.initial_states3d``)."""
+    rng = np.random.default_rng(seed)
+    alpha = rng.normal(0.0, np.sqrt(var), n)[None]
+    vz = var if var_z is None else var_z
+    beta = rng.normal(0.0, np.sqrt(vz), n)[None] if vz > 0 else np.zeros((1, n))
+    return start_quaternions(alpha, beta), alpha
+
+
 def _per_run(name, value, runs):
     arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (runs,)).copy() if np.ndim(value) == 0 else \
         np.asarray(value, dtype=np.float64)
