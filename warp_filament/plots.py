@@ -265,7 +265,7 @@ def region_labels(fractions: np.ndarray, names, p_min: float = REGION_P_MIN, uns
 def regions(path, png, p_min: float = REGION_P_MIN):
     """Region map over (Bu, a): the set of coexisting classes at each sweep point (paper Fig. 6
     right).  Needs a sweep with exactly the axes bu and a."""
-    from .classify import CLASS_CODES, CLASS_NAMES
+    from .classify import CLASS_NAMES
     from .stats import class_frequencies
 
     with h5py.File(path, "r") as f:
@@ -276,10 +276,25 @@ def regions(path, png, p_min: float = REGION_P_MIN):
         cls = f["class"][()]
     if sorted(axes) != ["a", "bu"]:
         raise ValueError(f"the region map needs a sweep over exactly (bu, a); this one has axes {axes}")
-    fr = class_frequencies(cls, n_classes=len(CLASS_NAMES), exclude=(CLASS_CODES["unsettled"],))
-    uns = fr.counts[:, CLASS_CODES["unsettled"]] / np.maximum(fr.counts.sum(axis=1), 1)
-    lab = region_labels(fr.fractions, CLASS_NAMES, p_min, uns)
-    bu, a = pts[:, axes.index("bu")], pts[:, axes.index("a")]
+    counts = class_frequencies(cls, n_classes=len(CLASS_NAMES)).counts
+    regions_map(pts[:, axes.index("bu")], pts[:, axes.index("a")], counts, png, p_min)
+
+
+def regions_map(bu, a, counts, png, p_min: float = REGION_P_MIN):
+    """The region map of ``regions`` from per-point class counts: bu, a (P,); counts (P, classes)
+    in ``classify.CLASS_NAMES`` order (a store's, or a ``bench/phase_summary.py`` JSON's)."""
+    from .classify import CLASS_CODES, CLASS_NAMES
+
+    counts = np.asarray(counts, dtype=float)
+    u = CLASS_CODES["unsettled"]
+    settled = counts.copy()
+    settled[:, u] = 0.0
+    with np.errstate(invalid="ignore", divide="ignore"):
+        fractions = settled / settled.sum(axis=1, keepdims=True)
+    fractions[:, u] = np.nan
+    uns = counts[:, u] / np.maximum(counts.sum(axis=1), 1)
+    lab = region_labels(fractions, CLASS_NAMES, p_min, uns)
+    bu, a = np.asarray(bu, dtype=float), np.asarray(a, dtype=float)
     ub, ua = np.unique(bu), np.unique(a)
     kinds = sorted(set(lab), key=lambda s: (s.count("+"), s))
     grid = np.full((ua.size, ub.size), np.nan)
