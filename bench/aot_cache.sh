@@ -35,9 +35,12 @@ for part in $PARTS; do
           python3 bench/stability.py --device cpu --no-scan --no-n200 --out /tmp/aot_stab.md > /dev/null ;;
     treeab) [ -d .device/old ] && python3 bench/tree_ab.py .device/old . --device cpu --solver chain-fused chain \
               --precision float64 float32 --runs 8 --steps 20 --reps 1 > /dev/null ;;
+    treeab2) [ -d .device/old ] && python3 bench/tree_ab.py .device/old . --device cpu \
+              --solver chain-onchip chain-onchip-nr chain-onchip-leangt --precision float64 --runs 8 --steps 20 --reps 1 > /dev/null ;;
     onchip6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto onchip onchip-nr leangt > /dev/null ;;
     lean) b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --n 10 30 100 200
           b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --precision float32 ;;
+    lean32n) b --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 100 200 --precision float32 ;;
     thr3d) python3 bench/throughput3d.py --device cpu --n 10 30 100 --runs 2 --steps 500 --repeats 1 \
               --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" > /dev/null ;;
   esac

@@ -54,6 +54,12 @@ for part in $PARTS; do
     # .device/old/warp_filament/kernels replaced by the folder (links are not carried)
     treeab) timeout ${TREEAB_LIMIT:-150} python3 bench/tree_ab.py .device/old . --device cuda --solver chain-fused chain \
               --precision float64 float32 --runs 100000 --steps 200 --reps 2 --json "$OUT/tree_ab.json" ;;
+    # session 4: fp32 cost against N; the refactor A/B of the on-chip kernels, reuse set explicitly in both trees
+    lean32n) python3 -m warp_filament.cli bench --device cuda --steps 200 --solver chain-fused chain-onchip-nr \
+              chain-onchip-leangt --n 10 100 200 --runs 100000 --precision float32 --json "$OUT/lean_n_fp32.json" ;;
+    treeab2) timeout ${TREEAB_LIMIT:-150} python3 bench/tree_ab.py .device/old . --device cuda \
+              --solver chain-onchip chain-onchip-nr chain-onchip-leangt --precision float64 --runs 100000 --steps 200 \
+              --reps 2 --json "$OUT/tree_ab_onchip.json" ;;
     # session 3: the on-chip layouts on the Fig. 6 batch (reuse on/off: the extra flagged runs), lean-global-t
     # at other N, batches and fp32, 3D beside 2D, the 3D Fig. 6 sweep
     onchip6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants ${ONCHIP6_VARIANTS:-global auto leangt} \
