@@ -131,8 +131,8 @@ ONCHIP_AUTO_BLOCK = 96       # on-chip kernel chosen automatically where a block
 def onchip_auto(n: int, precision: str, solver: str, switches: dict) -> bool:
     """Whether ``simulate`` picks the on-chip kernel (storage None on CUDA): the fused chain's
     physics and a block of at least ONCHIP_AUTO_BLOCK runs in shared memory (N <= 33 in float64, 37 in float32).
-    Measured on an H100 (docs/performance.md): 2.0x the global fused kernel at N = 10 (block 256),
-    1.18x at N = 30 (block 96), 0.46x at N = 100 (block 32)."""
+    Measured on an H100 without reuse_first (docs/performance.md, session 4): 1.9x the global fused
+    kernel at N = 10 (block 256), 1.13x at N = 30 (block 96), 0.46x at N = 100 (block 32)."""
     return effects.fusable(solver, switches) and K.onchip_block(n, precision) >= ONCHIP_AUTO_BLOCK
 
 
