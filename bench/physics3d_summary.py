@@ -18,7 +18,6 @@ from warp_filament.reference import euler_load
 N = 30
 
 
-
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--out", default=None)

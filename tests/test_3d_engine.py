@@ -15,7 +15,6 @@ from warp_filament.reference import euler_load
 N = 30
 
 
-
 def probe(k, chart, c0, p, pref, bv, lam, mu, prm, tgt):
     """Residual (M,) and matrix (M, M) of the kernel's Newton step (chart = 1) at one state."""
     n, M = len(p), k.unknowns

@@ -284,16 +284,12 @@ def regions_map(bu, a, counts, png, p_min: float = REGION_P_MIN):
     """The region map of ``regions`` from per-point class counts: bu, a (P,); counts (P, classes)
     in ``classify.CLASS_NAMES`` order (a store's, or a ``bench/phase_summary.py`` JSON's)."""
     from .classify import CLASS_CODES, CLASS_NAMES
+    from .stats import frequencies_from_counts
 
-    counts = np.asarray(counts, dtype=float)
     u = CLASS_CODES["unsettled"]
-    settled = counts.copy()
-    settled[:, u] = 0.0
-    with np.errstate(invalid="ignore", divide="ignore"):
-        fractions = settled / settled.sum(axis=1, keepdims=True)
-    fractions[:, u] = np.nan
-    uns = counts[:, u] / np.maximum(counts.sum(axis=1), 1)
-    lab = region_labels(fractions, CLASS_NAMES, p_min, uns)
+    fr = frequencies_from_counts(np.asarray(counts), exclude=(u,))
+    uns = fr.counts[:, u] / np.maximum(fr.counts.sum(axis=1), 1)
+    lab = region_labels(fr.fractions, CLASS_NAMES, p_min, uns)
     bu, a = np.asarray(bu, dtype=float), np.asarray(a, dtype=float)
     ub, ua = np.unique(bu), np.unique(a)
     kinds = sorted(set(lab), key=lambda s: (s.count("+"), s))

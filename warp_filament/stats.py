@@ -53,9 +53,14 @@ def class_frequencies(classes, n_classes: int = 4, z: float = 1.96, *, exclude=(
         c = c[None]
     if np.any((c < 0) | (c >= n_classes)):
         raise ValueError(f"class codes must lie in 0..{n_classes - 1}")
-    codes = np.arange(n_classes)
-    counts = np.sum(c[..., None] == codes, axis=-2)                      # (..., n_classes)
-    keep = ~np.isin(codes, np.asarray(exclude, dtype=np.int64))
+    counts = np.sum(c[..., None] == np.arange(n_classes), axis=-2)       # (..., n_classes)
+    return frequencies_from_counts(counts, z, exclude=exclude)
+
+
+def frequencies_from_counts(counts, z: float = 1.96, *, exclude=()) -> ClassFrequencies:
+    """``class_frequencies`` from per-class counts (..., n_classes) (e.g. a class summary JSON's)."""
+    counts = np.asarray(counts)
+    keep = ~np.isin(np.arange(counts.shape[-1]), np.asarray(exclude, dtype=np.int64))
     n = np.sum(counts * keep, axis=-1)
     low, high = wilson_interval(np.where(keep, counts, 0), n[..., None], z)
     with np.errstate(invalid="ignore", divide="ignore"):
