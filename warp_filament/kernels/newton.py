@@ -14,6 +14,7 @@ from one solver (``solvers/``) behind one interface: ``factor_rates``, ``factor_
 Time in the step tables is rescaled, t = t_final * tau.  Arrays are [component, run].
 """
 from types import SimpleNamespace
+from typing import Any
 
 import warp as wp
 
@@ -26,6 +27,17 @@ STATUS_NEWTON = 1      # Newton did not converge within max_newton iterations
 STATUS_NONFINITE = 2   # NaN/Inf appeared in the state
 STATUS_SINGULAR = 3    # zero pivot in the Newton or rate system
 STATUS_CROSSED = 4     # steric contact on, yet two interior segments crossed within one step
+
+
+@wp.func
+def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any):
+    """One Newton iteration counted, the rule of every engine (2D global and on-chip, 3D):
+    (it + 1, the contraction rate dmax / dprev from the second iteration on (else rate as given),
+    dprev <- dmax, whether the largest update dmax is within rtol of the largest unknown tmax)."""
+    r = rate
+    if it > 0:
+        r = dmax / wp.max(dprev, tiny)
+    return it + 1, r, dmax, dmax <= rtol * tmax
 
 
 def make_torques(ctx, terms):
@@ -389,12 +401,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                 if not ok:
                     status[r] = SINGULAR
                     return
-                it = it + 1
-                if it > 1:
-                    rate = dmax / wp.max(dprev, S(tiny))
-                dprev = dmax
-                if dmax <= newton_rtol * tmax:
-                    converged = True
+                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny))
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
                     status[r] = NONFINITE
                     return

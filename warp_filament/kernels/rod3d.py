@@ -23,7 +23,7 @@ import math
 
 import warp as wp
 
-from .newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR
+from .newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally
 from .params import HISTORY
 from .solvers.dense_lu import make_lu
 
@@ -841,12 +841,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, held: bool = 
                 lam = lam + V3(x[NF, r], x[NF + 1, r], x[NF + 2, r])
                 if wp.static(HELD):
                     mu = mu + V3(x[NF + 3, r], x[NF + 4, r], zero)
-                it = it + 1
-                if it > 1:
-                    rate = dmax / wp.max(dprev, S(tiny))
-                dprev = dmax
-                if dmax <= newton_rtol * tmax:
-                    converged = True
+                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny))
                 if not wp.isfinite(dsum) or not wp.isfinite(lam[0] + lam[1] + lam[2]):
                     status[r] = NONFINITE
                     return

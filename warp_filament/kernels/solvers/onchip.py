@@ -11,7 +11,7 @@ from types import SimpleNamespace
 import warp as wp
 
 from ..params import HISTORY, packs
-from ..newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR
+from ..newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally
 
 # The on-chip chain kernel (``storage="shared"``): per-thread scratch in dynamic shared memory, run
 # (lane) index fastest.  Per link: theta and the BDF history part b in the state precision (the S
@@ -379,12 +379,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 if not ok:
                     status[r] = SINGULAR
                     return
-                it = it + 1
-                if it > 1:
-                    rate = dmax / wp.max(dprev, S(tiny))
-                dprev = dmax
-                if dmax <= newton_rtol * tmax:
-                    converged = True
+                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny))
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
                     status[r] = NONFINITE
                     return
