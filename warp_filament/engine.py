@@ -139,6 +139,7 @@ def onchip_auto(n: int, precision: str, solver: str, switches: dict) -> bool:
 AOT_ARCH_ENV = "WARP_FILAMENT_AOT_ARCH"
 AOT_DIR_ENV = "WARP_FILAMENT_AOT_DIR"
 _precompiled: set = set()     # variants compiled ahead of time by this process
+_compiled_modules: set = set()   # (arch, module name) compiled ahead of time by this process
 
 
 def precompile(variant: dict) -> None:
@@ -167,12 +168,16 @@ def precompile(variant: dict) -> None:
 
 def compile_aot(modules, arch) -> None:
     """Compile Warp ``modules`` for CUDA architecture ``arch`` as cubin and PTX into the kernel-cache
-    tree under WARP_FILAMENT_AOT_DIR (the layout a GPU machine's kernel cache loads)."""
+    tree under WARP_FILAMENT_AOT_DIR (the layout a GPU machine's kernel cache loads); a module already
+    compiled for ``arch`` by this process is skipped."""
     import shutil
     import tempfile
 
     root = os.path.join(os.environ.get(AOT_DIR_ENV, ".aotcache"), wp.config.version)
     for mod in modules:
+        if (arch, mod.name) in _compiled_modules:
+            continue
+        _compiled_modules.add((arch, mod.name))
         with tempfile.TemporaryDirectory() as tmp:
             for use_ptx in (False, True):
                 wp.compile_aot_module(mod, arch=int(arch), module_dir=tmp, use_ptx=use_ptx)

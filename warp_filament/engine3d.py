@@ -15,8 +15,8 @@ import numpy as np
 import warp as wp
 
 from . import schemes
-from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, _precompiled, auto_first_step, compile_aot, memory_budget,
-                     pick_device, record_steps, sub_progress)
+from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, auto_first_step, compile_aot, memory_budget, pick_device,
+                     record_steps, sub_progress)
 from .grid import make_grid
 from .kernels import rod3d as K3
 from .validate import SceneError
@@ -118,11 +118,8 @@ def precompile3d(k) -> None:
     """With WARP_FILAMENT_AOT_ARCH set, compile the 3D kernels ``k`` (``kernels.rod3d.build``) ahead of
     time for that GPU (``engine.precompile`` for 2D)."""
     arch = os.environ.get(AOT_ARCH_ENV)
-    mods = list(dict.fromkeys(m.module for m in (k.init, k.advance, k.record)))
-    key = (arch, tuple(m.name for m in mods))
-    if arch and key not in _precompiled:
-        _precompiled.add(key)
-        compile_aot(mods, arch)
+    if arch:
+        compile_aot(list(dict.fromkeys(m.module for m in (k.init, k.advance, k.record))), arch)
 
 
 def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, twist_ratio=1.0,
