@@ -442,7 +442,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                 feats = class_datasets(tau_b, None, st, None, rec["nodes"], d1=rec["frames_d1"])
             else:
                 feats = class_datasets(tau_b, rec["q"], st, contact, None)
-                rec["nodes"] = record_nodes(rec["q"])                   # 2D batches: from /q
+                rec["nodes"] = record_nodes(rec["q"][:, keep])          # 2D batches: from the kept /q (keep twice is a no-op)
             rec = {name: v[:, keep] for name, v in rec.items()}
             for key, v in feats.items():
                 if key not in per_run:
