@@ -213,6 +213,10 @@ def forces(path, png, runs=8, point=None):
     plt.close(fig)
 
 
+CLASS_COLOURS = {"flip": "tab:blue", "loop": "tab:red", "knot": "tab:green", "unsettled": "0.5",
+                 "pseudo_knot": "tab:orange", "true_knot": "tab:purple"}   # one colour per class, every plot
+
+
 def classes(path, png):
     """Class frequencies (95 % Wilson bands) against the first axis of a sweep store: the planar
     classes, or for a 3D store (/quaternions) flip / loop / pseudo_knot / true_knot / unsettled."""
@@ -225,15 +229,13 @@ def classes(path, png):
         cls = f["class"][()]
         shown = store_class_names(f)
     fr = class_frequencies(cls, n_classes=max(CLASS_CODES.values()) + 1)
-    colour = {"flip": "tab:blue", "loop": "tab:red", "knot": "tab:green", "unsettled": "0.5",
-              "pseudo_knot": "tab:orange", "true_knot": "tab:purple"}
     plt = _plt()
     x = pts[:, 0]
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for c in shown:
         j = CLASS_CODES[c]
-        ax.plot(x, fr.fractions[:, j], "o-", ms=3, color=colour[c], label=c)
-        ax.fill_between(x, fr.low[:, j], fr.high[:, j], color=colour[c], alpha=0.2)
+        ax.plot(x, fr.fractions[:, j], "o-", ms=3, color=CLASS_COLOURS[c], label=c)
+        ax.fill_between(x, fr.low[:, j], fr.high[:, j], color=CLASS_COLOURS[c], alpha=0.2)
     if np.all(x > 0) and x.max() / x.min() > 20:
         ax.set_xscale("log")
     ax.set_xlabel(axes[0])
@@ -299,9 +301,8 @@ def regions_map(bu, a, counts, png, p_min: float = REGION_P_MIN):
     plt = _plt()
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
-    palette = {"flip": "tab:blue", "loop": "tab:red", "knot": "tab:green", "flip+loop": "tab:purple",
-               "loop+knot": "tab:olive", "flip+knot": "tab:cyan", "flip+loop+knot": "k", "none": "0.8",
-               "mostly unsettled": "0.5"}
+    palette = {**CLASS_COLOURS, "flip+loop": "tab:purple", "loop+knot": "tab:olive", "flip+knot": "tab:cyan",
+               "flip+loop+knot": "k", "none": "0.8", "mostly unsettled": "0.5"}
     cols = [palette.get(k, "0.5") for k in kinds]
     fig, ax = plt.subplots(figsize=(7, 3.6))
     ax.pcolormesh(ub, ua, grid, cmap=ListedColormap(cols), vmin=-0.5, vmax=len(kinds) - 0.5, shading="nearest")
