@@ -5,6 +5,7 @@
 # engine3d.precompile3d), so the variants are exactly those the parts build, and packs .device/aot.tar.xz.
 #   usage: bash bench/aot_cache.sh [ARCH [PARTS]]      (90: H100 / H200; PARTS as in gpu_session.sh)
 #   session 3: bash bench/aot_cache.sh 90 "fig6both treeab onchip6 lean thr3d fig6_3d"
+#   session 5: bash bench/aot_cache.sh 90 "s32 lean32n treeab2 fig6both treeab onchip6 lean thr3d fig6_3d"
 set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
 export WARP_FILAMENT_AOT_DIR=$PWD/.aotcache
@@ -40,6 +41,8 @@ for part in $PARTS; do
     onchip6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto onchip onchip-nr leangt > /dev/null ;;
     lean) b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --n 10 30 100 200
           b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --precision float32 ;;
+    s32)  b --solver chain-fused chain-onchip-nr chain-onchip-s32 chain-onchip-leangt chain-onchip-leangt-s32 --n 10 30 100
+          python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto s32 leangt-s32 > /dev/null ;;
     lean32n) b --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 100 200 --precision float32 ;;
     thr3d) python3 bench/throughput3d.py --device cpu --n 10 30 100 --runs 2 --steps 500 --repeats 1 \
               --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" > /dev/null ;;

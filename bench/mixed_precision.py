@@ -34,7 +34,10 @@ def main():
     p.add_argument("--switch", type=float, nargs="+", default=[0.02])
     p.add_argument("--fp64-steps", type=int, default=None)
     p.add_argument("--onchip", action="store_true",
-                   help="add a row: float64 state on the on-chip kernel (fp32 factors, first factorisation reused)")
+                   help="add a row: float64 state on the on-chip kernel (fp32 factors computed in float64)")
+    p.add_argument("--solve32", nargs="*", default=None, metavar="LAYOUT",
+                   help="add a row per on-chip layout (none given: full): float64 state and residual, the Newton "
+                        "linear algebra in float32 after the first --switch (solve_precision)")
     p.add_argument("--rtol32", type=float, default=None, help="Newton tolerance after the switch (default 1e-5)")
     p.add_argument("--device", default=None)
     p.add_argument("--json", default=None)
@@ -55,6 +58,10 @@ def main():
                            lambda: run(Scene(**{**sc.to_dict(), "steps": args.fp64_steps}), device=args.device)))
         if args.onchip:
             others.append(("float64, on-chip fp32 factors", lambda: _mixed(sc, None, args.device, storage="shared")))
+        for lay in ([] if args.solve32 is None else args.solve32 or ["full"]):
+            others.append((f"float64, on-chip {lay}, float32 solve after {args.switch[0]:g}",
+                           lambda lay=lay: _mixed(sc, None, args.device, storage="shared", onchip_layout=lay,
+                                                  solve_precision="float32", mixed_switch=args.switch[0])))
         for label, make in others:
             t0 = time.perf_counter()
             rm = make()
@@ -80,8 +87,9 @@ def main():
             json.dump(rows, f, indent=1)
 
 
-def _mixed(sc, switch, device, rtol32=None, storage=None):
-    """precision "mixed" switching at ``switch`` (None: float64 throughout), kernel storage ``storage``."""
+def _mixed(sc, switch, device, rtol32=None, storage=None, **engine):
+    """precision "mixed" switching at ``switch`` (None: float64 throughout), kernel storage ``storage``;
+    engine: more ``simulate`` keywords (onchip_layout, solve_precision, mixed_switch)."""
     from warp_filament.api import first_step, noise_seeds, run_params, simulate_kwargs
     from warp_filament.engine import simulate
     from warp_filament.scene import initial_states
@@ -91,7 +99,7 @@ def _mixed(sc, switch, device, rtol32=None, storage=None):
     kw = simulate_kwargs(Scene(**{**sc.to_dict(), "precision": prec}), first_step=first_step(sc), steps=sc.n_steps)
     extra = {} if switch is None else dict(mixed_switch=switch, mixed_newton_rtol=rtol32)
     return simulate(th, x1, *run_params(sc), **kw, noise_seeds=noise_seeds(sc, np.arange(sc.runs)),
-                    device=device, storage=storage, **extra)
+                    device=device, storage=storage, **extra, **engine)
 
 
 if __name__ == "__main__":

@@ -26,7 +26,9 @@ from warp_filament.sweep import _batch_pairs, _sweep_plan, load_sweep
 
 VARIANTS = {"global": dict(storage="global"), "auto": dict(storage=None), "mixed": dict(precision="mixed"),
             "onchip": dict(storage="shared", reuse_first=True), "onchip-nr": dict(storage="shared", reuse_first=False),
-            "leangt": dict(storage="shared", onchip_layout="lean-global-t")}   # lean: every iteration refactors
+            "leangt": dict(storage="shared", onchip_layout="lean-global-t"),   # lean: every iteration refactors
+            "s32": dict(storage="shared", reuse_first=False, solve_precision="float32"),    # float32 linear algebra
+            "leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32")}
 
 
 def main():

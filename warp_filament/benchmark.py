@@ -52,7 +52,9 @@ SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=Fals
              "chain-onchip-lean": dict(storage="shared", onchip_layout="lean"),
              "chain-onchip-leang": dict(storage="shared", onchip_layout="lean-global"),
              "chain-onchip-leangt": dict(storage="shared", onchip_layout="lean-global-t"),
-             "chain-onchip-leant": dict(storage="shared", onchip_layout="lean-t")}
+             "chain-onchip-leant": dict(storage="shared", onchip_layout="lean-t"),
+             "chain-onchip-s32": dict(storage="shared", reuse_first=False, solve_precision="float32"),
+             "chain-onchip-leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32")}
 
 
 def state(runs, n, seed=0):

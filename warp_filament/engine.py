@@ -197,7 +197,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              contact=None, fused: bool | None = None, block_dim: int | None = None, max_bytes: int | None = None,
              progress=None, chunk_steps: int = 250, storage: str | None = None,
              factor_precision: str | None = None, reuse_first: bool | None = None,
-             onchip_layout: str = "full", mixed_switch: float = 0.02,
+             onchip_layout: str = "full", solve_precision: str | None = None, mixed_switch: float = 0.02,
              mixed_newton_rtol: float | None = None) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
@@ -222,6 +222,11 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     simplified Newton keeps the first factorisation at iteration 2 as well (None: off; +4 % on chip
     on an H100, but on the Fig. 6 batch it moves 5 of 20 000 final classes and flags 5 more runs,
     docs/performance.md).  onchip_layout: what the on-chip kernel holds per link (``kernels.onchip_bytes``).
+    solve_precision: "float32" (float64 state, on-chip kernel) runs the Newton step's linear algebra
+    in float32 from rescaled time ``mixed_switch`` on, with the residual and the state in float64
+    (``kernels.build``); before it, through the singular start (where the end constraint's 2x2
+    complement is of the order of the noise squared and float32 finds it singular), in float64.
+    None: the state precision throughout.
     Every argument is checked first by ``validate.simulate_args`` (shapes, dtypes and ranges of the
     per-run arrays, integer counts, known names, the effect rules; SceneError, a ValueError, with the
     scene's message for the field), and the batch by ``validate.check_memory`` (records in host
@@ -245,6 +250,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     noise_seeds, contact, block_dim, max_bytes, chunk_steps = (v[k] for k in (
         "noise_seeds", "contact", "block_dim", "max_bytes", "chunk_steps"))
     runs, n = theta0.shape
+    if solve_precision not in (None, "float64", "float32"):
+        raise validate.SceneError(f"simulate: solve_precision must be None, 'float64' or 'float32', "
+                                  f"got {solve_precision!r}")
     device = pick_device(device)
     if clamp_on is None:
         clamp_on = bool(np.any(per_run["clamp"] != 0.0))
@@ -270,8 +278,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     rec = record_steps(grid, n_times, log_times)
     if fused is None:
         fused = device.startswith("cuda")
-    def kernels(prec):
-        """The kernels of this batch in precision ``prec`` (storage, reuse and layout decided here)."""
+    def kernels(prec, solve32=False):
+        """The kernels of this batch in precision ``prec`` (storage, reuse and layout decided here);
+        solve32: the on-chip kernel's linear algebra in float32."""
         store = storage
         if store is None:
             store = "shared" if device.startswith("cuda") and onchip_auto(n, prec, solver, switches) else "global"
@@ -283,19 +292,26 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
                            block=int(block_dim or 0) if store == "shared" else 0)
             if store == "shared" and onchip_layout != "full":
                 variant.update(layout=onchip_layout)
+            if solve32:
+                variant.update(solve_precision="float32")
         kk = K.build(**variant)
         precompile(variant)
         return kk, reuse
     k, reuse_used = kernels(first_precision)
     after = None
+    k_after = None
     if mixed:                                 # the switch: the first grid point at or after tau_switch
-        k32, _ = kernels("float32")
+        k_after = kernels("float32")[0]
+    elif solve_precision == "float32" and precision == "float64" and k.storage == "shared":
+        k_after = kernels("float64", solve32=True)[0]       # float64 linear algebra through the singular start
+    if k_after is not None:
         sw = int(np.searchsorted(grid, mixed_switch, side="left"))
         if not 0 < sw < len(grid) - 1:
             raise validate.SceneError(f"simulate: mixed_switch = {mixed_switch!r} must lie inside the run "
                                       f"(0, 1) of rescaled time, past the first step")
-        after = dict(k=k32, step=sw, newton_rtol=rtol_of["float32"] if mixed_newton_rtol is None else mixed_newton_rtol,
-                     block_dim=int(k32.block or block_dim or 256))
+        rtol_after = rtol_of["float32"] if mixed and mixed_newton_rtol is None else (
+            mixed_newton_rtol if mixed else newton_rtol)
+        after = dict(k=k_after, step=sw, newton_rtol=rtol_after, block_dim=int(k_after.block or block_dim or 256))
     block_dim = k.block or block_dim or 256
     tables = dict(grid=grid, cder=cder, cpred=cpred, order=order, rec=rec,
                   dsp=drive.displacement(protocol, protocol_time, grid), spd=drive.speed(protocol, protocol_time, grid),
@@ -316,10 +332,10 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
             "contact": None if contact is None else [float(v) for v in contact],
             "fused": bool(fused) or k.storage == "shared",
             "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_used),
-            "onchip_layout": getattr(k, "layout", "full")}
-    if mixed:
+            "onchip_layout": getattr(k, "layout", "full"), "solve_precision": getattr(k, "solve_precision", precision)}
+    if after is not None:
         info.update(mixed_switch_step=after["step"], mixed_switch_tau=float(grid[after["step"]]),
-                    storage_after=after["k"].storage)
+                    storage_after=after["k"].storage, solve_precision_after=after["k"].solve_precision)
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
     q, f, st, nm = (np.concatenate([p[i] for p in parts]) for i in range(4))
@@ -331,9 +347,10 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
                after=None):
     """One device batch on the kernels ``k`` and the host tables ``tb`` of ``simulate``.
     after: None, or {k, step, newton_rtol, block_dim}: from grid point ``step`` on, continue on the
-    kernels ``k`` (float32) from the state reached (the mixed scheme; the state that persists
+    kernels ``k`` from the state reached: float32 kernels (the mixed scheme; the state that persists
     between launches -- angles, history rings, end offsets, status, iteration counts -- is converted,
-    the per-iteration scratch made anew).  Returns (q, forces, status, newton_max, wall_s) as numpy
+    the per-iteration scratch made anew), or kernels of the same state precision (float32 linear
+    algebra: the same arrays).  Returns (q, forces, status, newton_max, wall_s) as numpy
     arrays (float64 records)."""
     runs, n = theta0.shape
     M = n + 2
@@ -420,6 +437,8 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
         for j in range(1, len(rec)):
             begin = int(rec[j - 1])
             while begin < rec[j]:
+                if switch is not None and begin == switch and after["k"].scalar == kk.scalar:
+                    kk, bdim, switch = after["k"], after["block_dim"], None     # same state: other kernels only
                 if switch is not None and begin == switch:          # mixed scheme: on to float32
                     state = {key: cur[key].numpy() for key in ("th", "hist", "xs", "lam", "g0", "status", "iters")}
                     for key in [key for key in cur if key not in ("q_out", "f_out")]:

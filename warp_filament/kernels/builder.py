@@ -61,7 +61,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
           closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
           forces: bool = True, free: bool = False, flow: bool = False, thermal: bool = False,
           contact: bool = False, fused: bool = False, storage: str = "global",
-          factor_precision: str | None = None, block: int = 0, reuse_first: bool = False, layout: str = "full"):
+          factor_precision: str | None = None, block: int = 0, reuse_first: bool = False, layout: str = "full",
+          solve_precision: str | None = None):
     """Kernels specialised for ``n`` segments, a precision and the effect switches (the ``switch``
     names of ``warp_filament.effects.EFFECTS``: clamp, protocol, forces, free, flow, thermal,
     contact; each False compiles its effect out).  Returns a namespace with ``init``, ``advance``
@@ -85,14 +86,21 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     ``factor_precision`` (None: float32); where the scratch does not fit, the global fused kernel is
     built instead (``k.storage`` says which).  ``reuse_first``: simplified Newton keeps the first
     factorisation at iteration 2 too.  ``layout`` (on-chip): what is held per link
-    (``onchip.onchip_bytes``); "lean" layouts refactor at every Newton iteration.
+    (``onchip.onchip_bytes``); "lean" layouts refactor at every Newton iteration.  ``solve_precision``
+    (on-chip, float64 state): "float32" runs the Newton step's linear algebra in float32 (factors
+    stored in float32), the residual and theta in float64 (``onchip.make_onchip``); None: the
+    state precision.
     """
     on = dict(clamp=clamp, protocol=protocol, forces=forces, free=free, flow=flow, thermal=thermal,
               contact=contact)
     if storage not in ("global", "shared"):
         raise ValueError(f"storage must be 'global' or 'shared', got {storage!r}")
+    if solve_precision not in (None, "float64", "float32"):
+        raise ValueError(f"solve_precision must be None, 'float64' or 'float32', got {solve_precision!r}")
+    if solve_precision != "float32" or precision != "float64" or storage != "shared":
+        solve_precision = None             # the linear algebra in the state precision
     if storage == "shared":
-        fp = factor_precision or "float32"
+        fp = "float32" if solve_precision else (factor_precision or "float32")
         if layout not in onchip_solver.ONCHIP_LAYOUTS:
             raise ValueError(f"layout must be one of {onchip_solver.ONCHIP_LAYOUTS}, got {layout!r}")
         fits = onchip_solver.onchip_block(n, precision, fp, layout=layout) if block == 0 else (
@@ -105,12 +113,15 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         if not fusable or fits == 0:         # fallback: the global-memory (fused) kernel
             return build(**same, fused=fusable or fused)
         if (fits, fp, fused) != (block, factor_precision, True):
-            return build(**same, fused=True, storage="shared", factor_precision=fp, block=fits, layout=layout)
+            return build(**same, fused=True, storage="shared", factor_precision=fp, block=fits, layout=layout,
+                         solve_precision=solve_precision)
     else:
         factor_precision, block, layout = None, 0, "full"
     fused = bool(fused) and registry.fusable(solver, on)        # the fused sweep takes only fusable effects
     variant = dict(locals())
     del variant["on"]
+    if not solve_precision:
+        del variant["solve_precision"]       # module names (and kernel caches) as before the option
     registry.kernel_rules(solver, on)
     if solver not in SOLVERS:
         raise ValueError(f"integrator.solver: unknown solver {solver!r}; choose one of {tuple(SOLVERS)}")
@@ -133,6 +144,14 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     k.init, k.advance, k.record, k.scalar, k.n, k.contact = kn.init, kn.advance, kn.record, ctx.S, n, contact
     k.storage, k.block, k.layout = storage, block, layout
     if storage == "shared":
-        k.advance = onchip_solver.make_onchip(ctx, sol, drive, torques, block=block,
-                                              factor_precision=factor_precision, layout=layout).advance
+        solve = None
+        if solve_precision:                  # float32 linear algebra: its pieces in a module of their own
+            c32 = Ctx(n, "float32", variant_module(**variant, part="solve"), **ctx.sw.__dict__)
+            t32 = make_torques(c32, [make_elasticity(c32)] + [_term(c32, e.term) for e in registry.EFFECTS
+                                                              if e.term and on[e.switch] and e.role == "torque"])
+            flow32 = make_flow(c32)
+            solve = (c32, chain_solver.make_solver(c32, drag=make_drag(c32, flow32), flow=flow32, torques=t32), t32)
+        k.advance = onchip_solver.make_onchip(ctx, sol, drive, torques, block=block, factor_precision=factor_precision,
+                                              layout=layout, solve=solve).advance
+    k.solve_precision = solve_precision or precision
     return k

@@ -86,10 +86,14 @@ def onchip_block(n: int, precision: str = "float64", factor_precision: str | Non
     return 0
 
 
-def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str, layout: str):
+def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str, layout: str, solve=None):
     """The on-chip ``advance`` kernel of a variant: ``block`` runs per CUDA block, factors stored in
     ``factor_precision`` ("float32" / "float64"; computed in the state precision), ``layout`` one of
-    ONCHIP_LAYOUTS (``onchip_bytes``)."""
+    ONCHIP_LAYOUTS (``onchip_bytes``).  ``solve``: None, or (ctx, chain, torques) of float32 for a
+    float64 state: the Newton step's linear algebra (elimination, both sweeps, the 2x2 complement)
+    in float32, the residual (drag, torques, end constraint) and the update of theta in float64, so
+    that the converged iterate is the float64 one to the Newton tolerance (mixed-precision
+    iterative refinement)."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
     MOD, sw, tiny, precision = ctx.module, ctx.sw, ctx.tiny, ctx.precision
     REUSE, REUSE_FIRST = sw.reuse_jacobian, sw.reuse_first
@@ -98,10 +102,12 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     UNIQUE = {"enable_backward": False}
     pk = packs(precision)
     Grid, Runs, State, Scratch, Effects, Newton = pk.Grid, pk.Runs, pk.State, pk.Scratch, pk.Effects, pk.Newton
-    chain_start, eliminate, fused_link = chain.chain_start, chain.eliminate, chain.fused_link
-    coupling, targets = torques.coupling, drive.targets
+    fused_link, targets = chain.fused_link, drive.targets
+    lin_ctx, lin_chain, lin_torques = solve if solve is not None else (ctx, chain, torques)
+    chain_start, eliminate, coupling = lin_chain.chain_start, lin_chain.eliminate, lin_torques.coupling
+    L, VL4, hl, zl, onel = lin_ctx.S, lin_ctx.V4, lin_ctx.h, lin_ctx.zero, lin_ctx.one   # linear-algebra type
     FP = factor_precision
-    F = wp.float64 if (precision == "float64" and FP == "float64") else wp.float32
+    F = wp.float64 if (precision == "float64" and FP == "float64" and L == S) else wp.float32
     ACC_S = onchip_f64 if precision == "float64" else onchip_f32
     ACC_F = onchip_f64 if F == wp.float64 else onchip_f32
     B = block
@@ -131,10 +137,10 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
 
     @wp.func(module=MOD)
     def fget(c: int, k: int):
-        return S(wp.static(ACC_F)(c * n + k, BOFF, COFF, F(0.0), 0))
+        return L(wp.static(ACC_F)(c * n + k, BOFF, COFF, F(0.0), 0))
 
     @wp.func(module=MOD)
-    def fset(c: int, k: int, v: S):
+    def fset(c: int, k: int, v: L):
         wp.static(ACC_F)(c * n + k, BOFF, COFF, F(v), 1)
 
     @wp.func(module=MOD)
@@ -177,7 +183,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         return V4(acc[0] - h * w * sv, acc[1] + h * w * (one - two * q * q), acc[2] + two * q * q, acc[3] + sv)
 
     @wp.func(module=MOD)
-    def newton_onchip(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S, cm: V4,
+    def newton_onchip(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S, cm: VL4,
                       th: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), r: int, sums: V4,
                       cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S)):
         """``newton_sweep`` on the on-chip scratch: theta in slots 0..n-1, b in n..2n-1; the
@@ -185,8 +191,10 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         Trig cache (layouts "-t"): sums = (tip velocity, constraint sums) at theta, from the
         predictor or the previous update pass, cq, csv the half-angle sines of theta; the update
         pass returns them at the new theta.
+        The linear algebra runs in L (the state precision, or float32 with ``solve``).
         Returns (max |d theta|, max |theta|, sum of the corrections, lam + d lam, ok, cm, sums)."""
         kh = one / h
+        khl = L(kh)
         vx = u1x
         vy = S(0.0)
         sx = S(0.0)
@@ -206,15 +214,18 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 vy = vy + h * w * (one - two * q * q)
                 sx = sx + two * q * q
                 sy = sy + sv
-        gf = V4(zero, zero, zero, zero)
+        gf = VL4(zl, zl, zl, zl)
         st = chain_start()
         qx = lx
         qy = ly
-        ps = S(0.0)
-        phx = S(0.0)
-        phy = S(0.0)
-        gx = S(0.0)
-        gy = S(0.0)
+        ps = L(0.0)
+        phx = L(0.0)
+        phy = L(0.0)
+        gx = L(0.0)
+        gy = L(0.0)
+        c0l = L(c0)
+        ccl = L(cc)
+        gaml = L(gam)
         tk = tget(th, n - 1, r)
         tnext = S(0.0)
         for j in range(n):
@@ -232,9 +243,11 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 tprev = tget(th, k - 1, r)
             c, w, vx, vy, vt, vn, fx, fy, xk = fused_link(k, tk, tprev, tnext, bget(bv, k, r), q, sv, c0, vx, vy,
                                                           qx, qy, cc, gam)
-            kl, ku = coupling(k, kh)
+            kl, ku = coupling(k, khl)
+            cl = L(c)
+            svl = L(sv)
             if refactor or wp.static(LEAN):
-                st = eliminate(st, k, c, sv, w, vt, vn, qx, qy, c0, one, kh, cc, gam, gf)
+                st = eliminate(st, k, cl, svl, L(w), L(vt), L(vn), L(qx), L(qy), c0l, onel, khl, ccl, gaml, gf)
                 fset(IDD, k, st.idd)
                 fset(S0, k, st.s0)
                 fset(S1, k, st.s1)
@@ -247,15 +260,15 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                     fset(UY, k, st.uy)
                     fset(GVX, k, st.gvx)
                     fset(GVY, k, st.gvy)
-                    fset(HNX, k, -h * sv)
-                    fset(HNY, k, h * c)
-                ps = (xk - ku * ps - h * sv * phx + h * c * phy) * st.idd
+                    fset(HNX, k, -hl * svl)
+                    fset(HNY, k, hl * cl)
+                ps = (L(xk) - ku * ps - hl * svl * phx + hl * cl * phy) * st.idd
                 phx = phx + st.ux * ps
                 phy = phy + st.uy * ps
                 gx = gx + st.gvx * ps
                 gy = gy + st.gvy * ps
             else:
-                ps = (xk - ku * ps + fget(HNX, k) * phx + fget(HNY, k) * phy) * fget(IDD, k)
+                ps = (L(xk) - ku * ps + fget(HNX, k) * phx + fget(HNY, k) * phy) * fget(IDD, k)
                 phx = phx + fget(UX, k) * ps
                 phy = phy + fget(UY, k) * ps
                 gx = gx + fget(GVX, k) * ps
@@ -268,30 +281,31 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         ok = bool(True)
         cmat = cm
         if refactor or wp.static(LEAN):
-            ok = st.ok == 1 and st.c00 * st.c11 - st.c01 * st.c10 != zero
-            cmat = V4(st.c00, st.c01, st.c10, st.c11)
-        bx = h * sx - tgx - gx
-        by = -(h * sy - tgy) - gy
+            ok = st.ok == 1 and st.c00 * st.c11 - st.c01 * st.c10 != zl
+            cmat = VL4(st.c00, st.c01, st.c10, st.c11)
+        bx = L(h * sx - tgx) - gx               # the end-constraint residual in the state precision
+        by = L(-(h * sy - tgy)) - gy
         det = cmat[0] * cmat[3] - cmat[1] * cmat[2]
         dlx = (cmat[3] * bx - cmat[1] * by) / det
         dly = (cmat[0] * by - cmat[2] * bx) / det
-        dvx = S(0.0)
-        dvy = S(0.0)
-        ep = S(0.0)
+        dvx = L(0.0)
+        dvy = L(0.0)
+        ep = L(0.0)
         dmax = S(0.0)
         tmax = S(tiny)
         dsum = S(0.0)           # NaN-propagating (wp.max drops a NaN operand)
         acc = V4(u1x, zero, zero, zero)
         for k in range(n):
             idd = fget(IDD, k)
-            s2 = S(0.0)
+            s2 = L(0.0)
             if k > 0:
-                s2 = kh * idd
-            e = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + fget(XV, k) \
+                s2 = khl * idd
+            el = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + fget(XV, k) \
                 + fget(Q0, k) * dlx + fget(Q1, k) * dly
-            dvx = dvx + fget(WX, k) * e
-            dvy = dvy + fget(WY, k) * e
-            ep = e
+            dvx = dvx + fget(WX, k) * el
+            dvy = dvy + fget(WY, k) * el
+            ep = el
+            e = S(el)
             tn = tget(th, k, r) + e
             tset(th, k, r, tn)
             if wp.static(TC):
@@ -299,7 +313,9 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             dmax = wp.max(dmax, wp.abs(e))
             tmax = wp.max(tmax, wp.abs(tn))
             dsum = dsum + e
-        return dmax, tmax, dsum + dlx + dly, V2(lx + dlx, ly + dly), ok, cmat, acc
+        dlxs = S(dlx)
+        dlys = S(dly)
+        return dmax, tmax, dsum + dlxs + dlys, V2(lx + dlxs, ly + dlys), ok, cmat, acc
 
     @wp.kernel(module="unique", module_options={**UNIQUE, "block_dim": B})
     def advance_onchip(step_begin: int, step_end: int, grid: Grid, runs: Runs, state: State, scr: Scratch, eff: Effects,
@@ -369,7 +385,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             rate = S(1.0)
             if wp.static(REUSE_FIRST):
                 rate = zero
-            cm = V4(zero, zero, zero, zero)
+            cm = VL4(zl, zl, zl, zl)
             while it < max_newton and not converged:
                 refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
                 dmax, tmax, dsum, lam2, ok, cm, sums = newton_onchip(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty,
