@@ -65,11 +65,17 @@ for part in $PARTS; do
     s32) B="python3 -m warp_filament.cli bench --device cuda --steps 200"
           S="chain-fused chain-onchip-nr chain-onchip-s32 chain-onchip-leangt chain-onchip-leangt-s32"
           $B --solver $S --n 30 10 100 --runs 100000 --json "$OUT/s32_n.json"
-          $B --solver $S --runs 10000 1000000 --json "$OUT/s32_batch.json" ;;
+          $B --solver $S --runs 10000 1000000 --json "$OUT/s32_batch.json"
+          python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-s32 chain-onchip-leangt-s32 \
+              --json "$OUT/s32_check.json" ;;
     s32fig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto s32 leangt-s32 \
               --json "$OUT/s32_fig6.json" ;;
-    s32ncu) NCU_SOLVERS="chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-s32" bash bench/onchip_session.sh "$OUT" ncu
-          mv "$OUT/ncu2.csv" "$OUT/ncu_s32.csv" ;;
+    s32ncu) NCU_SOLVERS="chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-s32" NCU_FILE=ncu_s32.csv \
+              bash bench/onchip_session.sh "$OUT" ncu ;;
+    # the 3D stepping kernel (N = 30, 2e4 runs, 3D noise): launches 11-13, past the warm-up call's 10
+    ncu3d) NCU_RANGE="--launch-skip 10 --launch-count 3" NCU_FILE=ncu_3d.csv NCU_CMD="python3 bench/throughput3d.py \
+              --device cuda --n 30 --runs 20000 --steps 100 --repeats 1 --engines '3d chain, 3d noise'" \
+              bash bench/onchip_session.sh "$OUT" ncu ;;
     # session 3: the on-chip layouts on the Fig. 6 batch (reuse on/off: the extra flagged runs), lean-global-t
     # at other N, batches and fp32, 3D beside 2D, the 3D Fig. 6 sweep
     onchip6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants ${ONCHIP6_VARIANTS:-global auto leangt} \

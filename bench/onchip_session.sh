@@ -26,11 +26,16 @@ for part in $PARTS; do
     mini)  $B --solver chain-fused chain-onchip chain-onchip-leang chain-onchip-leangt --runs 100000 --json "$OUT/thr2_fp64.json"
            python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-leang chain-onchip-leangt --json "$OUT/check2_fp64.json" ;;
     ncu2)  NCU_SOLVERS="chain-fused chain-onchip-leangt" bash "$0" "$OUT" ncu ;;
-    ncu)   timeout ${NCU_LIMIT:-240} ncu --profile-from-start off -k regex:advance --csv \
+    # NCU_RANGE / NCU_CMD / NCU_FILE: which launches, of which command, into which file (default: the
+    # profiled region of bench/onchip_ncu.py for the solvers NCU_SOLVERS, into ncu.csv or ncu2.csv)
+    ncu)   F="$OUT/${NCU_FILE:-ncu${NCU_SOLVERS:+2}.csv}"
+           CMD=(python3 bench/onchip_ncu.py --solvers ${NCU_SOLVERS:-chain-fused chain-onchip})
+           [ -n "${NCU_CMD:-}" ] && CMD=(bash -c "$NCU_CMD")
+           timeout ${NCU_LIMIT:-240} ncu ${NCU_RANGE:---profile-from-start off} -k regex:advance --csv \
              --section SpeedOfLight --section Occupancy --section LaunchStats --section ComputeWorkloadAnalysis \
              --section MemoryWorkloadAnalysis \
-             --metrics sm__inst_executed_pipe_fp64.avg.pct_of_peak_sustained_active,sm__pipe_fp64_cycles_active.avg.pct_of_peak_sustained_active,dram__bytes_read.sum,dram__bytes_write.sum,sm__sass_thread_inst_executed_op_dfma_pred_on.sum,sm__sass_thread_inst_executed_op_dadd_pred_on.sum,sm__sass_thread_inst_executed_op_dmul_pred_on.sum,l1tex__data_bank_conflicts_pipe_lsu_mem_shared.sum,smsp__inst_executed.sum \
-             python3 bench/onchip_ncu.py --solvers ${NCU_SOLVERS:-chain-fused chain-onchip} > "$OUT/ncu${NCU_SOLVERS:+2}.csv" 2> "$OUT/ncu.err"; echo "ncu rc $?"; grep -v '^"' "$OUT/ncu${NCU_SOLVERS:+2}.csv" | tail -5; tail -3 "$OUT/ncu.err" ;;
+             --metrics sm__inst_executed_pipe_fp64.avg.pct_of_peak_sustained_active,sm__pipe_fp64_cycles_active.avg.pct_of_peak_sustained_active,dram__bytes_read.sum,dram__bytes_write.sum,sm__sass_thread_inst_executed_op_dfma_pred_on.sum,sm__sass_thread_inst_executed_op_dadd_pred_on.sum,sm__sass_thread_inst_executed_op_dmul_pred_on.sum,sm__sass_thread_inst_executed_op_ffma_pred_on.sum,sm__sass_thread_inst_executed_op_fadd_pred_on.sum,sm__sass_thread_inst_executed_op_fmul_pred_on.sum,l1tex__data_bank_conflicts_pipe_lsu_mem_shared.sum,smsp__inst_executed.sum \
+             "${CMD[@]}" > "$F" 2> "$OUT/ncu.err"; echo "ncu rc $?"; grep -v '^"' "$F" | tail -5; tail -3 "$OUT/ncu.err" ;;
   esac
 done
 echo "=== done $(date +%T)"

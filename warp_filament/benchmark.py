@@ -21,7 +21,9 @@ chain-fused-r1 (global fused with the first factorisation reused), chain-onchip-
 factors, only the 8 numbers per link of the forward sweep stored: every iteration refactors, more
 runs per block), chain-onchip-leang (the same with theta and the BDF part in global memory),
 chain-onchip-leant / chain-onchip-leangt (lean / leang with the update pass's half-angle sines kept
-for the next backward pass: one trig pair per link and iteration, two passes), dense.  On-chip solvers use
+for the next backward pass: one trig pair per link and iteration, two passes), chain-onchip-s32 /
+chain-onchip-leangt-s32 (chain-onchip-nr / -leangt with the Newton step's linear algebra in float32
+after the first 0.02 of rescaled time: ``solve_precision``), dense.  On-chip solvers use
 their own block size unless --block-dim is given.
 """
 from __future__ import annotations
@@ -41,7 +43,8 @@ SOLVERS = {"chain": ("chain", None), "chain-fused": ("chain", True), "chain-unfu
            "dense": ("dense", None), "chain-onchip": ("chain", True), "chain-onchip-f64": ("chain", True),
            "chain-onchip-nr": ("chain", True), "chain-fused-r1": ("chain", True),
            "chain-onchip-lean": ("chain", True), "chain-onchip-leang": ("chain", True),
-           "chain-onchip-leangt": ("chain", True), "chain-onchip-leant": ("chain", True)}
+           "chain-onchip-leangt": ("chain", True), "chain-onchip-leant": ("chain", True),
+           "chain-onchip-s32": ("chain", True), "chain-onchip-leangt-s32": ("chain", True)}
 # simulate() keywords per solver name (storage: None = the engine's automatic choice)
 SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=False),
              "chain-unfused": dict(storage="global", reuse_first=False), "dense": dict(storage="global"),
@@ -125,6 +128,7 @@ def main(argv=None):
                 steps = r.info["steps_total"]
                 row = dict(device=name, solver=solver, fused=r.info["fused"], storage=r.info["storage"],
                            layout=r.info["onchip_layout"],
+                           solve_precision=r.info.get("solve_precision_after", r.info["solve_precision"]),
                            reuse_first=r.info["reuse_first"], block_dim=r.info["block_dim"], runs=runs, n=n,
                            precision=args.precision, steps=steps,
                            wall_s=wall, kernel_s=r.wall_s, filament_steps_per_s=runs * steps / r.wall_s,
