@@ -74,3 +74,20 @@ def test_onchip_large_n_and_fallback():
         assert np.all(f.status == 0) and np.all(o.status == 0)
         assert o.info["storage"] == ("shared" if n == 90 else "global")
         assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-9
+
+
+def test_rate_test_saves_iterations_not_accuracy():
+    """newton_test = "rate" (accept an iterate once its contraction-rate error estimate is within
+    the tolerance) lowers the Newton maxima of the global fused chain and of the on-chip kernel
+    with float32 linear algebra, and moves the node positions by less than 1e-9 L (N = 12, the
+    paper's noise through buckling)."""
+    n = 12
+    th, x1, bu, a, c = batch(n)
+    kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=True)
+    for extra in (dict(storage="global", fused=True),
+                  dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32")):
+        u = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, **kw, **extra)
+        r = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="rate", **kw, **extra)
+        assert np.all(u.status == 0) and np.all(r.status == 0)
+        assert np.all(r.newton_max <= u.newton_max) and r.newton_max.sum() < u.newton_max.sum()
+        assert np.abs(nodes(r.q) - nodes(u.q)).max() < 1e-9

@@ -198,7 +198,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              progress=None, chunk_steps: int = 250, storage: str | None = None,
              factor_precision: str | None = None, reuse_first: bool | None = None,
              onchip_layout: str = "full", solve_precision: str | None = None, mixed_switch: float = 0.02,
-             mixed_newton_rtol: float | None = None) -> BatchResult:
+             mixed_newton_rtol: float | None = None, newton_test: str = "update") -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
     compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
@@ -226,7 +226,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     in float32 from rescaled time ``mixed_switch`` on, with the residual and the state in float64
     (``kernels.build``); before it, through the singular start (where the end constraint's 2x2
     complement is of the order of the noise squared and float32 finds it singular), in float64.
-    None: the state precision throughout.
+    None: the state precision throughout.  newton_test: when a Newton iterate is accepted: "update"
+    (the largest correction within newton_rtol of the largest angle) or "rate" (also when the
+    contraction-rate estimate of the new iterate's error is: ``kernels.newton_tally``; 2D kernels).
     Every argument is checked first by ``validate.simulate_args`` (shapes, dtypes and ranges of the
     per-run arrays, integer counts, known names, the effect rules; SceneError, a ValueError, with the
     scene's message for the field), and the batch by ``validate.check_memory`` (records in host
@@ -250,6 +252,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     noise_seeds, contact, block_dim, max_bytes, chunk_steps = (v[k] for k in (
         "noise_seeds", "contact", "block_dim", "max_bytes", "chunk_steps"))
     runs, n = theta0.shape
+    if newton_test not in ("update", "rate"):
+        raise validate.SceneError(f"simulate: newton_test must be 'update' or 'rate', got {newton_test!r}")
     if solve_precision not in (None, "float64", "float32"):
         raise validate.SceneError(f"simulate: solve_precision must be None, 'float64' or 'float32', "
                                   f"got {solve_precision!r}")
@@ -316,7 +320,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     tables = dict(grid=grid, cder=cder, cpred=cpred, order=order, rec=rec,
                   dsp=drive.displacement(protocol, protocol_time, grid), spd=drive.speed(protocol, protocol_time, grid),
                   effects=effects.pack(flow=flow, kt=kt, contact=contact),
-                  block_dim=int(block_dim), max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep)
+                  block_dim=int(block_dim), max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep,
+                  newton_test=newton_test)
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)
     fit = max(1, budget // bytes_per_run(n, len(rec), first_precision, solver, switches["contact"]))
     parts = []
@@ -452,6 +457,7 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
                     end = switch
                 d = cur
                 nw = K.fill(d["pk"].Newton, max_newton=int(tb["max_newton"]), rtol=float(rtol),
+                            rate_test=int(tb["newton_test"] == "rate"),
                             keep=float(tb["newton_keep"]))
                 wp.launch(kk.advance, dim=runs, block_dim=bdim, inputs=[begin, end] + packs(d) + [nw])
                 begin = end

@@ -30,14 +30,21 @@ STATUS_CROSSED = 4     # steric contact on, yet two interior segments crossed wi
 
 
 @wp.func
-def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any):
+def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any, rate_test: int):
     """One Newton iteration counted, the rule of every engine (2D global and on-chip, 3D):
     (it + 1, the contraction rate dmax / dprev from the second iteration on (else rate as given),
-    dprev <- dmax, whether the largest update dmax is within rtol of the largest unknown tmax)."""
+    dprev <- dmax, converged).  Converged: the largest update dmax is within rtol of the largest
+    unknown tmax; with rate_test = 1 also when, from the second iteration on, the estimated error
+    of the new iterate, rate / (1 - rate) dmax (rate < 1), is (the contraction-rate test of
+    modified Newton codes: it saves the iteration that only confirms a converged iterate)."""
     r = rate
     if it > 0:
         r = dmax / wp.max(dprev, tiny)
-    return it + 1, r, dmax, dmax <= rtol * tmax
+    tol = rtol * tmax
+    done = dmax <= tol
+    if rate_test != 0 and it > 0 and dmax < dprev:        # rate < 1: r dmax / (1 - r) <= tol
+        done = done or r * (dmax + tol) <= tol
+    return it + 1, r, dmax, done
 
 
 def make_torques(ctx, terms):
@@ -401,7 +408,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                 if not ok:
                     status[r] = SINGULAR
                     return
-                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny))
+                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test)
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
                     status[r] = NONFINITE
                     return

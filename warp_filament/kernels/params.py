@@ -88,6 +88,7 @@ def packs(precision: str) -> SimpleNamespace:
         max_newton: int
         rtol: S
         keep: S
+        rate_test: int
 
     return SimpleNamespace(S=S, Grid=Grid, Runs=Runs, State=State, Scratch=Scratch, Effects=Effects, Newton=Newton)
 

@@ -395,7 +395,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 if not ok:
                     status[r] = SINGULAR
                     return
-                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny))
+                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test)
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
                     status[r] = NONFINITE
                     return
