@@ -60,15 +60,16 @@ for part in $PARTS; do
     treeab2) timeout ${TREEAB_LIMIT:-150} python3 bench/tree_ab.py .device/old . --device cuda \
               --solver chain-onchip chain-onchip-nr chain-onchip-leangt --precision float64 --runs 100000 --steps 200 \
               --reps 2 --json "$OUT/tree_ab_onchip.json" ;;
-    # session 5: the Newton step's linear algebra in float32 (solve_precision), side by side with the float64
-    # kernels it derives from, on the bench (N, batch) and on the Fig. 6 batch (classes, Newton counts)
+    # session 5: the Newton step's linear algebra in float32 (solve_precision) and the contraction-rate
+    # acceptance test (newton_test), side by side with the float64 kernels they derive from, on the bench
+    # (N, batch) and on the Fig. 6 batch (classes, Newton counts)
     s32) B="python3 -m warp_filament.cli bench --device cuda --steps 200"
           S="chain-fused chain-onchip-nr chain-onchip-s32 chain-onchip-leangt chain-onchip-leangt-s32"
-          $B --solver $S --n 30 10 100 --runs 100000 --json "$OUT/s32_n.json"
-          $B --solver $S --runs 10000 1000000 --json "$OUT/s32_batch.json"
+          $B --solver $S --n 30 10 100 --runs 100000 --newton-test update rate --json "$OUT/s32_n.json"
+          $B --solver $S --runs 10000 1000000 --newton-test update rate --json "$OUT/s32_batch.json"
           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-s32 chain-onchip-leangt-s32 \
               --json "$OUT/s32_check.json" ;;
-    s32fig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto s32 leangt-s32 \
+    s32fig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto s32 leangt-s32 global-rt leangt-s32-rt \
               --json "$OUT/s32_fig6.json" ;;
     s32ncu) NCU_SOLVERS="chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-s32" NCU_FILE=ncu_s32.csv \
               bash bench/onchip_session.sh "$OUT" ncu ;;

@@ -28,7 +28,10 @@ VARIANTS = {"global": dict(storage="global"), "auto": dict(storage=None), "mixed
             "onchip": dict(storage="shared", reuse_first=True), "onchip-nr": dict(storage="shared", reuse_first=False),
             "leangt": dict(storage="shared", onchip_layout="lean-global-t"),   # lean: every iteration refactors
             "s32": dict(storage="shared", reuse_first=False, solve_precision="float32"),    # float32 linear algebra
-            "leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32")}
+            "leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32"),
+            "global-rt": dict(storage="global", newton_test="rate"),      # contraction-rate acceptance test
+            "leangt-s32-rt": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32",
+                                  newton_test="rate")}
 
 
 def main():
