@@ -97,9 +97,10 @@ def _mixed(sc, switch, device, rtol32=None, storage=None, **engine):
     th, x1 = initial_states(sc)
     prec = "float64" if switch is None else "mixed"
     kw = simulate_kwargs(Scene(**{**sc.to_dict(), "precision": prec}), first_step=first_step(sc), steps=sc.n_steps)
+    kw.update(engine)
     extra = {} if switch is None else dict(mixed_switch=switch, mixed_newton_rtol=rtol32)
     return simulate(th, x1, *run_params(sc), **kw, noise_seeds=noise_seeds(sc, np.arange(sc.runs)),
-                    device=device, storage=storage, **extra, **engine)
+                    device=device, storage=storage, **extra)
 
 
 if __name__ == "__main__":

@@ -337,7 +337,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
             "contact": None if contact is None else [float(v) for v in contact],
             "fused": bool(fused) or k.storage == "shared",
             "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_used),
-            "onchip_layout": getattr(k, "layout", "full"), "solve_precision": getattr(k, "solve_precision", precision)}
+            "onchip_layout": getattr(k, "layout", "full"), "solve_precision": getattr(k, "solve_precision", precision),
+            "newton_test": newton_test}
     if after is not None:
         info.update(mixed_switch_step=after["step"], mixed_switch_tau=float(grid[after["step"]]),
                     storage_after=after["k"].storage, solve_precision_after=after["k"].solve_precision)

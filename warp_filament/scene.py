@@ -17,7 +17,10 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
                  noise_variance_z = (noise_variance)     # 3D: out-of-plane joint noise (0: planar start)
     [ensemble]   runs = 1
     [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
-                 max_newton = 20, precision = "float64", solver = "chain"
+                 max_newton = 20, precision = "float64", solver = "chain",
+                 newton_test = "update",                  # or "rate": the contraction-rate acceptance test
+                 solve_precision = "float64"              # "float32": the on-chip GPU kernel's Newton
+                                                          #   linear algebra in float32 (engine.simulate)
     [output]     times = 11, log_times = 0, forces = true, keep = "all" (or "final")
 
 Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
@@ -35,7 +38,8 @@ from .effects import EFFECTS
 from .schemes import SCHEMES
 
 
-from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, PRECISIONS, SOLVERS, SceneError, check_memory,
+from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, NEWTON_TESTS, PRECISIONS, SOLVE_PRECISIONS,
+                       SOLVERS, SceneError, check_memory,
                        choice, effect_rules, flag, grid_rules, number, reach_rule, read_toml, record_count)
 
 
@@ -68,6 +72,8 @@ class Scene:
     max_newton: int = 20
     precision: str = "float64"
     solver: str = "chain"                 # "chain": O(N) elimination; "dense": LU with pivoting
+    newton_test: str = "update"           # when a Newton iterate is accepted (engine.simulate)
+    solve_precision: str = "float64"      # "float32": on-chip kernel's linear algebra (CUDA; engine.simulate)
     output_times: int = 11
     output_log_times: int = 0             # extra records spaced in log time over the start
     output_forces: bool = True
@@ -124,7 +130,7 @@ TOML_KEYS = {
     "ensemble": {"runs": "runs"},
     "integrator": {"scheme": "scheme", "steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
                    "max_newton": "max_newton", "precision": "precision",
-                   "solver": "solver"},
+                   "solver": "solver", "newton_test": "newton_test", "solve_precision": "solve_precision"},
     "output": {"times": "output_times", "log_times": "output_log_times", "keep": "output_keep"},
 }
 for _e in EFFECTS:
@@ -168,6 +174,8 @@ def validate(s: Scene) -> dict:
 
     choice("integrator.scheme", s.scheme, tuple(sorted(SCHEMES)))
     choice("integrator.precision", s.precision, PRECISIONS)
+    choice("integrator.newton_test", s.newton_test, NEWTON_TESTS)
+    choice("integrator.solve_precision", s.solve_precision, SOLVE_PRECISIONS)
     n = put("n_segments", _num("n_segments", s.n_segments, lo=3, hi=MAX_SEGMENTS, integer=True))
     put("gamma", _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0))
     choice("drive.ends", s.ends, ENDS)
@@ -242,7 +250,7 @@ def _validate_3d(s: Scene) -> dict:
     """The 3D keys: filament.dimension in {2, 3}; the 3D-only keys only with dimension = 3; twist_ratio,
     spin_drag > 0, twist_bc "free"/"held", end_moment finite (free twist only), noise_variance_z >= 0;
     what the 3D engine does not have (other solvers, protocols, free ends, flow, thermal noise, contact,
-    initial.file, mixed precision) refused with the key named."""
+    initial.file, mixed precision, the rate test, float32 linear algebra) refused with the key named."""
     out = {}
     dim = _num("dimension", s.dimension, integer=True)
     if dim not in (2, 3):
@@ -272,7 +280,9 @@ def _validate_3d(s: Scene) -> dict:
              ("[thermal]", s.kt is not None, "no thermal noise in 3D"),
              ("[contact]", s.contact_range is not None or s.contact_strength is not None, "no steric contact in 3D"),
              ("initial.file", s.initial_file is not None, "3D starts from noise"),
-             ("integrator.precision", s.precision == "mixed", "3D runs in float64 or float32")]
+             ("integrator.precision", s.precision == "mixed", "3D runs in float64 or float32"),
+             ("integrator.newton_test", s.newton_test != "update", "3D accepts on the last correction"),
+             ("integrator.solve_precision", s.solve_precision != "float64", "3D has no on-chip kernel")]
     for key, bad, why in rules:
         if bad:
             raise SceneError(f"{key} is not available with filament.dimension = 3 ({why})")

@@ -43,6 +43,8 @@ MAX_POINTS = 10**6             # points of a sweep (product of the axes; each is
 MAX_SEGMENTS = 100_000
 SCHEME_NAMES = tuple(sorted(SCHEMES))
 PRECISIONS = ("float64", "float32", "mixed")   # mixed: float64 through the singular start, float32 after
+NEWTON_TESTS = ("update", "rate")              # Newton acceptance: last correction, or contraction-rate estimate
+SOLVE_PRECISIONS = ("float64", "float32")      # float32: on-chip linear algebra under a float64 residual
 ENDS = ("driven", "free")
 KEEP = ("all", "final")          # output.keep: every record, or the last one only (classes from all)
 
