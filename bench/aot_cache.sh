@@ -43,6 +43,11 @@ for part in $PARTS; do
           b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --precision float32 ;;
     s32)  b --solver chain-fused chain-onchip-nr chain-onchip-s32 chain-onchip-leangt chain-onchip-leangt-s32 --n 10 30 100
           python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto s32 leangt-s32 global-rt leangt-s32-rt > /dev/null ;;
+    slim) S="chain-fused chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt chain-onchip-slimgt-s32 chain-onchip-thingt chain-onchip-thingt-s32"
+          b --solver $S --n 30 10 100
+          b --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --block-dim 256 320
+          b --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt --precision float32
+          python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto slimgt-s32-rt > /dev/null ;;
     lean32n) b --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 100 200 --precision float32 ;;
     thr3d) python3 bench/throughput3d.py --device cpu --n 10 30 100 --runs 2 --steps 500 --repeats 1 \
               --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" > /dev/null ;;

@@ -69,6 +69,26 @@ for part in $PARTS; do
           $B --solver $S --runs 10000 1000000 --newton-test update rate --json "$OUT/s32_batch.json"
           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-s32 chain-onchip-leangt-s32 \
               --json "$OUT/s32_check.json" ;;
+    # session 5b: fewer numbers per link on chip (slim-global-t: 5, thin-global-t: 3), wider blocks
+    slim) B="python3 -m warp_filament.cli bench --device cuda --steps 200"
+          S="chain-fused chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt chain-onchip-slimgt-s32 chain-onchip-thingt chain-onchip-thingt-s32"
+          $B --solver $S --n 30 10 100 --runs 100000 --newton-test update rate --json "$OUT/slim_n.json"
+          $B --solver $S --runs 1000000 --newton-test update rate --json "$OUT/slim_batch.json"
+          $B --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --runs 100000 --block-dim 256 320 --json "$OUT/slim_blocks.json"
+          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt --runs 100000 1000000 \
+              --precision float32 --newton-test update rate --json "$OUT/slim_fp32.json"
+          python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-slimgt chain-onchip-slimgt-s32 \
+              chain-onchip-thingt chain-onchip-thingt-s32 --json "$OUT/slim_check.json" ;;
+    slimfig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto slimgt-s32-rt \
+              --json "$OUT/slim_fig6.json" ;;
+    slimncu) NCU_SOLVERS="chain-onchip-slimgt-s32 chain-onchip-thingt-s32 chain-onchip-thingt" NCU_FILE=ncu_slim.csv \
+              bash bench/onchip_session.sh "$OUT" ncu ;;
+    # the whole Fig. 6 with integrator.newton_test = "rate" and solve_precision = "float32" (copies of the sweep files)
+    fig6fast) for f in paper_fig6_left paper_fig6_right_full; do
+                sed 's/^scheme = "bdf3"/scheme = "bdf3"\nnewton_test = "rate"\nsolve_precision = "float32"/' sweeps/$f.toml > sweeps/${f}_fast.toml
+              done
+              timed_sweeps paper_fig6_left_fast paper_fig6_right_full_fast
+              rm -f sweeps/*_fast.toml ;;
     s32fig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto s32 leangt-s32 global-rt leangt-s32-rt \
               --json "$OUT/s32_fig6.json" ;;
     s32ncu) NCU_SOLVERS="chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-s32" NCU_FILE=ncu_s32.csv \

@@ -30,6 +30,8 @@ VARIANTS = {"global": dict(storage="global"), "auto": dict(storage=None), "mixed
             "s32": dict(storage="shared", reuse_first=False, solve_precision="float32"),    # float32 linear algebra
             "leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32"),
             "global-rt": dict(storage="global", newton_test="rate"),      # contraction-rate acceptance test
+            "slimgt-s32-rt": dict(storage="shared", onchip_layout="slim-global-t", solve_precision="float32",
+                                  newton_test="rate"),
             "leangt-s32-rt": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32",
                                   newton_test="rate")}
 

@@ -23,7 +23,8 @@ runs per block), chain-onchip-leang (the same with theta and the BDF part in glo
 chain-onchip-leant / chain-onchip-leangt (lean / leang with the update pass's half-angle sines kept
 for the next backward pass: one trig pair per link and iteration, two passes), chain-onchip-s32 /
 chain-onchip-leangt-s32 (chain-onchip-nr / -leangt with the Newton step's linear algebra in float32
-after the first 0.02 of rescaled time: ``solve_precision``), dense.  On-chip solvers use
+after the first 0.02 of rescaled time: ``solve_precision``), chain-onchip-slimgt / -thingt (and -s32):
+lean-global-t with 5 / 3 numbers per link on chip (``kernels.onchip_bytes``), blocks up to 448, dense.  On-chip solvers use
 their own block size unless --block-dim is given.
 """
 from __future__ import annotations
@@ -44,7 +45,9 @@ SOLVERS = {"chain": ("chain", None), "chain-fused": ("chain", True), "chain-unfu
            "chain-onchip-nr": ("chain", True), "chain-fused-r1": ("chain", True),
            "chain-onchip-lean": ("chain", True), "chain-onchip-leang": ("chain", True),
            "chain-onchip-leangt": ("chain", True), "chain-onchip-leant": ("chain", True),
-           "chain-onchip-s32": ("chain", True), "chain-onchip-leangt-s32": ("chain", True)}
+           "chain-onchip-s32": ("chain", True), "chain-onchip-leangt-s32": ("chain", True),
+           "chain-onchip-slimgt": ("chain", True), "chain-onchip-slimgt-s32": ("chain", True),
+           "chain-onchip-thingt": ("chain", True), "chain-onchip-thingt-s32": ("chain", True)}
 # simulate() keywords per solver name (storage: None = the engine's automatic choice)
 SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=False),
              "chain-unfused": dict(storage="global", reuse_first=False), "dense": dict(storage="global"),
@@ -57,7 +60,11 @@ SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=Fals
              "chain-onchip-leangt": dict(storage="shared", onchip_layout="lean-global-t"),
              "chain-onchip-leant": dict(storage="shared", onchip_layout="lean-t"),
              "chain-onchip-s32": dict(storage="shared", reuse_first=False, solve_precision="float32"),
-             "chain-onchip-leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32")}
+             "chain-onchip-leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32"),
+             "chain-onchip-slimgt": dict(storage="shared", onchip_layout="slim-global-t"),
+             "chain-onchip-slimgt-s32": dict(storage="shared", onchip_layout="slim-global-t", solve_precision="float32"),
+             "chain-onchip-thingt": dict(storage="shared", onchip_layout="thin-global-t"),
+             "chain-onchip-thingt-s32": dict(storage="shared", onchip_layout="thin-global-t", solve_precision="float32")}
 
 
 def state(runs, n, seed=0):

@@ -56,8 +56,14 @@ def onchip_f32(slot: int, boff: int, coff: int, v: wp.float32, write: int) -> wp
     ...
 
 
-ONCHIP_LAYOUTS = ("full", "lean", "lean-global", "lean-t", "lean-global-t")
+ONCHIP_LAYOUTS = ("full", "lean", "lean-global", "lean-t", "lean-global-t", "slim-global-t", "thin-global-t")
 ONCHIP_LEAN_FACTORS = 8               # lean: idd, s0, s1, q0, q1, wx, wy, x (every iteration refactors)
+# slim / thin (with theta, b and the trig cache in global memory): wx, wy recomputed in the update
+# pass from the cached half-angle sines, x (thin: and q0, q1) in global scratch arrays; on chip
+# only idd, s0, s1, q0, q1 (slim) or idd, s0, s1 (thin).  Their blocks may exceed 256 runs, with
+# __launch_bounds__ (block, 1) so that the compiler keeps the registers within one block per SM.
+ONCHIP_SHARED_FACTORS = {"slim-global-t": 5, "thin-global-t": 3}
+ONCHIP_WIDE_BLOCKS = (448, 416, 384, 352, 320, 288)
 
 
 def onchip_bytes(n: int, precision: str = "float64", factor_precision: str | None = None,
@@ -72,7 +78,8 @@ def onchip_bytes(n: int, precision: str = "float64", factor_precision: str | Non
     ws = 8 if precision == "float64" else 4
     wf = 8 if (factor_precision or "float32") == "float64" and precision == "float64" else 4
     state = 0 if "global" in layout else ONCHIP_STATE
-    return state * n * ws + (ONCHIP_FACTORS if layout == "full" else ONCHIP_LEAN_FACTORS) * n * wf
+    nf = ONCHIP_FACTORS if layout == "full" else ONCHIP_SHARED_FACTORS.get(layout, ONCHIP_LEAN_FACTORS)
+    return state * n * ws + nf * n * wf
 
 
 def onchip_block(n: int, precision: str = "float64", factor_precision: str | None = None,
@@ -80,7 +87,7 @@ def onchip_block(n: int, precision: str = "float64", factor_precision: str | Non
     """Largest block of ONCHIP_BLOCKS whose scratch fits ``smem_max`` bytes; 0: it does not fit
     (the on-chip kernel falls back to the global-memory fused one)."""
     per = onchip_bytes(n, precision, factor_precision, layout)
-    for b in ONCHIP_BLOCKS:
+    for b in (ONCHIP_WIDE_BLOCKS if layout in ONCHIP_SHARED_FACTORS else ()) + ONCHIP_BLOCKS:
         if b * per <= smem_max:
             return b
     return 0
@@ -114,14 +121,19 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     LEAN = layout != "full"
     SG = "global" in layout                # theta and b in the global arrays th, bvec
     TC = layout.endswith("-t")             # trig cache (global cs, sn) and the sums from the update pass
-    NF = ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS
+    SLIM = layout in ONCHIP_SHARED_FACTORS  # wx, wy recomputed, x in global
+    THIN = layout == "thin-global-t"        # q0, q1 in global too
+    NF = ONCHIP_SHARED_FACTORS[layout] if SLIM else (ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS)
     NS = 0 if SG else ONCHIP_STATE * n      # S-section slots: theta, b
     BOFF = NS * B * (8 if precision == "float64" else 4)     # F section's byte offset (CUDA)
     COFF = NS if ACC_F is ACC_S else 0      # its element offset in the CPU buffer
     WORDS = (BOFF + NF * n * B * (8 if F == wp.float64 else 4) + 7) // 8
     assert NS + NF * n <= _CPU_WORDS
     # F-section components
-    if LEAN:
+    if SLIM:
+        IDD, S0, S1, Q0, Q1 = range(5)
+        WX = WY = XV = UX = UY = GVX = GVY = HNX = HNY = 0
+    elif LEAN:
         IDD, S0, S1, Q0, Q1, WX, WY, XV = range(8)
         UX = UY = GVX = GVY = HNX = HNY = 0
     else:
@@ -185,7 +197,8 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     @wp.func(module=MOD)
     def newton_onchip(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S, cm: VL4,
                       th: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), r: int, sums: V4,
-                      cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S)):
+                      cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), xg: wp.array2d(dtype=S),
+                      q0g: wp.array2d(dtype=S), q1g: wp.array2d(dtype=S)):
         """``newton_sweep`` on the on-chip scratch: theta in slots 0..n-1, b in n..2n-1; the
         factors (idd, s0, s1, ux, uy, gvx, gvy, q0, q1, wx, wy, h nx, h ny) and x in the F section; the 2x2 complement cm in registers (returned, refreshed when ``refactor``).
         Trig cache (layouts "-t"): sums = (tip velocity, constraint sums) at theta, from the
@@ -251,10 +264,15 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 fset(IDD, k, st.idd)
                 fset(S0, k, st.s0)
                 fset(S1, k, st.s1)
-                fset(Q0, k, st.q0)
-                fset(Q1, k, st.q1)
-                fset(WX, k, st.wx)
-                fset(WY, k, st.wy)
+                if wp.static(THIN):
+                    q0g[k, r] = S(st.q0)
+                    q1g[k, r] = S(st.q1)
+                else:
+                    fset(Q0, k, st.q0)
+                    fset(Q1, k, st.q1)
+                if wp.static(not SLIM):
+                    fset(WX, k, st.wx)
+                    fset(WY, k, st.wy)
                 if wp.static(not LEAN):
                     fset(UX, k, st.ux)
                     fset(UY, k, st.uy)
@@ -273,7 +291,10 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 phy = phy + fget(UY, k) * ps
                 gx = gx + fget(GVX, k) * ps
                 gy = gy + fget(GVY, k) * ps
-            fset(XV, k, ps)
+            if wp.static(SLIM):
+                xg[k, r] = S(ps)
+            else:
+                fset(XV, k, ps)
             qx = qx + fx
             qy = qy + fy
             tnext = tk
@@ -300,13 +321,36 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             s2 = L(0.0)
             if k > 0:
                 s2 = khl * idd
-            el = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + fget(XV, k) \
-                + fget(Q0, k) * dlx + fget(Q1, k) * dly
-            dvx = dvx + fget(WX, k) * el
-            dvy = dvy + fget(WY, k) * el
+            told = tget(th, k, r)
+            xl = L(0.0)
+            q0 = L(0.0)
+            q1 = L(0.0)
+            wxk = L(0.0)
+            wyk = L(0.0)
+            if wp.static(SLIM):
+                xl = L(xg[k, r])
+                qk = cq[k, r]                                       # link k's tangent at told (cached)
+                cl = L(one - two * qk * qk)
+                svl = L(csv[k, r])
+                wl = L(c0 * told + bget(bv, k, r))
+                wxk = hl * (c0l * (-svl) - onel * wl * cl)          # eliminate's wx, wy
+                wyk = hl * (c0l * cl - onel * wl * svl)
+            else:
+                xl = fget(XV, k)
+                wxk = fget(WX, k)
+                wyk = fget(WY, k)
+            if wp.static(THIN):
+                q0 = L(q0g[k, r])
+                q1 = L(q1g[k, r])
+            else:
+                q0 = fget(Q0, k)
+                q1 = fget(Q1, k)
+            el = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + xl + q0 * dlx + q1 * dly
+            dvx = dvx + wxk * el
+            dvy = dvy + wyk * el
             ep = el
             e = S(el)
-            tn = tget(th, k, r) + e
+            tn = told + e
             tset(th, k, r, tn)
             if wp.static(TC):
                 acc = fwd_link(tn, bget(bv, k, r), c0, acc, cq, csv, k, r)
@@ -317,7 +361,8 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         dlys = S(dly)
         return dmax, tmax, dsum + dlxs + dlys, V2(lx + dlxs, ly + dlys), ok, cmat, acc
 
-    @wp.kernel(module="unique", module_options={**UNIQUE, "block_dim": B})
+    @wp.kernel(module="unique", module_options={**UNIQUE, "block_dim": B},
+               launch_bounds=(B, 1) if SLIM else None)
     def advance_onchip(step_begin: int, step_end: int, grid: Grid, runs: Runs, state: State, scr: Scratch, eff: Effects,
                        nwt: Newton):
         """``advance`` (fused chain, the paper's physics) with a run's per-link working set in
@@ -389,7 +434,8 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             while it < max_newton and not converged:
                 refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
                 dmax, tmax, dsum, lam2, ok, cm, sums = newton_onchip(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty,
-                                                                     cm, th, bvec, r, sums, cs, sn)
+                                                                     cm, th, bvec, r, sums, cs, sn, scr.x,
+                                                                     scr.fx, scr.fy)
                 lx = lam2[0]
                 ly = lam2[1]
                 if not ok:
