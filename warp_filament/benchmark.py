@@ -40,14 +40,6 @@ import warp as wp
 from .engine import simulate
 
 
-SOLVERS = {"chain": ("chain", None), "chain-fused": ("chain", True), "chain-unfused": ("chain", False),
-           "dense": ("dense", None), "chain-onchip": ("chain", True), "chain-onchip-f64": ("chain", True),
-           "chain-onchip-nr": ("chain", True), "chain-fused-r1": ("chain", True),
-           "chain-onchip-lean": ("chain", True), "chain-onchip-leang": ("chain", True),
-           "chain-onchip-leangt": ("chain", True), "chain-onchip-leant": ("chain", True),
-           "chain-onchip-s32": ("chain", True), "chain-onchip-leangt-s32": ("chain", True),
-           "chain-onchip-slimgt": ("chain", True), "chain-onchip-slimgt-s32": ("chain", True),
-           "chain-onchip-thingt": ("chain", True), "chain-onchip-thingt-s32": ("chain", True)}
 # simulate() keywords per solver name (storage: None = the engine's automatic choice)
 SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=False),
              "chain-unfused": dict(storage="global", reuse_first=False), "dense": dict(storage="global"),
@@ -65,6 +57,11 @@ SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=Fals
              "chain-onchip-slimgt-s32": dict(storage="shared", onchip_layout="slim-global-t", solve_precision="float32"),
              "chain-onchip-thingt": dict(storage="shared", onchip_layout="thin-global-t"),
              "chain-onchip-thingt-s32": dict(storage="shared", onchip_layout="thin-global-t", solve_precision="float32")}
+
+
+# solver name -> (simulate's solver, fused): every on-chip and fused name runs the fused chain iteration
+SOLVERS = {name: ("dense" if name == "dense" else "chain",
+                  {"chain": None, "dense": None, "chain-unfused": False}.get(name, True)) for name in SOLVER_KW}
 
 
 def state(runs, n, seed=0):
