@@ -72,10 +72,13 @@ for part in $PARTS; do
     # session 5b: fewer numbers per link on chip (slim-global-t: 5, thin-global-t: 3), wider blocks
     slim) B="python3 -m warp_filament.cli bench --device cuda --steps 200"
           S="chain-fused chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt chain-onchip-slimgt-s32 chain-onchip-thingt chain-onchip-thingt-s32"
-          $B --solver $S --n 30 10 100 --runs 100000 --newton-test update rate --json "$OUT/slim_n.json"
-          $B --solver $S --runs 1000000 --newton-test update rate --json "$OUT/slim_batch.json"
-          $B --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --runs 100000 --block-dim 256 320 --json "$OUT/slim_blocks.json"
-          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt --runs 100000 1000000 \
+          S4="chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32"
+          $B --solver $S --n 30 10 --runs 100000 --newton-test update rate --json "$OUT/slim_n.json"
+          $B --solver $S4 --n 100 --runs 100000 --newton-test rate --json "$OUT/slim_n100.json"
+          $B --solver $S4 --runs 1000000 --newton-test rate --json "$OUT/slim_batch.json"
+          $B --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --runs 100000 --block-dim 256 320 --newton-test rate \
+              --json "$OUT/slim_blocks.json"
+          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt --runs 100000 \
               --precision float32 --newton-test update rate --json "$OUT/slim_fp32.json"
           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-slimgt chain-onchip-slimgt-s32 \
               chain-onchip-thingt chain-onchip-thingt-s32 --json "$OUT/slim_check.json" ;;
