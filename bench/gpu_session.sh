@@ -82,6 +82,12 @@ for part in $PARTS; do
               --precision float32 --newton-test update rate --json "$OUT/slim_fp32.json"
           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-slimgt chain-onchip-slimgt-s32 \
               chain-onchip-thingt chain-onchip-thingt-s32 --json "$OUT/slim_check.json" ;;
+    # the least of part slim: N = 30, batch 1e5, rate test, fp64 and fp32
+    slimmin) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --newton-test rate"
+          $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt chain-onchip-slimgt-s32 chain-onchip-thingt \
+              chain-onchip-thingt-s32 --json "$OUT/slim_min.json"
+          $B --solver chain-fused chain-onchip-nr chain-onchip-slimgt chain-onchip-thingt --precision float32 \
+              --json "$OUT/slim_min_fp32.json" ;;
     slimfig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto slimgt-s32-rt \
               --json "$OUT/slim_fig6.json" ;;
     slimncu) NCU_SOLVERS="chain-onchip-slimgt-s32 chain-onchip-thingt-s32 chain-onchip-thingt" NCU_FILE=ncu_slim.csv \
