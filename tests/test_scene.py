@@ -26,6 +26,7 @@ from warp_filament.scene import Scene, SceneError, initial_states, load_scene, s
     ("integrator", "precision", "float16", "integrator.precision"),
     ("integrator", "newton_test", "residual", "integrator.newton_test"),
     ("integrator", "solve_precision", "mixed", "integrator.solve_precision"),
+    ("integrator", "onchip_layout", "tiny", "integrator.onchip_layout"),
     ("ensemble", "runs", 0, "ensemble.runs"),
     ("output", "times", 1, "output.times"),
     ("initial", "noise_variance", -1e-14, "initial.noise_variance"),
@@ -97,15 +98,16 @@ def test_load_scene_resolves_relative_initial_file(tmp_path):
 
 
 def test_integrator_newton_keys_reach_the_engine():
-    """integrator.newton_test and integrator.solve_precision from TOML reach engine.simulate through
+    """integrator.newton_test, solve_precision and onchip_layout from TOML reach engine.simulate through
     the one scene-to-engine mapping (``api.simulate_kwargs``, shared by run and sweep)."""
     from warp_filament import run
     from warp_filament.api import simulate_kwargs
     d = {"filament": {"n_segments": 6}, "drive": {"bu": 10.0},
-         "integrator": {"steps": 40, "growth_m": 8, "newton_test": "rate", "solve_precision": "float32"}, "output": {"times": 3}}
+         "integrator": {"steps": 40, "growth_m": 8, "newton_test": "rate", "solve_precision": "float32",
+                        "onchip_layout": "slim-global-t"}, "output": {"times": 3}}
     sc = scene_from_dict(d)
     kw = simulate_kwargs(sc, first_step=None)
-    assert kw["newton_test"] == "rate" and kw["solve_precision"] == "float32"
+    assert kw["newton_test"] == "rate" and kw["solve_precision"] == "float32" and kw["onchip_layout"] == "slim-global-t"
     assert simulate_kwargs(Scene(bu=1.0), first_step=None)["solve_precision"] is None
     r = run(sc, device="cpu")
     assert r.info["newton_test"] == "rate" and r.info["solve_precision"] == "float64"   # CPU: global kernel

@@ -80,7 +80,8 @@ def simulate_kwargs(scene: Scene, *, first_step: float | None, steps: int | None
                 forces=on["forces"], ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt or 0.0,
                 contact=scene.contact, max_newton=scene.max_newton, clamp_on=on["clamp"],
                 newton_test=scene.newton_test,
-                solve_precision=None if scene.solve_precision == "float64" else scene.solve_precision)
+                solve_precision=None if scene.solve_precision == "float64" else scene.solve_precision,
+                onchip_layout=scene.onchip_layout)
 
 
 def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult:

@@ -254,6 +254,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     runs, n = theta0.shape
     if newton_test not in ("update", "rate"):
         raise validate.SceneError(f"simulate: newton_test must be 'update' or 'rate', got {newton_test!r}")
+    if onchip_layout not in validate.ONCHIP_LAYOUTS:
+        raise validate.SceneError(f"simulate: onchip_layout must be one of {validate.ONCHIP_LAYOUTS}, "
+                                  f"got {onchip_layout!r}")
     if solve_precision not in (None, "float64", "float32"):
         raise validate.SceneError(f"simulate: solve_precision must be None, 'float64' or 'float32', "
                                   f"got {solve_precision!r}")

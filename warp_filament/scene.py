@@ -21,6 +21,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
                  newton_test = "update",                  # or "rate": the contraction-rate acceptance test
                  solve_precision = "float64"              # "float32": the on-chip GPU kernel's Newton
                                                           #   linear algebra in float32 (engine.simulate)
+                 onchip_layout = "full"                   # what the on-chip GPU kernel keeps per link
     [output]     times = 11, log_times = 0, forces = true, keep = "all" (or "final")
 
 Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
@@ -38,7 +39,8 @@ from .effects import EFFECTS
 from .schemes import SCHEMES
 
 
-from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, NEWTON_TESTS, PRECISIONS, SOLVE_PRECISIONS,
+from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, NEWTON_TESTS, ONCHIP_LAYOUTS, PRECISIONS,
+                       SOLVE_PRECISIONS,
                        SOLVERS, SceneError, check_memory,
                        choice, effect_rules, flag, grid_rules, number, reach_rule, read_toml, record_count)
 
@@ -74,6 +76,7 @@ class Scene:
     solver: str = "chain"                 # "chain": O(N) elimination; "dense": LU with pivoting
     newton_test: str = "update"           # when a Newton iterate is accepted (engine.simulate)
     solve_precision: str = "float64"      # "float32": on-chip kernel's linear algebra (CUDA; engine.simulate)
+    onchip_layout: str = "full"           # on-chip kernel's per-link storage (CUDA; kernels.onchip_bytes)
     output_times: int = 11
     output_log_times: int = 0             # extra records spaced in log time over the start
     output_forces: bool = True
@@ -130,7 +133,8 @@ TOML_KEYS = {
     "ensemble": {"runs": "runs"},
     "integrator": {"scheme": "scheme", "steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
                    "max_newton": "max_newton", "precision": "precision",
-                   "solver": "solver", "newton_test": "newton_test", "solve_precision": "solve_precision"},
+                   "solver": "solver", "newton_test": "newton_test", "solve_precision": "solve_precision",
+                   "onchip_layout": "onchip_layout"},
     "output": {"times": "output_times", "log_times": "output_log_times", "keep": "output_keep"},
 }
 for _e in EFFECTS:
@@ -176,6 +180,7 @@ def validate(s: Scene) -> dict:
     choice("integrator.precision", s.precision, PRECISIONS)
     choice("integrator.newton_test", s.newton_test, NEWTON_TESTS)
     choice("integrator.solve_precision", s.solve_precision, SOLVE_PRECISIONS)
+    choice("integrator.onchip_layout", s.onchip_layout, ONCHIP_LAYOUTS)
     n = put("n_segments", _num("n_segments", s.n_segments, lo=3, hi=MAX_SEGMENTS, integer=True))
     put("gamma", _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0))
     choice("drive.ends", s.ends, ENDS)
@@ -250,7 +255,8 @@ def _validate_3d(s: Scene) -> dict:
     """The 3D keys: filament.dimension in {2, 3}; the 3D-only keys only with dimension = 3; twist_ratio,
     spin_drag > 0, twist_bc "free"/"held", end_moment finite (free twist only), noise_variance_z >= 0;
     what the 3D engine does not have (other solvers, protocols, free ends, flow, thermal noise, contact,
-    initial.file, mixed precision, the rate test, float32 linear algebra) refused with the key named."""
+    initial.file, mixed precision, the rate test, float32 linear algebra, on-chip layouts) refused with
+    the key named."""
     out = {}
     dim = _num("dimension", s.dimension, integer=True)
     if dim not in (2, 3):
@@ -282,7 +288,8 @@ def _validate_3d(s: Scene) -> dict:
              ("initial.file", s.initial_file is not None, "3D starts from noise"),
              ("integrator.precision", s.precision == "mixed", "3D runs in float64 or float32"),
              ("integrator.newton_test", s.newton_test != "update", "3D accepts on the last correction"),
-             ("integrator.solve_precision", s.solve_precision != "float64", "3D has no on-chip kernel")]
+             ("integrator.solve_precision", s.solve_precision != "float64", "3D has no on-chip kernel"),
+             ("integrator.onchip_layout", s.onchip_layout != "full", "3D has no on-chip kernel")]
     for key, bad, why in rules:
         if bad:
             raise SceneError(f"{key} is not available with filament.dimension = 3 ({why})")

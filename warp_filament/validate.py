@@ -45,6 +45,8 @@ SCHEME_NAMES = tuple(sorted(SCHEMES))
 PRECISIONS = ("float64", "float32", "mixed")   # mixed: float64 through the singular start, float32 after
 NEWTON_TESTS = ("update", "rate")              # Newton acceptance: last correction, or contraction-rate estimate
 SOLVE_PRECISIONS = ("float64", "float32")      # float32: on-chip linear algebra under a float64 residual
+# what the on-chip kernel keeps per link (kernels/solvers/onchip.py: onchip_bytes)
+ONCHIP_LAYOUTS = ("full", "lean", "lean-global", "lean-t", "lean-global-t", "slim-global-t", "thin-global-t")
 ENDS = ("driven", "free")
 KEEP = ("all", "final")          # output.keep: every record, or the last one only (classes from all)
 

@@ -10,6 +10,7 @@ from types import SimpleNamespace
 
 import warp as wp
 
+from ...validate import ONCHIP_LAYOUTS
 from ..params import HISTORY, packs
 from ..newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally
 
@@ -56,7 +57,6 @@ def onchip_f32(slot: int, boff: int, coff: int, v: wp.float32, write: int) -> wp
     ...
 
 
-ONCHIP_LAYOUTS = ("full", "lean", "lean-global", "lean-t", "lean-global-t", "slim-global-t", "thin-global-t")
 ONCHIP_LEAN_FACTORS = 8               # lean: idd, s0, s1, q0, q1, wx, wy, x (every iteration refactors)
 # slim / thin (with theta, b and the trig cache in global memory): wx, wy recomputed in the update
 # pass from the cached half-angle sines, x (thin: and q0, q1) in global scratch arrays; on chip
