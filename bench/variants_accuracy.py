@@ -1,0 +1,75 @@
+"""Kernel variants against the chain solver on the 27 accuracy scenes of bench/accuracy.py (Bu in
+{0.1, 10, 100}, a in {0, 0.5, 1}, C in {0, 1, 100}; one paper-noise run each at default settings):
+the largest node-position difference over all records (units of L), Newton maxima and status.
+The issue-12 rule for a variant that changes iterates (storage precision, Newton reuse, the float32
+solve, the rate test): within 1e-9 L of the chain on every accuracy scene.
+
+    python bench/variants_accuracy.py [--device cpu] [--variants auto s32 ...] [--json out.json]
+
+On the CPU device the on-chip kernels run with their static buffer, one run at a time.
+"""
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+
+import numpy as np
+import warp as wp
+
+from warp_filament import Scene
+from warp_filament.api import first_step, noise_seeds, run_params, simulate_kwargs
+from warp_filament.diagnostics import nodes
+from warp_filament.engine import simulate
+from warp_filament.scene import initial_states
+
+BUS, AS, CS = (0.1, 10.0, 100.0), (0.0, 0.5, 1.0), (0.0, 1.0, 100.0)
+# simulate() keywords per variant (the reference: the chain solver in the device's default kernels)
+VARIANTS = {"onchip": dict(storage="shared"),                                  # CUDA's automatic choice
+            "s32": dict(storage="shared", solve_precision="float32"),
+            "leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32"),
+            "slimgt-s32": dict(storage="shared", onchip_layout="slim-global-t", solve_precision="float32"),
+            "thingt-s32": dict(storage="shared", onchip_layout="thin-global-t", solve_precision="float32"),
+            "rate": dict(newton_test="rate"),
+            "leangt-s32-rate": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32",
+                                    newton_test="rate")}
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__)
+    p.add_argument("--device", default="cpu")
+    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--json", default=None)
+    a = p.parse_args()
+    wp.config.quiet = True
+    rows = []
+    print("| Bu | a | C | " + " | ".join(a.variants) + " |")
+    print("|---|---|---|" + "---|" * len(a.variants))
+    for bu, asym, c in itertools.product(BUS, AS, CS):
+        sc = Scene(bu=bu, a=asym, clamp=c or None, runs=1)
+        th, x1 = initial_states(sc)
+        kw = simulate_kwargs(sc, first_step=first_step(sc))
+
+        def go(**extra):
+            return simulate(th, x1, *run_params(sc), **{**kw, **extra}, noise_seeds=noise_seeds(sc, np.arange(1)),
+                            device=a.device)
+        ref = go()
+        row = dict(bu=bu, a=asym, c=c, newton_ref=int(ref.newton_max[0]), status_ref=int(ref.status[0]), variants={})
+        for name in a.variants:
+            r = go(**VARIANTS[name])
+            d = float(np.abs(nodes(r.q[0]) - nodes(ref.q[0])).max())
+            row["variants"][name] = dict(max_node_diff=d, newton_max=int(r.newton_max[0]), status=int(r.status[0]),
+                                         storage=r.info["storage"])
+        rows.append(row)
+        print(f"| {bu:g} | {asym:g} | {c:g} | " + " | ".join(
+            f"{v['max_node_diff']:.1e} ({v['newton_max']})" for v in row["variants"].values()) + " |", flush=True)
+    worst = {name: max(r["variants"][name]["max_node_diff"] for r in rows) for name in a.variants}
+    print("worst:", json.dumps(worst))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(dict(device=a.device, note="max node difference over all records against the chain "
+                           "(units of L); Newton max in brackets", rows=rows, worst=worst), f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
