@@ -50,6 +50,11 @@ def variant_module(**variant):
     return mod
 
 
+def _effect_terms(ctx, on):
+    """{effect name: (role, term namespace)} of the switched-on effects that have a term module."""
+    return {e.name: (e.role, _term(ctx, e.term)) for e in registry.EFFECTS if e.term and on[e.switch]}
+
+
 def _term(ctx, name):
     """The namespace of the term module terms/<name>.py (its factory make_<name>)."""
     mod = importlib.import_module(f"{__package__}.terms.{name}")
@@ -129,7 +134,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     flow_t = make_flow(ctx)          # always: without the effect, the plain velocity
     drag = make_drag(ctx, flow_t)
     drive = make_drive(ctx)
-    effect_terms = {e.name: (e.role, _term(ctx, e.term)) for e in registry.EFFECTS if e.term and on[e.switch]}
+    effect_terms = _effect_terms(ctx, on)
     torques = make_torques(ctx, [make_elasticity(ctx)] + [t for role, t in effect_terms.values() if role == "torque"])
     forces_t = [t for role, t in effect_terms.values() if role == "force"]
     sol = SOLVERS[solver].make_solver(ctx, drag=drag, flow=flow_t, torques=torques, forces=forces_t)
@@ -147,8 +152,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         solve = None
         if solve_precision:                  # float32 linear algebra: its pieces in a module of their own
             c32 = Ctx(n, "float32", variant_module(**variant, part="solve"), **ctx.sw.__dict__)
-            t32 = make_torques(c32, [make_elasticity(c32)] + [_term(c32, e.term) for e in registry.EFFECTS
-                                                              if e.term and on[e.switch] and e.role == "torque"])
+            t32 = make_torques(c32, [make_elasticity(c32)] + [t for role, t in _effect_terms(c32, on).values()
+                                                              if role == "torque"])
             flow32 = make_flow(c32)
             solve = (c32, chain_solver.make_solver(c32, drag=make_drag(c32, flow32), flow=flow32, torques=t32), t32)
         k.advance = onchip_solver.make_onchip(ctx, sol, drive, torques, block=block, factor_precision=factor_precision,
