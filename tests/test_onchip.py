@@ -93,3 +93,15 @@ def test_rate_test_saves_iterations_not_accuracy():
         assert np.all(u.status == 0) and np.all(r.status == 0)
         assert np.all(r.newton_max <= u.newton_max) and r.newton_max.sum() < u.newton_max.sum()
         assert np.abs(nodes(r.q) - nodes(u.q)).max() < 1e-9
+
+
+def test_float32_solve_needs_the_onchip_kernel():
+    """solve_precision = "float32" with the global kernel forced is refused with a clear message
+    (automatic storage on the CPU device runs float64 and says so in info)."""
+    from warp_filament.validate import SceneError
+    th, x1, bu, a, c = batch(3, runs=1)
+    with pytest.raises(SceneError, match="on-chip kernel only"):
+        simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, steps=40, growth_m=8, device="cpu", storage="global",
+                 solve_precision="float32")
+    r = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, steps=40, growth_m=8, device="cpu", solve_precision="float32")
+    assert r.info["storage"] == "global" and r.info["solve_precision"] == "float64"

@@ -260,6 +260,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     if solve_precision not in (None, "float64", "float32"):
         raise validate.SceneError(f"simulate: solve_precision must be None, 'float64' or 'float32', "
                                   f"got {solve_precision!r}")
+    if solve_precision == "float32" and storage == "global":
+        raise validate.SceneError("simulate: solve_precision = 'float32' runs in the on-chip kernel only; "
+                                  "storage = 'global' has none (use storage 'shared' or None)")
     device = pick_device(device)
     if clamp_on is None:
         clamp_on = bool(np.any(per_run["clamp"] != 0.0))
