@@ -243,7 +243,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
                                newton_keep=newton_keep, solver=solver, protocol=protocol,
                                protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
                                noise_seeds=noise_seeds, contact=contact, block_dim=block_dim, max_bytes=max_bytes,
-                               chunk_steps=chunk_steps)
+                               chunk_steps=chunk_steps, newton_test=newton_test, solve_precision=solve_precision,
+                               onchip_layout=onchip_layout, storage=storage)
     theta0, x1, per_run, scheme, steps, first_step, growth_m, n_times, log_times, precision = (v[k] for k in (
         "theta0", "x1", "per_run", "scheme", "steps", "first_step", "growth_m", "n_times", "log_times", "precision"))
     max_newton, newton_rtol, newton_keep, solver, protocol, protocol_time, forces, ends, flow, kt = (v[k] for k in (
@@ -252,17 +253,6 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     noise_seeds, contact, block_dim, max_bytes, chunk_steps = (v[k] for k in (
         "noise_seeds", "contact", "block_dim", "max_bytes", "chunk_steps"))
     runs, n = theta0.shape
-    if newton_test not in ("update", "rate"):
-        raise validate.SceneError(f"simulate: newton_test must be 'update' or 'rate', got {newton_test!r}")
-    if onchip_layout not in validate.ONCHIP_LAYOUTS:
-        raise validate.SceneError(f"simulate: onchip_layout must be one of {validate.ONCHIP_LAYOUTS}, "
-                                  f"got {onchip_layout!r}")
-    if solve_precision not in (None, "float64", "float32"):
-        raise validate.SceneError(f"simulate: solve_precision must be None, 'float64' or 'float32', "
-                                  f"got {solve_precision!r}")
-    if solve_precision == "float32" and storage == "global":
-        raise validate.SceneError("simulate: solve_precision = 'float32' runs in the on-chip kernel only; "
-                                  "storage = 'global' has none (use storage 'shared' or None)")
     device = pick_device(device)
     if clamp_on is None:
         clamp_on = bool(np.any(per_run["clamp"] != 0.0))
@@ -319,8 +309,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
         if not 0 < sw < len(grid) - 1:
             raise validate.SceneError(f"simulate: mixed_switch = {mixed_switch!r} must lie inside the run "
                                       f"(0, 1) of rescaled time, past the first step")
-        rtol_after = rtol_of["float32"] if mixed and mixed_newton_rtol is None else (
-            mixed_newton_rtol if mixed else newton_rtol)
+        rtol_after = newton_rtol           # the float32 solve: the same tolerance
+        if mixed:
+            rtol_after = rtol_of["float32"] if mixed_newton_rtol is None else mixed_newton_rtol
         after = dict(k=k_after, step=sw, newton_rtol=rtol_after, block_dim=int(k_after.block or block_dim or 256))
     block_dim = k.block or block_dim or 256
     tables = dict(grid=grid, cder=cder, cpred=cpred, order=order, rec=rec,

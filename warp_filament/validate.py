@@ -214,13 +214,15 @@ def _first_bad(arr, lo, hi, lo_open, equal):
 
 def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, first_step, growth_m, n_times,
                   log_times, precision, max_newton, newton_rtol, newton_keep, solver, protocol, protocol_time,
-                  forces, ends, flow, kt, noise_seeds, contact, block_dim, max_bytes, chunk_steps):
+                  forces, ends, flow, kt, noise_seeds, contact, block_dim, max_bytes, chunk_steps,
+                  newton_test="update", solve_precision=None, onchip_layout="full", storage=None):
     """Check every argument of ``engine.simulate`` (same rules and messages as the scene's fields) and
     return them converted, as a dict: theta0 (runs, N) float64 with N >= 3, x1 (runs, 2) float64,
     per_run {bu, a, clamp, gamma, t_final} (runs,) float64 (bu > 0 driven / = 0 free, a in [0, 1],
     C >= 0, gamma in (0, 100], t_final > 0, Bu t_final max D < 1), integer steps / growth_m /
     n_times / log_times / max_newton / block_dim / chunk_steps, names among the known schemes, solvers,
-    precisions, protocols and ends, flow (2, 2) finite, kt >= 0, contact (range in (0, 1/N],
+    precisions, protocols, ends, Newton tests, solve precisions (float32 not with storage "global")
+    and on-chip layouts, flow (2, 2) finite, kt >= 0, contact (range in (0, 1/N],
     strength > 0), noise_seeds (runs,) integers, and the effect rules (``effect_rules``).
 
     NaN or Inf in theta0 / x1 is not refused: such a run is flagged by the engine (status 2) and its
@@ -262,6 +264,13 @@ def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, fi
     if newton_rtol is not None:
         newton_rtol = number("simulate: newton_rtol", newton_rtol, lo=0.0, lo_open=True, hi=1.0)
     newton_keep = number("simulate: newton_keep", newton_keep, lo=0.0, hi=1.0)
+    newton_test = choice("integrator.newton_test", newton_test, NEWTON_TESTS)
+    onchip_layout = choice("integrator.onchip_layout", onchip_layout, ONCHIP_LAYOUTS)
+    if solve_precision is not None:
+        solve_precision = choice("integrator.solve_precision", solve_precision, SOLVE_PRECISIONS)
+        if solve_precision == "float32" and storage == "global":
+            raise SceneError("simulate: solve_precision = 'float32' runs in the on-chip kernel only; "
+                             "storage = 'global' has none (use storage 'shared' or None)")
     forces = flag("output.forces", forces)
     if flow is not None:
         flow = array("flow (velocity gradient ((gxx, gxy), (gyx, gyy)))", flow, (2, 2))
@@ -289,7 +298,8 @@ def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, fi
                 max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep, solver=solver,
                 protocol=protocol, protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
                 noise_seeds=noise_seeds, contact=contact, block_dim=block_dim, max_bytes=max_bytes,
-                chunk_steps=chunk_steps)
+                chunk_steps=chunk_steps, newton_test=newton_test, solve_precision=solve_precision,
+                onchip_layout=onchip_layout)
 
 
 def _bad_seeds(value, runs):
