@@ -7,7 +7,8 @@ terms only: an effect coupling distant links (steric contact) needs the dense so
 
 ``make_solver(ctx, drag=, flow=, torques=, forces=)`` returns the solver interface (``factor_rates``,
 ``factor_step``, ``solve``: the same as ``dense_lu``'s) plus the fused iteration and the elimination
-pieces the on-chip kernel reuses (``Chain``, ``chain_start``, ``eliminate``, ``fused_link``).
+pieces the on-chip kernel reuses (``Chain``, ``chain_start``, ``eliminate``, ``link_weights``,
+``fused_link``).
 """
 from types import SimpleNamespace
 
@@ -77,6 +78,12 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
         st.ok = 1
         return st
 
+    @wp.func(module=MOD, inline=True)
+    def link_weights(tx: S, ty: S, w: S, c0: S, dcoef: S):
+        """(wx, wy) = h (c0 n_k - dcoef omega_k t_k) of link k with tangent (tx, ty), n_k = (-ty, tx):
+        how its angle increment moves the node beyond it in the elimination (flow terms excluded)."""
+        return h * (c0 * (-ty) - dcoef * w * tx), h * (c0 * tx - dcoef * w * ty)
+
     @wp.func(module=MOD)
     def eliminate(st: Chain, k: int, tx: S, ty: S, w: S, vtk: S, vnk: S, qx: S, qy: S,
                   c0: S, dcoef: S, kh: S, kcc: S, gam: S, gf: V4):
@@ -90,8 +97,7 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
         g1 = gam - one
         nx = -ty
         ny = tx
-        wx = h * (c0 * nx - dcoef * w * tx)
-        wy = h * (c0 * ny - dcoef * w * ty)
+        wx, wy = link_weights(tx, ty, w, c0, dcoef)
         ftx = S(0.0)                  # flow: extra local terms of dF_k / d theta_k and d_k
         fty = S(0.0)
         fd = S(0.0)
@@ -444,5 +450,5 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
         chain_solve(jac, x, r)
 
     return SimpleNamespace(name="chain", factor_rates=chain_rates, factor_step=chain_step, solve=chain_apply,
-                           Chain=Chain, chain_start=chain_start, eliminate=eliminate, fused_link=fused_link,
-                           newton_sweep=newton_sweep)
+                           Chain=Chain, chain_start=chain_start, eliminate=eliminate, link_weights=link_weights,
+                           fused_link=fused_link, newton_sweep=newton_sweep)

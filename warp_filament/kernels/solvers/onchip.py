@@ -112,6 +112,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     fused_link, targets = chain.fused_link, drive.targets
     lin_ctx, lin_chain, lin_torques = solve if solve is not None else (ctx, chain, torques)
     chain_start, eliminate, coupling = lin_chain.chain_start, lin_chain.eliminate, lin_torques.coupling
+    link_weights = lin_chain.link_weights
     L, VL4, hl, zl, onel = lin_ctx.S, lin_ctx.V4, lin_ctx.h, lin_ctx.zero, lin_ctx.one   # linear-algebra type
     FP = factor_precision
     F = wp.float64 if (precision == "float64" and FP == "float64" and L == S) else wp.float32
@@ -333,8 +334,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 cl = L(one - two * qk * qk)
                 svl = L(csv[k, r])
                 wl = L(c0 * told + bget(bv, k, r))
-                wxk = hl * (c0l * (-svl) - onel * wl * cl)          # eliminate's wx, wy
-                wyk = hl * (c0l * cl - onel * wl * svl)
+                wxk, wyk = link_weights(cl, svl, wl, c0l, onel)       # eliminate's wx, wy
             else:
                 xl = fget(XV, k)
                 wxk = fget(WX, k)
