@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from warp_filament.api import noise_seeds
+from warp_filament.benchmark import SOLVER_KW
 from warp_filament.classify import CLASS_NAMES, classify
 from warp_filament.diagnostics import nodes
 from warp_filament.engine import simulate
@@ -24,16 +25,12 @@ from warp_filament.scene import noise
 from warp_filament.stats import changed_fraction
 from warp_filament.sweep import _batch_pairs, _sweep_plan, load_sweep
 
-VARIANTS = {"global": dict(storage="global"), "auto": dict(storage=None), "mixed": dict(precision="mixed"),
-            "onchip": dict(storage="shared", reuse_first=True), "onchip-nr": dict(storage="shared", reuse_first=False),
-            "leangt": dict(storage="shared", onchip_layout="lean-global-t"),   # lean: every iteration refactors
-            "s32": dict(storage="shared", reuse_first=False, solve_precision="float32"),    # float32 linear algebra
-            "leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32"),
-            "global-rt": dict(storage="global", newton_test="rate"),      # contraction-rate acceptance test
-            "slimgt-s32-rt": dict(storage="shared", onchip_layout="slim-global-t", solve_precision="float32",
-                                  newton_test="rate"),
-            "leangt-s32-rt": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32",
-                                  newton_test="rate")}
+KW = SOLVER_KW         # the bench's simulate() keywords per solver name; "-rt": the rate test on top
+VARIANTS = {"global": KW["chain-fused"], "auto": dict(storage=None), "mixed": dict(precision="mixed"),
+            "onchip": KW["chain-onchip"], "onchip-nr": KW["chain-onchip-nr"], "leangt": KW["chain-onchip-leangt"],
+            "s32": KW["chain-onchip-s32"], "leangt-s32": KW["chain-onchip-leangt-s32"]}
+VARIANTS.update({f"{name}-rt": {**VARIANTS[name], "newton_test": "rate"} for name in ("global", "leangt-s32")})
+VARIANTS["slimgt-s32-rt"] = {**KW["chain-onchip-slimgt-s32"], "newton_test": "rate"}
 
 
 def main():

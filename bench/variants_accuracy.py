@@ -18,21 +18,19 @@ import numpy as np
 import warp as wp
 
 from warp_filament import Scene
+from warp_filament.benchmark import SOLVER_KW
 from warp_filament.api import first_step, noise_seeds, run_params, simulate_kwargs
 from warp_filament.diagnostics import nodes
 from warp_filament.engine import simulate
 from warp_filament.scene import initial_states
 
 BUS, AS, CS = (0.1, 10.0, 100.0), (0.0, 0.5, 1.0), (0.0, 1.0, 100.0)
-# simulate() keywords per variant (the reference: the chain solver in the device's default kernels)
-VARIANTS = {"onchip": dict(storage="shared"),                                  # CUDA's automatic choice
-            "s32": dict(storage="shared", solve_precision="float32"),
-            "leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32"),
-            "slimgt-s32": dict(storage="shared", onchip_layout="slim-global-t", solve_precision="float32"),
-            "thingt-s32": dict(storage="shared", onchip_layout="thin-global-t", solve_precision="float32"),
+# simulate() keywords per variant, from the bench's solver names (the reference: the chain solver in the
+# device's default kernels)
+VARIANTS = {"onchip": SOLVER_KW["chain-onchip-nr"],                             # CUDA's automatic choice
+            **{lay: SOLVER_KW[f"chain-onchip-{lay}"] for lay in ("s32", "leangt-s32", "slimgt-s32", "thingt-s32")},
             "rate": dict(newton_test="rate"),
-            "leangt-s32-rate": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32",
-                                    newton_test="rate")}
+            "leangt-s32-rate": {**SOLVER_KW["chain-onchip-leangt-s32"], "newton_test": "rate"}}
 
 
 def main():
