@@ -43,6 +43,8 @@ for part in $PARTS; do
           b --solver chain-fused chain-onchip chain-onchip-nr chain-onchip-leangt --precision float32 ;;
     s32)  b --solver chain-fused chain-onchip-nr chain-onchip-s32 chain-onchip-leangt chain-onchip-leangt-s32 --n 10 30 100
           python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto s32 leangt-s32 global-rt leangt-s32-rt > /dev/null ;;
+    thin512) b --solver chain-onchip-thingt-s32 chain-onchip-thingt --block-dim 384 448 512
+          b --solver chain-onchip-thingt --block-dim 384 448 512 --precision float32 ;;
     slim) S="chain-fused chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt chain-onchip-slimgt-s32 chain-onchip-thingt chain-onchip-thingt-s32"
           b --solver $S --n 30 10 100
           b --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --block-dim 256 320

@@ -82,19 +82,37 @@ for part in $PARTS; do
               --precision float32 --newton-test update rate --json "$OUT/slim_fp32.json"
           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-slimgt chain-onchip-slimgt-s32 \
               chain-onchip-thingt chain-onchip-thingt-s32 --json "$OUT/slim_check.json" ;;
+    # 16 warps per SM for thin-global-t: 448 and 512 threads both get 128 registers (4 warps per SM
+    # sub-partition, 16384 registers each), so 512 costs no more registers than the automatic 448
+    thin512) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --newton-test rate carried"
+          $B --solver chain-onchip-thingt-s32 chain-onchip-thingt --block-dim 384 448 512 --json "$OUT/thin512.json"
+          $B --solver chain-onchip-thingt --block-dim 384 448 512 --precision float32 --json "$OUT/thin512_fp32.json" ;;
+    # the least of slimmin and thin512 (a short device lease)
+    slimtiny) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000"
+          $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 \
+              --newton-test rate carried --json "$OUT/slim_tiny.json"
+          $B --solver chain-onchip-thingt-s32 --block-dim 384 512 --newton-test carried --json "$OUT/thin_tiny.json"
+          $B --solver chain-fused chain-onchip-slimgt chain-onchip-thingt --precision float32 --newton-test rate carried \
+              --json "$OUT/slim_tiny_fp32.json" ;;
     # the least of part slim: N = 30, batch 1e5, rate test, fp64 and fp32
-    slimmin) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --newton-test rate"
+    slimmin) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --newton-test rate carried"
           $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt chain-onchip-slimgt-s32 chain-onchip-thingt \
               chain-onchip-thingt-s32 --json "$OUT/slim_min.json"
           $B --solver chain-fused chain-onchip-nr chain-onchip-slimgt chain-onchip-thingt --precision float32 \
               --json "$OUT/slim_min_fp32.json" ;;
-    slimfig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto slimgt-s32-rt \
+    slimfig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto slimgt-s32-rt global-ct slimgt-s32-ct \
               --json "$OUT/slim_fig6.json" ;;
-    slimncu) NCU_SOLVERS="chain-onchip-slimgt-s32 chain-onchip-thingt-s32 chain-onchip-thingt" NCU_FILE=ncu_slim.csv \
-              bash bench/onchip_session.sh "$OUT" ncu ;;
-    # the whole Fig. 6 with integrator.newton_test = "rate" and solve_precision = "float32" (copies of the sweep files)
+    slimncu) NCU_SOLVERS="chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 chain-onchip-thingt" NCU_FILE=ncu_slim.csv \
+              NCU_EXTRA="--section WarpStateStats --section InstructionStats" bash bench/onchip_session.sh "$OUT" ncu
+          # the SASS of the on-chip kernels (static opcode counts), where the machine has the disassembler
+          for c in $(ls -d ${WARP_CACHE_PATH:-$HOME/.cache/warp}/*/*advance_onchip* 2>/dev/null | head -40); do
+            f=$(ls $c/*.cubin 2>/dev/null | head -1); [ -n "$f" ] || continue
+            command -v cuobjdump > /dev/null && { echo "=== $(basename $c)"; cuobjdump -sass "$f"; } >> /tmp/sass.txt 2>&1
+          done; [ -f /tmp/sass.txt ] && xz -c /tmp/sass.txt > "$OUT/sass.txt.xz"; ls -la "$OUT" | grep sass ;;
+    # the whole Fig. 6 with integrator.newton_test = ${FAST_TEST:-carried} (session 5: "rate") and
+    # solve_precision = "float32" (copies of the sweep files)
     fig6fast) for f in paper_fig6_left paper_fig6_right_full; do
-                sed 's/^scheme = "bdf3"/scheme = "bdf3"\nnewton_test = "rate"\nsolve_precision = "float32"/' sweeps/$f.toml > sweeps/${f}_fast.toml
+                sed "s/^scheme = \"bdf3\"/scheme = \"bdf3\"\nnewton_test = \"${FAST_TEST:-carried}\"\nsolve_precision = \"float32\"/" sweeps/$f.toml > sweeps/${f}_fast.toml
               done
               timed_sweeps paper_fig6_left_fast paper_fig6_right_full_fast
               rm -f sweeps/*_fast.toml ;;

@@ -31,6 +31,8 @@ VARIANTS = {"global": KW["chain-fused"], "auto": dict(storage=None), "mixed": di
             "s32": KW["chain-onchip-s32"], "leangt-s32": KW["chain-onchip-leangt-s32"]}
 VARIANTS.update({f"{name}-rt": {**VARIANTS[name], "newton_test": "rate"} for name in ("global", "leangt-s32")})
 VARIANTS["slimgt-s32-rt"] = {**KW["chain-onchip-slimgt-s32"], "newton_test": "rate"}
+VARIANTS.update({f"{name}-ct": {**v, "newton_test": "carried"} for name, v in (       # "-ct": the carried test
+    ("global", KW["chain-fused"]), ("slimgt-s32", KW["chain-onchip-slimgt-s32"]))})
 
 
 def main():

@@ -33,7 +33,7 @@ for part in $PARTS; do
            [ -n "${NCU_CMD:-}" ] && CMD=(bash -c "$NCU_CMD")
            timeout ${NCU_LIMIT:-240} ncu ${NCU_RANGE:---profile-from-start off} -k regex:advance --csv \
              --section SpeedOfLight --section Occupancy --section LaunchStats --section ComputeWorkloadAnalysis \
-             --section MemoryWorkloadAnalysis \
+             --section MemoryWorkloadAnalysis ${NCU_EXTRA:-} \
              --metrics sm__inst_executed_pipe_fp64.avg.pct_of_peak_sustained_active,sm__pipe_fp64_cycles_active.avg.pct_of_peak_sustained_active,dram__bytes_read.sum,dram__bytes_write.sum,sm__sass_thread_inst_executed_op_dfma_pred_on.sum,sm__sass_thread_inst_executed_op_dadd_pred_on.sum,sm__sass_thread_inst_executed_op_dmul_pred_on.sum,sm__sass_thread_inst_executed_op_ffma_pred_on.sum,sm__sass_thread_inst_executed_op_fadd_pred_on.sum,sm__sass_thread_inst_executed_op_fmul_pred_on.sum,l1tex__data_bank_conflicts_pipe_lsu_mem_shared.sum,smsp__inst_executed.sum \
              "${CMD[@]}" > "$F" 2> "$OUT/ncu.err"; echo "ncu rc $?"; grep -v '^"' "$F" | tail -5; tail -3 "$OUT/ncu.err" ;;
   esac

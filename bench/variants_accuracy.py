@@ -30,7 +30,9 @@ BUS, AS, CS = (0.1, 10.0, 100.0), (0.0, 0.5, 1.0), (0.0, 1.0, 100.0)
 VARIANTS = {"onchip": SOLVER_KW["chain-onchip-nr"],                             # CUDA's automatic choice
             **{lay: SOLVER_KW[f"chain-onchip-{lay}"] for lay in ("s32", "leangt-s32", "slimgt-s32", "thingt-s32")},
             "rate": dict(newton_test="rate"),
-            "leangt-s32-rate": {**SOLVER_KW["chain-onchip-leangt-s32"], "newton_test": "rate"}}
+            "leangt-s32-rate": {**SOLVER_KW["chain-onchip-leangt-s32"], "newton_test": "rate"},
+            "carried": dict(newton_test="carried"),
+            "slimgt-s32-carried": {**SOLVER_KW["chain-onchip-slimgt-s32"], "newton_test": "carried"}}
 
 
 def main():

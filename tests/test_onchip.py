@@ -95,6 +95,49 @@ def test_rate_test_saves_iterations_not_accuracy():
         assert np.abs(nodes(r.q) - nodes(u.q)).max() < 1e-9
 
 
+def test_carried_test_accepts_first_iterates_within_1e9():
+    """newton_test = "carried" (the rate test from the first iteration on, with the previous step's
+    rate) changes the iterates, i.e. it accepts some first iterates that the rate test refines, and
+    moves the node positions by less than 1e-9 L against the update test (N = 12, the paper's noise
+    through buckling; the global fused chain and lean-global-t with the float32 solve)."""
+    n = 12
+    th, x1, bu, a, c = batch(n)
+    kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=True)
+    for extra in (dict(storage="global", fused=True),
+                  dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32")):
+        u = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, **kw, **extra)
+        r = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="rate", **kw, **extra)
+        f = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="carried", **kw, **extra)
+        assert np.all(f.status == 0) and f.info["newton_test"] == "carried"
+        assert np.abs(nodes(f.q) - nodes(r.q)).max() > 0.0
+        assert np.abs(nodes(f.q) - nodes(u.q)).max() < 1e-9
+
+
+def test_newton_tally_first_iteration_rule():
+    """newton_tally: test 2 accepts a first iterate when est (d + tol) <= tol, never with est >= 1;
+    tests 0 and 1 never accept a first iterate whose update exceeds the tolerance."""
+    import warp as wp
+    from warp_filament.kernels.newton import newton_tally
+
+    @wp.kernel
+    def tally(d: wp.array(dtype=wp.float64), est: wp.array(dtype=wp.float64), test: wp.array(dtype=int),
+              out: wp.array(dtype=int)):
+        i = wp.tid()
+        it, r, dp, done = newton_tally(0, d[i], wp.float64(0.0), wp.float64(1.0), wp.float64(1.0),
+                                       wp.float64(1e-10), wp.float64(1e-300), test[i], est[i])
+        out[i] = int(done)
+
+    d = [5e-10, 5e-10, 5e-10, 5e-10, 5e-10, 5e-11]
+    est = [0.1, 0.25, 1.0, 0.1, 0.1, 2.0]
+    test = [2, 2, 2, 1, 0, 2]
+    out = wp.zeros(len(d), dtype=int, device="cpu")
+    wp.launch(tally, dim=len(d), device="cpu", inputs=[wp.array(d, dtype=wp.float64, device="cpu"),
+              wp.array(est, dtype=wp.float64, device="cpu"), wp.array(test, dtype=int, device="cpu"), out])
+    # 0.1 * 6e-10 <= 1e-10 passes; 0.25 * 6e-10 does not; est 1 never; tests 1, 0 not at the first
+    # iteration; an update within the tolerance always passes
+    assert out.numpy().tolist() == [1, 0, 0, 0, 0, 1]
+
+
 def test_float32_solve_needs_the_onchip_kernel():
     """solve_precision = "float32" with the global kernel forced is refused with a clear message
     (automatic storage on the CPU device runs float64 and says so in info)."""

@@ -38,6 +38,7 @@ import numpy as np
 import warp as wp
 
 from .engine import simulate
+from .validate import NEWTON_TESTS
 
 
 # simulate() keywords per solver name (storage: None = the engine's automatic choice)
@@ -95,7 +96,7 @@ def main(argv=None):
     p.add_argument("--precision", default="float64")
     p.add_argument("--block-dim", type=int, nargs="+", default=[0],
                    help="CUDA threads per block (0: the solver's default, 256 for global-memory kernels)")
-    p.add_argument("--newton-test", nargs="+", default=["update"], choices=["update", "rate"],
+    p.add_argument("--newton-test", nargs="+", default=["update"], choices=list(NEWTON_TESTS),
                    help="Newton acceptance test(s), each a row (simulate's newton_test)")
     p.add_argument("--max-gib", type=float, default=24.0)
     p.add_argument("--json", default=None)

@@ -227,8 +227,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     (``kernels.build``); before it, through the singular start (where the end constraint's 2x2
     complement is of the order of the noise squared and float32 finds it singular), in float64.
     None: the state precision throughout.  newton_test: when a Newton iterate is accepted: "update"
-    (the largest correction within newton_rtol of the largest angle) or "rate" (also when the
-    contraction-rate estimate of the new iterate's error is: ``kernels.newton_tally``; 2D kernels).
+    (the largest correction within newton_rtol of the largest angle), "rate" (also when the
+    contraction-rate estimate of the new iterate's error is) or "carried" (the rate test from the
+    first iteration on, with the previous step's rate): ``kernels.newton_tally``; 2D kernels.
     Every argument is checked first by ``validate.simulate_args`` (shapes, dtypes and ranges of the
     per-run arrays, integer counts, known names, the effect rules; SceneError, a ValueError, with the
     scene's message for the field), and the batch by ``validate.check_memory`` (records in host
@@ -455,7 +456,7 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
                     end = switch
                 d = cur
                 nw = K.fill(d["pk"].Newton, max_newton=int(tb["max_newton"]), rtol=float(rtol),
-                            rate_test=int(tb["newton_test"] == "rate"),
+                            rate_test=validate.NEWTON_TESTS.index(tb["newton_test"]),
                             keep=float(tb["newton_keep"]))
                 wp.launch(kk.advance, dim=runs, block_dim=bdim, inputs=[begin, end] + packs(d) + [nw])
                 begin = end

@@ -18,7 +18,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [ensemble]   runs = 1
     [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
                  max_newton = 20, precision = "float64", solver = "chain",
-                 newton_test = "update",                  # or "rate": the contraction-rate acceptance test
+                 newton_test = "update",                  # or "rate" / "carried": contraction-rate acceptance tests
                  solve_precision = "float64"              # "float32": the on-chip GPU kernel's Newton
                                                           #   linear algebra in float32 (engine.simulate)
                  onchip_layout = "full"                   # what the on-chip GPU kernel keeps per link

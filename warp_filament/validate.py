@@ -43,7 +43,8 @@ MAX_POINTS = 10**6             # points of a sweep (product of the axes; each is
 MAX_SEGMENTS = 100_000
 SCHEME_NAMES = tuple(sorted(SCHEMES))
 PRECISIONS = ("float64", "float32", "mixed")   # mixed: float64 through the singular start, float32 after
-NEWTON_TESTS = ("update", "rate")              # Newton acceptance: last correction, or contraction-rate estimate
+NEWTON_TESTS = ("update", "rate", "carried")   # Newton acceptance: last correction, contraction-rate estimate
+                                               # (from the 2nd iteration; carried: from the 1st, the last step's rate)
 SOLVE_PRECISIONS = ("float64", "float32")      # float32: on-chip linear algebra under a float64 residual
 # what the on-chip kernel keeps per link (kernels/solvers/onchip.py: onchip_bytes)
 ONCHIP_LAYOUTS = ("full", "lean", "lean-global", "lean-t", "lean-global-t", "slim-global-t", "thin-global-t")

@@ -30,13 +30,16 @@ STATUS_CROSSED = 4     # steric contact on, yet two interior segments crossed wi
 
 
 @wp.func
-def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any, rate_test: int):
+def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any, rate_test: int,
+                 est: Any):
     """One Newton iteration counted, the rule of every engine (2D global and on-chip, 3D):
     (it + 1, the contraction rate dmax / dprev from the second iteration on (else rate as given),
     dprev <- dmax, converged).  Converged: the largest update dmax is within rtol of the largest
     unknown tmax; with rate_test = 1 also when, from the second iteration on, the estimated error
     of the new iterate, rate / (1 - rate) dmax (rate < 1), is (the contraction-rate test of
-    modified Newton codes: it saves the iteration that only confirms a converged iterate)."""
+    modified Newton codes: it saves the iteration that only confirms a converged iterate); with
+    rate_test = 2 also at the first iteration, with est (``first_rate``: the rate carried over from
+    the previous step; >= 1 where none) in place of the rate."""
     r = rate
     if it > 0:
         r = dmax / wp.max(dprev, tiny)
@@ -44,7 +47,27 @@ def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any
     done = dmax <= tol
     if rate_test != 0 and it > 0 and dmax < dprev:        # rate < 1: r dmax / (1 - r) <= tol
         done = done or r * (dmax + tol) <= tol
+    if rate_test == 2 and it == 0:                        # est >= 1 never passes
+        done = done or est * (dmax + tol) <= tol
     return it + 1, r, dmax, done
+
+
+# newton_test "carried": the previous step's first rate times this, as the first iteration's estimate
+# (CPU device, the 27 accuracy scenes of bench/variants_accuracy.py against the chain: 1 gave 2.2e-9 L,
+# 4 1.3e-9 L, 16 4.0e-10 L, 64 9.3e-11 L; docs/performance.md)
+FIRST_RATE_SAFETY = 16.0
+
+
+@wp.func
+def first_rate(rate_test: int, it: int, dmax: Any, rold: Any, dold: Any, one: Any, tiny: Any, safety: Any):
+    """The first iteration's contraction-rate estimate of test 2 (``newton_tally``): safety times the
+    previous step's first rate rold (d2 / d1 there), scaled up by how much larger this step's first
+    correction dmax is than that step's dold (Newton's rate grows with the correction); one (no
+    estimate) otherwise."""
+    e = one
+    if rate_test == 2 and it == 0:
+        e = safety * rold * wp.max(one, dmax / wp.max(dold, tiny))
+    return e
 
 
 def make_torques(ctx, terms):
@@ -333,6 +356,8 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
         bys = S(0.0)
         srx = S(0.0)
         sry = S(0.0)
+        rold = one                 # newton_test "carried": the last measured first rate (d2 / d1) and its d1
+        dold = zero
         for s in range(step_begin, step_end):
             k = order[s]
             c0 = cder[s, 0] / T
@@ -408,7 +433,13 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                 if not ok:
                     status[r] = SINGULAR
                     return
-                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test)
+                est = first_rate(nwt.rate_test, it, dmax, rold, dold, one, S(tiny), S(FIRST_RATE_SAFETY))
+                d1 = dprev
+                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test,
+                                                          est)
+                if it == 2:
+                    rold = rate
+                    dold = d1
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
                     status[r] = NONFINITE
                     return

@@ -12,7 +12,8 @@ import warp as wp
 
 from ...validate import ONCHIP_LAYOUTS
 from ..params import HISTORY, packs
-from ..newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally
+from ..newton import (FIRST_RATE_SAFETY, STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, first_rate,
+                      newton_tally)
 
 # The on-chip chain kernel (``storage="shared"``): per-thread scratch in dynamic shared memory, run
 # (lane) index fastest.  Per link: theta and the BDF history part b in the state precision (the S
@@ -401,6 +402,8 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         gm = gam[r]
         ccr = cc[r]
         u1x = (one - a[r]) * b
+        rold = one                 # newton_test "carried" (newton.newton_tally)
+        dold = zero
         for s in range(step_begin, step_end):
             k = order[s]
             c0 = cder[s, 0] / T
@@ -441,7 +444,13 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 if not ok:
                     status[r] = SINGULAR
                     return
-                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test)
+                est = first_rate(nwt.rate_test, it, dmax, rold, dold, one, S(tiny), S(FIRST_RATE_SAFETY))
+                d1 = dprev
+                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny),
+                                                          nwt.rate_test, est)
+                if it == 2:
+                    rold = rate
+                    dold = d1
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
                     status[r] = NONFINITE
                     return
