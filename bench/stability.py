@@ -1,7 +1,7 @@
 """Hard cases of the engine, measured: do they hold (status 0, ends on the drive, energy balance)
 or are they flagged cleanly (status != 0, NaN records after the failure, neighbours untouched)?
 
-    python bench/stability.py [--device cpu|cuda] [--out docs/stability.md] [--quick] [--no-n200]
+    python bench/stability.py [--device cpu|cuda] [--out docs/stability.md] [--quick] [--no-n200] [--newton-test T]
 
 Writes a Markdown report to --out:
 
@@ -45,6 +45,7 @@ from warp_filament.diagnostics import elastic_energy, end_error, nodes
 from warp_filament.engine import STATUS_MESSAGES, simulate
 from warp_filament.reference import dissipation, rates
 from warp_filament.scene import SceneError, initial_states
+from warp_filament.validate import NEWTON_TESTS
 
 PAPER_VAR = 1e-14
 CONSTRAINT_TOL = {"float64": 1e-10, "float32": 5e-6}   # units of L
@@ -245,12 +246,15 @@ def energy_balance(q, f, t, n, gamma, bu, a, clamp, max_evals=2000):
     return float(err), float(diss.min() / np.abs(diss).max()), len(idx)
 
 
+NEWTON_TEST = "update"      # --newton-test: simulate's newton_test for the hard cases
+
+
 def run_case(c: Case, device, first_step=None):
     fs = c.first_step if first_step is None else first_step
     th, x1 = c.state
     return simulate(th, x1, c.bu, c.a, c.clamp, c.gamma, c.T, scheme=c.scheme, steps=c.steps, first_step=fs,
                     growth_m=c.growth_m, n_times=c.n_times, precision=c.precision, device=device,
-                    clamp_on=c.clamp_on)
+                    clamp_on=c.clamp_on, newton_test=NEWTON_TEST)
 
 
 _warm = set()
@@ -316,7 +320,7 @@ def isolation_check(cases, device):
     tf = np.array([c.T for c in group])
     warm_up(30, "float64", True, device)
     batch = simulate(th, x1, arr("bu"), arr("a"), arr("clamp"), arr("gamma"), tf, steps=2000, n_times=2001,
-                     first_step=fs, device=device, clamp_on=True)
+                     first_step=fs, device=device, clamp_on=True, newton_test=NEWTON_TEST)
     rows = []
     for i, c in enumerate(group):
         alone = run_case(replace(c, clamp_on=True), device, first_step=fs)
@@ -464,7 +468,11 @@ def main(argv=None):
     p.add_argument("--no-n200", action="store_true", help="skip the slow N = 200 case")
     p.add_argument("--no-scan", action="store_true")
     p.add_argument("--only", nargs="*", help="run only cases whose name contains one of these strings")
+    p.add_argument("--newton-test", default="update", choices=list(NEWTON_TESTS),
+                   help="Newton acceptance test of the hard cases (simulate's newton_test)")
     args = p.parse_args(argv)
+    global NEWTON_TEST
+    NEWTON_TEST = args.newton_test
     wp.config.quiet = True
     wp.init()
     if args.device.startswith("cuda") and not wp.is_cuda_available():

@@ -78,28 +78,13 @@ def test_onchip_large_n_and_fallback():
         assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-9
 
 
-def test_rate_test_saves_iterations_not_accuracy():
+def test_acceptance_tests_save_iterations_not_accuracy():
     """newton_test = "rate" (accept an iterate once its contraction-rate error estimate is within
     the tolerance) lowers the Newton maxima of the global fused chain and of the on-chip kernel
-    with float32 linear algebra, and moves the node positions by less than 1e-9 L (N = 12, the
-    paper's noise through buckling)."""
-    n = 12
-    th, x1, bu, a, c = batch(n)
-    kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=True)
-    for extra in (dict(storage="global", fused=True),
-                  dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32")):
-        u = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, **kw, **extra)
-        r = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="rate", **kw, **extra)
-        assert np.all(u.status == 0) and np.all(r.status == 0)
-        assert np.all(r.newton_max <= u.newton_max) and r.newton_max.sum() < u.newton_max.sum()
-        assert np.abs(nodes(r.q) - nodes(u.q)).max() < 1e-9
-
-
-def test_carried_test_accepts_first_iterates_within_1e9():
-    """newton_test = "carried" (the rate test from the first iteration on, with the previous step's
-    rate) changes the iterates, i.e. it accepts some first iterates that the rate test refines, and
-    moves the node positions by less than 1e-9 L against the update test (N = 12, the paper's noise
-    through buckling; the global fused chain and lean-global-t with the float32 solve)."""
+    with float32 linear algebra; "carried" (that test from the first iteration on, with the
+    previous step's rate) changes the iterates further, i.e. it accepts some first iterates that
+    the rate test refines.  Both move the node positions by less than 1e-9 L against the update
+    test (N = 12, the paper's noise through buckling)."""
     n = 12
     th, x1, bu, a, c = batch(n)
     kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=True)
@@ -108,9 +93,11 @@ def test_carried_test_accepts_first_iterates_within_1e9():
         u = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, **kw, **extra)
         r = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="rate", **kw, **extra)
         f = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="carried", **kw, **extra)
-        assert np.all(f.status == 0) and f.info["newton_test"] == "carried"
-        assert np.abs(nodes(f.q) - nodes(r.q)).max() > 0.0
-        assert np.abs(nodes(f.q) - nodes(u.q)).max() < 1e-9
+        assert np.all(u.status == 0) and np.all(r.status == 0) and np.all(f.status == 0)
+        assert np.all(r.newton_max <= u.newton_max) and r.newton_max.sum() < u.newton_max.sum()
+        assert f.info["newton_test"] == "carried" and np.abs(nodes(f.q) - nodes(r.q)).max() > 0.0
+        for t in (r, f):
+            assert np.abs(nodes(t.q) - nodes(u.q)).max() < 1e-9
 
 
 def test_newton_tally_first_iteration_rule():
