@@ -229,7 +229,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     None: the state precision throughout.  newton_test: when a Newton iterate is accepted: "update"
     (the largest correction within newton_rtol of the largest angle), "rate" (also when the
     contraction-rate estimate of the new iterate's error is) or "carried" (the rate test from the
-    first iteration on, with the previous step's rate): ``kernels.newton_tally``; 2D kernels.
+    first iteration on, with the previous step's rate): ``kernels.newton.newton_tally_carried``; 2D kernels.
     Every argument is checked first by ``validate.simulate_args`` (shapes, dtypes and ranges of the
     per-run arrays, integer counts, known names, the effect rules; SceneError, a ValueError, with the
     scene's message for the field), and the batch by ``validate.check_memory`` (records in host

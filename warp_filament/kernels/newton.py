@@ -38,8 +38,8 @@ def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any
     unknown tmax; with rate_test = 1 also when, from the second iteration on, the estimated error
     of the new iterate, rate / (1 - rate) dmax (rate < 1), is (the contraction-rate test of
     modified Newton codes: it saves the iteration that only confirms a converged iterate); with
-    rate_test = 2 also at the first iteration, with est (``first_rate``: the rate carried over from
-    the previous step; >= 1 where none) in place of the rate."""
+    rate_test = 2 also at the first iteration, with est (the rate carried over from
+    the previous step: ``newton_tally_carried``; >= 1 where none) in place of the rate."""
     r = rate
     if it > 0:
         r = dmax / wp.max(dprev, tiny)
@@ -59,15 +59,23 @@ FIRST_RATE_SAFETY = 16.0
 
 
 @wp.func
-def first_rate(rate_test: int, it: int, dmax: Any, rold: Any, dold: Any, one: Any, tiny: Any, safety: Any):
-    """The first iteration's contraction-rate estimate of test 2 (``newton_tally``): safety times the
-    previous step's first rate rold (d2 / d1 there), scaled up by how much larger this step's first
-    correction dmax is than that step's dold (Newton's rate grows with the correction); one (no
-    estimate) otherwise."""
-    e = one
+def newton_tally_carried(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any,
+                         rate_test: int, rold: Any, dold: Any, one: Any, safety: Any):
+    """``newton_tally`` with the bookkeeping of test 2 (the 2D kernels' call): returns its four values
+    and (rold, dold), the last measured first rate of a step (d2 / d1) and its d1, which the kernel
+    carries across the steps of a launch (one, zero at the start).  The first iteration's estimate is
+    safety x rold, scaled up by how much larger this step's first correction dmax is than dold
+    (Newton's rate grows with the correction); one (no estimate) for tests 0 and 1."""
+    est = one
     if rate_test == 2 and it == 0:
-        e = safety * rold * wp.max(one, dmax / wp.max(dold, tiny))
-    return e
+        est = safety * rold * wp.max(one, dmax / wp.max(dold, tiny))
+    it2, r, dmax2, done = newton_tally(it, dmax, dprev, rate, tmax, rtol, tiny, rate_test, est)
+    r1 = rold
+    d1 = dold
+    if it2 == 2:                      # the step's first rate, just measured
+        r1 = r
+        d1 = dprev
+    return it2, r, dmax2, done, r1, d1
 
 
 def make_torques(ctx, terms):
@@ -433,13 +441,9 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                 if not ok:
                     status[r] = SINGULAR
                     return
-                est = first_rate(nwt.rate_test, it, dmax, rold, dold, one, S(tiny), S(FIRST_RATE_SAFETY))
-                d1 = dprev
-                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test,
-                                                          est)
-                if it == 2:
-                    rold = rate
-                    dold = d1
+                it, rate, dprev, converged, rold, dold = newton_tally_carried(
+                    it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one,
+                    S(FIRST_RATE_SAFETY))
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
                     status[r] = NONFINITE
                     return

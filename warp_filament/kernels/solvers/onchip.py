@@ -12,8 +12,8 @@ import warp as wp
 
 from ...validate import ONCHIP_LAYOUTS
 from ..params import HISTORY, packs
-from ..newton import (FIRST_RATE_SAFETY, STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, first_rate,
-                      newton_tally)
+from ..newton import (FIRST_RATE_SAFETY, STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR,
+                      newton_tally_carried)
 
 # The on-chip chain kernel (``storage="shared"``): per-thread scratch in dynamic shared memory, run
 # (lane) index fastest.  Per link: theta and the BDF history part b in the state precision (the S
@@ -402,7 +402,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         gm = gam[r]
         ccr = cc[r]
         u1x = (one - a[r]) * b
-        rold = one                 # newton_test "carried" (newton.newton_tally)
+        rold = one                 # newton_test "carried" (newton.newton_tally_carried)
         dold = zero
         for s in range(step_begin, step_end):
             k = order[s]
@@ -444,13 +444,9 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 if not ok:
                     status[r] = SINGULAR
                     return
-                est = first_rate(nwt.rate_test, it, dmax, rold, dold, one, S(tiny), S(FIRST_RATE_SAFETY))
-                d1 = dprev
-                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny),
-                                                          nwt.rate_test, est)
-                if it == 2:
-                    rold = rate
-                    dold = d1
+                it, rate, dprev, converged, rold, dold = newton_tally_carried(
+                    it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one,
+                    S(FIRST_RATE_SAFETY))
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
                     status[r] = NONFINITE
                     return
