@@ -5,6 +5,7 @@
 # engine3d.precompile3d), so the variants are exactly those the parts build, and packs .device/aot.tar.xz.
 #   usage: bash bench/aot_cache.sh [ARCH [PARTS]]      (90: H100 / H200; PARTS as in gpu_session.sh)
 #   session 3: bash bench/aot_cache.sh 90 "fig6both treeab onchip6 lean thr3d fig6_3d"
+#   session 10: bash bench/aot_cache.sh 90 "slimtiny slimfig6 fig6fast"
 #   session 5: bash bench/aot_cache.sh 90 "s32 lean32n treeab2 fig6both treeab onchip6 lean thr3d fig6_3d"
 set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
@@ -50,6 +51,13 @@ for part in $PARTS; do
           b --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --block-dim 256 320
           b --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt --precision float32
           python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto slimgt-s32-rt > /dev/null ;;
+    slimtiny) b --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32
+          b --solver chain-onchip-thingt-s32 --block-dim 384 512
+          b --solver chain-fused chain-onchip-slimgt chain-onchip-thingt --precision float32 ;;
+    slimfig6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto slimgt-s32-rt global-ct slimgt-s32-ct > /dev/null ;;
+    fig6fast) for f in paper_fig6_left paper_fig6_right_full; do
+            sed "s/^scheme = \"bdf3\"/scheme = \"bdf3\"\nnewton_test = \"carried\"\nsolve_precision = \"float32\"/" sweeps/$f.toml > /tmp/aot_$f.toml
+            toy /tmp/aot_$f.toml; done ;;
     lean32n) b --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 100 200 --precision float32 ;;
     thr3d) python3 bench/throughput3d.py --device cpu --n 10 30 100 --runs 2 --steps 500 --repeats 1 \
               --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" > /dev/null ;;
