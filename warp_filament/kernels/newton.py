@@ -31,13 +31,14 @@ STATUS_CROSSED = 4     # steric contact on, yet two interior segments crossed wi
 
 @wp.func
 def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any, rate_test: int,
-                 est: Any):
+                 est: Any, kappa: Any):
     """One Newton iteration counted, the rule of every engine (2D global and on-chip, 3D):
     (it + 1, the contraction rate dmax / dprev from the second iteration on (else rate as given),
     dprev <- dmax, converged).  Converged: the largest update dmax is within rtol of the largest
     unknown tmax; with rate_test = 1 also when, from the second iteration on, the estimated error
-    of the new iterate, rate / (1 - rate) dmax (rate < 1), is (the contraction-rate test of
-    modified Newton codes: it saves the iteration that only confirms a converged iterate); with
+    of the new iterate, rate / (1 - rate) dmax (rate < 1), is within kappa of that (the
+    contraction-rate test of modified Newton codes, kappa < 1 as in Hairer and Wanner's RADAU5: it
+    saves the iteration that only confirms a converged iterate); with
     rate_test = 2 also at the first iteration, with est (the rate carried over from
     the previous step: ``newton_tally_carried``; >= 1 where none) in place of the rate."""
     r = rate
@@ -45,31 +46,36 @@ def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any
         r = dmax / wp.max(dprev, tiny)
     tol = rtol * tmax
     done = dmax <= tol
-    if rate_test != 0 and it > 0 and dmax < dprev:        # rate < 1: r dmax / (1 - r) <= tol
-        done = done or r * (dmax + tol) <= tol
+    ktol = kappa * tol
+    if rate_test != 0 and it > 0 and dmax < dprev:        # rate < 1: r dmax / (1 - r) <= kappa tol
+        done = done or r * (dmax + ktol) <= ktol
     if rate_test == 2 and it == 0:                        # est >= 1 never passes
-        done = done or est * (dmax + tol) <= tol
+        done = done or est * (dmax + ktol) <= ktol
     return it + 1, r, dmax, done
 
 
 # newton_test "carried": the previous step's first rate times this, as the first iteration's estimate
-# (CPU device, the 27 accuracy scenes of bench/variants_accuracy.py against the chain: 1 gave 2.2e-9 L,
-# 4 1.3e-9 L, 16 4.0e-10 L, 64 9.3e-11 L; docs/performance.md)
+# (CPU device, the 27 accuracy scenes of bench/variants_accuracy.py against the chain, with kappa = 1:
+# 1 gave 2.2e-9 L, 4 1.3e-9 L, 16 4.0e-10 L, 64 9.3e-11 L; docs/performance.md)
 FIRST_RATE_SAFETY = 16.0
+# both rate tests accept an estimated error up to RATE_KAPPA x the tolerance (kappa = 1 left the ends
+# 1.3e-10 and 2.8e-10 L off the drive on two Bu <= 1 hard cases; 0.1: 3.2e-12 and 1.2e-13 L;
+# docs/performance.md)
+RATE_KAPPA = 0.1
 
 
 @wp.func
 def newton_tally_carried(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any,
-                         rate_test: int, rold: Any, dold: Any, one: Any, safety: Any):
+                         rate_test: int, rold: Any, dold: Any, one: Any, safety: Any, kappa: Any):
     """``newton_tally`` with the bookkeeping of test 2 (the 2D kernels' call): returns its four values
     and (rold, dold), the last measured first rate of a step (d2 / d1) and its d1, which the kernel
     carries across the steps of a launch (one, zero at the start).  The first iteration's estimate is
     safety x rold, scaled up by how much larger this step's first correction dmax is than dold
-    (Newton's rate grows with the correction); one (no estimate) for tests 0 and 1."""
+    (Newton's rate grows with the correction); one (no estimate) for tests 0 and 1; kappa: RATE_KAPPA."""
     est = one
     if rate_test == 2 and it == 0:
         est = safety * rold * wp.max(one, dmax / wp.max(dold, tiny))
-    it2, r, dmax2, done = newton_tally(it, dmax, dprev, rate, tmax, rtol, tiny, rate_test, est)
+    it2, r, dmax2, done = newton_tally(it, dmax, dprev, rate, tmax, rtol, tiny, rate_test, est, kappa)
     r1 = rold
     d1 = dold
     if it2 == 2:                      # the step's first rate, just measured
@@ -443,7 +449,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                     return
                 it, rate, dprev, converged, rold, dold = newton_tally_carried(
                     it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one,
-                    S(FIRST_RATE_SAFETY))
+                    S(FIRST_RATE_SAFETY), S(RATE_KAPPA))
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
                     status[r] = NONFINITE
                     return

@@ -841,7 +841,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, held: bool = 
                 lam = lam + V3(x[NF, r], x[NF + 1, r], x[NF + 2, r])
                 if wp.static(HELD):
                     mu = mu + V3(x[NF + 3, r], x[NF + 4, r], zero)
-                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), 0, one)
+                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), 0, one, one)
                 if not wp.isfinite(dsum) or not wp.isfinite(lam[0] + lam[1] + lam[2]):
                     status[r] = NONFINITE
                     return
