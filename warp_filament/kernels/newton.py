@@ -50,7 +50,7 @@ def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any
     if rate_test != 0 and it > 0 and dmax < dprev:        # rate < 1: r dmax / (1 - r) <= kappa tol
         done = done or r * (dmax + ktol) <= ktol
     if rate_test == 2 and it == 0:                        # est >= 1 never passes
-        done = done or est * (dmax + ktol) <= ktol
+        done = done or est * (dmax + tol) <= tol          # its safety factor in est instead of kappa
     return it + 1, r, dmax, done
 
 
@@ -58,8 +58,9 @@ def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any
 # (CPU device, the 27 accuracy scenes of bench/variants_accuracy.py against the chain, with kappa = 1:
 # 1 gave 2.2e-9 L, 4 1.3e-9 L, 16 4.0e-10 L, 64 9.3e-11 L; docs/performance.md)
 FIRST_RATE_SAFETY = 16.0
-# both rate tests accept an estimated error up to RATE_KAPPA x the tolerance (kappa = 1 left the ends
-# 1.3e-10 and 2.8e-10 L off the drive on two Bu <= 1 hard cases; 0.1: 3.2e-12 and 1.2e-13 L;
+# from the second iteration on, both rate tests accept an estimated error up to RATE_KAPPA x the
+# tolerance (kappa = 1 left the ends 1.3e-10 and 2.8e-10 L off the drive on two Bu <= 1 hard cases,
+# 0.1 3.2e-12 and 1.2e-12 L; at the first iteration too it made the Fig. 6 batch 10 % slower;
 # docs/performance.md)
 RATE_KAPPA = 0.1
 
