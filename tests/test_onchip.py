@@ -80,8 +80,8 @@ def test_onchip_large_n_and_fallback():
 
 def test_acceptance_tests_save_iterations_not_accuracy():
     """newton_test = "rate" (accept an iterate once its contraction-rate error estimate is within
-    the tolerance) lowers the Newton maxima of the global fused chain and of the on-chip kernel
-    with float32 linear algebra; "carried" (that test from the first iteration on, with the
+    kappa of the tolerance) lowers the Newton maxima of the global fused chain and raises none of
+    the on-chip kernel with float32 linear algebra; "carried" (that test from the first iteration on, with the
     previous step's rate) changes the iterates further, i.e. it accepts some first iterates that
     the rate test refines.  Both move the node positions by less than 1e-9 L against the update
     test (N = 12, the paper's noise through buckling)."""
@@ -94,35 +94,48 @@ def test_acceptance_tests_save_iterations_not_accuracy():
         r = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="rate", **kw, **extra)
         f = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="carried", **kw, **extra)
         assert np.all(u.status == 0) and np.all(r.status == 0) and np.all(f.status == 0)
-        assert np.all(r.newton_max <= u.newton_max) and r.newton_max.sum() < u.newton_max.sum()
+        assert np.all(r.newton_max <= u.newton_max)
+        if extra["storage"] == "global":   # float32 linear algebra: the same maxima here (kappa = 0.1)
+            assert r.newton_max.sum() < u.newton_max.sum()
         assert f.info["newton_test"] == "carried" and np.abs(nodes(f.q) - nodes(r.q)).max() > 0.0
         for t in (r, f):
             assert np.abs(nodes(t.q) - nodes(u.q)).max() < 1e-9
 
 
-def test_newton_tally_first_iteration_rule():
+def test_newton_tally_acceptance_rules():
     """newton_tally: test 2 accepts a first iterate when est (d + tol) <= tol, never with est >= 1;
-    tests 0 and 1 never accept a first iterate whose update exceeds the tolerance."""
+    tests 0 and 1 never accept a first iterate whose update exceeds the tolerance; from the second
+    iteration on, the rate tests accept when rate (d + kappa tol) <= kappa tol (rate = d / dprev)."""
     import warp as wp
     from warp_filament.kernels.newton import newton_tally
 
     @wp.kernel
-    def tally(d: wp.array(dtype=wp.float64), est: wp.array(dtype=wp.float64), test: wp.array(dtype=int),
+    def tally(it: wp.array(dtype=int), d: wp.array(dtype=wp.float64), dprev: wp.array(dtype=wp.float64),
+              est: wp.array(dtype=wp.float64), kappa: wp.array(dtype=wp.float64), test: wp.array(dtype=int),
               out: wp.array(dtype=int)):
         i = wp.tid()
-        it, r, dp, done = newton_tally(0, d[i], wp.float64(0.0), wp.float64(1.0), wp.float64(1.0),
-                                       wp.float64(1e-10), wp.float64(1e-300), test[i], est[i])
+        it2, r, dp, done = newton_tally(it[i], d[i], dprev[i], wp.float64(1.0), wp.float64(1.0),
+                                        wp.float64(1e-10), wp.float64(1e-300), test[i], est[i], kappa[i])
         out[i] = int(done)
 
-    d = [5e-10, 5e-10, 5e-10, 5e-10, 5e-10, 5e-11]
-    est = [0.1, 0.25, 1.0, 0.1, 0.1, 2.0]
-    test = [2, 2, 2, 1, 0, 2]
-    out = wp.zeros(len(d), dtype=int, device="cpu")
-    wp.launch(tally, dim=len(d), device="cpu", inputs=[wp.array(d, dtype=wp.float64, device="cpu"),
-              wp.array(est, dtype=wp.float64, device="cpu"), wp.array(test, dtype=int, device="cpu"), out])
-    # 0.1 * 6e-10 <= 1e-10 passes; 0.25 * 6e-10 does not; est 1 never; tests 1, 0 not at the first
-    # iteration; an update within the tolerance always passes
-    assert out.numpy().tolist() == [1, 0, 0, 0, 0, 1]
+    cases = [  # (it, d, dprev, est, kappa, test, accepted)
+        (0, 5e-10, 0.0, 0.1, 1.0, 2, 1),      # 0.1 * 6e-10 <= 1e-10
+        (0, 5e-10, 0.0, 0.25, 1.0, 2, 0),     # 0.25 * 6e-10 > 1e-10
+        (0, 5e-10, 0.0, 1.0, 1.0, 2, 0),      # est 1: never
+        (0, 5e-10, 0.0, 0.1, 1.0, 1, 0),      # test 1: not at the first iteration
+        (0, 5e-10, 0.0, 0.1, 1.0, 0, 0),      # test 0: the update only
+        (0, 5e-11, 0.0, 2.0, 1.0, 2, 1),      # an update within the tolerance always passes
+        (1, 5e-10, 1e-8, 1.0, 1.0, 1, 1),     # rate 0.05: 0.05 * 6e-10 <= 1e-10 with kappa 1
+        (1, 5e-10, 1e-8, 1.0, 0.1, 1, 0),     # ... but not within kappa 0.1: 2.55e-11 > 1e-11
+        (1, 1.5e-10, 1.5e-8, 1.0, 0.1, 2, 1),  # rate 0.01: 1.6e-12 <= 1e-11
+        (1, 1.5e-10, 1.5e-8, 1.0, 0.1, 0, 0),  # test 0: 1.5e-10 > 1e-10
+    ]
+    cols = list(zip(*cases))
+    arr = lambda v, t: wp.array(list(v), dtype=t, device="cpu")
+    out = wp.zeros(len(cases), dtype=int, device="cpu")
+    wp.launch(tally, dim=len(cases), device="cpu", inputs=[arr(cols[0], int), arr(cols[1], wp.float64),
+              arr(cols[2], wp.float64), arr(cols[3], wp.float64), arr(cols[4], wp.float64), arr(cols[5], int), out])
+    assert out.numpy().tolist() == list(cols[6])
 
 
 def test_float32_solve_needs_the_onchip_kernel():
