@@ -55,9 +55,7 @@ for part in $PARTS; do
           b --solver chain-onchip-thingt-s32 --block-dim 384 512
           b --solver chain-fused chain-onchip-slimgt chain-onchip-thingt --precision float32 ;;
     slimfig6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto slimgt-s32-rt global-ct slimgt-s32-ct > /dev/null ;;
-    fig6fast) for f in paper_fig6_left paper_fig6_right_full; do
-            sed "s/^scheme = \"bdf3\"/scheme = \"bdf3\"\nnewton_test = \"carried\"\nsolve_precision = \"float32\"/" sweeps/$f.toml > /tmp/aot_$f.toml
-            toy /tmp/aot_$f.toml; done ;;
+    fig6fast) bash bench/fast_sweeps.sh /tmp; toy /tmp/paper_fig6_left_fast.toml; toy /tmp/paper_fig6_right_full_fast.toml ;;
     lean32n) b --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 100 200 --precision float32 ;;
     thr3d) python3 bench/throughput3d.py --device cpu --n 10 30 100 --runs 2 --steps 500 --repeats 1 \
               --engines "2d chain" "3d chain, planar start" "3d chain, 3d noise" > /dev/null ;;

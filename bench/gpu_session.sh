@@ -111,9 +111,7 @@ for part in $PARTS; do
           done; [ -f /tmp/sass.txt ] && xz -c /tmp/sass.txt > "$OUT/sass.txt.xz"; ls -la "$OUT" | grep sass ;;
     # the whole Fig. 6 with integrator.newton_test = ${FAST_TEST:-carried} (session 5: "rate") and
     # solve_precision = "float32" (copies of the sweep files)
-    fig6fast) for f in paper_fig6_left paper_fig6_right_full; do
-                sed "s/^scheme = \"bdf3\"/scheme = \"bdf3\"\nnewton_test = \"${FAST_TEST:-carried}\"\nsolve_precision = \"float32\"/" sweeps/$f.toml > sweeps/${f}_fast.toml
-              done
+    fig6fast) bash bench/fast_sweeps.sh sweeps
               timed_sweeps paper_fig6_left_fast paper_fig6_right_full_fast
               rm -f sweeps/*_fast.toml ;;
     s32fig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto s32 leangt-s32 global-rt leangt-s32-rt \

@@ -67,16 +67,18 @@ RATE_KAPPA = 0.1
 
 @wp.func
 def newton_tally_carried(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any,
-                         rate_test: int, rold: Any, dold: Any, one: Any, safety: Any, kappa: Any):
+                         rate_test: int, rold: Any, dold: Any, one: Any):
     """``newton_tally`` with the bookkeeping of test 2 (the 2D kernels' call): returns its four values
     and (rold, dold), the last measured first rate of a step (d2 / d1) and its d1, which the kernel
     carries across the steps of a launch (one, zero at the start).  The first iteration's estimate is
     safety x rold, scaled up by how much larger this step's first correction dmax is than dold
-    (Newton's rate grows with the correction); one (no estimate) for tests 0 and 1; kappa: RATE_KAPPA."""
+    (Newton's rate grows with the correction); one (no estimate) for tests 0 and 1.  safety =
+    FIRST_RATE_SAFETY, kappa = RATE_KAPPA, in the precision of one."""
     est = one
     if rate_test == 2 and it == 0:
-        est = safety * rold * wp.max(one, dmax / wp.max(dold, tiny))
-    it2, r, dmax2, done = newton_tally(it, dmax, dprev, rate, tmax, rtol, tiny, rate_test, est, kappa)
+        est = type(one)(wp.static(FIRST_RATE_SAFETY)) * rold * wp.max(one, dmax / wp.max(dold, tiny))
+    it2, r, dmax2, done = newton_tally(it, dmax, dprev, rate, tmax, rtol, tiny, rate_test, est,
+                                       type(one)(wp.static(RATE_KAPPA)))
     r1 = rold
     d1 = dold
     if it2 == 2:                      # the step's first rate, just measured
@@ -449,8 +451,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                     status[r] = SINGULAR
                     return
                 it, rate, dprev, converged, rold, dold = newton_tally_carried(
-                    it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one,
-                    S(FIRST_RATE_SAFETY), S(RATE_KAPPA))
+                    it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one)
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
                     status[r] = NONFINITE
                     return

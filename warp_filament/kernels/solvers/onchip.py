@@ -12,8 +12,7 @@ import warp as wp
 
 from ...validate import ONCHIP_LAYOUTS
 from ..params import HISTORY, packs
-from ..newton import (FIRST_RATE_SAFETY, RATE_KAPPA, STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR,
-                      newton_tally_carried)
+from ..newton import (STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally_carried)
 
 # The on-chip chain kernel (``storage="shared"``): per-thread scratch in dynamic shared memory, run
 # (lane) index fastest.  Per link: theta and the BDF history part b in the state precision (the S
@@ -445,8 +444,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                     status[r] = SINGULAR
                     return
                 it, rate, dprev, converged, rold, dold = newton_tally_carried(
-                    it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one,
-                    S(FIRST_RATE_SAFETY), S(RATE_KAPPA))
+                    it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one)
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
                     status[r] = NONFINITE
                     return
