@@ -60,7 +60,7 @@ def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any
 FIRST_RATE_SAFETY = 16.0
 # from the second iteration on, both rate tests accept an estimated error up to RATE_KAPPA x the
 # tolerance (kappa = 1 left the ends 1.3e-10 and 2.8e-10 L off the drive on two Bu <= 1 hard cases,
-# 0.1 3.2e-12 and 1.2e-12 L; at the first iteration too it made the Fig. 6 batch 13 % slower;
+# 0.1 3.2e-12 and 1.2e-12 L; at the first iteration too it made the Fig. 6 batch 13-16 % slower;
 # docs/performance.md)
 RATE_KAPPA = 0.1
 
