@@ -6,6 +6,7 @@
 #   usage: bash bench/aot_cache.sh [ARCH [PARTS]]      (90: H100 / H200; PARTS as in gpu_session.sh)
 #   session 3: bash bench/aot_cache.sh 90 "fig6both treeab onchip6 lean thr3d fig6_3d"
 #   session 10: bash bench/aot_cache.sh 90 "slimtiny slimfig6 fig6fast"
+#   2026-12-21 (pm): bash bench/aot_cache.sh 90 "pipeab slimtiny slimfig6 fig6fast"
 #   session 5: bash bench/aot_cache.sh 90 "s32 lean32n treeab2 fig6both treeab onchip6 lean thr3d fig6_3d"
 set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
@@ -54,6 +55,8 @@ for part in $PARTS; do
     slimtiny) b --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32
           b --solver chain-onchip-thingt-s32 --block-dim 384 512
           b --solver chain-fused chain-onchip-slimgt chain-onchip-thingt --precision float32 ;;
+    pipeab) [ -d .device/old ] && python3 bench/tree_ab.py .device/old . --device cpu --solver chain-onchip-nr \
+              chain-onchip-leangt-s32 chain-onchip-slimgt-s32 --precision float64 --runs 8 --steps 20 --reps 1 > /dev/null ;;
     slimfig6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto slimgt-s32-rt global-ct slimgt-s32-ct > /dev/null ;;
     fig6fast) bash bench/fast_sweeps.sh /tmp; toy /tmp/paper_fig6_left_fast.toml; toy /tmp/paper_fig6_right_full_fast.toml ;;
     lean32n) b --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 100 200 --precision float32 ;;

@@ -94,6 +94,11 @@ for part in $PARTS; do
           $B --solver chain-onchip-thingt-s32 --block-dim 384 512 --newton-test carried --json "$OUT/thin_tiny.json"
           $B --solver chain-fused chain-onchip-slimgt chain-onchip-thingt --precision float32 --newton-test rate carried \
               --json "$OUT/slim_tiny_fp32.json" ;;
+    # 2026-12-21: the on-chip kernels' global loads software-pipelined (PIPE: full and lean layouts)
+    # and one sincos per link, against the tree before (.device/old: git archive fcd2bf6 warp_filament)
+    pipeab) timeout ${TREEAB_LIMIT:-200} python3 bench/tree_ab.py .device/old . --device cuda \
+              --solver chain-onchip-nr chain-onchip-leangt-s32 chain-onchip-slimgt-s32 --precision float64 \
+              --runs 100000 --steps 200 --reps 2 --newton-test update carried --json "$OUT/pipe_ab.json" ;;
     # the least of part slim: N = 30, batch 1e5, rate test, fp64 and fp32
     slimmin) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --newton-test rate carried"
           $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt chain-onchip-slimgt-s32 chain-onchip-thingt \

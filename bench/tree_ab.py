@@ -43,6 +43,7 @@ def main(argv=None):
     p.add_argument("--runs", default="512")
     p.add_argument("--steps", default="200")
     p.add_argument("--reps", type=int, default=3)
+    p.add_argument("--newton-test", nargs="+", default=["update"])
     p.add_argument("--json")
     args = p.parse_args(argv)
     best = {}
@@ -50,17 +51,19 @@ def main(argv=None):
         for tree in (args.a, args.b):
             for prec in args.precision:
                 for row in run_tree(tree, ["--device", args.device, "--solver", *args.solver, "--n", args.n,
-                                           "--runs", args.runs, "--steps", args.steps, "--precision", prec]):
-                    key = (tree, row["solver"], prec)
+                                           "--runs", args.runs, "--steps", args.steps, "--precision", prec,
+                                           "--newton-test", *args.newton_test]):
+                    key = (tree, row["solver"], prec, row.get("newton_test", "update"))
                     best[key] = max(best.get(key, 0.0), row["filament_steps_per_s"])
         print(f"rep {rep + 1}/{args.reps} done", file=sys.stderr, flush=True)
     rows = []
-    print(f"{'solver':14s} {'precision':9s} {'A steps/s':>12s} {'B steps/s':>12s} {'B/A':>6s}")
+    print(f"{'solver':24s} {'precision':9s} {'test':8s} {'A steps/s':>12s} {'B steps/s':>12s} {'B/A':>6s}")
     for solver in args.solver:
         for prec in args.precision:
-            a, b = best[(args.a, solver, prec)], best[(args.b, solver, prec)]
-            rows.append(dict(solver=solver, precision=prec, a=a, b=b, ratio=b / a))
-            print(f"{solver:14s} {prec:9s} {a:12.0f} {b:12.0f} {b / a:6.3f}")
+            for test in args.newton_test:
+                a, b = best[(args.a, solver, prec, test)], best[(args.b, solver, prec, test)]
+                rows.append(dict(solver=solver, precision=prec, newton_test=test, a=a, b=b, ratio=b / a))
+                print(f"{solver:24s} {prec:9s} {test:8s} {a:12.0f} {b:12.0f} {b / a:6.3f}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(dict(a=args.a, b=args.b, device=args.device, n=args.n, runs=args.runs, steps=args.steps,

@@ -57,6 +57,31 @@ def onchip_f32(slot: int, boff: int, coff: int, v: wp.float32, write: int) -> wp
     ...
 
 
+_SINCOS_SNIPPET = """
+    T s, c;
+#if defined(__CUDA_ARCH__)
+    SINCOS(x, &s, &c);
+#else
+    s = wp::sin(x);
+    c = wp::cos(x);
+#endif
+    return wp::vec_t<2, T>(s, c);
+"""
+
+
+@wp.func_native(_SINCOS_SNIPPET.replace("T", "double").replace("SINCOS", "sincos"))
+def sincos_f64(x: wp.float64) -> wp.vec2d:
+    """(sin x, cos x) from one argument reduction (CUDA ``sincos``: the same reduction and kernels
+    as ``sin`` and ``cos``, so the same values); on the CPU, Warp's sin and cos."""
+    ...
+
+
+@wp.func_native(_SINCOS_SNIPPET.replace("T", "float").replace("SINCOS", "sincosf"))
+def sincos_f32(x: wp.float32) -> wp.vec2f:
+    """``sincos_f64`` for float32."""
+    ...
+
+
 ONCHIP_LEAN_FACTORS = 8               # lean: idd, s0, s1, q0, q1, wx, wy, x (every iteration refactors)
 # slim / thin (with theta, b and the trig cache in global memory): wx, wy recomputed in the update
 # pass from the cached half-angle sines, x (thin: and q0, q1) in global scratch arrays; on chip
@@ -105,6 +130,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     MOD, sw, tiny, precision = ctx.module, ctx.sw, ctx.tiny, ctx.precision
     REUSE, REUSE_FIRST = sw.reuse_jacobian, sw.reuse_first
     H = HISTORY
+    VH = wp.types.vector(length=H, dtype=S)
     OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
     UNIQUE = {"enable_backward": False}
     pk = packs(precision)
@@ -117,12 +143,17 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     FP = factor_precision
     F = wp.float64 if (precision == "float64" and FP == "float64" and L == S) else wp.float32
     ACC_S = onchip_f64 if precision == "float64" else onchip_f32
+    SINCOS = sincos_f64 if precision == "float64" else sincos_f32
     ACC_F = onchip_f64 if F == wp.float64 else onchip_f32
     B = block
     LEAN = layout != "full"
     SG = "global" in layout                # theta and b in the global arrays th, bvec
     TC = layout.endswith("-t")             # trig cache (global cs, sn) and the sums from the update pass
     SLIM = layout in ONCHIP_SHARED_FACTORS  # wx, wy recomputed, x in global
+    # software pipelining of the global loads (a link's loads are issued during the link before:
+    # the compiler cannot move them there itself, since it must assume that a link's stores alias
+    # the next link's loads); costs ~25-35 registers, so not in the wide blocks of slim / thin
+    PIPE = not SLIM
     THIN = layout == "thin-global-t"        # q0, q1 in global too
     NF = ONCHIP_SHARED_FACTORS[layout] if SLIM else (ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS)
     NS = 0 if SG else ONCHIP_STATE * n      # S-section slots: theta, b
@@ -185,11 +216,16 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             sset(n + i, v)
 
     @wp.func(module=MOD)
+    def half_sines(t: S):
+        """(sin(t / 2), sin t) of a link angle t, the latter as 2 sin(t/2) cos(t/2)."""
+        sc = wp.static(SINCOS)(half * t)
+        return sc[0], two * sc[0] * sc[1]
+
+    @wp.func(module=MOD)
     def fwd_link(t: S, bk: S, c0: S, acc: V4, cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), k: int, r: int):
         """Link k's terms of the tip velocity and the constraint sums at angle t (the first pass
         of ``newton_sweep``), its half-angle sines kept in cq, csv."""
-        q = wp.sin(half * t)
-        sv = two * q * wp.cos(half * t)
+        q, sv = half_sines(t)
         w = c0 * t + bk
         cq[k, r] = q
         csv[k, r] = sv
@@ -221,8 +257,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         else:
             for i in range(n):
                 t = tget(th, i, r)
-                q = wp.sin(half * t)
-                sv = two * q * wp.cos(half * t)
+                q, sv = half_sines(t)
                 w = c0 * t + bget(bv, i, r)
                 vx = vx - h * w * sv
                 vy = vy + h * w * (one - two * q * q)
@@ -242,20 +277,38 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         gaml = L(gam)
         tk = tget(th, n - 1, r)
         tnext = S(0.0)
+        # PIPE: link k-1's cached sines and b are loaded during link k
+        qn = S(0.0)
+        svn = S(0.0)
+        bn = S(0.0)
+        if wp.static(TC and PIPE):
+            qn = cq[n - 1, r]
+            svn = csv[n - 1, r]
+            bn = bget(bv, n - 1, r)
         for j in range(n):
             k = n - 1 - j
             q = S(0.0)
             sv = S(0.0)
-            if wp.static(TC):
+            bk = S(0.0)
+            if wp.static(TC and PIPE):
+                q = qn
+                sv = svn
+                bk = bn
+            elif wp.static(TC):
                 q = cq[k, r]
                 sv = csv[k, r]
+                bk = bget(bv, k, r)
             else:
-                q = wp.sin(half * tk)
-                sv = two * q * wp.cos(half * tk)
+                q, sv = half_sines(tk)
+                bk = bget(bv, k, r)
             tprev = S(0.0)
             if k > 0:
                 tprev = tget(th, k - 1, r)
-            c, w, vx, vy, vt, vn, fx, fy, xk = fused_link(k, tk, tprev, tnext, bget(bv, k, r), q, sv, c0, vx, vy,
+                if wp.static(TC and PIPE):
+                    qn = cq[k - 1, r]
+                    svn = csv[k - 1, r]
+                    bn = bget(bv, k - 1, r)
+            c, w, vx, vy, vt, vn, fx, fy, xk = fused_link(k, tk, tprev, tnext, bk, q, sv, c0, vx, vy,
                                                           qx, qy, cc, gam)
             kl, ku = coupling(k, khl)
             cl = L(c)
@@ -317,34 +370,81 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         tmax = S(tiny)
         dsum = S(0.0)           # NaN-propagating (wp.max drops a NaN operand)
         acc = V4(u1x, zero, zero, zero)
+        # link k's global numbers (PIPE: loaded during link k-1)
+        tn1 = S(0.0)
+        bn1 = S(0.0)
+        xn1 = S(0.0)
+        qn1 = S(0.0)
+        svn1 = S(0.0)
+        q0n1 = S(0.0)
+        q1n1 = S(0.0)
+        if wp.static(SG):
+            tn1 = tget(th, 0, r)
+            bn1 = bget(bv, 0, r)
+        if wp.static(SLIM):
+            xn1 = xg[0, r]
+            qn1 = cq[0, r]
+            svn1 = csv[0, r]
+        if wp.static(THIN):
+            q0n1 = q0g[0, r]
+            q1n1 = q1g[0, r]
         for k in range(n):
             idd = fget(IDD, k)
             s2 = L(0.0)
             if k > 0:
                 s2 = khl * idd
-            told = tget(th, k, r)
+            if wp.static(not PIPE):
+                if wp.static(SG):
+                    tn1 = tget(th, k, r)
+                    bn1 = bget(bv, k, r)
+                if wp.static(SLIM):
+                    xn1 = xg[k, r]
+                    qn1 = cq[k, r]
+                    svn1 = csv[k, r]
+                if wp.static(THIN):
+                    q0n1 = q0g[k, r]
+                    q1n1 = q1g[k, r]
+            told = S(0.0)
+            bk = S(0.0)
+            if wp.static(SG):
+                told = tn1
+                bk = bn1
+            else:
+                told = tget(th, k, r)
+                bk = bget(bv, k, r)
             xl = L(0.0)
             q0 = L(0.0)
             q1 = L(0.0)
             wxk = L(0.0)
             wyk = L(0.0)
             if wp.static(SLIM):
-                xl = L(xg[k, r])
-                qk = cq[k, r]                                       # link k's tangent at told (cached)
+                xl = L(xn1)
+                qk = qn1                                            # link k's tangent at told (cached)
                 cl = L(one - two * qk * qk)
-                svl = L(csv[k, r])
-                wl = L(c0 * told + bget(bv, k, r))
+                svl = L(svn1)
+                wl = L(c0 * told + bk)
                 wxk, wyk = link_weights(cl, svl, wl, c0l, onel)       # eliminate's wx, wy
             else:
                 xl = fget(XV, k)
                 wxk = fget(WX, k)
                 wyk = fget(WY, k)
             if wp.static(THIN):
-                q0 = L(q0g[k, r])
-                q1 = L(q1g[k, r])
+                q0 = L(q0n1)
+                q1 = L(q1n1)
             else:
                 q0 = fget(Q0, k)
                 q1 = fget(Q1, k)
+            if k + 1 < n and wp.static(PIPE):
+                if wp.static(SG):
+                    tn1 = tget(th, k + 1, r)
+                    bn1 = bget(bv, k + 1, r)
+                if wp.static(SLIM):
+                    xn1 = xg[k + 1, r]
+                    qn1 = cq[k + 1, r]
+                    svn1 = csv[k + 1, r]
+                if wp.static(THIN):
+                    q0n1 = q0g[k + 1, r]
+                    q1n1 = q1g[k + 1, r]
             el = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + xl + q0 * dlx + q1 * dly
             dvx = dvx + wxk * el
             dvy = dvy + wyk * el
@@ -353,7 +453,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             tn = told + e
             tset(th, k, r, tn)
             if wp.static(TC):
-                acc = fwd_link(tn, bget(bv, k, r), c0, acc, cq, csv, k, r)
+                acc = fwd_link(tn, bk, c0, acc, cq, csv, k, r)
             dmax = wp.max(dmax, wp.abs(e))
             tmax = wp.max(tmax, wp.abs(tn))
             dsum = dsum + e
@@ -408,13 +508,28 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             c0 = cder[s, 0] / T
             tx, u1s = targets(g0[0, r], b, T, u1x, s, tau, dsp, spd)
             sums = V4(u1s, zero, zero, zero)
+            hn = VH()                          # link i's history (PIPE: loaded during link i-1)
+            if wp.static(PIPE):
+                for j in range(wp.static(H)):
+                    if j < k:
+                        hn[j] = hist[(s - j) % H, 0, r]
             for i in range(n):
                 p = S(0.0)
                 q = S(0.0)
-                for j in range(k):
-                    slot = (s - j) % H
-                    p = p + cpred[s, j] * hist[slot, i, r]
-                    q = q + cder[s, j + 1] * hist[slot, i, r]
+                if wp.static(PIPE):
+                    for j in range(wp.static(H)):
+                        if j < k:
+                            p = p + cpred[s, j] * hn[j]
+                            q = q + cder[s, j + 1] * hn[j]
+                    if i + 1 < n:
+                        for j in range(wp.static(H)):
+                            if j < k:
+                                hn[j] = hist[(s - j) % H, i + 1, r]
+                else:
+                    for j in range(k):
+                        slot = (s - j) % H
+                        p = p + cpred[s, j] * hist[slot, i, r]
+                        q = q + cder[s, j + 1] * hist[slot, i, r]
                 tset(th, i, r, p)
                 bset(bvec, i, r, q / T)
                 if wp.static(TC):
