@@ -568,8 +568,17 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 status[r] = NEWTON
                 return
             slot = (s + 1) % H
+            tw = S(0.0)                        # link i's theta (PIPE: loaded during link i-1)
+            if wp.static(PIPE):
+                tw = tget(th, 0, r)
             for i in range(n):
-                hist[slot, i, r] = tget(th, i, r)
+                ti = tw
+                if wp.static(PIPE):
+                    if i + 1 < n:
+                        tw = tget(th, i + 1, r)
+                else:
+                    ti = tget(th, i, r)
+                hist[slot, i, r] = ti
             lam[slot, 0, r] = lx
             lam[slot, 1, r] = ly
 
