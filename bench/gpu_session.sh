@@ -99,6 +99,13 @@ for part in $PARTS; do
     pipeab) timeout ${TREEAB_LIMIT:-200} python3 bench/tree_ab.py .device/old . --device cuda \
               --solver chain-onchip-nr chain-onchip-leangt-s32 chain-onchip-slimgt-s32 --precision float64 \
               --runs 100000 --steps 200 --reps 2 --newton-test update carried --json "$OUT/pipe_ab.json" ;;
+    # the least of slimtiny and pipeab (a short device lease)
+    pipemin) python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --solver chain-fused \
+              chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --newton-test rate carried \
+              --json "$OUT/slim_tiny.json"
+          timeout ${TREEAB_LIMIT:-150} python3 bench/tree_ab.py .device/old . --device cuda --solver chain-onchip-nr \
+              chain-onchip-leangt-s32 --precision float64 --runs 100000 --steps 200 --reps 2 --newton-test carried \
+              --json "$OUT/pipe_ab.json" ;;
     # the least of part slim: N = 30, batch 1e5, rate test, fp64 and fp32
     slimmin) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --newton-test rate carried"
           $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt chain-onchip-slimgt-s32 chain-onchip-thingt \
