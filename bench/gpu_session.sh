@@ -98,7 +98,10 @@ for part in $PARTS; do
     # and one sincos per link, against the tree before (.device/old: git archive fcd2bf6 warp_filament)
     pipeab) timeout ${TREEAB_LIMIT:-200} python3 bench/tree_ab.py .device/old . --device cuda \
               --solver chain-onchip-nr chain-onchip-leangt-s32 chain-onchip-slimgt-s32 --precision float64 \
-              --runs 100000 --steps 200 --reps 2 --newton-test update carried --json "$OUT/pipe_ab.json" ;;
+              --runs 100000 --steps 200 --reps 2 --newton-test update carried --json "$OUT/pipe_ab.json"
+          # sincos: the full layout with float64 factors was bitwise the fused chain's (session 1)
+          python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-f64 \
+              chain-onchip-leangt-s32 --json "$OUT/pipe_check.json" ;;
     # the least of slimtiny and pipeab (a short device lease)
     pipemin) python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --solver chain-fused \
               chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --newton-test rate carried \

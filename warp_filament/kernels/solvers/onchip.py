@@ -152,7 +152,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     SLIM = layout in ONCHIP_SHARED_FACTORS  # wx, wy recomputed, x in global
     # software pipelining of the global loads (a link's loads are issued during the link before:
     # the compiler cannot move them there itself, since it must assume that a link's stores alias
-    # the next link's loads); costs ~25-35 registers, so not in the wide blocks of slim / thin
+    # the next link's loads); costs ~15-37 registers, so not in the wide blocks of slim / thin
     PIPE = not SLIM
     THIN = layout == "thin-global-t"        # q0, q1 in global too
     NF = ONCHIP_SHARED_FACTORS[layout] if SLIM else (ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS)
@@ -230,6 +230,31 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         cq[k, r] = q
         csv[k, r] = sv
         return V4(acc[0] - h * w * sv, acc[1] + h * w * (one - two * q * q), acc[2] + two * q * q, acc[3] + sv)
+
+    @wp.func(module=MOD)
+    def update_loads(th: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), xg: wp.array2d(dtype=S),
+                     cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), q0g: wp.array2d(dtype=S),
+                     q1g: wp.array2d(dtype=S), k: int, r: int):
+        """Link k's numbers that the update pass reads from global memory, zero where the layout
+        keeps them on chip: (theta, b, x, the cached half-angle sines q and sin theta, q0, q1)."""
+        t = S(0.0)
+        b = S(0.0)
+        x = S(0.0)
+        q = S(0.0)
+        sv = S(0.0)
+        q0 = S(0.0)
+        q1 = S(0.0)
+        if wp.static(SG):
+            t = th[k, r]
+            b = bv[k, r]
+        if wp.static(SLIM):
+            x = xg[k, r]
+            q = cq[k, r]
+            sv = csv[k, r]
+        if wp.static(THIN):
+            q0 = q0g[k, r]
+            q1 = q1g[k, r]
+        return t, b, x, q, sv, q0, q1
 
     @wp.func(module=MOD)
     def newton_onchip(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S, cm: VL4,
@@ -371,39 +396,14 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         dsum = S(0.0)           # NaN-propagating (wp.max drops a NaN operand)
         acc = V4(u1x, zero, zero, zero)
         # link k's global numbers (PIPE: loaded during link k-1)
-        tn1 = S(0.0)
-        bn1 = S(0.0)
-        xn1 = S(0.0)
-        qn1 = S(0.0)
-        svn1 = S(0.0)
-        q0n1 = S(0.0)
-        q1n1 = S(0.0)
-        if wp.static(SG):
-            tn1 = tget(th, 0, r)
-            bn1 = bget(bv, 0, r)
-        if wp.static(SLIM):
-            xn1 = xg[0, r]
-            qn1 = cq[0, r]
-            svn1 = csv[0, r]
-        if wp.static(THIN):
-            q0n1 = q0g[0, r]
-            q1n1 = q1g[0, r]
+        tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, 0, r)
         for k in range(n):
             idd = fget(IDD, k)
             s2 = L(0.0)
             if k > 0:
                 s2 = khl * idd
             if wp.static(not PIPE):
-                if wp.static(SG):
-                    tn1 = tget(th, k, r)
-                    bn1 = bget(bv, k, r)
-                if wp.static(SLIM):
-                    xn1 = xg[k, r]
-                    qn1 = cq[k, r]
-                    svn1 = csv[k, r]
-                if wp.static(THIN):
-                    q0n1 = q0g[k, r]
-                    q1n1 = q1g[k, r]
+                tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k, r)
             told = S(0.0)
             bk = S(0.0)
             if wp.static(SG):
@@ -435,16 +435,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 q0 = fget(Q0, k)
                 q1 = fget(Q1, k)
             if k + 1 < n and wp.static(PIPE):
-                if wp.static(SG):
-                    tn1 = tget(th, k + 1, r)
-                    bn1 = bget(bv, k + 1, r)
-                if wp.static(SLIM):
-                    xn1 = xg[k + 1, r]
-                    qn1 = cq[k + 1, r]
-                    svn1 = csv[k + 1, r]
-                if wp.static(THIN):
-                    q0n1 = q0g[k + 1, r]
-                    q1n1 = q1g[k + 1, r]
+                tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k + 1, r)
             el = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + xl + q0 * dlx + q1 * dly
             dvx = dvx + wxk * el
             dvy = dvy + wyk * el
