@@ -138,6 +138,36 @@ def test_newton_tally_acceptance_rules():
     assert out.numpy().tolist() == list(cols[6])
 
 
+def test_onchip_sincos_is_sin_and_cos():
+    """sincos_f64 / sincos_f32 (the on-chip kernels' one-reduction sine and cosine) return (sin x,
+    cos x), equal to Warp's sin and cos on the CPU device, over angles of several periods."""
+    import numpy as np
+    import warp as wp
+    from warp_filament.kernels.solvers.onchip import sincos_f32, sincos_f64
+
+    @wp.kernel
+    def both(x: wp.array(dtype=wp.float64), xf: wp.array(dtype=wp.float32), out: wp.array2d(dtype=wp.float64),
+             outf: wp.array2d(dtype=wp.float32)):
+        i = wp.tid()
+        sc = sincos_f64(x[i])
+        out[i, 0] = sc[0] - wp.sin(x[i])
+        out[i, 1] = sc[1] - wp.cos(x[i])
+        out[i, 2] = sc[0]
+        scf = sincos_f32(xf[i])
+        outf[i, 0] = scf[0] - wp.sin(xf[i])
+        outf[i, 1] = scf[1] - wp.cos(xf[i])
+
+    xs = np.linspace(-20.0, 20.0, 257)
+    x = wp.array(xs, dtype=wp.float64, device="cpu")
+    xf = wp.array(xs.astype(np.float32), dtype=wp.float32, device="cpu")
+    out = wp.zeros((len(xs), 3), dtype=wp.float64, device="cpu")
+    outf = wp.zeros((len(xs), 2), dtype=wp.float32, device="cpu")
+    wp.launch(both, dim=len(xs), device="cpu", inputs=[x, xf, out, outf])
+    o = out.numpy()
+    assert np.all(o[:, :2] == 0.0) and np.all(outf.numpy() == 0.0)
+    assert np.allclose(o[:, 2], np.sin(xs), rtol=0, atol=1e-15)     # the sine first, not the cosine
+
+
 def test_float32_solve_needs_the_onchip_kernel():
     """solve_precision = "float32" with the global kernel forced is refused with a clear message
     (automatic storage on the CPU device runs float64 and says so in info)."""
