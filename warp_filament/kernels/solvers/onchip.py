@@ -71,8 +71,9 @@ _SINCOS_SNIPPET = """
 
 @wp.func_native(_SINCOS_SNIPPET.replace("T", "double").replace("SINCOS", "sincos"))
 def sincos_f64(x: wp.float64) -> wp.vec2d:
-    """(sin x, cos x) from one argument reduction (CUDA ``sincos``: the same reduction and kernels
-    as ``sin`` and ``cos``, so the same values); on the CPU, Warp's sin and cos."""
+    """(sin x, cos x) from one argument reduction (CUDA ``sincos``; that its values are bitwise those
+    of ``sin`` and ``cos`` is checked on the GPU by bench/gpu_session.sh part pipeab); on the CPU,
+    Warp's sin and cos."""
     ...
 
 
@@ -230,6 +231,15 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         cq[k, r] = q
         csv[k, r] = sv
         return V4(acc[0] - h * w * sv, acc[1] + h * w * (one - two * q * q), acc[2] + two * q * q, acc[3] + sv)
+
+    @wp.func(module=MOD)
+    def history_of(hist: wp.array3d(dtype=S), s: int, k: int, i: int, r: int):
+        """Link i's theta at the k steps up to step s (ring slots s, s-1, ...), zero beyond k."""
+        hv = VH()
+        for j in range(wp.static(H)):
+            if j < k:
+                hv[j] = hist[(s - j) % H, i, r]
+        return hv
 
     @wp.func(module=MOD)
     def update_loads(th: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), xg: wp.array2d(dtype=S),
@@ -501,9 +511,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             sums = V4(u1s, zero, zero, zero)
             hn = VH()                          # link i's history (PIPE: loaded during link i-1)
             if wp.static(PIPE):
-                for j in range(wp.static(H)):
-                    if j < k:
-                        hn[j] = hist[(s - j) % H, 0, r]
+                hn = history_of(hist, s, k, 0, r)
             for i in range(n):
                 p = S(0.0)
                 q = S(0.0)
@@ -513,9 +521,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                             p = p + cpred[s, j] * hn[j]
                             q = q + cder[s, j + 1] * hn[j]
                     if i + 1 < n:
-                        for j in range(wp.static(H)):
-                            if j < k:
-                                hn[j] = hist[(s - j) % H, i + 1, r]
+                        hn = history_of(hist, s, k, i + 1, r)
                 else:
                     for j in range(k):
                         slot = (s - j) % H
