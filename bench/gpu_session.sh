@@ -88,27 +88,25 @@ for part in $PARTS; do
           $B --solver chain-onchip-thingt-s32 chain-onchip-thingt --block-dim 384 448 512 --json "$OUT/thin512.json"
           $B --solver chain-onchip-thingt --block-dim 384 448 512 --precision float32 --json "$OUT/thin512_fp32.json" ;;
     # the least of slimmin and thin512 (a short device lease)
+    slim1) python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --solver chain-fused \
+              chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --newton-test rate carried \
+              --json "$OUT/slim_tiny.json" ;;
     slimtiny) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000"
-          $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 \
-              --newton-test rate carried --json "$OUT/slim_tiny.json"
+          bash "$0" "$OUT" slim1
           $B --solver chain-onchip-thingt-s32 --block-dim 384 512 --newton-test carried --json "$OUT/thin_tiny.json"
           $B --solver chain-fused chain-onchip-slimgt chain-onchip-thingt --precision float32 --newton-test rate carried \
               --json "$OUT/slim_tiny_fp32.json" ;;
     # 2026-12-21: the on-chip kernels' global loads software-pipelined (PIPE: full and lean layouts)
     # and one sincos per link, against the tree before (.device/old: git archive fcd2bf6 warp_filament)
     pipeab) timeout ${TREEAB_LIMIT:-200} python3 bench/tree_ab.py .device/old . --device cuda \
-              --solver chain-onchip-nr chain-onchip-leangt-s32 chain-onchip-slimgt-s32 --precision float64 \
-              --runs 100000 --steps 200 --reps 2 --newton-test update carried --json "$OUT/pipe_ab.json"
+              --solver ${PIPE_SOLVERS:-chain-onchip-nr chain-onchip-leangt-s32 chain-onchip-slimgt-s32} --precision float64 \
+              --runs 100000 --steps 200 --reps 2 --newton-test ${PIPE_TESTS:-update carried} --json "$OUT/pipe_ab.json"
           # sincos: the full layout with float64 factors was bitwise the fused chain's (session 1)
           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-f64 \
               chain-onchip-leangt-s32 --json "$OUT/pipe_check.json" ;;
     # the least of slimtiny and pipeab (a short device lease)
-    pipemin) python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --solver chain-fused \
-              chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --newton-test rate carried \
-              --json "$OUT/slim_tiny.json"
-          timeout ${TREEAB_LIMIT:-150} python3 bench/tree_ab.py .device/old . --device cuda --solver chain-onchip-nr \
-              chain-onchip-leangt-s32 --precision float64 --runs 100000 --steps 200 --reps 2 --newton-test carried \
-              --json "$OUT/pipe_ab.json" ;;
+    pipemin) bash "$0" "$OUT" slim1
+          PIPE_SOLVERS="chain-onchip-nr chain-onchip-leangt-s32" PIPE_TESTS=carried TREEAB_LIMIT=150 bash "$0" "$OUT" pipeab ;;
     # the least of part slim: N = 30, batch 1e5, rate test, fp64 and fp32
     slimmin) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --newton-test rate carried"
           $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt chain-onchip-slimgt-s32 chain-onchip-thingt \

@@ -242,6 +242,17 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         return hv
 
     @wp.func(module=MOD)
+    def backward_loads(cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), k: int, r: int):
+        """Link k's numbers that the backward pass loads: the cached half-angle sines q and sin theta
+        (layouts "-t"; else zero) and b."""
+        q = S(0.0)
+        sv = S(0.0)
+        if wp.static(TC):
+            q = cq[k, r]
+            sv = csv[k, r]
+        return q, sv, bget(bv, k, r)
+
+    @wp.func(module=MOD)
     def update_loads(th: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), xg: wp.array2d(dtype=S),
                      cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), q0g: wp.array2d(dtype=S),
                      q1g: wp.array2d(dtype=S), k: int, r: int):
@@ -312,37 +323,26 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         gaml = L(gam)
         tk = tget(th, n - 1, r)
         tnext = S(0.0)
-        # PIPE: link k-1's cached sines and b are loaded during link k
+        # link k's cached sines and b (trig cache with PIPE: loaded during link k+1)
         qn = S(0.0)
         svn = S(0.0)
         bn = S(0.0)
         if wp.static(TC and PIPE):
-            qn = cq[n - 1, r]
-            svn = csv[n - 1, r]
-            bn = bget(bv, n - 1, r)
+            qn, svn, bn = backward_loads(cq, csv, bv, n - 1, r)
         for j in range(n):
             k = n - 1 - j
-            q = S(0.0)
-            sv = S(0.0)
-            bk = S(0.0)
-            if wp.static(TC and PIPE):
-                q = qn
-                sv = svn
-                bk = bn
-            elif wp.static(TC):
-                q = cq[k, r]
-                sv = csv[k, r]
-                bk = bget(bv, k, r)
-            else:
+            if wp.static(not (TC and PIPE)):
+                qn, svn, bn = backward_loads(cq, csv, bv, k, r)
+            q = qn
+            sv = svn
+            bk = bn
+            if wp.static(not TC):
                 q, sv = half_sines(tk)
-                bk = bget(bv, k, r)
             tprev = S(0.0)
             if k > 0:
                 tprev = tget(th, k - 1, r)
                 if wp.static(TC and PIPE):
-                    qn = cq[k - 1, r]
-                    svn = csv[k - 1, r]
-                    bn = bget(bv, k - 1, r)
+                    qn, svn, bn = backward_loads(cq, csv, bv, k - 1, r)
             c, w, vx, vy, vt, vn, fx, fy, xk = fused_link(k, tk, tprev, tnext, bk, q, sv, c0, vx, vy,
                                                           qx, qy, cc, gam)
             kl, ku = coupling(k, khl)
