@@ -87,10 +87,11 @@ for part in $PARTS; do
     thin512) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --newton-test rate carried"
           $B --solver chain-onchip-thingt-s32 chain-onchip-thingt --block-dim 384 448 512 --json "$OUT/thin512.json"
           $B --solver chain-onchip-thingt --block-dim 384 448 512 --precision float32 --json "$OUT/thin512_fp32.json" ;;
-    # the least of slimmin and thin512 (a short device lease)
+    # the bench line of slimtiny alone: fused chain against three fp32-solve layouts, rate and carried tests
     slim1) python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --solver chain-fused \
               chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --newton-test rate carried \
               --json "$OUT/slim_tiny.json" ;;
+    # the least of slimmin and thin512 (a short device lease)
     slimtiny) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000"
           bash "$0" "$OUT" slim1
           $B --solver chain-onchip-thingt-s32 --block-dim 384 512 --newton-test carried --json "$OUT/thin_tiny.json"
