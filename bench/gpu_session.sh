@@ -105,6 +105,39 @@ for part in $PARTS; do
           # sincos: the full layout with float64 factors was bitwise the fused chain's (session 1)
           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-f64 \
               chain-onchip-leangt-s32 --json "$OUT/pipe_check.json" ;;
+    # the global loads pipelined in slim / thin too, in float32 only (.device/head: git archive of the
+    # tree before, where PIPE was off in slim / thin)
+    pipe32) timeout ${TREEAB_LIMIT:-200} python3 bench/tree_ab.py .device/head . --device cuda \
+              --solver chain-onchip-slimgt chain-onchip-thingt --precision float32 \
+              --runs 100000 --steps 200 --reps 2 --newton-test carried rate --json "$OUT/pipe32_ab.json" ;;
+    # the side-by-side table of issue 12 with the pipelined kernels: N = 10..200 at batch 1e5 and
+    # batches 1e4 / 1e6 at N = 30, fp64 and fp32, the carried test (session 5's tables: update / rate)
+    final12) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried"
+          S64="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt-s32"
+          S32="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt"
+          $B --solver $S64 --n 30 10 100 200 --runs 100000 --json "$OUT/final_n_fp64.json"
+          $B --solver $S64 --runs 10000 1000000 --json "$OUT/final_batch_fp64.json"
+          $B --solver $S32 --n 30 10 100 200 --runs 100000 --precision float32 --json "$OUT/final_n_fp32.json"
+          $B --solver $S32 --runs 10000 1000000 --precision float32 --json "$OUT/final_batch_fp32.json"
+          # slim / thin pipelined in fp64 too: blocks of 256 (register cap 255) against their own (384, 448)
+          $B --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --runs 100000 --block-dim 256 0 \
+              --json "$OUT/final_block256.json" ;;
+    # throughput against warps per SM: 32-run blocks, 132 x w of them (w per SM), N = 30, carried test;
+    # lean-global-t (float32 solve) holds at most 7 such blocks per SM, slim-global-t fp32 12
+    warpscale) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --block-dim 32 --newton-test carried"
+          $B --solver chain-onchip-leangt-s32 --runs $(for w in 1 2 3 4 5 6 7 8; do echo $((4224 * w)); done) \
+              --json "$OUT/warpscale_fp64.json"
+          $B --solver chain-onchip-slimgt --precision float32 \
+              --runs $(for w in 1 2 3 4 6 8 10 12 14; do echo $((4224 * w)); done) --json "$OUT/warpscale_fp32.json" ;;
+    # warp stall reasons (per issued instruction) of the fastest N = 30 kernels, carried test
+    stallncu) NCU_FILE=ncu_stall.csv \
+              NCU_EXTRA="--section WarpStateStats --section InstructionStats --print-details all" \
+              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --solvers chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32" \
+              bash bench/onchip_session.sh "$OUT" ncu
+          NCU_FILE=ncu_stall_fp32.csv \
+              NCU_EXTRA="--section WarpStateStats --section InstructionStats --print-details all" \
+              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --precision float32 --solvers chain-fused chain-onchip-slimgt" \
+              bash bench/onchip_session.sh "$OUT" ncu ;;
     # the least of slimtiny and pipeab (a short device lease)
     pipemin) bash "$0" "$OUT" slim1
           PIPE_SOLVERS="chain-onchip-nr chain-onchip-leangt-s32" PIPE_TESTS=carried TREEAB_LIMIT=150 bash "$0" "$OUT" pipeab ;;

@@ -25,6 +25,7 @@ def main(argv=None):
     p.add_argument("--steps", type=int, default=100)
     p.add_argument("--precision", default="float64")
     p.add_argument("--solvers", nargs="+", default=["chain-fused", "chain-onchip"])
+    p.add_argument("--newton-test", default="update", help="the Newton acceptance test (validate.NEWTON_TESTS)")
     a = p.parse_args(argv)
     wp.config.quiet = True
     wp.init()
@@ -34,7 +35,7 @@ def main(argv=None):
     th = th0 + np.random.default_rng(1).normal(0.0, 1e-6, (a.runs, a.n))
     x1 = np.repeat(x10, a.runs, axis=0)
     kw = dict(steps=a.steps, growth_m=2, first_step=0.5 / a.steps, n_times=2, device=dev, precision=a.precision,
-              chunk_steps=a.steps)
+              chunk_steps=a.steps, newton_test=a.newton_test)
     for s in a.solvers:
         simulate(th[:64], x1[:64], 10.0, 0.0, 0.0, 0.5, 0.02, **kw, **SOLVER_KW[s])      # load the modules
         if cuda is not None:

@@ -5,6 +5,7 @@ import pytest
 
 from conftest import noise_state
 import warp_filament.kernels as K
+from warp_filament.benchmark import buckled
 from warp_filament.engine import simulate
 
 
@@ -76,6 +77,19 @@ def test_onchip_large_n_and_fallback():
         assert np.all(f.status == 0) and np.all(o.status == 0)
         assert o.info["storage"] == ("shared" if n == 90 else "global")
         assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-9
+
+
+@pytest.mark.parametrize("layout", ["full", "lean-global-t", "slim-global-t", "thin-global-t"])
+def test_onchip_float32_matches_the_float32_chain(layout):
+    """In float32 (the state and the solve) every on-chip layout, with its global loads pipelined
+    (``PIPE``: also slim and thin here), follows the global fused chain from a buckled state to
+    fp32 round-off (measured 9.5e-7 L; a load of the wrong link moves it by O(1))."""
+    th, x1 = buckled(3, 12, "cpu", "float64", "chain")
+    kw = dict(steps=300, growth_m=8, n_times=11, device="cpu", precision="float32")
+    f = simulate(th, x1, 10.0, 0.3, 5.0, 0.5, 0.09, fused=True, storage="global", **kw)
+    o = simulate(th, x1, 10.0, 0.3, 5.0, 0.5, 0.09, storage="shared", onchip_layout=layout, **kw)
+    assert o.info["storage"] == "shared" and np.all(f.status == 0) and np.all(o.status == 0)
+    assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-5
 
 
 def test_acceptance_tests_save_iterations_not_accuracy():

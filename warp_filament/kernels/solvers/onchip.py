@@ -153,8 +153,10 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     SLIM = layout in ONCHIP_SHARED_FACTORS  # wx, wy recomputed, x in global
     # software pipelining of the global loads (a link's loads are issued during the link before:
     # the compiler cannot move them there itself, since it must assume that a link's stores alias
-    # the next link's loads); costs ~15-37 registers, so not in the wide blocks of slim / thin
-    PIPE = not SLIM
+    # the next link's loads): 1.3-1.5x on an H100 (docs/performance.md, session 13), for ~15-37
+    # registers, so in the wide blocks (> 256) of slim / thin only in float32 (fp64 state: spills
+    # past their 168 / 128 register caps)
+    PIPE = not SLIM or precision == "float32" or B <= 256
     THIN = layout == "thin-global-t"        # q0, q1 in global too
     NF = ONCHIP_SHARED_FACTORS[layout] if SLIM else (ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS)
     NS = 0 if SG else ONCHIP_STATE * n      # S-section slots: theta, b
