@@ -7,7 +7,7 @@
 #   session 3: bash bench/aot_cache.sh 90 "fig6both treeab onchip6 lean thr3d fig6_3d"
 #   session 10: bash bench/aot_cache.sh 90 "slimtiny slimfig6 fig6fast"
 #   2026-12-21 (pm): bash bench/aot_cache.sh 90 "pipeab slimtiny slimfig6 fig6fast"
-#   2026-12-21 (eve): bash bench/aot_cache.sh 90 "pipe32 final12 stallncu fig6both slimtiny", then "warpscale"
+#   2026-12-21 (eve): bash bench/aot_cache.sh 90 "pipe32 final12 stallncu fig6both slimtiny", then "warpscale", "unrollab", "final12min"
 #   session 5: bash bench/aot_cache.sh 90 "s32 lean32n treeab2 fig6both treeab onchip6 lean thr3d fig6_3d"
 set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
@@ -56,6 +56,9 @@ for part in $PARTS; do
     slimtiny) b --solver chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32
           b --solver chain-onchip-thingt-s32 --block-dim 384 512
           b --solver chain-fused chain-onchip-slimgt chain-onchip-thingt --precision float32 ;;
+    unrollab) T="python3 bench/tree_ab.py ${UNROLL_A:-.device/head2} ${UNROLL_B:-.} --device cpu --runs 8 --steps 20 --reps 1 --newton-test carried"
+          $T --solver chain-onchip-nr chain-onchip-leangt-s32 chain-onchip-slimgt-s32 --precision float64 > /dev/null
+          $T --solver chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt --precision float32 > /dev/null ;;
     pipe32) [ -d .device/head ] && python3 bench/tree_ab.py .device/head . --device cpu --solver chain-onchip-slimgt \
               chain-onchip-thingt --precision float32 --runs 8 --steps 20 --reps 1 --newton-test carried rate > /dev/null ;;
     final12) S64="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt-s32"
@@ -65,6 +68,10 @@ for part in $PARTS; do
           b --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --block-dim 256 0 --newton-test carried ;;
     warpscale) b --solver chain-onchip-leangt-s32 --block-dim 32 --newton-test carried
           b --solver chain-onchip-slimgt --block-dim 32 --newton-test carried --precision float32 ;;
+    final12min) b --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt-s32 \
+              --newton-test carried
+          b --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt \
+              --newton-test carried --precision float32 ;;
     stallncu) python3 bench/onchip_ncu.py --device cpu --runs 8 --steps 4 --newton-test carried \
               --solvers chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32 > /dev/null
           python3 bench/onchip_ncu.py --device cpu --runs 8 --steps 4 --newton-test carried --precision float32 \

@@ -129,6 +129,12 @@ for part in $PARTS; do
               --json "$OUT/warpscale_fp64.json"
           $B --solver chain-onchip-slimgt --precision float32 \
               --runs $(for w in 1 2 3 4 6 8 10 12 14; do echo $((4224 * w)); done) --json "$OUT/warpscale_fp32.json" ;;
+    # the N = 30 columns of final12 alone (batch 1e5 and 1e6)
+    final12min) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000 1000000"
+          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt-s32 \
+              --json "$OUT/final_n30_fp64.json"
+          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt \
+              --precision float32 --json "$OUT/final_n30_fp32.json" ;;
     # warp stall reasons (per issued instruction) of the fastest N = 30 kernels, carried test
     stallncu) NCU_FILE=ncu_stall.csv \
               NCU_EXTRA="--section WarpStateStats --section InstructionStats --print-details all" \
@@ -138,6 +144,13 @@ for part in $PARTS; do
               NCU_EXTRA="--section WarpStateStats --section InstructionStats --print-details all" \
               NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --precision float32 --solvers chain-fused chain-onchip-slimgt" \
               bash bench/onchip_session.sh "$OUT" ncu ;;
+    # two links per iteration of the backward and update passes (UNROLL), against the tree before
+    # (.device/head2: git archive 5f063e5 warp_filament)
+    unrollab) T="python3 bench/tree_ab.py ${UNROLL_A:-.device/head2} ${UNROLL_B:-.} --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-nr chain-onchip-leangt-s32 chain-onchip-slimgt-s32 \
+              --precision float64 --json "$OUT/unroll_ab_fp64.json"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt \
+              --precision float32 --json "$OUT/unroll_ab_fp32.json" ;;
     # the least of slimtiny and pipeab (a short device lease)
     pipemin) bash "$0" "$OUT" slim1
           PIPE_SOLVERS="chain-onchip-nr chain-onchip-leangt-s32" PIPE_TESTS=carried TREEAB_LIMIT=150 bash "$0" "$OUT" pipeab ;;

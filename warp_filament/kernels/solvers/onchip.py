@@ -158,6 +158,9 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     # past their 168 / 128 register caps)
     PIPE = not SLIM or precision == "float32" or B <= 256
     THIN = layout == "thin-global-t"        # q0, q1 in global too
+    # the backward and update passes take two links per loop iteration where n is even (unrolled by
+    # Warp's codegen), so that the compiler may overlap one link's latency with the other's work
+    UNROLL = 2 if n % 2 == 0 else 1
     NF = ONCHIP_SHARED_FACTORS[layout] if SLIM else (ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS)
     NS = 0 if SG else ONCHIP_STATE * n      # S-section slots: theta, b
     BOFF = NS * B * (8 if precision == "float64" else 4)     # F section's byte offset (CUDA)
@@ -331,65 +334,68 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         bn = S(0.0)
         if wp.static(TC and PIPE):
             qn, svn, bn = backward_loads(cq, csv, bv, n - 1, r)
-        for j in range(n):
-            k = n - 1 - j
-            if wp.static(not (TC and PIPE)):
-                qn, svn, bn = backward_loads(cq, csv, bv, k, r)
-            q = qn
-            sv = svn
-            bk = bn
-            if wp.static(not TC):
-                q, sv = half_sines(tk)
-            tprev = S(0.0)
-            if k > 0:
-                tprev = tget(th, k - 1, r)
-                if wp.static(TC and PIPE):
-                    qn, svn, bn = backward_loads(cq, csv, bv, k - 1, r)
-            c, w, vx, vy, vt, vn, fx, fy, xk = fused_link(k, tk, tprev, tnext, bk, q, sv, c0, vx, vy,
-                                                          qx, qy, cc, gam)
-            kl, ku = coupling(k, khl)
-            cl = L(c)
-            svl = L(sv)
-            if refactor or wp.static(LEAN):
-                st = eliminate(st, k, cl, svl, L(w), L(vt), L(vn), L(qx), L(qy), c0l, onel, khl, ccl, gaml, gf)
-                fset(IDD, k, st.idd)
-                fset(S0, k, st.s0)
-                fset(S1, k, st.s1)
-                if wp.static(THIN):
-                    q0g[k, r] = S(st.q0)
-                    q1g[k, r] = S(st.q1)
+        j0 = int(0)                            # UNROLL links per iteration (a dynamic loop)
+        while j0 < n:
+            for u in range(UNROLL):
+                k = n - 1 - (j0 + u)
+                if wp.static(not (TC and PIPE)):
+                    qn, svn, bn = backward_loads(cq, csv, bv, k, r)
+                q = qn
+                sv = svn
+                bk = bn
+                if wp.static(not TC):
+                    q, sv = half_sines(tk)
+                tprev = S(0.0)
+                if k > 0:
+                    tprev = tget(th, k - 1, r)
+                    if wp.static(TC and PIPE):
+                        qn, svn, bn = backward_loads(cq, csv, bv, k - 1, r)
+                c, w, vx, vy, vt, vn, fx, fy, xk = fused_link(k, tk, tprev, tnext, bk, q, sv, c0, vx, vy,
+                                                              qx, qy, cc, gam)
+                kl, ku = coupling(k, khl)
+                cl = L(c)
+                svl = L(sv)
+                if refactor or wp.static(LEAN):
+                    st = eliminate(st, k, cl, svl, L(w), L(vt), L(vn), L(qx), L(qy), c0l, onel, khl, ccl, gaml, gf)
+                    fset(IDD, k, st.idd)
+                    fset(S0, k, st.s0)
+                    fset(S1, k, st.s1)
+                    if wp.static(THIN):
+                        q0g[k, r] = S(st.q0)
+                        q1g[k, r] = S(st.q1)
+                    else:
+                        fset(Q0, k, st.q0)
+                        fset(Q1, k, st.q1)
+                    if wp.static(not SLIM):
+                        fset(WX, k, st.wx)
+                        fset(WY, k, st.wy)
+                    if wp.static(not LEAN):
+                        fset(UX, k, st.ux)
+                        fset(UY, k, st.uy)
+                        fset(GVX, k, st.gvx)
+                        fset(GVY, k, st.gvy)
+                        fset(HNX, k, -hl * svl)
+                        fset(HNY, k, hl * cl)
+                    ps = (L(xk) - ku * ps - hl * svl * phx + hl * cl * phy) * st.idd
+                    phx = phx + st.ux * ps
+                    phy = phy + st.uy * ps
+                    gx = gx + st.gvx * ps
+                    gy = gy + st.gvy * ps
                 else:
-                    fset(Q0, k, st.q0)
-                    fset(Q1, k, st.q1)
-                if wp.static(not SLIM):
-                    fset(WX, k, st.wx)
-                    fset(WY, k, st.wy)
-                if wp.static(not LEAN):
-                    fset(UX, k, st.ux)
-                    fset(UY, k, st.uy)
-                    fset(GVX, k, st.gvx)
-                    fset(GVY, k, st.gvy)
-                    fset(HNX, k, -hl * svl)
-                    fset(HNY, k, hl * cl)
-                ps = (L(xk) - ku * ps - hl * svl * phx + hl * cl * phy) * st.idd
-                phx = phx + st.ux * ps
-                phy = phy + st.uy * ps
-                gx = gx + st.gvx * ps
-                gy = gy + st.gvy * ps
-            else:
-                ps = (L(xk) - ku * ps + fget(HNX, k) * phx + fget(HNY, k) * phy) * fget(IDD, k)
-                phx = phx + fget(UX, k) * ps
-                phy = phy + fget(UY, k) * ps
-                gx = gx + fget(GVX, k) * ps
-                gy = gy + fget(GVY, k) * ps
-            if wp.static(SLIM):
-                xg[k, r] = S(ps)
-            else:
-                fset(XV, k, ps)
-            qx = qx + fx
-            qy = qy + fy
-            tnext = tk
-            tk = tprev
+                    ps = (L(xk) - ku * ps + fget(HNX, k) * phx + fget(HNY, k) * phy) * fget(IDD, k)
+                    phx = phx + fget(UX, k) * ps
+                    phy = phy + fget(UY, k) * ps
+                    gx = gx + fget(GVX, k) * ps
+                    gy = gy + fget(GVY, k) * ps
+                if wp.static(SLIM):
+                    xg[k, r] = S(ps)
+                else:
+                    fset(XV, k, ps)
+                qx = qx + fx
+                qy = qy + fy
+                tnext = tk
+                tk = tprev
+            j0 = j0 + UNROLL
         ok = bool(True)
         cmat = cm
         if refactor or wp.static(LEAN):
@@ -409,57 +415,61 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         acc = V4(u1x, zero, zero, zero)
         # link k's global numbers (PIPE: loaded during link k-1)
         tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, 0, r)
-        for k in range(n):
-            idd = fget(IDD, k)
-            s2 = L(0.0)
-            if k > 0:
-                s2 = khl * idd
-            if wp.static(not PIPE):
-                tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k, r)
-            told = S(0.0)
-            bk = S(0.0)
-            if wp.static(SG):
-                told = tn1
-                bk = bn1
-            else:
-                told = tget(th, k, r)
-                bk = bget(bv, k, r)
-            xl = L(0.0)
-            q0 = L(0.0)
-            q1 = L(0.0)
-            wxk = L(0.0)
-            wyk = L(0.0)
-            if wp.static(SLIM):
-                xl = L(xn1)
-                qk = qn1                                            # link k's tangent at told (cached)
-                cl = L(one - two * qk * qk)
-                svl = L(svn1)
-                wl = L(c0 * told + bk)
-                wxk, wyk = link_weights(cl, svl, wl, c0l, onel)       # eliminate's wx, wy
-            else:
-                xl = fget(XV, k)
-                wxk = fget(WX, k)
-                wyk = fget(WY, k)
-            if wp.static(THIN):
-                q0 = L(q0n1)
-                q1 = L(q1n1)
-            else:
-                q0 = fget(Q0, k)
-                q1 = fget(Q1, k)
-            if k + 1 < n and wp.static(PIPE):
-                tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k + 1, r)
-            el = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + xl + q0 * dlx + q1 * dly
-            dvx = dvx + wxk * el
-            dvy = dvy + wyk * el
-            ep = el
-            e = S(el)
-            tn = told + e
-            tset(th, k, r, tn)
-            if wp.static(TC):
-                acc = fwd_link(tn, bk, c0, acc, cq, csv, k, r)
-            dmax = wp.max(dmax, wp.abs(e))
-            tmax = wp.max(tmax, wp.abs(tn))
-            dsum = dsum + e
+        k0 = int(0)                            # UNROLL links per iteration (a dynamic loop)
+        while k0 < n:
+            for u in range(UNROLL):
+                k = k0 + u
+                idd = fget(IDD, k)
+                s2 = L(0.0)
+                if k > 0:
+                    s2 = khl * idd
+                if wp.static(not PIPE):
+                    tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k, r)
+                told = S(0.0)
+                bk = S(0.0)
+                if wp.static(SG):
+                    told = tn1
+                    bk = bn1
+                else:
+                    told = tget(th, k, r)
+                    bk = bget(bv, k, r)
+                xl = L(0.0)
+                q0 = L(0.0)
+                q1 = L(0.0)
+                wxk = L(0.0)
+                wyk = L(0.0)
+                if wp.static(SLIM):
+                    xl = L(xn1)
+                    qk = qn1                                            # link k's tangent at told (cached)
+                    cl = L(one - two * qk * qk)
+                    svl = L(svn1)
+                    wl = L(c0 * told + bk)
+                    wxk, wyk = link_weights(cl, svl, wl, c0l, onel)       # eliminate's wx, wy
+                else:
+                    xl = fget(XV, k)
+                    wxk = fget(WX, k)
+                    wyk = fget(WY, k)
+                if wp.static(THIN):
+                    q0 = L(q0n1)
+                    q1 = L(q1n1)
+                else:
+                    q0 = fget(Q0, k)
+                    q1 = fget(Q1, k)
+                if k + 1 < n and wp.static(PIPE):
+                    tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k + 1, r)
+                el = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + xl + q0 * dlx + q1 * dly
+                dvx = dvx + wxk * el
+                dvy = dvy + wyk * el
+                ep = el
+                e = S(el)
+                tn = told + e
+                tset(th, k, r, tn)
+                if wp.static(TC):
+                    acc = fwd_link(tn, bk, c0, acc, cq, csv, k, r)
+                dmax = wp.max(dmax, wp.abs(e))
+                tmax = wp.max(tmax, wp.abs(tn))
+                dsum = dsum + e
+            k0 = k0 + UNROLL
         dlxs = S(dlx)
         dlys = S(dly)
         return dmax, tmax, dsum + dlxs + dlys, V2(lx + dlxs, ly + dlys), ok, cmat, acc
