@@ -7,7 +7,7 @@
 #   session 3: bash bench/aot_cache.sh 90 "fig6both treeab onchip6 lean thr3d fig6_3d"
 #   session 10: bash bench/aot_cache.sh 90 "slimtiny slimfig6 fig6fast"
 #   2026-12-21 (pm): bash bench/aot_cache.sh 90 "pipeab slimtiny slimfig6 fig6fast"
-#   2026-12-21 (eve): bash bench/aot_cache.sh 90 "pipe32 final12 stallncu fig6both slimtiny", then "warpscale", "unrollab", "final12min"
+#   2026-12-21 (eve): bash bench/aot_cache.sh 90 "pipe32 final12 stallncu fig6both slimtiny", then "warpscale", "unrollab", "final12min", "mid"
 #   session 5: bash bench/aot_cache.sh 90 "s32 lean32n treeab2 fig6both treeab onchip6 lean thr3d fig6_3d"
 set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
@@ -72,6 +72,11 @@ for part in $PARTS; do
               --newton-test carried
           b --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt \
               --newton-test carried --precision float32 ;;
+    mid)  b --solver chain-fused chain-onchip-leangt-s32 chain-onchip-midgt-s32 chain-onchip-leangt chain-onchip-midgt \
+              --newton-test carried
+          b --solver chain-fused chain-onchip-slimgt chain-onchip-midgt --newton-test carried --precision float32
+          python3 bench/onchip_check.py --device cpu --runs 8 --n 30 --steps 20 --solvers chain-onchip-midgt \
+              chain-onchip-midgt-s32 > /dev/null ;;
     stallncu) python3 bench/onchip_ncu.py --device cpu --runs 8 --steps 4 --newton-test carried \
               --solvers chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32 > /dev/null
           python3 bench/onchip_ncu.py --device cpu --runs 8 --steps 4 --newton-test carried --precision float32 \

@@ -135,6 +135,14 @@ for part in $PARTS; do
               --json "$OUT/final_n30_fp64.json"
           $B --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt \
               --precision float32 --json "$OUT/final_n30_fp32.json" ;;
+    # mid-global-t (6 numbers per link on chip: x kept, wx, wy recomputed; blocks of 256 at N = 30)
+    # beside lean-global-t and slim-global-t, N = 30, batch 1e5 and 1e6, carried test
+    mid) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000 1000000"
+          $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-midgt-s32 chain-onchip-leangt chain-onchip-midgt \
+              --json "$OUT/mid_fp64.json"
+          $B --solver chain-fused chain-onchip-slimgt chain-onchip-midgt --precision float32 --json "$OUT/mid_fp32.json"
+          python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-midgt chain-onchip-midgt-s32 \
+              --json "$OUT/mid_check.json" ;;
     # warp stall reasons (per issued instruction) of the fastest N = 30 kernels, carried test
     stallncu) NCU_FILE=ncu_stall.csv \
               NCU_EXTRA="--section WarpStateStats --section InstructionStats --print-details all" \

@@ -33,8 +33,9 @@ def test_onchip_matches_chain_and_dense(reuse, clamp, protocol):
     lean layouts (float32 factors, refactored every iteration; theta and b on chip or global) give
     the node positions of the chain (separate passes) and of the dense LU to 1e-9 L, with
     simplified and with full Newton, with and without the clamp and a drive protocol.  So do the
-    full, lean-global-t, slim-global-t and thin-global-t layouts with the Newton step's linear algebra
-    in float32 after the singular start (``solve_precision``: residual and theta in float64), and
+    full, lean-global-t, mid-global-t, slim-global-t and thin-global-t layouts with the Newton step's
+    linear algebra in float32 after the singular start (``solve_precision``: residual and theta in
+    float64), and
     thin-global-t in float64 (wx, wy recomputed in the update pass, x, q0, q1 in global memory)."""
     n = 3
     th, x1, bu, a, c = batch(n)
@@ -49,9 +50,10 @@ def test_onchip_matches_chain_and_dense(reuse, clamp, protocol):
     lean = [simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", onchip_layout=lay, **kw)
             for lay in ("lean", "lean-global")]
     lean += [simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", onchip_layout=lay, solve_precision="float32",
-                      reuse_first=False, **kw) for lay in ("full", "lean-global-t", "slim-global-t", "thin-global-t")]
+                      reuse_first=False, **kw) for lay in ("full", "lean-global-t", "mid-global-t", "slim-global-t",
+                                                           "thin-global-t")]
     lean += [simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", onchip_layout="thin-global-t", **kw)]
-    assert [r.info.get("solve_precision_after") for r in lean] == [None, None] + ["float32"] * 4 + [None]
+    assert [r.info.get("solve_precision_after") for r in lean] == [None, None] + ["float32"] * 5 + [None]
     for r in (d, k, o32, o64, *lean):
         assert np.all(r.status == 0), r.status
     assert o32.info["storage"] == o64.info["storage"] == "shared" and k.info["storage"] == "global"
@@ -79,7 +81,7 @@ def test_onchip_large_n_and_fallback():
         assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-9
 
 
-@pytest.mark.parametrize("layout", ["full", "lean-global-t", "slim-global-t", "thin-global-t"])
+@pytest.mark.parametrize("layout", ["full", "lean-global-t", "mid-global-t", "slim-global-t", "thin-global-t"])
 def test_onchip_float32_matches_the_float32_chain(layout):
     """In float32 (the state and the solve) every on-chip layout, with its global loads pipelined
     (``PIPE``: also slim and thin here), follows the global fused chain from a buckled state to

@@ -23,8 +23,9 @@ runs per block), chain-onchip-leang (the same with theta and the BDF part in glo
 chain-onchip-leant / chain-onchip-leangt (lean / leang with the update pass's half-angle sines kept
 for the next backward pass: one trig pair per link and iteration, two passes), chain-onchip-s32 /
 chain-onchip-leangt-s32 (chain-onchip-nr / -leangt with the Newton step's linear algebra in float32
-after the first 0.02 of rescaled time: ``solve_precision``), chain-onchip-slimgt / -thingt (and -s32):
-lean-global-t with 5 / 3 numbers per link on chip (``kernels.onchip_bytes``), blocks up to 448, dense.  On-chip solvers use
+after the first 0.02 of rescaled time: ``solve_precision``), chain-onchip-midgt / -slimgt / -thingt (and
+-s32): lean-global-t with 6 / 5 / 3 numbers per link on chip (``kernels.onchip_bytes``; slim and thin:
+blocks up to 448), dense.  On-chip solvers use
 their own block size unless --block-dim is given.
 """
 from __future__ import annotations
@@ -54,6 +55,8 @@ SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=Fals
              "chain-onchip-leant": dict(storage="shared", onchip_layout="lean-t"),
              "chain-onchip-s32": dict(storage="shared", reuse_first=False, solve_precision="float32"),
              "chain-onchip-leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32"),
+             "chain-onchip-midgt": dict(storage="shared", onchip_layout="mid-global-t"),
+             "chain-onchip-midgt-s32": dict(storage="shared", onchip_layout="mid-global-t", solve_precision="float32"),
              "chain-onchip-slimgt": dict(storage="shared", onchip_layout="slim-global-t"),
              "chain-onchip-slimgt-s32": dict(storage="shared", onchip_layout="slim-global-t", solve_precision="float32"),
              "chain-onchip-thingt": dict(storage="shared", onchip_layout="thin-global-t"),

@@ -47,7 +47,8 @@ NEWTON_TESTS = ("update", "rate", "carried")   # Newton acceptance: last correct
                                                # (from the 2nd iteration; carried: from the 1st, the last step's rate)
 SOLVE_PRECISIONS = ("float64", "float32")      # float32: on-chip linear algebra under a float64 residual
 # what the on-chip kernel keeps per link (kernels/solvers/onchip.py: onchip_bytes)
-ONCHIP_LAYOUTS = ("full", "lean", "lean-global", "lean-t", "lean-global-t", "slim-global-t", "thin-global-t")
+ONCHIP_LAYOUTS = ("full", "lean", "lean-global", "lean-t", "lean-global-t", "mid-global-t", "slim-global-t",
+                  "thin-global-t")
 ENDS = ("driven", "free")
 KEEP = ("all", "final")          # output.keep: every record, or the last one only (classes from all)
 

@@ -84,11 +84,13 @@ def sincos_f32(x: wp.float32) -> wp.vec2f:
 
 
 ONCHIP_LEAN_FACTORS = 8               # lean: idd, s0, s1, q0, q1, wx, wy, x (every iteration refactors)
-# slim / thin (with theta, b and the trig cache in global memory): wx, wy recomputed in the update
-# pass from the cached half-angle sines, x (thin: and q0, q1) in global scratch arrays; on chip
-# only idd, s0, s1, q0, q1 (slim) or idd, s0, s1 (thin).  Their blocks may exceed 256 runs, with
-# __launch_bounds__ (block, 1) so that the compiler keeps the registers within one block per SM.
-ONCHIP_SHARED_FACTORS = {"slim-global-t": 5, "thin-global-t": 3}
+# mid / slim / thin (with theta, b and the trig cache in global memory): wx, wy recomputed in the
+# update pass from the cached half-angle sines; on chip idd, s0, s1, q0, q1, x (mid), idd, s0, s1,
+# q0, q1 (slim: x in a global scratch array) or idd, s0, s1 (thin: x, q0, q1 in global).  Slim and
+# thin blocks may exceed 256 runs (ONCHIP_WIDE), with __launch_bounds__ (block, 1) so that the
+# compiler keeps the registers within one block per SM.
+ONCHIP_SHARED_FACTORS = {"mid-global-t": 6, "slim-global-t": 5, "thin-global-t": 3}
+ONCHIP_WIDE = ("slim-global-t", "thin-global-t")
 ONCHIP_WIDE_BLOCKS = (448, 416, 384, 352, 320, 288)
 
 
@@ -100,7 +102,8 @@ def onchip_bytes(n: int, precision: str = "float64", factor_precision: str | Non
     in global memory); "-t": the half-angle sines of the update pass are kept (global arrays) for
     the next iteration's backward pass, whose tip velocity and constraint sums the update pass
     accumulates (one sine/cosine pair per link and iteration instead of two, two passes instead of
-    three; the same arithmetic)."""
+    three; the same arithmetic); "mid-global-t" / "slim-global-t" / "thin-global-t": lean-global-t
+    with 6 / 5 / 3 numbers per link (ONCHIP_SHARED_FACTORS)."""
     ws = 8 if precision == "float64" else 4
     wf = 8 if (factor_precision or "float32") == "float64" and precision == "float64" else 4
     state = 0 if "global" in layout else ONCHIP_STATE
@@ -113,7 +116,7 @@ def onchip_block(n: int, precision: str = "float64", factor_precision: str | Non
     """Largest block of ONCHIP_BLOCKS whose scratch fits ``smem_max`` bytes; 0: it does not fit
     (the on-chip kernel falls back to the global-memory fused one)."""
     per = onchip_bytes(n, precision, factor_precision, layout)
-    for b in (ONCHIP_WIDE_BLOCKS if layout in ONCHIP_SHARED_FACTORS else ()) + ONCHIP_BLOCKS:
+    for b in (ONCHIP_WIDE_BLOCKS if layout in ONCHIP_WIDE else ()) + ONCHIP_BLOCKS:
         if b * per <= smem_max:
             return b
     return 0
@@ -150,7 +153,8 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     LEAN = layout != "full"
     SG = "global" in layout                # theta and b in the global arrays th, bvec
     TC = layout.endswith("-t")             # trig cache (global cs, sn) and the sums from the update pass
-    SLIM = layout in ONCHIP_SHARED_FACTORS  # wx, wy recomputed, x in global
+    WREC = layout in ONCHIP_SHARED_FACTORS  # wx, wy recomputed in the update pass
+    SLIM = layout in ONCHIP_WIDE            # x in global too, wide blocks
     # software pipelining of the global loads (a link's loads are issued during the link before:
     # the compiler cannot move them there itself, since it must assume that a link's stores alias
     # the next link's loads): 1.3-1.5x on an H100 (docs/performance.md, session 13), for ~15-37
@@ -161,7 +165,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     # the backward and update passes take two links per loop iteration where n is even (unrolled by
     # Warp's codegen), so that the compiler may overlap one link's latency with the other's work
     UNROLL = 2 if n % 2 == 0 else 1
-    NF = ONCHIP_SHARED_FACTORS[layout] if SLIM else (ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS)
+    NF = ONCHIP_SHARED_FACTORS[layout] if WREC else (ONCHIP_LEAN_FACTORS if LEAN else ONCHIP_FACTORS)
     NS = 0 if SG else ONCHIP_STATE * n      # S-section slots: theta, b
     BOFF = NS * B * (8 if precision == "float64" else 4)     # F section's byte offset (CUDA)
     COFF = NS if ACC_F is ACC_S else 0      # its element offset in the CPU buffer
@@ -171,6 +175,9 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
     if SLIM:
         IDD, S0, S1, Q0, Q1 = range(5)
         WX = WY = XV = UX = UY = GVX = GVY = HNX = HNY = 0
+    elif WREC:
+        IDD, S0, S1, Q0, Q1, XV = range(6)
+        WX = WY = UX = UY = GVX = GVY = HNX = HNY = 0
     elif LEAN:
         IDD, S0, S1, Q0, Q1, WX, WY, XV = range(8)
         UX = UY = GVX = GVY = HNX = HNY = 0
@@ -275,6 +282,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             b = bv[k, r]
         if wp.static(SLIM):
             x = xg[k, r]
+        if wp.static(WREC):
             q = cq[k, r]
             sv = csv[k, r]
         if wp.static(THIN):
@@ -366,7 +374,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                     else:
                         fset(Q0, k, st.q0)
                         fset(Q1, k, st.q1)
-                    if wp.static(not SLIM):
+                    if wp.static(not WREC):
                         fset(WX, k, st.wx)
                         fset(WY, k, st.wy)
                     if wp.static(not LEAN):
@@ -438,8 +446,11 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 q1 = L(0.0)
                 wxk = L(0.0)
                 wyk = L(0.0)
-                if wp.static(SLIM):
-                    xl = L(xn1)
+                if wp.static(WREC):
+                    if wp.static(SLIM):
+                        xl = L(xn1)
+                    else:
+                        xl = fget(XV, k)
                     qk = qn1                                            # link k's tangent at told (cached)
                     cl = L(one - two * qk * qk)
                     svl = L(svn1)
