@@ -63,7 +63,7 @@ def main(argv=None):
     print("| metric | " + " | ".join(f"{i}: {k[i][0].split('__locals__')[-1][:22]}" for i in ids) + " |")
     print("|---" * (len(ids) + 1) + "|")
     for name, label in ROWS:
-        vals = [k[i][1].get(name, ("-", ""))for i in ids]
+        vals = [k[i][1].get(name, ("-", "")) for i in ids]
         if all(v[0] == "-" for v in vals):
             continue
         print(f"| {label} | " + " | ".join(f"{v} {u}".strip() for v, u in vals) + " |")

@@ -71,9 +71,9 @@ _SINCOS_SNIPPET = """
 
 @wp.func_native(_SINCOS_SNIPPET.replace("T", "double").replace("SINCOS", "sincos"))
 def sincos_f64(x: wp.float64) -> wp.vec2d:
-    """(sin x, cos x) from one argument reduction (CUDA ``sincos``; that its values are bitwise those
-    of ``sin`` and ``cos`` is checked on the GPU by bench/gpu_session.sh part pipeab); on the CPU,
-    Warp's sin and cos."""
+    """(sin x, cos x) from one argument reduction (CUDA ``sincos``: not bitwise ``sin`` and ``cos`` on
+    an H100, trajectories within 6.7e-16 L: docs/performance.md, session 13); on the CPU, Warp's sin
+    and cos."""
     ...
 
 
