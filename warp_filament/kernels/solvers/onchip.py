@@ -446,18 +446,17 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 q1 = L(0.0)
                 wxk = L(0.0)
                 wyk = L(0.0)
+                if wp.static(SLIM):
+                    xl = L(xn1)
+                else:
+                    xl = fget(XV, k)
                 if wp.static(WREC):
-                    if wp.static(SLIM):
-                        xl = L(xn1)
-                    else:
-                        xl = fget(XV, k)
                     qk = qn1                                            # link k's tangent at told (cached)
                     cl = L(one - two * qk * qk)
                     svl = L(svn1)
                     wl = L(c0 * told + bk)
                     wxk, wyk = link_weights(cl, svl, wl, c0l, onel)       # eliminate's wx, wy
                 else:
-                    xl = fget(XV, k)
                     wxk = fget(WX, k)
                     wyk = fget(WY, k)
                 if wp.static(THIN):
