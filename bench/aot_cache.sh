@@ -61,8 +61,8 @@ for part in $PARTS; do
           $T --solver chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt --precision float32 > /dev/null ;;
     pipe32) [ -d .device/head ] && python3 bench/tree_ab.py .device/head . --device cpu --solver chain-onchip-slimgt \
               chain-onchip-thingt --precision float32 --runs 8 --steps 20 --reps 1 --newton-test carried rate > /dev/null ;;
-    final12) S64="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt-s32"
-          S32="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt"
+    final12) S64="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-midgt-s32 chain-onchip-slimgt-s32"
+          S32="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt"
           b --solver $S64 --n 30 10 100 200 --newton-test carried
           b --solver $S32 --n 30 10 100 200 --newton-test carried --precision float32
           b --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --block-dim 256 0 --newton-test carried ;;

@@ -113,8 +113,8 @@ for part in $PARTS; do
     # the side-by-side table of issue 12 with the pipelined kernels: N = 10..200 at batch 1e5 and
     # batches 1e4 / 1e6 at N = 30, fp64 and fp32, the carried test (session 5's tables: update / rate)
     final12) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried"
-          S64="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt-s32"
-          S32="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt"
+          S64="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-midgt-s32 chain-onchip-slimgt-s32"
+          S32="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt"
           $B --solver $S64 --n 30 10 100 200 --runs 100000 --json "$OUT/final_n_fp64.json"
           $B --solver $S64 --runs 10000 1000000 --json "$OUT/final_batch_fp64.json"
           $B --solver $S32 --n 30 10 100 200 --runs 100000 --precision float32 --json "$OUT/final_n_fp32.json"
