@@ -13,6 +13,7 @@ set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
 export WARP_FILAMENT_AOT_DIR=$PWD/.aotcache
 export PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH}   # this tree, not an installed copy
+. "$(dirname "$0")/table_solvers.sh"          # TABLE_S64, TABLE_S32
 PARTS=${2:-"thr demo fig6 effects wp stat stab"}
 [ -n "${AOT_KEEP:-}" ] || rm -rf "$WARP_FILAMENT_AOT_DIR"   # AOT_KEEP=1: add to the tree
 b() { python3 -m warp_filament.cli bench --device cpu --runs 8 --steps 20 "$@" > /dev/null; }
@@ -61,17 +62,11 @@ for part in $PARTS; do
           $T --solver chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt --precision float32 > /dev/null ;;
     pipe32) [ -d .device/head ] && python3 bench/tree_ab.py .device/head . --device cpu --solver chain-onchip-slimgt \
               chain-onchip-thingt --precision float32 --runs 8 --steps 20 --reps 1 --newton-test carried rate > /dev/null ;;
-    final12) S64="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-midgt-s32 chain-onchip-slimgt-s32"
-          S32="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt"
-          b --solver $S64 --n 30 10 100 200 --newton-test carried
-          b --solver $S32 --n 30 10 100 200 --newton-test carried --precision float32
+    final12|final12min) b --solver $TABLE_S64 --n 30 10 100 200 --newton-test carried
+          b --solver $TABLE_S32 --n 30 10 100 200 --newton-test carried --precision float32
           b --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --block-dim 256 0 --newton-test carried ;;
     warpscale) b --solver chain-onchip-leangt-s32 --block-dim 32 --newton-test carried
           b --solver chain-onchip-slimgt --block-dim 32 --newton-test carried --precision float32 ;;
-    final12min) b --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt-s32 \
-              --newton-test carried
-          b --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt \
-              --newton-test carried --precision float32 ;;
     mid)  b --solver chain-fused chain-onchip-leangt-s32 chain-onchip-midgt-s32 chain-onchip-leangt chain-onchip-midgt \
               --newton-test carried
           b --solver chain-fused chain-onchip-slimgt chain-onchip-midgt --newton-test carried --precision float32

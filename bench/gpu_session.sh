@@ -7,6 +7,9 @@ OUT=${1:-out}; shift || true
 PARTS=${*:-"info thr demo test thrn thrb thr32 fig6"}
 mkdir -p "$OUT"
 export WARP_CACHE_PATH=/tmp/warpcache
+. "$(dirname "$0")/table_solvers.sh"          # TABLE_S64, TABLE_S32
+# Nsight Compute sections with the warp states (cycles per issued instruction by stall reason)
+NCU_WARP_STATES="--section WarpStateStats --section InstructionStats --print-details all"
 # kernels compiled ahead of time on a CPU machine (bench/aot_cache.sh), carried as aot.tar.xz
 for f in /tmp/wz/aot.tar.xz .device/aot.tar.xz; do
   [ -f "$f" ] && [ ! -f /tmp/warpcache/.aot ] && mkdir -p /tmp/warpcache && tar -xJf "$f" -C /tmp/warpcache && touch /tmp/warpcache/.aot && echo "kernel cache from $f"
@@ -113,12 +116,10 @@ for part in $PARTS; do
     # the side-by-side table of issue 12 with the pipelined kernels: N = 10..200 at batch 1e5 and
     # batches 1e4 / 1e6 at N = 30, fp64 and fp32, the carried test (session 5's tables: update / rate)
     final12) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried"
-          S64="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-midgt-s32 chain-onchip-slimgt-s32"
-          S32="chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt"
-          $B --solver $S64 --n 30 10 100 200 --runs 100000 --json "$OUT/final_n_fp64.json"
-          $B --solver $S64 --runs 10000 1000000 --json "$OUT/final_batch_fp64.json"
-          $B --solver $S32 --n 30 10 100 200 --runs 100000 --precision float32 --json "$OUT/final_n_fp32.json"
-          $B --solver $S32 --runs 10000 1000000 --precision float32 --json "$OUT/final_batch_fp32.json"
+          $B --solver $TABLE_S64 --n 30 10 100 200 --runs 100000 --json "$OUT/final_n_fp64.json"
+          $B --solver $TABLE_S64 --runs 10000 1000000 --json "$OUT/final_batch_fp64.json"
+          $B --solver $TABLE_S32 --n 30 10 100 200 --runs 100000 --precision float32 --json "$OUT/final_n_fp32.json"
+          $B --solver $TABLE_S32 --runs 10000 1000000 --precision float32 --json "$OUT/final_batch_fp32.json"
           # slim / thin pipelined in fp64 too: blocks of 256 (register cap 255) against their own (384, 448)
           $B --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --runs 100000 --block-dim 256 0 \
               --json "$OUT/final_block256.json" ;;
@@ -129,12 +130,11 @@ for part in $PARTS; do
               --json "$OUT/warpscale_fp64.json"
           $B --solver chain-onchip-slimgt --precision float32 \
               --runs $(for w in 1 2 3 4 6 8 10 12 14; do echo $((4224 * w)); done) --json "$OUT/warpscale_fp32.json" ;;
-    # the N = 30 columns of final12 alone (batch 1e5 and 1e6)
+    # the N = 30 columns of final12 alone (batch 1e5 and 1e6; measured in session 13 before the
+    # tables had mid-global-t)
     final12min) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000 1000000"
-          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-leangt-s32 chain-onchip-slimgt-s32 \
-              --json "$OUT/final_n30_fp64.json"
-          $B --solver chain-fused chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt \
-              --precision float32 --json "$OUT/final_n30_fp32.json" ;;
+          $B --solver $TABLE_S64 --json "$OUT/final_n30_fp64.json"
+          $B --solver $TABLE_S32 --precision float32 --json "$OUT/final_n30_fp32.json" ;;
     # mid-global-t (6 numbers per link on chip: x kept, wx, wy recomputed; blocks of 256 at N = 30)
     # beside lean-global-t and slim-global-t, N = 30, batch 1e5 and 1e6, carried test
     mid) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000 1000000"
@@ -144,12 +144,10 @@ for part in $PARTS; do
           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-midgt chain-onchip-midgt-s32 \
               --json "$OUT/mid_check.json" ;;
     # warp stall reasons (per issued instruction) of the fastest N = 30 kernels, carried test
-    stallncu) NCU_FILE=ncu_stall.csv \
-              NCU_EXTRA="--section WarpStateStats --section InstructionStats --print-details all" \
+    stallncu) NCU_FILE=ncu_stall.csv NCU_EXTRA="$NCU_WARP_STATES" \
               NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --solvers chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32" \
               bash bench/onchip_session.sh "$OUT" ncu
-          NCU_FILE=ncu_stall_fp32.csv \
-              NCU_EXTRA="--section WarpStateStats --section InstructionStats --print-details all" \
+          NCU_FILE=ncu_stall_fp32.csv NCU_EXTRA="$NCU_WARP_STATES" \
               NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --precision float32 --solvers chain-fused chain-onchip-slimgt" \
               bash bench/onchip_session.sh "$OUT" ncu ;;
     # two links per iteration of the backward and update passes (UNROLL), against the tree before

@@ -36,9 +36,15 @@ def _flops(m, p):
     return f"{rate / 1e12:.2f} TFLOP/s ({100 * rate / peak:.1f} %)"
 
 
+def _dram(m):
+    """DRAM bytes read and written per second."""
+    nbytes = _num(m, "dram__bytes_read.sum") + _num(m, "dram__bytes_write.sum")
+    return f"{nbytes / (_num(m, 'Duration') * 1e-9) / 1e12:.2f} TB/s"
+
+
 DERIVED = [("fp64 FLOP rate (share of peak)", lambda m: _flops(m, "d")),
            ("fp32 FLOP rate (share of peak)", lambda m: _flops(m, "f")),
-           ("DRAM bytes read + written / s", lambda m: f"{(_num(m, 'dram__bytes_read.sum') + _num(m, 'dram__bytes_write.sum')) / (_num(m, 'Duration') * 1e-9) / 1e12:.2f} TB/s")]
+           ("DRAM bytes read + written / s", _dram)]
 
 
 def read(path):

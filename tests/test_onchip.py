@@ -81,15 +81,23 @@ def test_onchip_large_n_and_fallback():
         assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-9
 
 
+FP32_KW = dict(steps=300, growth_m=8, n_times=11, device="cpu", precision="float32")
+
+
+@pytest.fixture(scope="module")
+def fp32_chain():
+    """A buckled N = 12 state (3 runs) and the float32 global fused chain's run from it."""
+    th, x1 = buckled(3, 12, "cpu", "float64", "chain")
+    return th, x1, simulate(th, x1, 10.0, 0.3, 5.0, 0.5, 0.09, fused=True, storage="global", **FP32_KW)
+
+
 @pytest.mark.parametrize("layout", ["full", "lean-global-t", "mid-global-t", "slim-global-t", "thin-global-t"])
-def test_onchip_float32_matches_the_float32_chain(layout):
+def test_onchip_float32_matches_the_float32_chain(layout, fp32_chain):
     """In float32 (the state and the solve) every on-chip layout, with its global loads pipelined
     (``PIPE``: also slim and thin here), follows the global fused chain from a buckled state to
     fp32 round-off (measured 9.5e-7 L; a load of the wrong link moves it by O(1))."""
-    th, x1 = buckled(3, 12, "cpu", "float64", "chain")
-    kw = dict(steps=300, growth_m=8, n_times=11, device="cpu", precision="float32")
-    f = simulate(th, x1, 10.0, 0.3, 5.0, 0.5, 0.09, fused=True, storage="global", **kw)
-    o = simulate(th, x1, 10.0, 0.3, 5.0, 0.5, 0.09, storage="shared", onchip_layout=layout, **kw)
+    th, x1, f = fp32_chain
+    o = simulate(th, x1, 10.0, 0.3, 5.0, 0.5, 0.09, storage="shared", onchip_layout=layout, **FP32_KW)
     assert o.info["storage"] == "shared" and np.all(f.status == 0) and np.all(o.status == 0)
     assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-5
 

@@ -433,19 +433,12 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                     s2 = khl * idd
                 if wp.static(not PIPE):
                     tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k, r)
-                told = S(0.0)
-                bk = S(0.0)
-                if wp.static(SG):
+                if wp.static(SG):                  # (static branches: one of each pair is compiled)
                     told = tn1
                     bk = bn1
                 else:
                     told = tget(th, k, r)
                     bk = bget(bv, k, r)
-                xl = L(0.0)
-                q0 = L(0.0)
-                q1 = L(0.0)
-                wxk = L(0.0)
-                wyk = L(0.0)
                 if wp.static(SLIM):
                     xl = L(xn1)
                 else:
