@@ -143,6 +143,25 @@ for part in $PARTS; do
           $B --solver chain-fused chain-onchip-slimgt chain-onchip-midgt --precision float32 --json "$OUT/mid_fp32.json"
           python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --solvers chain-onchip-midgt chain-onchip-midgt-s32 \
               --json "$OUT/mid_check.json" ;;
+    # this tree (default predictor) against the tree before the predictor (.device/head3: git archive
+    # 867179f warp_filament), interleaved processes, best of 2
+    headab) T="python3 bench/tree_ab.py ${HEAD_A:-.device/head3} . --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried update"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt-s32 chain-onchip-nr --precision float64 \
+              --json "$OUT/head_ab_fp64.json"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt chain-onchip-nr --precision float32 \
+              --json "$OUT/head_ab_fp32.json" ;;
+    # runs at their own steps (one Newton iteration per trip of the on-chip kernel's loop) against the
+    # tree before (.device/pre: the retry but the loop over steps), predictor_extra 0 1 2, interleaved
+    flatab) T="python3 bench/tree_ab.py ${FLAT_A:-.device/pre} . --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried update --predictor-extra 0 1 2"
+          timeout ${TREEAB_LIMIT:-240} $T --solver chain-onchip-midgt-s32 chain-onchip-leangt-s32 chain-onchip-nr \
+              --precision float64 --json "$OUT/flat_ab_fp64.json"
+          timeout ${TREEAB_LIMIT:-240} $T --solver chain-onchip-midgt chain-onchip-slimgt --precision float32 \
+              --json "$OUT/flat_ab_fp32.json" ;;
+    # the Newton predictor through order + x history points (x = 0..3, predictor_extra), carried and
+    # update tests, N = 30, batch 1e5, side by side in one process per precision
+    pred) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --predictor-extra 0 1 2 3 --newton-test carried update"
+          $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-midgt-s32 --json "$OUT/pred_fp64.json"
+          $B --solver chain-fused chain-onchip-midgt chain-onchip-slimgt --precision float32 --json "$OUT/pred_fp32.json" ;;
     # warp stall reasons (per issued instruction) of the fastest N = 30 kernels, carried test
     stallncu) NCU_FILE=ncu_stall.csv NCU_EXTRA="$NCU_WARP_STATES" \
               NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --solvers chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32" \

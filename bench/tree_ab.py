@@ -44,26 +44,33 @@ def main(argv=None):
     p.add_argument("--steps", default="200")
     p.add_argument("--reps", type=int, default=3)
     p.add_argument("--newton-test", nargs="+", default=["update"])
+    p.add_argument("--predictor-extra", nargs="+", default=None,
+                   help="passed to both benches (trees from 2026-12-21 on), a row per value")
     p.add_argument("--json")
     args = p.parse_args(argv)
+    pex = [None] if args.predictor_extra is None else [int(v) for v in args.predictor_extra]
+    more = [] if args.predictor_extra is None else ["--predictor-extra", *args.predictor_extra]
     best = {}
     for rep in range(args.reps):
         for tree in (args.a, args.b):
             for prec in args.precision:
                 for row in run_tree(tree, ["--device", args.device, "--solver", *args.solver, "--n", args.n,
                                            "--runs", args.runs, "--steps", args.steps, "--precision", prec,
-                                           "--newton-test", *args.newton_test]):
-                    key = (tree, row["solver"], prec, row.get("newton_test", "update"))
+                                           "--newton-test", *args.newton_test, *more]):
+                    key = (tree, row["solver"], prec, row.get("newton_test", "update"),
+                           None if args.predictor_extra is None else row.get("predictor_extra"))
                     best[key] = max(best.get(key, 0.0), row["filament_steps_per_s"])
         print(f"rep {rep + 1}/{args.reps} done", file=sys.stderr, flush=True)
     rows = []
-    print(f"{'solver':24s} {'precision':9s} {'test':8s} {'A steps/s':>12s} {'B steps/s':>12s} {'B/A':>6s}")
+    print(f"{'solver':24s} {'precision':9s} {'test':8s} {'pex':>3s} {'A steps/s':>12s} {'B steps/s':>12s} {'B/A':>6s}")
     for solver in args.solver:
         for prec in args.precision:
             for test in args.newton_test:
-                a, b = best[(args.a, solver, prec, test)], best[(args.b, solver, prec, test)]
-                rows.append(dict(solver=solver, precision=prec, newton_test=test, a=a, b=b, ratio=b / a))
-                print(f"{solver:24s} {prec:9s} {test:8s} {a:12.0f} {b:12.0f} {b / a:6.3f}")
+                for x in pex:
+                    a, b = best[(args.a, solver, prec, test, x)], best[(args.b, solver, prec, test, x)]
+                    rows.append(dict(solver=solver, precision=prec, newton_test=test, predictor_extra=x, a=a, b=b,
+                                     ratio=b / a))
+                    print(f"{solver:24s} {prec:9s} {test:8s} {str(x):>3s} {a:12.0f} {b:12.0f} {b / a:6.3f}")
     if args.json:
         with open(args.json, "w") as f:
             json.dump(dict(a=args.a, b=args.b, device=args.device, n=args.n, runs=args.runs, steps=args.steps,

@@ -251,7 +251,8 @@ def test_map_on_two_workers_gives_the_serial_map(tmp_path):
     p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "map", str(tmp_path / "m.toml"), "--out",
                         str(tmp_path / "w2"), "--workers", "2", "--device", "cpu"],
                        capture_output=True, text=True, env=ENV, timeout=300)
-    assert p.returncode == (3 if ref["flagged"] else 0), p.stderr    # this grid flags runs at Bu 500
+    # (this grid flagged runs at Bu 500 with predictor_extra = 0, none with 1)
+    assert p.returncode == (3 if ref["flagged"] else 0), p.stderr
     assert "local Dask cluster: 2 CPU workers" in p.stderr and "12/12 runs" in p.stderr
     assert (tmp_path / "w2" / "map.json").read_text() == (tmp_path / "serial" / "map.json").read_text()
     assert len(ref["points"]) == 3

@@ -39,8 +39,9 @@ def test_onchip_matches_chain_and_dense(reuse, clamp, protocol):
     thin-global-t in float64 (wx, wy recomputed in the update pass, x, q0, q1 in global memory)."""
     n = 3
     th, x1, bu, a, c = batch(n)
+    # predictor_extra = 0: the on-chip kernel's predictor in the global kernels too (the same iterates)
     kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=clamp, reuse_jacobian=reuse,
-              protocol=protocol, protocol_time=0.3 if protocol != "constant" else None)
+              protocol=protocol, protocol_time=0.3 if protocol != "constant" else None, predictor_extra=0)
     t_end = 0.9 / bu
     d = simulate(th, x1, bu, a, c, 0.5, t_end, solver="dense", **kw)
     k = simulate(th, x1, bu, a, c, 0.5, t_end, solver="chain", **kw)

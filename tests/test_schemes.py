@@ -71,3 +71,33 @@ def test_tables_are_cached_on_the_grid_and_read_only():
         a[0][0, 0] = 1.0
     with pytest.raises(ValueError, match="unknown scheme"):
         schemes.tables("bdf9", grid)
+
+
+@pytest.mark.parametrize("name", sorted(schemes.SCHEMES))
+def test_predictor_extrapolates_through_order_plus_extra_points(name):
+    """schemes.predictor: npred[s] = min(order[s] + extra, s + 1), and its weights extrapolate
+    every polynomial of degree npred[s] - 1 exactly to tau_{s+1} on a variable grid (so one degree
+    more than the scheme's own predictor per extra point); extra = 0 is the scheme's predictor."""
+    rng = np.random.default_rng(2)
+    grid = np.concatenate([[0.0], np.cumsum(rng.uniform(0.1, 1.0, 40))]) / 20.0
+    _, cpred, order = schemes.tables(name, grid)
+    c0, n0 = schemes.predictor(name, grid, 0)
+    assert c0 is cpred and n0 is order
+    top = schemes.MAX_HISTORY - schemes.SCHEMES[name].order
+    for extra in range(1, top + 1):
+        cpx, npred = schemes.predictor(name, grid, extra)
+        steps = np.arange(len(grid) - 1)
+        np.testing.assert_array_equal(npred, np.minimum(order + extra, steps + 1))
+        for s in steps:
+            k = int(npred[s])
+            assert np.all(cpx[s, k:] == 0.0)
+            poly = np.polynomial.Polynomial(rng.normal(size=k))           # degree k - 1
+            hist = poly(grid[s - np.arange(k)])                           # theta_s, theta_{s-1}, ...
+            assert cpx[s, :k] @ hist == pytest.approx(poly(grid[s + 1]), rel=1e-9, abs=1e-9)
+        # and a degree-k polynomial is not (the extra point is used)
+        s = len(grid) - 2
+        k = int(npred[s])
+        poly = np.polynomial.Polynomial(np.r_[np.zeros(k), 1.0])
+        assert abs(cpx[s, :k] @ poly(grid[s - np.arange(k)]) - poly(grid[s + 1])) > 1e-9
+    with pytest.raises(ValueError, match="predictor_extra"):
+        schemes.predictor(name, grid, top + 1)

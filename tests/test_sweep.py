@@ -59,9 +59,11 @@ def test_results_do_not_depend_on_batching(tmp_path):
     from warp_filament import schemes
 
     schemes._tables.cache_clear()
+    schemes._predictor.cache_clear()
     a = read(run_sweep(load_sweep(write(tmp_path, 5)), tmp_path / "a", device="cpu", stream=open(os.devnull, "w")))
-    info = schemes._tables.cache_info()
-    assert (info.misses, info.hits) == (1, 6)             # 7 batches, one grid: BDF tables built once
+    info, pred = schemes._tables.cache_info(), schemes._predictor.cache_info()
+    # 7 batches, one grid: BDF and predictor tables built once (the predictor's build reads the BDF's)
+    assert (pred.misses, pred.hits) == (1, 6) and info.misses == 1
     b = read(run_sweep(load_sweep(write(tmp_path, 32)), tmp_path / "b", device="cpu", stream=open(os.devnull, "w")))
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])

@@ -81,7 +81,7 @@ def simulate_kwargs(scene: Scene, *, first_step: float | None, steps: int | None
                 contact=scene.contact, max_newton=scene.max_newton, clamp_on=on["clamp"],
                 newton_test=scene.newton_test,
                 solve_precision=None if scene.solve_precision == "float64" else scene.solve_precision,
-                onchip_layout=scene.onchip_layout)
+                onchip_layout=scene.onchip_layout, predictor_extra=scene.predictor_extra)
 
 
 def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult:

@@ -101,6 +101,9 @@ def main(argv=None):
                    help="CUDA threads per block (0: the solver's default, 256 for global-memory kernels)")
     p.add_argument("--newton-test", nargs="+", default=["update"], choices=list(NEWTON_TESTS),
                    help="Newton acceptance test(s), each a row (simulate's newton_test)")
+    p.add_argument("--predictor-extra", type=int, nargs="+", default=[None],
+                   help="Newton predictor points beyond the scheme order, each a row (simulate's predictor_extra; "
+                        "default: the engine's)")
     p.add_argument("--max-gib", type=float, default=24.0)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
@@ -121,7 +124,8 @@ def main(argv=None):
                 simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.09, steps=20, growth_m=2, first_step=1e-3, n_times=2,
                          device=dev, precision=args.precision, solver=kind, fused=fused, block_dim=bd or None, **skw)
             start = None
-            for runs, bd, test in itertools.product(args.runs, args.block_dim, args.newton_test):
+            for runs, bd, test, pex in itertools.product(args.runs, args.block_dim, args.newton_test,
+                                                         args.predictor_extra):
                 if scratch_gib(runs, n, solver, args.precision) > args.max_gib:
                     print(json.dumps(dict(solver=solver, n=n, runs=runs, skipped="scratch > --max-gib")))
                     continue
@@ -134,7 +138,7 @@ def main(argv=None):
                 r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, steps=args.steps, growth_m=2,
                              first_step=0.5 / args.steps, n_times=max(2, args.steps // 100 + 1), device=dev,
                              precision=args.precision, solver=kind, fused=fused, block_dim=bd or None,
-                             newton_test=test, **skw)
+                             newton_test=test, predictor_extra=pex, **skw)
                 wall = time.perf_counter() - t0
                 steps = r.info["steps_total"]
                 row = dict(device=name, solver=solver, fused=r.info["fused"], storage=r.info["storage"],
@@ -142,6 +146,7 @@ def main(argv=None):
                            solve_precision=r.info.get("solve_precision_after", r.info["solve_precision"]),
                            reuse_first=r.info["reuse_first"], block_dim=r.info["block_dim"], runs=runs, n=n,
                            precision=args.precision, steps=steps, newton_test=test,
+                           predictor_extra=r.info["predictor_extra"],
                            wall_s=wall, kernel_s=r.wall_s, filament_steps_per_s=runs * steps / r.wall_s,
                            newton_max=int(r.newton_max.max()), failed=int(np.count_nonzero(r.status)))
                 rows.append(row)
@@ -149,7 +154,8 @@ def main(argv=None):
     for solver in args.solver:
         big = max(args.runs)
         pts = [(r["n"], 1.0 / r["filament_steps_per_s"]) for r in rows
-               if r["solver"] == solver and r["runs"] == big and r["newton_test"] == args.newton_test[0]]
+               if r["solver"] == solver and r["runs"] == big and r["newton_test"] == args.newton_test[0]
+               and r["predictor_extra"] == rows[0]["predictor_extra"]]
         if len(pts) >= 2:
             slope = np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0]
             print(json.dumps(dict(solver=solver, runs=big, cost_vs_n_exponent=float(slope))))

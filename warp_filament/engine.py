@@ -187,6 +187,13 @@ def compile_aot(modules, arch) -> None:
                 shutil.move(os.path.join(tmp, name), os.path.join(dest, name))
 
 
+def predictor_used(k, extra: int) -> int:
+    """The extra predictor points kernels ``k`` use: ``extra`` in the global-memory kernels, 0 in the
+    on-chip one (its step loop extrapolates through the scheme's order points: the retry that the
+    extra points need cost it more registers than they saved, docs/performance.md)."""
+    return 0 if k.storage == "shared" else int(extra)
+
+
 def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *,
              scheme: str = "bdf3", steps: int = 2000, first_step: float | None = None, growth_m: int | None = None,
              n_times: int = 11, log_times: int = 0, precision: str = "float64", device: str | None = None,
@@ -198,7 +205,8 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
              progress=None, chunk_steps: int = 250, storage: str | None = None,
              factor_precision: str | None = None, reuse_first: bool | None = None,
              onchip_layout: str = "full", solve_precision: str | None = None, mixed_switch: float = 0.02,
-             mixed_newton_rtol: float | None = None, newton_test: str = "update") -> BatchResult:
+             mixed_newton_rtol: float | None = None, newton_test: str = "update",
+             predictor_extra: int | None = None) -> BatchResult:
     """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
     bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
     compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
@@ -230,6 +238,10 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     (the largest correction within newton_rtol of the largest angle), "rate" (also when the
     contraction-rate estimate of the new iterate's error is) or "carried" (the rate test from the
     first iteration on, with the previous step's rate): ``kernels.newton.newton_tally_carried``; 2D kernels.
+    predictor_extra: the Newton predictor extrapolates through order + predictor_extra history
+    points where there are that many, and a step whose Newton iteration fails from it is tried again
+    from the scheme's own (``schemes.predictor``; None: ``schemes.PREDICTOR_EXTRA``, 0 with thermal
+    noise; global-memory kernels: ``info["predictor_extra"]`` says what ran).
     Every argument is checked first by ``validate.simulate_args`` (shapes, dtypes and ranges of the
     per-run arrays, integer counts, known names, the effect rules; SceneError, a ValueError, with the
     scene's message for the field), and the batch by ``validate.check_memory`` (records in host
@@ -245,7 +257,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
                                protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
                                noise_seeds=noise_seeds, contact=contact, block_dim=block_dim, max_bytes=max_bytes,
                                chunk_steps=chunk_steps, newton_test=newton_test, solve_precision=solve_precision,
-                               onchip_layout=onchip_layout, storage=storage)
+                               onchip_layout=onchip_layout, storage=storage, predictor_extra=predictor_extra)
     theta0, x1, per_run, scheme, steps, first_step, growth_m, n_times, log_times, precision = (v[k] for k in (
         "theta0", "x1", "per_run", "scheme", "steps", "first_step", "growth_m", "n_times", "log_times", "precision"))
     max_newton, newton_rtol, newton_keep, solver, protocol, protocol_time, forces, ends, flow, kt = (v[k] for k in (
@@ -276,6 +288,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
     m = growth_m if growth_m is not None else sch.growth_m
     grid = make_grid(steps, first_step, m, n_times)
     cder, cpred, order = schemes.tables(scheme, grid)
+    cpx, npred = schemes.predictor(scheme, grid, v["predictor_extra"])
     rec = record_steps(grid, n_times, log_times)
     if fused is None:
         fused = device.startswith("cuda")
@@ -315,7 +328,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
             rtol_after = rtol_of["float32"] if mixed_newton_rtol is None else mixed_newton_rtol
         after = dict(k=k_after, step=sw, newton_rtol=rtol_after, block_dim=int(k_after.block or block_dim or 256))
     block_dim = k.block or block_dim or 256
-    tables = dict(grid=grid, cder=cder, cpred=cpred, order=order, rec=rec,
+    tables = dict(grid=grid, cder=cder, cpred=cpred, cpx=cpx, order=order, npred=npred, rec=rec,
                   dsp=drive.displacement(protocol, protocol_time, grid), spd=drive.speed(protocol, protocol_time, grid),
                   effects=effects.pack(flow=flow, kt=kt, contact=contact),
                   block_dim=int(block_dim), max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep,
@@ -336,8 +349,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *
             "fused": bool(fused) or k.storage == "shared",
             "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_used),
             "onchip_layout": getattr(k, "layout", "full"), "solve_precision": getattr(k, "solve_precision", precision),
-            "newton_test": newton_test}
+            "newton_test": newton_test, "predictor_extra": predictor_used(k, v["predictor_extra"])}
     if after is not None:
+        info["predictor_extra_after"] = predictor_used(after["k"], v["predictor_extra"])
         info.update(mixed_switch_step=after["step"], mixed_switch_tau=float(grid[after["step"]]),
                     storage_after=after["k"].storage, solve_precision_after=after["k"].solve_precision)
     if len(parts) > 1:
@@ -403,13 +417,15 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
             d["ctc"] = scratch(5, n + 1, runs) if kk.contact else scratch(1, 1, 1)
             d["q_out"] = wp.zeros((runs, len(rec), M), dtype=S)
             d["f_out"] = wp.zeros((runs, len(rec), 4), dtype=S)
-            d["tau"], d["cder"], d["cpred"] = arr(tb["grid"]), arr(tb["cder"]), arr(tb["cpred"])
+            d["tau"], d["cder"], d["cpred"], d["cpx"] = (arr(tb[key]) for key in ("grid", "cder", "cpred", "cpx"))
             d["dsp"], d["spd"] = arr(tb["dsp"]), arr(tb["spd"])
             d["order"] = wp.array(tb["order"], dtype=int)
+            d["npred"] = wp.array(tb["npred"], dtype=int)
             d["seeds"] = wp.array(noise_seeds.astype(np.int32), dtype=int)
             pk = K.packs("float64" if S == wp.float64 else "float32")      # the kernels' parameter structs
             d["pk"] = pk
-            d["grid_s"] = K.fill(pk.Grid, **{key: d[key] for key in ("tau", "dsp", "spd", "cder", "cpred", "order")})
+            d["grid_s"] = K.fill(pk.Grid, **{key: d[key] for key in ("tau", "dsp", "spd", "cder", "cpred", "cpx", "order",
+                                                                 "npred")})
             p = d["par"]
             d["runs_s"] = K.fill(pk.Runs, bu=p["bu"], a=p["a"], cc=p["clamp"], gam=p["gamma"], tfin=p["t_final"],
                                  x1=d["x1d"], seeds=d["seeds"])

@@ -22,6 +22,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
                  solve_precision = "float64"              # "float32": the on-chip GPU kernel's Newton
                                                           #   linear algebra in float32 (engine.simulate)
                  onchip_layout = "full"                   # what the on-chip GPU kernel keeps per link
+                 predictor_extra = (engine default)       # Newton predictor through order + this many points
     [output]     times = 11, log_times = 0, forces = true, keep = "all" (or "final")
 
 Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
@@ -36,7 +37,7 @@ import numpy as np
 
 from .drive import PROTOCOLS
 from .effects import EFFECTS
-from .schemes import SCHEMES
+from .schemes import MAX_HISTORY, SCHEMES
 
 
 from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, NEWTON_TESTS, ONCHIP_LAYOUTS, PRECISIONS,
@@ -77,6 +78,7 @@ class Scene:
     newton_test: str = "update"           # when a Newton iterate is accepted (engine.simulate)
     solve_precision: str = "float64"      # "float32": on-chip kernel's linear algebra (CUDA; engine.simulate)
     onchip_layout: str = "full"           # on-chip kernel's per-link storage (CUDA; kernels.onchip_bytes)
+    predictor_extra: int | None = None    # None: schemes.PREDICTOR_EXTRA (engine.simulate)
     output_times: int = 11
     output_log_times: int = 0             # extra records spaced in log time over the start
     output_forces: bool = True
@@ -134,7 +136,7 @@ TOML_KEYS = {
     "integrator": {"scheme": "scheme", "steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
                    "max_newton": "max_newton", "precision": "precision",
                    "solver": "solver", "newton_test": "newton_test", "solve_precision": "solve_precision",
-                   "onchip_layout": "onchip_layout"},
+                   "onchip_layout": "onchip_layout", "predictor_extra": "predictor_extra"},
     "output": {"times": "output_times", "log_times": "output_log_times", "keep": "output_keep"},
 }
 for _e in EFFECTS:
@@ -181,6 +183,9 @@ def validate(s: Scene) -> dict:
     choice("integrator.newton_test", s.newton_test, NEWTON_TESTS)
     choice("integrator.solve_precision", s.solve_precision, SOLVE_PRECISIONS)
     choice("integrator.onchip_layout", s.onchip_layout, ONCHIP_LAYOUTS)
+    if s.predictor_extra is not None:
+        put("predictor_extra", _num("predictor_extra", s.predictor_extra, lo=0,
+                                    hi=MAX_HISTORY - SCHEMES[s.scheme].order, integer=True))
     n = put("n_segments", _num("n_segments", s.n_segments, lo=3, hi=MAX_SEGMENTS, integer=True))
     put("gamma", _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0))
     choice("drive.ends", s.ends, ENDS)
@@ -289,7 +294,8 @@ def _validate_3d(s: Scene) -> dict:
              ("integrator.precision", s.precision == "mixed", "3D runs in float64 or float32"),
              ("integrator.newton_test", s.newton_test != "update", "3D accepts on the last correction"),
              ("integrator.solve_precision", s.solve_precision != "float64", "3D has no on-chip kernel"),
-             ("integrator.onchip_layout", s.onchip_layout != "full", "3D has no on-chip kernel")]
+             ("integrator.onchip_layout", s.onchip_layout != "full", "3D has no on-chip kernel"),
+             ("integrator.predictor_extra", s.predictor_extra is not None, "3D extrapolates through order points")]
     for key, bad, why in rules:
         if bad:
             raise SceneError(f"{key} is not available with filament.dimension = 3 ({why})")

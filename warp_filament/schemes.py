@@ -3,7 +3,8 @@
 A scheme turns the batch-wide grid into per-step weight tables that the kernel applies:
 ``cder[s, j]`` (derivative at tau_{s+1} from theta_{s+1}, theta_s, theta_{s-1}, ...) and
 ``cpred[s, j]`` (Newton predictor at tau_{s+1} from theta_s, theta_{s-1}, ...), with ``order[s]``
-history points.  Adding a scheme is adding a function decorated with ``@scheme``.
+history points; ``predictor`` extrapolates through more of them (``npred[s]``).  Adding a scheme
+is adding a function decorated with ``@scheme``.
 """
 from __future__ import annotations
 
@@ -14,6 +15,11 @@ import numpy as np
 
 SCHEMES: dict[str, "Scheme"] = {}
 MAX_HISTORY = 6   # kernel history depth (kernels.params.HISTORY)
+# the 2D engine's Newton predictor: extrapolation through order + PREDICTOR_EXTRA history points
+# where the history has them (``predictor``; a step that fails from it is retried from the scheme's
+# own); 0 with thermal noise, whose rough paths an extrapolation of higher degree follows worse
+# (``validate.simulate_args``).  Measured in docs/performance.md, "The Newton predictor".
+PREDICTOR_EXTRA = 1
 
 
 @dataclass(frozen=True)
@@ -87,3 +93,34 @@ def _tables(name: str, grid_bytes: bytes):
     for arr in (cder, cpred, order):
         arr.setflags(write=False)
     return cder, cpred, order
+
+
+def predictor(name: str, grid: np.ndarray, extra: int):
+    """(cpred (S, K), npred (S,)): the Newton predictor at tau_{s+1}, the polynomial through the
+    npred[s] = min(order[s] + extra, s + 1) points theta_s, theta_{s-1}, ... extrapolated (extra = 0:
+    ``tables``' cpred and order, the same arrays).  The converged step does not depend on it; a
+    closer start saves Newton iterations where the solution is smooth (docs/performance.md)."""
+    if name not in SCHEMES:
+        raise ValueError(f"integrator.scheme: unknown scheme {name!r}; choose one of {sorted(SCHEMES)}")
+    if not 0 <= extra <= MAX_HISTORY - SCHEMES[name].order:
+        raise ValueError(f"integrator.predictor_extra: {name} keeps {MAX_HISTORY} history points, so the "
+                         f"extra predictor points must be in [0, {MAX_HISTORY - SCHEMES[name].order}], got {extra}")
+    return _predictor(name, np.ascontiguousarray(grid, dtype=np.float64).tobytes(), int(extra))
+
+
+@lru_cache(maxsize=8)
+def _predictor(name: str, grid_bytes: bytes, extra: int):
+    _, cpred, order = _tables(name, grid_bytes)
+    if extra == 0:
+        return cpred, order
+    grid = np.frombuffer(grid_bytes, dtype=np.float64)
+    steps = len(grid) - 1
+    npred = np.minimum(order + extra, np.arange(1, steps + 1)).astype(np.int32)
+    cpred = cpred.copy()
+    for k in np.unique(npred[npred != order]):
+        st = np.flatnonzero((npred == k) & (npred != order))
+        nodes = grid[st[:, None] - np.arange(k)[None, :]]                # tau_s, ..., tau_{s+1-k}
+        cpred[st, :k] = _lagrange_columns(nodes, grid[st + 1], derivative=False)
+    for arr in (cpred, npred):
+        arr.setflags(write=False)
+    return cpred, npred

@@ -29,7 +29,7 @@ import numpy as np
 
 from .drive import PROTOCOLS, max_displacement
 from .effects import SOLVERS, refusal, switches
-from .schemes import SCHEMES
+from .schemes import MAX_HISTORY, PREDICTOR_EXTRA, SCHEMES
 
 
 class SceneError(ValueError):
@@ -217,7 +217,8 @@ def _first_bad(arr, lo, hi, lo_open, equal):
 def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, first_step, growth_m, n_times,
                   log_times, precision, max_newton, newton_rtol, newton_keep, solver, protocol, protocol_time,
                   forces, ends, flow, kt, noise_seeds, contact, block_dim, max_bytes, chunk_steps,
-                  newton_test="update", solve_precision=None, onchip_layout="full", storage=None):
+                  newton_test="update", solve_precision=None, onchip_layout="full", storage=None,
+                  predictor_extra=None):
     """Check every argument of ``engine.simulate`` (same rules and messages as the scene's fields) and
     return them converted, as a dict: theta0 (runs, N) float64 with N >= 3, x1 (runs, 2) float64,
     per_run {bu, a, clamp, gamma, t_final} (runs,) float64 (bu > 0 driven / = 0 free, a in [0, 1],
@@ -279,6 +280,10 @@ def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, fi
         if not np.all(np.isfinite(flow)):
             raise SceneError(f"flow must be finite, got {flow.tolist()}")
     kt = 0.0 if kt is None else number("thermal.kt", kt, lo=0.0)
+    if predictor_extra is None:               # the engine's default, none with thermal noise
+        predictor_extra = 0 if kt > 0 else PREDICTOR_EXTRA
+    predictor_extra = integer("integrator.predictor_extra", predictor_extra, lo=0,
+                              hi=MAX_HISTORY - SCHEMES[scheme].order)
     if noise_seeds is not None:
         noise_seeds = array("simulate: noise_seeds", noise_seeds, (runs,), dtype=np.int64) \
             if np.asarray(noise_seeds).dtype.kind in "iu" else _bad_seeds(noise_seeds, runs)
@@ -301,7 +306,7 @@ def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, fi
                 protocol=protocol, protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
                 noise_seeds=noise_seeds, contact=contact, block_dim=block_dim, max_bytes=max_bytes,
                 chunk_steps=chunk_steps, newton_test=newton_test, solve_precision=solve_precision,
-                onchip_layout=onchip_layout)
+                onchip_layout=onchip_layout, predictor_extra=predictor_extra)
 
 
 def _bad_seeds(value, runs):

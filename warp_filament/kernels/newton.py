@@ -54,6 +54,30 @@ def newton_tally(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any
     return it + 1, r, dmax, done
 
 
+@wp.func
+def pweight(cpx: wp.array2d(dtype=Any), cpred: wp.array2d(dtype=Any), s: int, j: int, attempt: int):
+    """Step s's Newton predictor weight on theta_{s-j}: the first try's (cpx, through npred[s]
+    points) or the retry's (cpred, through order[s])."""
+    if attempt == 0:
+        return cpx[s, j]
+    return cpred[s, j]
+
+
+@wp.func
+def ring_predict(ring: wp.array3d(dtype=Any), cpx: wp.array2d(dtype=Any), cpred: wp.array2d(dtype=Any), s: int,
+                 kp: int, attempt: int, r: int):
+    """The predictor of a 2-vector history ring (lam, xs: [slot, component, run]) at step s through kp
+    points, with the weights of try ``attempt`` (``pweight``)."""
+    x = ring.dtype(0.0)
+    y = ring.dtype(0.0)
+    for j in range(kp):
+        slot = (s - j) % wp.static(HISTORY)
+        w = pweight(cpx, cpred, s, j, attempt)
+        x = x + w * ring[slot, 0, r]
+        y = y + w * ring[slot, 1, r]
+    return x, y
+
+
 # newton_test "carried": the previous step's first rate times this, as the first iteration's estimate
 # (CPU device, the 27 accuracy scenes of bench/variants_accuracy.py against the chain, with kappa = 1:
 # 1 gave 2.2e-9 L, 4 1.3e-9 L, 16 4.0e-10 L, 64 9.3e-11 L; docs/performance.md)
@@ -315,14 +339,17 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
         """Advance every live run from grid point step_begin to step_end (BDF-k + Newton).
 
         Step s goes from tau[s] to tau[s+1]; cder[s, j] are the BDF derivative weights on
-        (theta_{s+1}, theta_s, theta_{s-1}, ...) in tau units, cpred[s, j] the predictor weights on
-        (theta_s, theta_{s-1}, ...), order[s] the number of history points used by cpred."""
+        (theta_{s+1}, theta_s, theta_{s-1}, ...) in tau units, cpx[s, j] the Newton predictor's weights on
+        (theta_s, theta_{s-1}, ...) through npred[s] of them, cpred[s, j] through order[s] (the retry's;
+        order[s] history points enter cder)."""
         tau = grid.tau
         dsp = grid.dsp
         spd = grid.spd
         cder = grid.cder
         cpred = grid.cpred
+        cpx = grid.cpx
         order = grid.order
+        npred = grid.npred
         bu = runs.bu
         a = runs.a
         cc = runs.cc
@@ -377,87 +404,107 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
         dold = zero
         for s in range(step_begin, step_end):
             k = order[s]
+            kp = npred[s]                 # predictor points (>= k)
             c0 = cder[s, 0] / T
-            # predictor and the history part of the derivative
-            for i in range(n):
-                p = S(0.0)
-                q = S(0.0)
-                for j in range(k):
-                    slot = (s - j) % H
-                    p = p + cpred[s, j] * hist[slot, i, r]
-                    q = q + cder[s, j + 1] * hist[slot, i, r]
-                th[i, r] = p
-                bvec[i, r] = q / T
-            # contact force: extrapolate on the same weights
-            lx = S(0.0)
-            ly = S(0.0)
-            for j in range(k):
-                slot = (s - j) % H
-                lx = lx + cpred[s, j] * lam[slot, 0, r]
-                ly = ly + cpred[s, j] * lam[slot, 1, r]
-            tx, u1s = targets(g0[0, r], b, T, u1x, s, tau, dsp, spd)
-            ty = g0[1, r]
-            # node-1 position (needed by the flow) and, for free ends, its predictor and history
-            # derivative
-            if wp.static(FLOW and not FREE):
-                px = proximal_x(x1[0, r], a[r], b, T, s, tau, dsp)
-                py = x1[1, r]
-            if wp.static(FREE):
-                px = S(0.0)
-                py = S(0.0)
-                bxs = S(0.0)
-                bys = S(0.0)
-                for j in range(k):
-                    slot = (s - j) % H
-                    px = px + cpred[s, j] * xs[slot, 0, r]
-                    py = py + cpred[s, j] * xs[slot, 1, r]
-                    bxs = bxs + cder[s, j + 1] * xs[slot, 0, r] / T
-                    bys = bys + cder[s, j + 1] * xs[slot, 1, r] / T
             if wp.static(THERMAL):             # Brownian forces of this step into dtq (thermal.py)
                 dt = T * (tau[s + 1] - tau[s])
                 sr = brownian(rseed[r], s, dt, kt, gm, hist, s % H, dtq, r)
                 srx = sr[0]
                 sry = sr[1]
+            # Newton from the predictor through kp points; where that fails with kp > k, once more
+            # from the one through k points (a closer start where the motion is smooth, the robust one
+            # where it is not: docs/performance.md, "The Newton predictor")
+            spent = int(0)
+            fail = int(OK)
+            rold0 = rold
+            dold0 = dold
+            attempt = int(0)
+            lx = S(0.0)
+            ly = S(0.0)
             converged = bool(False)
             it = int(0)
-            dprev = S(0.0)
-            rate = S(1.0)
-            if wp.static(REUSE_FIRST):
-                rate = zero
-            while it < max_newton and not converged:
-                # simplified Newton: keep the step's factors while the corrections contract fast
-                # enough (carrying them to the next step was measured slower: more iterations)
-                refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
-                dmax = S(0.0)
-                tmax = S(tiny)
-                dsum = S(0.0)
-                ok = bool(True)
-                if wp.static(FUSED):
-                    dmax, tmax, dsum, lam2, ok = newton_sweep(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty,
-                                                              th, bvec, jac, x, r)
-                    lx = lam2[0]
-                    ly = lam2[1]
-                else:
-                    dmax, tmax, dsum, ok = newton_passes(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty, px, py, bxs,
-                                                         bys, srx, sry, gf, th, bvec, om, cs, sn, fx, fy, tq, dfx,
-                                                         dfy, dtq, res, x, jac, piv, ctc, cpar, r)
-                    if wp.static(FREE):
-                        px = px + x[n, r]
-                        py = py + x[n + 1, r]
+            while attempt < 2:
+                # predictor and the history part of the derivative
+                for i in range(n):
+                    p = S(0.0)
+                    q = S(0.0)
+                    for j in range(kp):
+                        slot = (s - j) % H
+                        p = p + pweight(cpx, cpred, s, j, attempt) * hist[slot, i, r]
+                        if j < k:
+                            q = q + cder[s, j + 1] * hist[slot, i, r]
+                    th[i, r] = p
+                    bvec[i, r] = q / T
+                # contact force: extrapolate on the same weights
+                lx, ly = ring_predict(lam, cpx, cpred, s, kp, attempt, r)
+                tx, u1s = targets(g0[0, r], b, T, u1x, s, tau, dsp, spd)
+                ty = g0[1, r]
+                # node-1 position (needed by the flow) and, for free ends, its predictor and history
+                # derivative
+                if wp.static(FLOW and not FREE):
+                    px = proximal_x(x1[0, r], a[r], b, T, s, tau, dsp)
+                    py = x1[1, r]
+                if wp.static(FREE):
+                    px, py = ring_predict(xs, cpx, cpred, s, kp, attempt, r)
+                    bxs = S(0.0)
+                    bys = S(0.0)
+                    for j in range(k):
+                        slot = (s - j) % H
+                        bxs = bxs + cder[s, j + 1] * xs[slot, 0, r] / T
+                        bys = bys + cder[s, j + 1] * xs[slot, 1, r] / T
+                converged = bool(False)
+                it = int(0)
+                dprev = S(0.0)
+                rate = S(1.0)
+                if wp.static(REUSE_FIRST):
+                    rate = zero
+                while it < max_newton and not converged:
+                    # simplified Newton: keep the step's factors while the corrections contract fast
+                    # enough (carrying them to the next step was measured slower: more iterations)
+                    refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
+                    dmax = S(0.0)
+                    tmax = S(tiny)
+                    dsum = S(0.0)
+                    ok = bool(True)
+                    if wp.static(FUSED):
+                        dmax, tmax, dsum, lam2, ok = newton_sweep(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty,
+                                                                  th, bvec, jac, x, r)
+                        lx = lam2[0]
+                        ly = lam2[1]
                     else:
-                        lx = lx + x[n, r]
-                        ly = ly + x[n + 1, r]
-                if not ok:
-                    status[r] = SINGULAR
-                    return
-                it, rate, dprev, converged, rold, dold = newton_tally_carried(
-                    it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one)
-                if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
-                    status[r] = NONFINITE
-                    return
-            iters[r] = wp.max(iters[r], it)
-            if not converged:
-                status[r] = NEWTON
+                        dmax, tmax, dsum, ok = newton_passes(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty, px, py, bxs,
+                                                             bys, srx, sry, gf, th, bvec, om, cs, sn, fx, fy, tq, dfx,
+                                                             dfy, dtq, res, x, jac, piv, ctc, cpar, r)
+                        if wp.static(FREE):
+                            px = px + x[n, r]
+                            py = py + x[n + 1, r]
+                        else:
+                            lx = lx + x[n, r]
+                            ly = ly + x[n + 1, r]
+                    if not ok:
+                        fail = SINGULAR
+                        break
+                    it, rate, dprev, converged, rold, dold = newton_tally_carried(
+                        it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one)
+                    if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly) or not wp.isfinite(px + py):
+                        fail = NONFINITE
+                        break
+                spent = spent + it
+                if fail == OK and not converged:
+                    fail = NEWTON
+                if fail == OK or kp == k:
+                    break
+                kp = k                        # the retry, with the carried rate of before the first try
+                fail = OK
+                rold = rold0
+                dold = dold0
+                attempt = attempt + 1
+            if fail == SINGULAR or fail == NONFINITE:
+                status[r] = fail
+                return
+            iters[r] = wp.max(iters[r], spent)
+            if fail == NEWTON:
+                status[r] = fail
                 return
             if wp.static(CONTACT):
                 trig(th, cs, sn, r)

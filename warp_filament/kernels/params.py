@@ -9,7 +9,8 @@
     Newton   the Newton iteration's controls
 
 Shapes (R runs, N segments, H = HISTORY, K grid points, P = max scheme order): Grid.tau, dsp, spd
-(K,), cder (K, P+1), cpred (K, P), order (K,); Runs.bu, a, cc, gam, tfin (R,), x1 (2, R), seeds (R,);
+(K,), cder (K, P+1), cpred, cpx (K, P) (the predictor through order, npred
+(K,) points), order, npred; Runs.bu, a, cc, gam, tfin (R,), x1 (2, R), seeds (R,);
 State.th (N, R), hist (H, N, R), lam, xs (H, 2, R), g0 (2, R), status, iters (R,); Scratch: (N, R)
 vectors, res, x (N+2, R), jac (factor shape, R), piv, ctc (5, N+1, R) with contact else (1, 1, 1);
 Effects.flw (4,) = G row-major (1/tau), kt (E_b / L), cpar (2,) = (range L, strength E_b / L).
@@ -37,7 +38,9 @@ def packs(precision: str) -> SimpleNamespace:
         spd: wp.array(dtype=S)
         cder: wp.array2d(dtype=S)
         cpred: wp.array2d(dtype=S)
+        cpx: wp.array2d(dtype=S)
         order: wp.array(dtype=int)
+        npred: wp.array(dtype=int)
 
     @wp.struct(None, module=mod)
     class Runs:

@@ -4,7 +4,9 @@ in on-chip (shared) memory for all the steps of a launch (``storage="shared"``),
 ``onchip_bytes`` / ``onchip_block`` size the scratch; ``make_onchip(ctx, chain, drive, torques)``
 returns the stepping kernel ``advance`` (same arguments as ``newton.advance``; launch with
 block_dim = ``block``).  It uses the chain solver's elimination (``chain.eliminate``) and link
-(``chain.fused_link``) unchanged: the same matrix and residual as the fused chain.
+(``chain.fused_link``) unchanged: the same matrix and residual as the fused chain.  Its Newton
+predictor is the scheme's (``grid.cpred`` through ``grid.order`` points): the extra points of
+``schemes.predictor`` and their retry are the global kernels' (``newton.advance``).
 """
 from types import SimpleNamespace
 
@@ -31,7 +33,7 @@ _CPU_WORDS = 1 << 16                  # CPU buffer per accessor (elements): N up
 _ACC_SNIPPET = """
 #if defined(__CUDA_ARCH__)
     extern __shared__ __align__(16) char wpf_onchip_smem[];
-    T* p = reinterpret_cast<T*>(wpf_onchip_smem + boff) + (unsigned)slot * blockDim.x + threadIdx.x;
+    T* p = reinterpret_cast<T*>(wpf_onchip_smem + boff) + (unsigned)slot * (unsigned)bd + threadIdx.x;
 #else
     static T wpf_onchip_buf[%d];
     T* p = wpf_onchip_buf + coff + slot;
@@ -43,16 +45,17 @@ _ACC_SNIPPET = """
 
 @wp.func_native(_ACC_SNIPPET.replace("T*", "double*").replace("static T ", "static double ")
                 .replace("<T*>", "<double*>"))
-def onchip_f64(slot: int, boff: int, coff: int, v: wp.float64, write: int) -> wp.float64:
+def onchip_f64(slot: int, boff: int, coff: int, v: wp.float64, write: int, bd: int) -> wp.float64:
     """Per-thread scratch element ``slot`` (float64): CUDA, shared memory at byte offset boff,
-    element (slot, threadIdx.x) of a [slot, lane] array; CPU, element coff + slot of a static
-    buffer.  write = 1 stores v (and returns it), 0 loads."""
+    element (slot, threadIdx.x) of a [slot, lane] array with bd = blockDim.x lanes (the block size as
+    a compile-time constant, so that a link's components are immediate offsets of one address); CPU,
+    element coff + slot of a static buffer.  write = 1 stores v (and returns it), 0 loads."""
     ...
 
 
 @wp.func_native(_ACC_SNIPPET.replace("T*", "float*").replace("static T ", "static float ")
                 .replace("<T*>", "<float*>"))
-def onchip_f32(slot: int, boff: int, coff: int, v: wp.float32, write: int) -> wp.float32:
+def onchip_f32(slot: int, boff: int, coff: int, v: wp.float32, write: int, bd: int) -> wp.float32:
     """``onchip_f64`` for float32 elements."""
     ...
 
@@ -186,19 +189,19 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
 
     @wp.func(module=MOD)
     def sget(slot: int):
-        return wp.static(ACC_S)(slot, 0, 0, zero, 0)
+        return wp.static(ACC_S)(slot, 0, 0, zero, 0, B)
 
     @wp.func(module=MOD)
     def sset(slot: int, v: S):
-        wp.static(ACC_S)(slot, 0, 0, v, 1)
+        wp.static(ACC_S)(slot, 0, 0, v, 1, B)
 
     @wp.func(module=MOD)
     def fget(c: int, k: int):
-        return L(wp.static(ACC_F)(c * n + k, BOFF, COFF, F(0.0), 0))
+        return L(wp.static(ACC_F)(c * n + k, BOFF, COFF, F(0.0), 0, B))
 
     @wp.func(module=MOD)
     def fset(c: int, k: int, v: L):
-        wp.static(ACC_F)(c * n + k, BOFF, COFF, F(v), 1)
+        wp.static(ACC_F)(c * n + k, BOFF, COFF, F(v), 1, B)
 
     @wp.func(module=MOD)
     def tget(th: wp.array2d(dtype=S), i: int, r: int):
