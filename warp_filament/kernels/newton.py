@@ -413,7 +413,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                 sry = sr[1]
             # Newton from the predictor through kp points; where that fails with kp > k, once more
             # from the one through k points (a closer start where the motion is smooth, the robust one
-            # where it is not: docs/performance.md, "The Newton predictor")
+            # where it is not: docs/performance.md, session 14)
             spent = int(0)
             fail = int(OK)
             rold0 = rold
