@@ -37,7 +37,7 @@ import numpy as np
 
 from .drive import PROTOCOLS
 from .effects import EFFECTS
-from .schemes import MAX_HISTORY, SCHEMES
+from .schemes import SCHEMES, max_predictor_extra
 
 
 from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, NEWTON_TESTS, ONCHIP_LAYOUTS, PRECISIONS,
@@ -185,7 +185,7 @@ def validate(s: Scene) -> dict:
     choice("integrator.onchip_layout", s.onchip_layout, ONCHIP_LAYOUTS)
     if s.predictor_extra is not None:
         put("predictor_extra", _num("predictor_extra", s.predictor_extra, lo=0,
-                                    hi=MAX_HISTORY - SCHEMES[s.scheme].order, integer=True))
+                                    hi=max_predictor_extra(s.scheme), integer=True))
     n = put("n_segments", _num("n_segments", s.n_segments, lo=3, hi=MAX_SEGMENTS, integer=True))
     put("gamma", _num("gamma", s.gamma, lo=0.0, lo_open=True, hi=100.0))
     choice("drive.ends", s.ends, ENDS)

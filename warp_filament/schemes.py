@@ -95,6 +95,12 @@ def _tables(name: str, grid_bytes: bytes):
     return cder, cpred, order
 
 
+def max_predictor_extra(name: str) -> int:
+    """The most extra predictor points scheme ``name`` allows: the history ring holds MAX_HISTORY
+    states, of which the scheme's order are its own."""
+    return MAX_HISTORY - SCHEMES[name].order
+
+
 def predictor(name: str, grid: np.ndarray, extra: int):
     """(cpred (S, K), npred (S,)): the Newton predictor at tau_{s+1}, the polynomial through the
     npred[s] = min(order[s] + extra, s + 1) points theta_s, theta_{s-1}, ... extrapolated (extra = 0:
@@ -102,9 +108,9 @@ def predictor(name: str, grid: np.ndarray, extra: int):
     closer start saves Newton iterations where the solution is smooth (docs/performance.md)."""
     if name not in SCHEMES:
         raise ValueError(f"integrator.scheme: unknown scheme {name!r}; choose one of {sorted(SCHEMES)}")
-    if not 0 <= extra <= MAX_HISTORY - SCHEMES[name].order:
+    if not 0 <= extra <= max_predictor_extra(name):
         raise ValueError(f"integrator.predictor_extra: {name} keeps {MAX_HISTORY} history points, so the "
-                         f"extra predictor points must be in [0, {MAX_HISTORY - SCHEMES[name].order}], got {extra}")
+                         f"extra predictor points must be in [0, {max_predictor_extra(name)}], got {extra}")
     return _predictor(name, np.ascontiguousarray(grid, dtype=np.float64).tobytes(), int(extra))
 
 

@@ -29,7 +29,7 @@ import numpy as np
 
 from .drive import PROTOCOLS, max_displacement
 from .effects import SOLVERS, refusal, switches
-from .schemes import MAX_HISTORY, PREDICTOR_EXTRA, SCHEMES
+from .schemes import PREDICTOR_EXTRA, SCHEMES, max_predictor_extra
 
 
 class SceneError(ValueError):
@@ -283,7 +283,7 @@ def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, fi
     if predictor_extra is None:               # the engine's default, none with thermal noise
         predictor_extra = 0 if kt > 0 else PREDICTOR_EXTRA
     predictor_extra = integer("integrator.predictor_extra", predictor_extra, lo=0,
-                              hi=MAX_HISTORY - SCHEMES[scheme].order)
+                              hi=max_predictor_extra(scheme))
     if noise_seeds is not None:
         noise_seeds = array("simulate: noise_seeds", noise_seeds, (runs,), dtype=np.int64) \
             if np.asarray(noise_seeds).dtype.kind in "iu" else _bad_seeds(noise_seeds, runs)
