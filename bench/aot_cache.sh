@@ -88,6 +88,7 @@ for part in $PARTS; do
               chain-onchip-leangt-s32 chain-onchip-slimgt-s32 --precision float64 --runs 8 --steps 20 --reps 1 > /dev/null
           python3 bench/onchip_check.py --device cpu --runs 8 --n 30 --steps 20 --solvers chain-onchip-f64 \
               chain-onchip-leangt-s32 > /dev/null ;;
+    fig6pred) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global global-p0 auto global-ct global-ct-p0 > /dev/null ;;
     slimfig6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto slimgt-s32-rt global-ct slimgt-s32-ct > /dev/null ;;
     fig6fast) bash bench/fast_sweeps.sh /tmp; toy /tmp/paper_fig6_left_fast.toml; toy /tmp/paper_fig6_right_full_fast.toml ;;
     lean32n) b --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 100 200 --precision float32 ;;

@@ -185,6 +185,10 @@ for part in $PARTS; do
               chain-onchip-thingt-s32 --json "$OUT/slim_min.json"
           $B --solver chain-fused chain-onchip-nr chain-onchip-slimgt chain-onchip-thingt --precision float32 \
               --json "$OUT/slim_min_fp32.json" ;;
+    # the Fig. 6 batch (20 000 runs) in the global fused kernel with the predictor through order + 1
+    # points (the default) and through order, the automatic on-chip kernel, update and carried tests
+    fig6pred) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global global-p0 auto \
+              global-ct global-ct-p0 --json "$OUT/fig6_pred.json" ;;
     slimfig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto slimgt-s32-rt global-ct slimgt-s32-ct \
               --json "$OUT/slim_fig6.json" ;;
     slimncu) NCU_SOLVERS="chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 chain-onchip-thingt" NCU_FILE=ncu_slim.csv \
