@@ -150,13 +150,6 @@ for part in $PARTS; do
               --json "$OUT/head_ab_fp64.json"
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt chain-onchip-nr --precision float32 \
               --json "$OUT/head_ab_fp32.json" ;;
-    # runs at their own steps (one Newton iteration per trip of the on-chip kernel's loop) against the
-    # tree before (.device/pre: the retry but the loop over steps), predictor_extra 0 1 2, interleaved
-    flatab) T="python3 bench/tree_ab.py ${FLAT_A:-.device/pre} . --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried update --predictor-extra 0 1 2"
-          timeout ${TREEAB_LIMIT:-240} $T --solver chain-onchip-midgt-s32 chain-onchip-leangt-s32 chain-onchip-nr \
-              --precision float64 --json "$OUT/flat_ab_fp64.json"
-          timeout ${TREEAB_LIMIT:-240} $T --solver chain-onchip-midgt chain-onchip-slimgt --precision float32 \
-              --json "$OUT/flat_ab_fp32.json" ;;
     # the Newton predictor through order + x history points (x = 0..3, predictor_extra), carried and
     # update tests, N = 30, batch 1e5, side by side in one process per precision
     pred) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --predictor-extra 0 1 2 3 --newton-test carried update"

@@ -34,10 +34,9 @@ VARIANTS["slimgt-s32-rt"] = {**KW["chain-onchip-slimgt-s32"], "newton_test": "ra
 VARIANTS.update({f"{name}-ct": {**v, "newton_test": "carried"} for name, v in (       # "-ct": the carried test
     ("global", KW["chain-fused"]), ("slimgt-s32", KW["chain-onchip-slimgt-s32"]))})
 # "-px": the Newton predictor through order + x history points (simulate's predictor_extra)
-VARIANTS.update({f"{name}-p{x}": {**VARIANTS[name], "predictor_extra": x} for name in ("global", "global-ct", "auto")
+# (global kernels only: the on-chip one takes the scheme's predictor)
+VARIANTS.update({f"{name}-p{x}": {**VARIANTS[name], "predictor_extra": x} for name in ("global", "global-ct")
                  for x in (0, 1, 2, 3)})
-VARIANTS["midgt-s32-ct"] = {**KW["chain-onchip-midgt-s32"], "newton_test": "carried"}
-VARIANTS.update({f"midgt-s32-ct-p{x}": {**VARIANTS["midgt-s32-ct"], "predictor_extra": x} for x in (1, 2, 3)})
 
 
 def main():

@@ -6,7 +6,9 @@ solve, the rate test): within 1e-9 L of the chain on every accuracy scene.
 
     python bench/variants_accuracy.py [--device cpu] [--variants auto s32 ...] [--json out.json]
 
-On the CPU device the on-chip kernels run with their static buffer, one run at a time.
+On the CPU device the on-chip kernels run with their static buffer, one run at a time.  The
+reference and every variant take the Newton predictor through order points (predictor_extra = 0),
+unless the variant names another ("-px"), so that a row shows one change.
 """
 from __future__ import annotations
 
@@ -34,9 +36,7 @@ VARIANTS = {"onchip": SOLVER_KW["chain-onchip-nr"],                             
             "carried": dict(newton_test="carried"),
             "slimgt-s32-carried": {**SOLVER_KW["chain-onchip-slimgt-s32"], "newton_test": "carried"},
             # the Newton predictor through order + x history points ("-px"), against the reference's
-            **{f"{t}-p{x}": dict(newton_test=t, predictor_extra=x) for t in ("update", "carried") for x in (1, 2, 3)},
-            "midgt-s32-carried-p2": {**SOLVER_KW["chain-onchip-midgt-s32"], "newton_test": "carried",
-                                     "predictor_extra": 2}}
+            **{f"{t}-p{x}": dict(newton_test=t, predictor_extra=x) for t in ("update", "carried") for x in (1, 2, 3)}}
 
 
 def main():
@@ -57,10 +57,10 @@ def main():
         def go(**extra):
             return simulate(th, x1, *run_params(sc), **{**kw, **extra}, noise_seeds=noise_seeds(sc, np.arange(1)),
                             device=a.device)
-        ref = go()
+        ref = go(predictor_extra=0)
         row = dict(bu=bu, a=asym, c=c, newton_ref=int(ref.newton_max[0]), status_ref=int(ref.status[0]), variants={})
         for name in a.variants:
-            r = go(**VARIANTS[name])
+            r = go(**{"predictor_extra": 0, **VARIANTS[name]})
             d = float(np.abs(nodes(r.q[0]) - nodes(ref.q[0])).max())
             row["variants"][name] = dict(max_node_diff=d, newton_max=int(r.newton_max[0]), status=int(r.status[0]),
                                          storage=r.info["storage"])

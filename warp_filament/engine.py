@@ -188,10 +188,9 @@ def compile_aot(modules, arch) -> None:
 
 
 def predictor_used(k, extra: int) -> int:
-    """The extra predictor points kernels ``k`` use: ``extra`` in the global-memory kernels, 0 in the
-    on-chip one (its step loop extrapolates through the scheme's order points: the retry that the
-    extra points need cost it more registers than they saved, docs/performance.md)."""
-    return 0 if k.storage == "shared" else int(extra)
+    """The extra predictor points kernels ``k`` use: ``extra``, or 0 where they take the scheme's
+    predictor only (``k.extended_predictor``: the on-chip kernel)."""
+    return int(extra) if k.extended_predictor else 0
 
 
 def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *,

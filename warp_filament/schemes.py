@@ -102,7 +102,7 @@ def max_predictor_extra(name: str) -> int:
 
 
 def predictor(name: str, grid: np.ndarray, extra: int):
-    """(cpred (S, K), npred (S,)): the Newton predictor at tau_{s+1}, the polynomial through the
+    """(cpx (S, K), npred (S,)): the Newton predictor at tau_{s+1}, the polynomial through the
     npred[s] = min(order[s] + extra, s + 1) points theta_s, theta_{s-1}, ... extrapolated (extra = 0:
     ``tables``' cpred and order, the same arrays).  The converged step does not depend on it; a
     closer start saves Newton iterations where the solution is smooth (docs/performance.md)."""
@@ -122,11 +122,11 @@ def _predictor(name: str, grid_bytes: bytes, extra: int):
     grid = np.frombuffer(grid_bytes, dtype=np.float64)
     steps = len(grid) - 1
     npred = np.minimum(order + extra, np.arange(1, steps + 1)).astype(np.int32)
-    cpred = cpred.copy()
+    cpx = cpred.copy()
     for k in np.unique(npred[npred != order]):
         st = np.flatnonzero((npred == k) & (npred != order))
         nodes = grid[st[:, None] - np.arange(k)[None, :]]                # tau_s, ..., tau_{s+1-k}
-        cpred[st, :k] = _lagrange_columns(nodes, grid[st + 1], derivative=False)
-    for arr in (cpred, npred):
+        cpx[st, :k] = _lagrange_columns(nodes, grid[st + 1], derivative=False)
+    for arr in (cpx, npred):
         arr.setflags(write=False)
-    return cpred, npred
+    return cpx, npred

@@ -148,6 +148,9 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     k = Kernels()
     k.init, k.advance, k.record, k.scalar, k.n, k.contact = kn.init, kn.advance, kn.record, ctx.S, n, contact
     k.storage, k.block, k.layout = storage, block, layout
+    # the global kernels' Newton predictor takes grid.cpx / npred (with a retry from cpred); the
+    # on-chip step loop takes the scheme's cpred only (docs/performance.md, session 14)
+    k.extended_predictor = storage != "shared"
     if storage == "shared":
         solve = None
         if solve_precision:                  # float32 linear algebra: its pieces in a module of their own
