@@ -60,6 +60,9 @@ for part in $PARTS; do
     headab) T="python3 bench/tree_ab.py ${HEAD_A:-.device/head3} . --device cpu --runs 8 --steps 20 --reps 1 --newton-test carried update"
           $T --solver chain-fused chain-onchip-midgt-s32 chain-onchip-nr --precision float64 > /dev/null
           $T --solver chain-fused chain-onchip-midgt chain-onchip-nr --precision float32 > /dev/null ;;
+    rotab) T="python3 bench/tree_ab.py ${ROT_A:-.device/head4} ${ROT_B:-.} --device cpu --runs 8 --steps 20 --reps 1 --newton-test carried"
+          $T --solver chain-fused chain-onchip-midgt-s32 chain-onchip-leangt-s32 chain-onchip-midgt --precision float64 > /dev/null
+          $T --solver chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt --precision float32 > /dev/null ;;
     unrollab) T="python3 bench/tree_ab.py ${UNROLL_A:-.device/head2} ${UNROLL_B:-.} --device cpu --runs 8 --steps 20 --reps 1 --newton-test carried"
           $T --solver chain-onchip-nr chain-onchip-leangt-s32 chain-onchip-slimgt-s32 --precision float64 > /dev/null
           $T --solver chain-onchip-nr chain-onchip-leangt chain-onchip-slimgt chain-onchip-thingt --precision float32 > /dev/null ;;

@@ -150,6 +150,20 @@ for part in $PARTS; do
               --json "$OUT/head_ab_fp64.json"
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt chain-onchip-nr --precision float32 \
               --json "$OUT/head_ab_fp32.json" ;;
+    # the trig cache turned instead of recomputed (onchip.ROTATE) against the tree before
+    # (.device/head4: git archive 20c01f3 warp_filament), interleaved processes, best of 2
+    rotab) T="python3 bench/tree_ab.py ${ROT_A:-.device/head4} ${ROT_B:-.} --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt-s32 chain-onchip-leangt-s32 chain-onchip-midgt \
+              --precision float64 --json "$OUT/rot_ab_fp64.json"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt \
+              --precision float32 --json "$OUT/rot_ab_fp32.json" ;;
+    # per-instruction stall samples (SASS) of one launch of each on-chip kernel of NCU_SOLVERS
+    # (default mid-global-t with the float32 solve), carried test: where the warps wait
+    srcncu) timeout ${NCU_LIMIT:-300} ncu --profile-from-start off -k regex:advance_onchip --launch-count ${NCU_COUNT:-2} \
+              --section SourceCounters --section WarpStateStats --page source --print-source sass --csv \
+              python3 bench/onchip_ncu.py --newton-test carried ${NCU_PREC:-} --solvers ${NCU_SOLVERS:-chain-onchip-midgt-s32} \
+              > "$OUT/${NCU_FILE:-ncu_src.csv}" 2> "$OUT/ncu_src.err"; echo "ncu rc $?"; tail -3 "$OUT/ncu_src.err"
+          xz -9 "$OUT/${NCU_FILE:-ncu_src.csv}" ;;
     # the Newton predictor through order + x history points (x = 0..3, predictor_extra), carried and
     # update tests, N = 30, batch 1e5, side by side in one process per precision
     pred) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --predictor-extra 0 1 2 3 --newton-test carried update"

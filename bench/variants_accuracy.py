@@ -35,6 +35,7 @@ VARIANTS = {"onchip": SOLVER_KW["chain-onchip-nr"],                             
             "leangt-s32-rate": {**SOLVER_KW["chain-onchip-leangt-s32"], "newton_test": "rate"},
             "carried": dict(newton_test="carried"),
             "slimgt-s32-carried": {**SOLVER_KW["chain-onchip-slimgt-s32"], "newton_test": "carried"},
+            "midgt-s32-carried": {**SOLVER_KW["chain-onchip-midgt-s32"], "newton_test": "carried"},
             # the Newton predictor through order + x history points ("-px"), against the reference's
             **{f"{t}-p{x}": dict(newton_test=t, predictor_extra=x) for t in ("update", "carried") for x in (1, 2, 3)}}
 

@@ -193,6 +193,52 @@ def test_onchip_sincos_is_sin_and_cos():
     assert np.allclose(o[:, 2], np.sin(xs), rtol=0, atol=1e-15)     # the sine first, not the cosine
 
 
+def test_turn_half_is_the_angle_sum():
+    """turn_half (the on-chip trig cache turned by a small angle instead of a sincos) rotates
+    (sin, cos) of t / 2 by e / 2 to round-off for |e / 2| <= TURN_MAX, in float64 and float32, and
+    48 turns in a row (more than the default max_newton = 20 Newton iterations between two
+    recomputations by the predictor) stay within 2e-15 of sin and cos of the summed angle."""
+    import warp as wp
+    from warp_filament.kernels.solvers.onchip import TURN_MAX, make_turn
+    t64, t32 = make_turn(wp.float64, None), make_turn(wp.float32, None)
+    m = 48
+
+    @wp.kernel
+    def turns(q: wp.array(dtype=wp.float64), ch: wp.array(dtype=wp.float64), e: wp.array2d(dtype=wp.float64),
+              out: wp.array2d(dtype=wp.float64), out32: wp.array(dtype=wp.vec2f)):
+        i = wp.tid()
+        a = q[i]
+        b = ch[i]
+        for j in range(m):
+            a, b = t64(a, b, e[i, j])
+            if j == 0:
+                out[i, 0] = a
+                out[i, 1] = b
+        out[i, 2] = a
+        out[i, 3] = b
+        af, bf = t32(wp.float32(q[i]), wp.float32(ch[i]), wp.float32(e[i, 0]))
+        out32[i] = wp.vec2f(af, bf)
+
+    rng = np.random.default_rng(5)
+    cases = 4000
+    t = rng.uniform(-8.0, 8.0, cases)
+    e = rng.uniform(-2.0, 2.0, (cases, m)) * TURN_MAX
+    e[:8, 0] = np.array([1.0, -1.0, 0.5, 1e-3, 1e-8, 0.0, -0.7, 0.99]) * 2.0 * TURN_MAX   # the range's ends
+    q, ch = np.sin(t / 2), np.cos(t / 2)
+    out = wp.zeros((cases, 4), dtype=wp.float64, device="cpu")
+    out32 = wp.zeros(cases, dtype=wp.vec2f, device="cpu")
+    wp.launch(turns, dim=cases, device="cpu", inputs=[wp.array(q, dtype=wp.float64, device="cpu"),
+              wp.array(ch, dtype=wp.float64, device="cpu"), wp.array(e, dtype=wp.float64, device="cpu"), out, out32])
+    o, o32 = out.numpy(), out32.numpy()
+    ld = np.longdouble                       # the exact rotation of the same inputs (80-bit)
+    x = e[:, 0].astype(ld) / 2
+    rot = np.stack([q * np.cos(x) + ch * np.sin(x), ch * np.cos(x) - q * np.sin(x)], -1)
+    assert np.abs(o[:, :2] - rot).max() < 2.5e-16
+    assert np.abs(o32 - rot).max() < 3e-7
+    tt = (t.astype(ld) + e.astype(ld).sum(1)) / 2
+    assert np.abs(o[:, 2:] - np.stack([np.sin(tt), np.cos(tt)], -1)).max() < 2e-15
+
+
 def test_float32_solve_needs_the_onchip_kernel():
     """solve_precision = "float32" with the global kernel forced is refused with a clear message
     (automatic storage on the CPU device runs float64 and says so in info)."""

@@ -86,10 +86,47 @@ def sincos_f32(x: wp.float32) -> wp.vec2f:
     ...
 
 
+# Trig cache turned instead of recomputed (layouts "-t"): where a Newton correction e moves a link
+# angle, the update pass turns the cached sine and cosine of its half angle by e / 2 (Taylor
+# polynomials, |e / 2| <= TURN_MAX; truncation below 3e-17 in float64, 3e-10 in float32) instead of
+# a sincos; the predictor recomputes them at every step, so that at most max_newton turns accumulate
+# round-off.  (Turning them in the predictor too, from the last converged angles, needs two more
+# global loads per link and was slower: docs/performance.md, session 15.)
+ROTATE = True
+TURN_MAX = 1.0 / 32.0
+
+
+def make_turn(S, module):
+    """``turn_half(q, ch, e)`` for scalar type S: (sin, cos) of (t + e) / 2 from q = sin(t / 2),
+    ch = cos(t / 2), by the angle-sum formulas with sin(e / 2) and cos(e / 2) - 1 from their Taylor
+    polynomials (degree 7 / 6 in float64, 3 / 4 in float32; for |e / 2| <= TURN_MAX, where the first
+    omitted terms are below 3e-17 and 3e-10)."""
+    half = S(0.5)
+    s3, s5, s7 = S(-1.0 / 6.0), S(1.0 / 120.0), S(-1.0 / 5040.0)
+    c2, c4, c6 = S(-0.5), S(1.0 / 24.0), S(-1.0 / 720.0)
+    f64 = S == wp.float64
+
+    @wp.func(module=module)
+    def turn_half(q: S, ch: S, e: S):
+        x = half * e
+        x2 = x * x
+        sx = x
+        cm = x2
+        if wp.static(f64):
+            sx = x + x * x2 * (s3 + x2 * (s5 + x2 * s7))
+            cm = x2 * (c2 + x2 * (c4 + x2 * c6))
+        else:
+            sx = x + x * x2 * s3
+            cm = x2 * (c2 + x2 * c4)
+        return q + (q * cm + ch * sx), ch + (ch * cm - q * sx)
+
+    return turn_half
+
+
 ONCHIP_LEAN_FACTORS = 8               # lean: idd, s0, s1, q0, q1, wx, wy, x (every iteration refactors)
 # mid / slim / thin (with theta, b and the trig cache in global memory): wx, wy recomputed in the
-# update pass from the cached half-angle sines; on chip idd, s0, s1, q0, q1, x (mid), idd, s0, s1,
-# q0, q1 (slim: x in a global scratch array) or idd, s0, s1 (thin: x, q0, q1 in global).  Slim and
+# update pass from the cached half-angle sine and cosine; on chip idd, s0, s1, q0, q1, x (mid), idd,
+# s0, s1, q0, q1 (slim: x in a global scratch array) or idd, s0, s1 (thin: x, q0, q1 in global).  Slim and
 # thin blocks may exceed 256 runs (ONCHIP_WIDE), with __launch_bounds__ (block, 1) so that the
 # compiler keeps the registers within one block per SM.
 ONCHIP_SHARED_FACTORS = {"mid-global-t": 6, "slim-global-t": 5, "thin-global-t": 3}
@@ -102,8 +139,8 @@ def onchip_bytes(n: int, precision: str = "float64", factor_precision: str | Non
     """Shared-memory bytes one run (thread) of the on-chip kernel holds.  layout: "full" (theta, b and
     14 numbers per link: simplified Newton can reuse the factors), "lean" (theta, b and the 8 numbers
     of the forward sweep: every iteration refactors), "lean-global" (the 8 numbers only; theta and b
-    in global memory); "-t": the half-angle sines of the update pass are kept (global arrays) for
-    the next iteration's backward pass, whose tip velocity and constraint sums the update pass
+    in global memory); "-t": the half-angle sine and cosine of the update pass are kept (global
+    arrays) for the next iteration's backward pass, whose tip velocity and constraint sums the update pass
     accumulates (one sine/cosine pair per link and iteration instead of two, two passes instead of
     three; the same arithmetic); "mid-global-t" / "slim-global-t" / "thin-global-t": lean-global-t
     with 6 / 5 / 3 numbers per link (ONCHIP_SHARED_FACTORS)."""
@@ -237,14 +274,26 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         sc = wp.static(SINCOS)(half * t)
         return sc[0], two * sc[0] * sc[1]
 
+    turn_half = make_turn(S, MOD)
+
     @wp.func(module=MOD)
-    def fwd_link(t: S, bk: S, c0: S, acc: V4, cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), k: int, r: int):
+    def half_angle(t: S, q: S, ch: S, e: S):
+        """(sin(t / 2), cos(t / 2)) of a link angle t = t_old + e, with (q, ch) those of t_old: turned
+        by e / 2 (``turn_half``) where ROTATE and |e| <= 2 TURN_MAX, else from one sincos."""
+        if wp.static(ROTATE) and wp.abs(e) <= S(2.0 * TURN_MAX):
+            return turn_half(q, ch, e)
+        sc = wp.static(SINCOS)(half * t)
+        return sc[0], sc[1]
+
+    @wp.func(module=MOD)
+    def fwd_link(t: S, q: S, ch: S, bk: S, c0: S, acc: V4, cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S),
+                 k: int, r: int):
         """Link k's terms of the tip velocity and the constraint sums at angle t (the first pass
-        of ``newton_sweep``), its half-angle sines kept in cq, csv."""
-        q, sv = half_sines(t)
+        of ``newton_sweep``) with q = sin(t / 2), ch = cos(t / 2), which the trig cache keeps (cq, csv)."""
+        sv = two * q * ch
         w = c0 * t + bk
         cq[k, r] = q
-        csv[k, r] = sv
+        csv[k, r] = ch
         return V4(acc[0] - h * w * sv, acc[1] + h * w * (one - two * q * q), acc[2] + two * q * q, acc[3] + sv)
 
     @wp.func(module=MOD)
@@ -258,13 +307,13 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
 
     @wp.func(module=MOD)
     def backward_loads(cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), k: int, r: int):
-        """Link k's numbers that the backward pass loads: the cached half-angle sines q and sin theta
-        (layouts "-t"; else zero) and b."""
+        """Link k's numbers that the backward pass loads: the cached half-angle sine q and sin theta
+        = 2 q cos(theta / 2) (layouts "-t"; else zero) and b."""
         q = S(0.0)
         sv = S(0.0)
         if wp.static(TC):
             q = cq[k, r]
-            sv = csv[k, r]
+            sv = two * q * csv[k, r]
         return q, sv, bget(bv, k, r)
 
     @wp.func(module=MOD)
@@ -272,12 +321,12 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                      cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), q0g: wp.array2d(dtype=S),
                      q1g: wp.array2d(dtype=S), k: int, r: int):
         """Link k's numbers that the update pass reads from global memory, zero where the layout
-        keeps them on chip: (theta, b, x, the cached half-angle sines q and sin theta, q0, q1)."""
+        keeps them on chip: (theta, b, x, the cached sin and cos of theta / 2, q0, q1)."""
         t = S(0.0)
         b = S(0.0)
         x = S(0.0)
         q = S(0.0)
-        sv = S(0.0)
+        ch = S(0.0)
         q0 = S(0.0)
         q1 = S(0.0)
         if wp.static(SG):
@@ -285,13 +334,13 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             b = bv[k, r]
         if wp.static(SLIM):
             x = xg[k, r]
-        if wp.static(WREC):
+        if wp.static(TC):
             q = cq[k, r]
-            sv = csv[k, r]
+            ch = csv[k, r]
         if wp.static(THIN):
             q0 = q0g[k, r]
             q1 = q1g[k, r]
-        return t, b, x, q, sv, q0, q1
+        return t, b, x, q, ch, q0, q1
 
     @wp.func(module=MOD)
     def newton_onchip(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S, cm: VL4,
@@ -301,7 +350,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         """``newton_sweep`` on the on-chip scratch: theta in slots 0..n-1, b in n..2n-1; the
         factors (idd, s0, s1, ux, uy, gvx, gvy, q0, q1, wx, wy, h nx, h ny) and x in the F section; the 2x2 complement cm in registers (returned, refreshed when ``refactor``).
         Trig cache (layouts "-t"): sums = (tip velocity, constraint sums) at theta, from the
-        predictor or the previous update pass, cq, csv the half-angle sines of theta; the update
+        predictor or the previous update pass, cq, csv the sine and cosine of theta / 2; the update
         pass returns them at the new theta.
         The linear algebra runs in L (the state precision, or float32 with ``solve``).
         Returns (max |d theta|, max |theta|, sum of the corrections, lam + d lam, ok, cm, sums)."""
@@ -339,12 +388,21 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         gaml = L(gam)
         tk = tget(th, n - 1, r)
         tnext = S(0.0)
-        # link k's cached sines and b (trig cache with PIPE: loaded during link k+1)
+        # link k's cached sines, b and theta_{k-1} (trig cache with PIPE: loaded two links ahead,
+        # during link k+2; the second set holds link k-1's)
         qn = S(0.0)
         svn = S(0.0)
         bn = S(0.0)
+        tpn = S(0.0)
+        qn2 = S(0.0)
+        svn2 = S(0.0)
+        bn2 = S(0.0)
+        tpn2 = S(0.0)
         if wp.static(TC and PIPE):
             qn, svn, bn = backward_loads(cq, csv, bv, n - 1, r)
+            tpn = tget(th, n - 2, r)
+            qn2, svn2, bn2 = backward_loads(cq, csv, bv, n - 2, r)
+            tpn2 = tget(th, wp.max(n - 3, 0), r)
         j0 = int(0)                            # UNROLL links per iteration (a dynamic loop)
         while j0 < n:
             for u in range(UNROLL):
@@ -357,10 +415,19 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 if wp.static(not TC):
                     q, sv = half_sines(tk)
                 tprev = S(0.0)
-                if k > 0:
+                if wp.static(TC and PIPE):
+                    # the next links' loads unconditional (indices clamped; a conditional load's
+                    # merge would wait for it at once): the ones past link 0 are not used
+                    if k > 0:
+                        tprev = tpn
+                    qn = qn2
+                    svn = svn2
+                    bn = bn2
+                    tpn = tpn2
+                    qn2, svn2, bn2 = backward_loads(cq, csv, bv, wp.max(k - 2, 0), r)
+                    tpn2 = tget(th, wp.max(k - 3, 0), r)
+                elif k > 0:
                     tprev = tget(th, k - 1, r)
-                    if wp.static(TC and PIPE):
-                        qn, svn, bn = backward_loads(cq, csv, bv, k - 1, r)
                 c, w, vx, vy, vt, vn, fx, fy, xk = fused_link(k, tk, tprev, tnext, bk, q, sv, c0, vx, vy,
                                                               qx, qy, cc, gam)
                 kl, ku = coupling(k, khl)
@@ -424,8 +491,9 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         tmax = S(tiny)
         dsum = S(0.0)           # NaN-propagating (wp.max drops a NaN operand)
         acc = V4(u1x, zero, zero, zero)
-        # link k's global numbers (PIPE: loaded during link k-1)
-        tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, 0, r)
+        # link k's global numbers (PIPE: loaded two links ahead, during link k-2)
+        tn1, bn1, xn1, qn1, chn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, 0, r)
+        tn2, bn2, xn2, qn2, chn2, q0n2, q1n2 = update_loads(th, bv, xg, cq, csv, q0g, q1g, 1, r)   # link k+1's
         k0 = int(0)                            # UNROLL links per iteration (a dynamic loop)
         while k0 < n:
             for u in range(UNROLL):
@@ -435,7 +503,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 if k > 0:
                     s2 = khl * idd
                 if wp.static(not PIPE):
-                    tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k, r)
+                    tn1, bn1, xn1, qn1, chn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k, r)
                 if wp.static(SG):                  # (static branches: one of each pair is compiled)
                     told = tn1
                     bk = bn1
@@ -446,10 +514,11 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                     xl = L(xn1)
                 else:
                     xl = fget(XV, k)
+                qk = qn1                               # link k's cached sin, cos of told / 2 (layouts "-t")
+                chk = chn1
                 if wp.static(WREC):
-                    qk = qn1                                            # link k's tangent at told (cached)
-                    cl = L(one - two * qk * qk)
-                    svl = L(svn1)
+                    cl = L(one - two * qk * qk)                         # link k's tangent at told
+                    svl = L(two * qk * chk)
                     wl = L(c0 * told + bk)
                     wxk, wyk = link_weights(cl, svl, wl, c0l, onel)       # eliminate's wx, wy
                 else:
@@ -461,8 +530,18 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 else:
                     q0 = fget(Q0, k)
                     q1 = fget(Q1, k)
-                if k + 1 < n and wp.static(PIPE):
-                    tn1, bn1, xn1, qn1, svn1, q0n1, q1n1 = update_loads(th, bv, xg, cq, csv, q0g, q1g, k + 1, r)
+                if wp.static(PIPE):                # unconditional (clamped: the ones past link n-1 are not used)
+                    # (one name at a time: the tuple form a, b = c, d inside this loop gave wrong
+                    # iterates with one link per trip, Warp 1.19.0, CPU device)
+                    tn1 = tn2
+                    bn1 = bn2
+                    xn1 = xn2
+                    qn1 = qn2
+                    chn1 = chn2
+                    q0n1 = q0n2
+                    q1n1 = q1n2
+                    tn2, bn2, xn2, qn2, chn2, q0n2, q1n2 = update_loads(th, bv, xg, cq, csv, q0g, q1g,
+                                                                        wp.min(k + 2, n - 1), r)
                 el = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + xl + q0 * dlx + q1 * dly
                 dvx = dvx + wxk * el
                 dvy = dvy + wyk * el
@@ -471,7 +550,8 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                 tn = told + e
                 tset(th, k, r, tn)
                 if wp.static(TC):
-                    acc = fwd_link(tn, bk, c0, acc, cq, csv, k, r)
+                    qt, cht = half_angle(tn, qk, chk, e)
+                    acc = fwd_link(tn, qt, cht, bk, c0, acc, cq, csv, k, r)
                 dmax = wp.max(dmax, wp.abs(e))
                 tmax = wp.max(tmax, wp.abs(tn))
                 dsum = dsum + e
@@ -480,14 +560,54 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         dlys = S(dly)
         return dmax, tmax, dsum + dlxs + dlys, V2(lx + dlxs, ly + dlys), ok, cmat, acc
 
+    @wp.func(module=MOD)
+    def predict_link(hv: VH, cp: VH, cd: VH, T: S):
+        """Link i's predicted theta and BDF history part b from its history hv (zero beyond the
+        order, as the weights cp, cd)."""
+        p = S(0.0)
+        q = S(0.0)
+        for j in range(wp.static(H)):
+            p = p + cp[j] * hv[j]
+            q = q + cd[j] * hv[j]
+        return p, q / T
+
+    @wp.func(module=MOD)
+    def predict_store(thv: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), cq: wp.array2d(dtype=S),
+                      csv: wp.array2d(dtype=S), i: int, r: int, p: S, bi: S, c0: S, sums: V4):
+        """Link i's predicted theta p and b stored; layouts "-t": its half-angle sine and cosine into
+        the trig cache and its terms into sums (``fwd_link``)."""
+        tset(thv, i, r, p)
+        bset(bv, i, r, bi)
+        acc = sums
+        if wp.static(TC):
+            sc = wp.static(SINCOS)(half * p)
+            acc = fwd_link(p, sc[0], sc[1], bi, c0, sums, cq, csv, i, r)
+        return acc
+
+    @wp.func(module=MOD)
+    def keep_theta(thv: wp.array2d(dtype=S), th: wp.array2d(dtype=S), r: int):
+        """Theta (global layouts: from its history slot thv) into the state array th."""
+        if wp.static(SG):
+            for i in range(n):
+                th[i, r] = thv[i, r]
+
+    @wp.func(module=MOD)
+    def give_up(code: int, itmax: int, status: wp.array(dtype=int), iters: wp.array(dtype=int),
+                thv: wp.array2d(dtype=S), th: wp.array2d(dtype=S), r: int):
+        """Run r stops with status code: its Newton maximum and its theta (the failing iterate) stored."""
+        status[r] = code
+        iters[r] = itmax
+        keep_theta(thv, th, r)
+
     @wp.kernel(module="unique", module_options={**UNIQUE, "block_dim": B},
                launch_bounds=(B, 1) if SLIM else None)
     def advance_onchip(step_begin: int, step_end: int, grid: Grid, runs: Runs, state: State, scr: Scratch, eff: Effects,
                        nwt: Newton):
         """``advance`` (fused chain, the paper's physics) with a run's per-link working set in
         on-chip scratch for all the steps of the launch; same arguments as ``newton.advance`` (the
-        global scratch arrays are not touched; the history ring and lam stay global).  Launch
-        with block_dim = k.block."""
+        global scratch arrays are not touched; the history ring and lam stay global; layouts with
+        theta in global memory iterate it in its history slot and write state.th at the launch's
+        end or where a run stops).  Launch with block_dim = k.block."""
         tau = grid.tau
         dsp = grid.dsp
         spd = grid.spd
@@ -522,40 +642,56 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
         u1x = (one - a[r]) * b
         rold = one                 # newton_test "carried" (newton.newton_tally_carried)
         dold = zero
+        gx0 = g0[0, r]             # per-run numbers kept in registers over the steps
+        ty = g0[1, r]
+        itmax = iters[r]
         for s in range(step_begin, step_end):
             k = order[s]
             c0 = cder[s, 0] / T
-            tx, u1s = targets(g0[0, r], b, T, u1x, s, tau, dsp, spd)
+            tx, u1s = targets(gx0, b, T, u1x, s, tau, dsp, spd)
             sums = V4(u1s, zero, zero, zero)
-            hn = VH()                          # link i's history (PIPE: loaded during link i-1)
-            if wp.static(PIPE):
-                hn = history_of(hist, s, k, 0, r)
-            for i in range(n):
-                p = S(0.0)
-                q = S(0.0)
+            cp = VH()                          # the step's predictor and derivative weights
+            cd = VH()
+            for j in range(wp.static(H)):
+                if j < k:
+                    cp[j] = cpred[s, j]
+                    cd[j] = cder[s, j + 1]
+            # theta in global memory (SG): the iterate lives in its history slot, so that the
+            # converged step needs no copy (th gets the last state at the launch's end)
+            if wp.static(SG):
+                thv = hist[(s + 1) % H]
+            else:
+                thv = th
+            if wp.static(PIPE and UNROLL == 2):   # two links per trip, each one's history loaded two links ahead
+                ha = history_of(hist, s, k, 0, r)
+                hb = history_of(hist, s, k, 1, r)
+                i0 = int(0)
+                while i0 < n:
+                    pa, ba = predict_link(ha, cp, cd, T)
+                    ha = history_of(hist, s, k, wp.min(i0 + 2, n - 2), r)   # clamped: unconditional
+                    pb, bb = predict_link(hb, cp, cd, T)
+                    hb = history_of(hist, s, k, wp.min(i0 + 3, n - 1), r)
+                    sums = predict_store(thv, bvec, cs, sn, i0, r, pa, ba, c0, sums)
+                    sums = predict_store(thv, bvec, cs, sn, i0 + 1, r, pb, bb, c0, sums)
+                    i0 = i0 + 2
+            else:
+                hn = VH()                      # link i's history (PIPE: loaded during link i-1)
                 if wp.static(PIPE):
-                    for j in range(wp.static(H)):
-                        if j < k:
-                            p = p + cpred[s, j] * hn[j]
-                            q = q + cder[s, j + 1] * hn[j]
-                    if i + 1 < n:
-                        hn = history_of(hist, s, k, i + 1, r)
-                else:
-                    for j in range(k):
-                        slot = (s - j) % H
-                        p = p + cpred[s, j] * hist[slot, i, r]
-                        q = q + cder[s, j + 1] * hist[slot, i, r]
-                tset(th, i, r, p)
-                bset(bvec, i, r, q / T)
-                if wp.static(TC):
-                    sums = fwd_link(p, q / T, c0, sums, cs, sn, i, r)
+                    hn = history_of(hist, s, k, 0, r)
+                for i in range(n):
+                    if wp.static(not PIPE):
+                        hn = history_of(hist, s, k, i, r)
+                    p, bi = predict_link(hn, cp, cd, T)
+                    if wp.static(PIPE):                    # clamped: unconditional
+                        hn = history_of(hist, s, k, wp.min(i + 1, n - 1), r)
+                    sums = predict_store(thv, bvec, cs, sn, i, r, p, bi, c0, sums)
             lx = S(0.0)
             ly = S(0.0)
-            for j in range(k):
-                slot = (s - j) % H
-                lx = lx + cpred[s, j] * lam[slot, 0, r]
-                ly = ly + cpred[s, j] * lam[slot, 1, r]
-            ty = g0[1, r]
+            for j in range(wp.static(H)):      # unrolled: the loads issued together
+                if j < k:
+                    slot = (s - j) % H
+                    lx = lx + cp[j] * lam[slot, 0, r]
+                    ly = ly + cp[j] * lam[slot, 1, r]
             converged = bool(False)
             it = int(0)
             dprev = S(0.0)
@@ -566,35 +702,39 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
             while it < max_newton and not converged:
                 refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
                 dmax, tmax, dsum, lam2, ok, cm, sums = newton_onchip(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty,
-                                                                     cm, th, bvec, r, sums, cs, sn, scr.x,
+                                                                     cm, thv, bvec, r, sums, cs, sn, scr.x,
                                                                      scr.fx, scr.fy)
                 lx = lam2[0]
                 ly = lam2[1]
                 if not ok:
-                    status[r] = SINGULAR
+                    give_up(SINGULAR, itmax, status, iters, thv, th, r)
                     return
                 it, rate, dprev, converged, rold, dold = newton_tally_carried(
                     it, dmax, dprev, rate, tmax, newton_rtol, S(tiny), nwt.rate_test, rold, dold, one)
                 if not wp.isfinite(dsum) or not wp.isfinite(lx) or not wp.isfinite(ly):
-                    status[r] = NONFINITE
+                    give_up(NONFINITE, itmax, status, iters, thv, th, r)
                     return
-            iters[r] = wp.max(iters[r], it)
+            itmax = wp.max(itmax, it)
             if not converged:
-                status[r] = NEWTON
+                give_up(NEWTON, itmax, status, iters, thv, th, r)
                 return
             slot = (s + 1) % H
-            tw = S(0.0)                        # link i's theta (PIPE: loaded during link i-1)
-            if wp.static(PIPE):
-                tw = tget(th, 0, r)
-            for i in range(n):
-                ti = tw
+            if wp.static(not SG):              # theta on chip: into its history slot
+                tw = S(0.0)                    # link i's theta (PIPE: loaded during link i-1)
                 if wp.static(PIPE):
-                    if i + 1 < n:
-                        tw = tget(th, i + 1, r)
-                else:
-                    ti = tget(th, i, r)
-                hist[slot, i, r] = ti
+                    tw = tget(th, 0, r)
+                for i in range(n):
+                    ti = tw
+                    if wp.static(PIPE):
+                        if i + 1 < n:
+                            tw = tget(th, i + 1, r)
+                    else:
+                        ti = tget(th, i, r)
+                    hist[slot, i, r] = ti
             lam[slot, 0, r] = lx
             lam[slot, 1, r] = ly
+        iters[r] = itmax
+        if wp.static(SG):
+            keep_theta(hist[step_end % H], th, r)
 
     return SimpleNamespace(advance=advance_onchip, newton_onchip=newton_onchip)
