@@ -32,7 +32,8 @@ VARIANTS = {"global": KW["chain-fused"], "auto": dict(storage=None), "mixed": di
 VARIANTS.update({f"{name}-rt": {**VARIANTS[name], "newton_test": "rate"} for name in ("global", "leangt-s32")})
 VARIANTS["slimgt-s32-rt"] = {**KW["chain-onchip-slimgt-s32"], "newton_test": "rate"}
 VARIANTS.update({f"{name}-ct": {**v, "newton_test": "carried"} for name, v in (       # "-ct": the carried test
-    ("global", KW["chain-fused"]), ("slimgt-s32", KW["chain-onchip-slimgt-s32"]))})
+    ("global", KW["chain-fused"]), ("slimgt-s32", KW["chain-onchip-slimgt-s32"]),
+    ("midgt-s32", KW["chain-onchip-midgt-s32"]))})
 # "-px": the Newton predictor through order + x history points (simulate's predictor_extra)
 # (global kernels only: the on-chip one takes the scheme's predictor)
 VARIANTS.update({f"{name}-p{x}": {**VARIANTS[name], "predictor_extra": x} for name in ("global", "global-ct")
