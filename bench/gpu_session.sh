@@ -150,8 +150,8 @@ for part in $PARTS; do
               --json "$OUT/head_ab_fp64.json"
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt chain-onchip-nr --precision float32 \
               --json "$OUT/head_ab_fp32.json" ;;
-    # the trig cache turned instead of recomputed (onchip.ROTATE) against the tree before
-    # (.device/head4: git archive 20c01f3 warp_filament), interleaved processes, best of 2
+    # tree B (ROT_B, default this one) against tree A (ROT_A, default .device/head4: git archive
+    # 20c01f3 warp_filament, the tree before session 15), interleaved processes, best of 2
     rotab) T="python3 bench/tree_ab.py ${ROT_A:-.device/head4} ${ROT_B:-.} --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt-s32 chain-onchip-leangt-s32 chain-onchip-midgt \
               --precision float64 --json "$OUT/rot_ab_fp64.json"
