@@ -90,6 +90,17 @@ RATE_KAPPA = 0.1
 
 
 @wp.func
+def newton_start(reuse_first: int, one: Any):
+    """A step's Newton state before its first iteration: (converged, iterations, previous correction,
+    contraction rate), the rate one (so that iteration 2 refactors) or zero with reuse_first (the
+    first factorisation kept), in the precision of one."""
+    rate = one
+    if reuse_first != 0:
+        rate = type(one)(0.0)
+    return bool(False), int(0), type(one)(0.0), rate
+
+
+@wp.func
 def newton_tally_carried(it: int, dmax: Any, dprev: Any, rate: Any, tmax: Any, rtol: Any, tiny: Any,
                          rate_test: int, rold: Any, dold: Any, one: Any):
     """``newton_tally`` with the bookkeeping of test 2 (the 2D kernels' call): returns its four values
@@ -452,12 +463,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                         slot = (s - j) % H
                         bxs = bxs + cder[s, j + 1] * xs[slot, 0, r] / T
                         bys = bys + cder[s, j + 1] * xs[slot, 1, r] / T
-                converged = bool(False)
-                it = int(0)
-                dprev = S(0.0)
-                rate = S(1.0)
-                if wp.static(REUSE_FIRST):
-                    rate = zero
+                converged, it, dprev, rate = newton_start(wp.static(int(REUSE_FIRST)), one)
                 while it < max_newton and not converged:
                     # simplified Newton: keep the step's factors while the corrections contract fast
                     # enough (carrying them to the next step was measured slower: more iterations)

@@ -14,7 +14,8 @@ import warp as wp
 
 from ...validate import ONCHIP_LAYOUTS
 from ..params import HISTORY, packs
-from ..newton import (STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally_carried)
+from ..newton import (STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_start,
+                      newton_tally_carried)
 
 # The on-chip chain kernel (``storage="shared"``): per-thread scratch in dynamic shared memory, run
 # (lane) index fastest.  Per link: theta and the BDF history part b in the state precision (the S
@@ -692,12 +693,7 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, factor_precision: str
                     slot = (s - j) % H
                     lx = lx + cp[j] * lam[slot, 0, r]
                     ly = ly + cp[j] * lam[slot, 1, r]
-            converged = bool(False)
-            it = int(0)
-            dprev = S(0.0)
-            rate = S(1.0)
-            if wp.static(REUSE_FIRST):
-                rate = zero
+            converged, it, dprev, rate = newton_start(wp.static(int(REUSE_FIRST)), one)
             cm = VL4(zl, zl, zl, zl)
             while it < max_newton and not converged:
                 refactor = it == 0 or rate > newton_keep or not wp.static(REUSE)
