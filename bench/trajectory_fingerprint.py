@@ -64,14 +64,22 @@ def scenes():
     add("fused_ramp_r1", fused=True, storage="global", reuse_first=True, protocol="ramp", protocol_time=0.3)
     add("onchip_f32f", storage="shared")
     add("onchip_f64f", storage="shared", factor_precision="float64", reuse_first=False)
-    for lay in ("lean", "lean-global", "lean-t", "lean-global-t"):
+    for lay in ("lean", "lean-global", "lean-t", "lean-global-t", "mid-global-t", "slim-global-t", "thin-global-t"):
         add(f"onchip_{lay}", storage="shared", onchip_layout=lay, protocol="oscillate", protocol_time=0.25)
+    for lay in ("mid-global-t", "slim-global-t"):           # the float32 solve after the start, carried test
+        add(f"onchip_{lay}_s32", storage="shared", onchip_layout=lay, solve_precision="float32",
+            newton_test="carried")
+    # an odd N: the on-chip passes take one link per trip
+    add("onchip_mid-global-t_n9", state=lambda: _noise(9, 3), storage="shared", onchip_layout="mid-global-t")
     add("dense", solver="dense")
     add("dense_columns", solver="dense", closed_jacobian=False)
     add("dense_fullnewton_hold", solver="dense", reuse_jacobian=False, protocol="hold", protocol_time=0.5)
     add("chain_f32", state=lambda: _shape(N, 3), precision="float32")
     add("fused_f32", state=lambda: _shape(N, 3), precision="float32", fused=True)
     add("onchip_f32", state=lambda: _shape(N, 3), precision="float32", storage="shared")
+    for lay in ("mid-global-t", "slim-global-t"):
+        add(f"onchip_{lay}_f32", state=lambda: _shape(N, 3), precision="float32", storage="shared",
+            onchip_layout=lay, newton_test="carried")
     add("dense_f32", state=lambda: _shape(N, 3), precision="float32", solver="dense")
     add("chain_mixed", precision="mixed", mixed_switch=0.35)
     add("dense_mixed", precision="mixed", mixed_switch=0.35, solver="dense")
