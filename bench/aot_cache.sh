@@ -8,6 +8,7 @@
 #   session 10: bash bench/aot_cache.sh 90 "slimtiny slimfig6 fig6fast"
 #   2026-12-21 (pm): bash bench/aot_cache.sh 90 "pipeab slimtiny slimfig6 fig6fast"
 #   2026-12-21 (eve): bash bench/aot_cache.sh 90 "pipe32 final12 stallncu fig6both slimtiny", then "warpscale", "unrollab", "final12min", "mid"
+#   session 16: bash bench/aot_cache.sh 90 "final12 fig6both rotab mid", then AOT_KEEP=1 ... "fig6ct"
 #   session 5: bash bench/aot_cache.sh 90 "s32 lean32n treeab2 fig6both treeab onchip6 lean thr3d fig6_3d"
 set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
@@ -90,6 +91,7 @@ for part in $PARTS; do
               chain-onchip-leangt-s32 > /dev/null ;;
     fig6pred) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global global-p0 auto global-ct global-ct-p0 > /dev/null ;;
     slimfig6) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global auto slimgt-s32-rt global-ct slimgt-s32-ct > /dev/null ;;
+    fig6ct) python3 bench/onchip_fig6.py --device cpu --runs 1 --variants global global-ct midgt-s32-ct slimgt-s32-ct auto > /dev/null ;;
     fig6fast) bash bench/fast_sweeps.sh /tmp; toy /tmp/paper_fig6_left_fast.toml; toy /tmp/paper_fig6_right_full_fast.toml ;;
     lean32n) b --solver chain-fused chain-onchip-nr chain-onchip-leangt --n 10 100 200 --precision float32 ;;
     thr3d) python3 bench/throughput3d.py --device cpu --n 10 30 100 --runs 2 --steps 500 --repeats 1 \

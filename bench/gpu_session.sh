@@ -196,6 +196,10 @@ for part in $PARTS; do
     # points (the default) and through order, the automatic on-chip kernel, update and carried tests
     fig6pred) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global global-p0 auto \
               global-ct global-ct-p0 --json "$OUT/fig6_pred.json" ;;
+    # the Fig. 6 batch (20 000 runs) with the carried test in the global fused kernel and in the
+    # on-chip mid- and slim-global-t kernels (float32 solve, turned trig cache), and the automatic choice
+    fig6ct) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global global-ct midgt-s32-ct \
+              slimgt-s32-ct auto --json "$OUT/fig6_ct.json" ;;
     slimfig6) timeout ${ONCHIP6_LIMIT:-200} python3 bench/onchip_fig6.py --device cuda --variants global auto slimgt-s32-rt global-ct slimgt-s32-ct \
               --json "$OUT/slim_fig6.json" ;;
     slimncu) NCU_SOLVERS="chain-onchip-leangt-s32 chain-onchip-slimgt-s32 chain-onchip-thingt-s32 chain-onchip-thingt" NCU_FILE=ncu_slim.csv \
