@@ -8,7 +8,7 @@
 #   session 10: bash bench/aot_cache.sh 90 "slimtiny slimfig6 fig6fast"
 #   2026-12-21 (pm): bash bench/aot_cache.sh 90 "pipeab slimtiny slimfig6 fig6fast"
 #   2026-12-21 (eve): bash bench/aot_cache.sh 90 "pipe32 final12 stallncu fig6both slimtiny", then "warpscale", "unrollab", "final12min", "mid"
-#   session 16: bash bench/aot_cache.sh 90 "final12 fig6both rotab mid", then AOT_KEEP=1 ... "fig6ct"
+#   session 16: bash bench/aot_cache.sh 90 "final12 fig6both rotab mid", then AOT_KEEP=1 ... "fig6ct boundncu"
 #   session 5: bash bench/aot_cache.sh 90 "s32 lean32n treeab2 fig6both treeab onchip6 lean thr3d fig6_3d"
 set -eu
 export WARP_FILAMENT_AOT_ARCH=${1:-90}
@@ -85,6 +85,10 @@ for part in $PARTS; do
               --solvers chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32 > /dev/null
           python3 bench/onchip_ncu.py --device cpu --runs 8 --steps 4 --newton-test carried --precision float32 \
               --solvers chain-fused chain-onchip-slimgt > /dev/null ;;
+    boundncu) python3 bench/onchip_ncu.py --device cpu --runs 8 --steps 4 --newton-test carried \
+              --solvers chain-fused chain-onchip-midgt-s32 > /dev/null
+          python3 bench/onchip_ncu.py --device cpu --runs 8 --steps 4 --newton-test carried --precision float32 \
+              --solvers chain-fused chain-onchip-slimgt chain-onchip-midgt > /dev/null ;;
     pipeab) [ -d .device/old ] && python3 bench/tree_ab.py .device/old . --device cpu --solver chain-onchip-nr \
               chain-onchip-leangt-s32 chain-onchip-slimgt-s32 --precision float64 --runs 8 --steps 20 --reps 1 > /dev/null
           python3 bench/onchip_check.py --device cpu --runs 8 --n 30 --steps 20 --solvers chain-onchip-f64 \

@@ -176,6 +176,15 @@ for part in $PARTS; do
           NCU_FILE=ncu_stall_fp32.csv NCU_EXTRA="$NCU_WARP_STATES" \
               NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --precision float32 --solvers chain-fused chain-onchip-slimgt" \
               bash bench/onchip_session.sh "$OUT" ncu ;;
+    # the bound table (bench/ncu_table.py) of the fastest N = 30 kernels beside the fused
+    # chain, carried test: mid-global-t with the float32 solve (fp64), slim- and mid-global-t (fp32)
+    boundncu) NCU_FILE=ncu_bound.csv NCU_EXTRA="$NCU_WARP_STATES" \
+              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --solvers chain-fused chain-onchip-midgt-s32" \
+              bash bench/onchip_session.sh "$OUT" ncu
+          NCU_FILE=ncu_bound_fp32.csv NCU_EXTRA="$NCU_WARP_STATES" \
+              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --precision float32 --solvers chain-fused chain-onchip-slimgt chain-onchip-midgt" \
+              bash bench/onchip_session.sh "$OUT" ncu
+          xz -9 "$OUT"/ncu_bound*.csv ;;
     # two links per iteration of the backward and update passes (UNROLL), against the tree before
     # (.device/head2: git archive 5f063e5 warp_filament)
     unrollab) T="python3 bench/tree_ab.py ${UNROLL_A:-.device/head2} ${UNROLL_B:-.} --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
