@@ -157,6 +157,25 @@ for part in $PARTS; do
               --precision float64 --json "$OUT/rot_ab_fp64.json"
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt \
               --precision float32 --json "$OUT/rot_ab_fp32.json" ;;
+    # the least of check and rotab for the prefetch ring (a short device lease): tree .device/cand
+    # on CUDA against the fused chain, then against .device/head6 (the tree before), best of 2
+    ringmin) (cd .device/cand && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 \
+              --solvers chain-onchip-midgt-s32 --json "$OUT/check_ring.json")
+          (cd .device/cand && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 \
+              --precision float32 --solvers chain-onchip-midgt --json "$OUT/check_ring_fp32.json")
+          T="python3 bench/tree_ab.py .device/head6 .device/cand --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt-s32 --precision float64 --json "$OUT/ring_rot_fp64.json"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt chain-onchip-slimgt --precision float32 --json "$OUT/ring_rot_fp32.json" ;;
+    # the prefetch ring's depth: ASYNC_DEPTH 3 (RING_A, default .device/cand) against 4 (RING_B,
+    # .device/cand4), mid-global-t, interleaved processes, best of 2
+    ringab) T="python3 bench/tree_ab.py ${RING_A:-.device/cand} ${RING_B:-.device/cand4} --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt-s32 --precision float64 --json "$OUT/ring_ab_fp64.json"
+          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt --precision float32 --json "$OUT/ring_ab_fp32.json" ;;
+    # the on-chip kernels of tree CHECK_TREE (default .) against the fused chain on CUDA (records)
+    check) (cd ${CHECK_TREE:-.} && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 \
+              --solvers chain-onchip-midgt chain-onchip-midgt-s32 chain-onchip-leangt-s32 --json "$OUT/check.json")
+          (cd ${CHECK_TREE:-.} && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --precision float32 \
+              --solvers chain-onchip-midgt chain-onchip-slimgt --json "$OUT/check_fp32.json") ;;
     # per-instruction stall samples (SASS) of one launch of each on-chip kernel of NCU_SOLVERS
     # (default mid-global-t with the float32 solve), carried test: where the warps wait
     srcncu) timeout ${NCU_LIMIT:-300} ncu --profile-from-start off -k regex:advance_onchip --launch-count ${NCU_COUNT:-2} \
