@@ -24,6 +24,13 @@ timed_sweeps() {
     rm -rf /tmp/$f/batches
   done
 }
+# tree_check TREE NAME PRECISION SOLVER...: bench/onchip_check.py of TREE's package (its on-chip
+# kernels against the fused chain on CUDA, 1e4 runs, N = 30) into $OUT/NAME.json
+tree_check() {
+  local tree=$1 name=$2 prec=$3; shift 3
+  (cd "$tree" && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 \
+     --precision "$prec" --solvers "$@" --json "$OUT/$name.json")
+}
 for part in $PARTS; do
   echo "=== $part $(date +%T)"
   case $part in
@@ -159,10 +166,8 @@ for part in $PARTS; do
               --precision float32 --json "$OUT/rot_ab_fp32.json" ;;
     # the least of check and rotab for the prefetch ring (a short device lease): tree .device/cand
     # on CUDA against the fused chain, then against .device/head6 (the tree before), best of 2
-    ringmin) (cd .device/cand && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 \
-              --solvers chain-onchip-midgt-s32 --json "$OUT/check_ring.json")
-          (cd .device/cand && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 \
-              --precision float32 --solvers chain-onchip-midgt --json "$OUT/check_ring_fp32.json")
+    ringmin) tree_check .device/cand check_ring float64 chain-onchip-midgt-s32
+          tree_check .device/cand check_ring_fp32 float32 chain-onchip-midgt
           T="python3 bench/tree_ab.py .device/head6 .device/cand --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt-s32 --precision float64 --json "$OUT/ring_rot_fp64.json"
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt chain-onchip-slimgt --precision float32 --json "$OUT/ring_rot_fp32.json" ;;
@@ -172,10 +177,8 @@ for part in $PARTS; do
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt-s32 --precision float64 --json "$OUT/ring_ab_fp64.json"
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt --precision float32 --json "$OUT/ring_ab_fp32.json" ;;
     # the on-chip kernels of tree CHECK_TREE (default .) against the fused chain on CUDA (records)
-    check) (cd ${CHECK_TREE:-.} && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 \
-              --solvers chain-onchip-midgt chain-onchip-midgt-s32 chain-onchip-leangt-s32 --json "$OUT/check.json")
-          (cd ${CHECK_TREE:-.} && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --precision float32 \
-              --solvers chain-onchip-midgt chain-onchip-slimgt --json "$OUT/check_fp32.json") ;;
+    check) tree_check ${CHECK_TREE:-.} check float64 chain-onchip-midgt chain-onchip-midgt-s32 chain-onchip-leangt-s32
+          tree_check ${CHECK_TREE:-.} check_fp32 float32 chain-onchip-midgt chain-onchip-slimgt ;;
     # per-instruction stall samples (SASS) of one launch of each on-chip kernel of NCU_SOLVERS
     # (default mid-global-t with the float32 solve), carried test: where the warps wait
     srcncu) timeout ${NCU_LIMIT:-300} ncu --profile-from-start off -k regex:advance_onchip --launch-count ${NCU_COUNT:-2} \
