@@ -28,7 +28,7 @@ timed_sweeps() {
 # kernels against the fused chain on CUDA, 1e4 runs, N = 30) into $OUT/NAME.json
 tree_check() {
   local tree=$1 name=$2 prec=$3; shift 3
-  (cd "$tree" && PYTHONPATH=$PWD:$PYTHONPATH python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 \
+  (cd "$tree" && PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH} python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 \
      --precision "$prec" --solvers "$@" --json "$OUT/$name.json")
 }
 for part in $PARTS; do
@@ -158,24 +158,23 @@ for part in $PARTS; do
           timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt chain-onchip-nr --precision float32 \
               --json "$OUT/head_ab_fp32.json" ;;
     # tree B (ROT_B, default this one) against tree A (ROT_A, default .device/head4: git archive
-    # 20c01f3 warp_filament, the tree before session 15), interleaved processes, best of 2
+    # 20c01f3 warp_filament, the tree before session 15), interleaved processes, best of 2; solvers
+    # ROT_S64 / ROT_S32, JSON $OUT/ROT_NAME_fp64.json / _fp32.json
     rotab) T="python3 bench/tree_ab.py ${ROT_A:-.device/head4} ${ROT_B:-.} --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
-          timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt-s32 chain-onchip-leangt-s32 chain-onchip-midgt \
-              --precision float64 --json "$OUT/rot_ab_fp64.json"
-          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt \
-              --precision float32 --json "$OUT/rot_ab_fp32.json" ;;
+          timeout ${TREEAB_LIMIT:-200} $T --solver ${ROT_S64:-chain-fused chain-onchip-midgt-s32 chain-onchip-leangt-s32 chain-onchip-midgt} \
+              --precision float64 --json "$OUT/${ROT_NAME:-rot_ab}_fp64.json"
+          timeout ${TREEAB_LIMIT:-200} $T --solver ${ROT_S32:-chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt} \
+              --precision float32 --json "$OUT/${ROT_NAME:-rot_ab}_fp32.json" ;;
     # the least of check and rotab for the prefetch ring (a short device lease): tree .device/cand
     # on CUDA against the fused chain, then against .device/head6 (the tree before), best of 2
     ringmin) tree_check .device/cand check_ring float64 chain-onchip-midgt-s32
           tree_check .device/cand check_ring_fp32 float32 chain-onchip-midgt
-          T="python3 bench/tree_ab.py .device/head6 .device/cand --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
-          timeout ${TREEAB_LIMIT:-200} $T --solver chain-fused chain-onchip-midgt-s32 --precision float64 --json "$OUT/ring_rot_fp64.json"
-          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt chain-onchip-slimgt --precision float32 --json "$OUT/ring_rot_fp32.json" ;;
+          ROT_A=.device/head6 ROT_B=.device/cand ROT_S64="chain-fused chain-onchip-midgt-s32" \
+              ROT_S32="chain-onchip-midgt chain-onchip-slimgt" ROT_NAME=ring_rot bash "$0" "$OUT" rotab ;;
     # the prefetch ring's depth: ASYNC_DEPTH 3 (RING_A, default .device/cand) against 4 (RING_B,
     # .device/cand4), mid-global-t, interleaved processes, best of 2
-    ringab) T="python3 bench/tree_ab.py ${RING_A:-.device/cand} ${RING_B:-.device/cand4} --device cuda --runs 100000 --steps 200 --reps 2 --newton-test carried"
-          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt-s32 --precision float64 --json "$OUT/ring_ab_fp64.json"
-          timeout ${TREEAB_LIMIT:-200} $T --solver chain-onchip-midgt --precision float32 --json "$OUT/ring_ab_fp32.json" ;;
+    ringab) ROT_A=${RING_A:-.device/cand} ROT_B=${RING_B:-.device/cand4} ROT_S64=chain-onchip-midgt-s32 \
+              ROT_S32=chain-onchip-midgt ROT_NAME=ring_ab bash "$0" "$OUT" rotab ;;
     # the on-chip kernels of tree CHECK_TREE (default .) against the fused chain on CUDA (records)
     check) tree_check ${CHECK_TREE:-.} check float64 chain-onchip-midgt chain-onchip-midgt-s32 chain-onchip-leangt-s32
           tree_check ${CHECK_TREE:-.} check_fp32 float32 chain-onchip-midgt chain-onchip-slimgt ;;
@@ -191,21 +190,18 @@ for part in $PARTS; do
     pred) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --runs 100000 --predictor-extra 0 1 2 3 --newton-test carried update"
           $B --solver chain-fused chain-onchip-leangt-s32 chain-onchip-midgt-s32 --json "$OUT/pred_fp64.json"
           $B --solver chain-fused chain-onchip-midgt chain-onchip-slimgt --precision float32 --json "$OUT/pred_fp32.json" ;;
-    # warp stall reasons (per issued instruction) of the fastest N = 30 kernels, carried test
-    stallncu) NCU_FILE=ncu_stall.csv NCU_EXTRA="$NCU_WARP_STATES" \
-              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --solvers chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32" \
+    # warp stall reasons (per issued instruction) of the fastest N = 30 kernels, carried test; solvers
+    # STALL_S64 / STALL_S32, CSV $OUT/STALL_NAME.csv / STALL_NAME_fp32.csv
+    stallncu) NCU_FILE=${STALL_NAME:-ncu_stall}.csv NCU_EXTRA="$NCU_WARP_STATES" \
+              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --solvers ${STALL_S64:-chain-fused chain-onchip-leangt-s32 chain-onchip-slimgt-s32}" \
               bash bench/onchip_session.sh "$OUT" ncu
-          NCU_FILE=ncu_stall_fp32.csv NCU_EXTRA="$NCU_WARP_STATES" \
-              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --precision float32 --solvers chain-fused chain-onchip-slimgt" \
+          NCU_FILE=${STALL_NAME:-ncu_stall}_fp32.csv NCU_EXTRA="$NCU_WARP_STATES" \
+              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --precision float32 --solvers ${STALL_S32:-chain-fused chain-onchip-slimgt}" \
               bash bench/onchip_session.sh "$OUT" ncu ;;
     # the bound table (bench/ncu_table.py) of the fastest N = 30 kernels beside the fused
     # chain, carried test: mid-global-t with the float32 solve (fp64), slim- and mid-global-t (fp32)
-    boundncu) NCU_FILE=ncu_bound.csv NCU_EXTRA="$NCU_WARP_STATES" \
-              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --solvers chain-fused chain-onchip-midgt-s32" \
-              bash bench/onchip_session.sh "$OUT" ncu
-          NCU_FILE=ncu_bound_fp32.csv NCU_EXTRA="$NCU_WARP_STATES" \
-              NCU_CMD="python3 bench/onchip_ncu.py --newton-test carried --precision float32 --solvers chain-fused chain-onchip-slimgt chain-onchip-midgt" \
-              bash bench/onchip_session.sh "$OUT" ncu
+    boundncu) STALL_NAME=ncu_bound STALL_S64="chain-fused chain-onchip-midgt-s32" \
+              STALL_S32="chain-fused chain-onchip-slimgt chain-onchip-midgt" bash "$0" "$OUT" stallncu
           xz -9 "$OUT"/ncu_bound*.csv ;;
     # two links per iteration of the backward and update passes (UNROLL), against the tree before
     # (.device/head2: git archive 5f063e5 warp_filament)
