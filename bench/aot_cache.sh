@@ -72,6 +72,13 @@ for part in $PARTS; do
     final12|final12min) b --solver $TABLE_S64 --n 30 10 100 200 --newton-test carried
           b --solver $TABLE_S32 --n 30 10 100 200 --newton-test carried --precision float32
           b --solver chain-onchip-slimgt-s32 chain-onchip-thingt-s32 --block-dim 256 0 --newton-test carried ;;
+    blk2|blkncu) b --solver chain-onchip-midgt-s32 --block-dim 160 192 224 --newton-test carried
+          b --solver chain-onchip-midgt --block-dim 192 224 --newton-test carried --precision float32
+          b --solver chain-onchip-slimgt --block-dim 256 320 --newton-test carried --precision float32 ;;
+    blk)  b --solver chain-onchip-midgt-s32 --block-dim 256 288 96 --newton-test carried
+          b --solver chain-onchip-midgt --block-dim 256 288 320 96 --newton-test carried --precision float32 ;;
+    ktime) b --solver chain-fused chain-onchip-midgt-s32 --newton-test carried
+          b --solver chain-fused chain-onchip-midgt --newton-test carried --precision float32 ;;
     warpscale) b --solver chain-onchip-leangt-s32 --block-dim 32 --newton-test carried
           b --solver chain-onchip-slimgt --block-dim 32 --newton-test carried --precision float32 ;;
     pred) b --solver chain-fused chain-onchip-leangt-s32 chain-onchip-midgt-s32 --newton-test carried update

@@ -142,6 +142,34 @@ for part in $PARTS; do
     final12min) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000 1000000"
           $B --solver $TABLE_S64 --json "$OUT/final_n30_fp64.json"
           $B --solver $TABLE_S32 --precision float32 --json "$OUT/final_n30_fp32.json" ;;
+    # mid-global-t in blocks of 288 and 96 (9 warps per SM: the register cap of mid-global-t with the
+    # float32 solve, 221 registers) and, fp32 (166 registers), 320 (10 warps) against 256 (8 warps),
+    # N = 30, carried test
+    blk)  B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000 1000000"
+          $B --solver chain-onchip-midgt-s32 --block-dim 256 288 96 --json "$OUT/blk_fp64.json"
+          $B --solver chain-onchip-midgt --block-dim 256 288 320 96 --precision float32 --json "$OUT/blk_fp32.json" ;;
+    # mid-global-t in blocks of 160, 192 and 224 (5 / 6 / 7 warps per SM, 92 kB of L1 left beside the
+    # shared memory instead of 60 kB at 256, and a global working set of the resident runs (theta,
+    # b, trig cache: 32 B per link in fp64) of 20 / 24 / 28 MB instead of 32 MB in the 50 MB L2),
+    # slim-global-t fp32 in blocks of 256 and 320 (8 / 10 warps, 92 / 60 kB of L1) beside its 384
+    # (12 warps, 28 kB), N = 30, carried test
+    blk2) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000 1000000"
+          $B --solver chain-onchip-midgt-s32 --block-dim 160 192 224 256 --json "$OUT/blk2_fp64.json"
+          $B --solver chain-onchip-midgt --block-dim 192 224 256 --precision float32 --json "$OUT/blk2_fp32.json"
+          $B --solver chain-onchip-slimgt --block-dim 256 320 384 --precision float32 --json "$OUT/blk2_slim_fp32.json" ;;
+    # DRAM traffic and L2 hit rate of mid-global-t with the float32 solve by block size (Nsight
+    # Compute, ncu's locked clocks, the advance launches of the batch-1e5 calls), N = 30, carried test
+    blkncu) K="ncu --metrics gpu__time_duration.sum,dram__bytes_read.sum,dram__bytes_write.sum,lts__t_sector_hit_rate.pct,l1tex__t_sector_hit_rate.pct --csv -k regex:advance_onchip"
+          B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000"
+          timeout ${NCU_LIMIT:-200} $K $B --solver chain-onchip-midgt-s32 --block-dim 160 192 256 > "$OUT/blkncu_fp64.csv" 2> "$OUT/blkncu.err"
+          xz -9 "$OUT"/blkncu_fp64.csv ;;
+    # the bench's kernel time split by kernel (Nsight Compute's gpu__time_duration at the card's own
+    # clocks): stepping (advance), records and init of the batch-1e5 calls, N = 30, carried test
+    ktime) K="ncu --clock-control none --metrics gpu__time_duration.sum --csv -k regex:advance|record|init"
+          B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000"
+          timeout ${NCU_LIMIT:-200} $K $B --solver chain-fused chain-onchip-midgt-s32 > "$OUT/ktime_fp64.csv" 2> "$OUT/ktime.err"
+          timeout ${NCU_LIMIT:-200} $K $B --solver chain-fused chain-onchip-midgt --precision float32 > "$OUT/ktime_fp32.csv" 2>> "$OUT/ktime.err"
+          xz -9 "$OUT"/ktime_fp*.csv ;;
     # mid-global-t (6 numbers per link on chip: x kept, wx, wy recomputed; blocks of 256 at N = 30)
     # beside lean-global-t and slim-global-t, N = 30, batch 1e5 and 1e6, carried test
     mid) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000 1000000"
@@ -165,16 +193,6 @@ for part in $PARTS; do
               --precision float64 --json "$OUT/${ROT_NAME:-rot_ab}_fp64.json"
           timeout ${TREEAB_LIMIT:-200} $T --solver ${ROT_S32:-chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt} \
               --precision float32 --json "$OUT/${ROT_NAME:-rot_ab}_fp32.json" ;;
-    # the least of check and rotab for the prefetch ring (a short device lease): tree .device/cand
-    # on CUDA against the fused chain, then against .device/head6 (the tree before), best of 2
-    ringmin) tree_check .device/cand check_ring float64 chain-onchip-midgt-s32
-          tree_check .device/cand check_ring_fp32 float32 chain-onchip-midgt
-          ROT_A=.device/head6 ROT_B=.device/cand ROT_S64="chain-fused chain-onchip-midgt-s32" \
-              ROT_S32="chain-onchip-midgt chain-onchip-slimgt" ROT_NAME=ring_rot bash "$0" "$OUT" rotab ;;
-    # the prefetch ring's depth: ASYNC_DEPTH 3 (RING_A, default .device/cand) against 4 (RING_B,
-    # .device/cand4), mid-global-t, interleaved processes, best of 2
-    ringab) ROT_A=${RING_A:-.device/cand} ROT_B=${RING_B:-.device/cand4} ROT_S64=chain-onchip-midgt-s32 \
-              ROT_S32=chain-onchip-midgt ROT_NAME=ring_ab bash "$0" "$OUT" rotab ;;
     # the on-chip kernels of tree CHECK_TREE (default .) against the fused chain on CUDA (records)
     check) tree_check ${CHECK_TREE:-.} check float64 chain-onchip-midgt chain-onchip-midgt-s32 chain-onchip-leangt-s32
           tree_check ${CHECK_TREE:-.} check_fp32 float32 chain-onchip-midgt chain-onchip-slimgt ;;
