@@ -77,6 +77,10 @@ for part in $PARTS; do
           b --solver chain-onchip-slimgt --block-dim 256 320 --newton-test carried --precision float32 ;;
     blk)  b --solver chain-onchip-midgt-s32 --block-dim 256 288 96 --newton-test carried
           b --solver chain-onchip-midgt --block-dim 256 288 320 96 --newton-test carried --precision float32 ;;
+    ratecheck) python3 bench/onchip_check.py --device cpu --runs 2 --steps 20 --solvers chain-unfused chain-onchip-midgt-s32 chain-onchip-midgt > /dev/null
+          python3 bench/onchip_check.py --device cpu --runs 2 --steps 20 --precision float32 --solvers chain-unfused chain-onchip-midgt > /dev/null ;;
+    confirm) b --solver chain-fused chain-onchip-midgt-s32 --newton-test carried
+          b --solver chain-fused chain-onchip-midgt --newton-test carried --precision float32 ;;
     ktime) b --solver chain-fused chain-onchip-midgt-s32 --newton-test carried
           b --solver chain-fused chain-onchip-midgt --newton-test carried --precision float32 ;;
     warpscale) b --solver chain-onchip-leangt-s32 --block-dim 32 --newton-test carried

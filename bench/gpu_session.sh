@@ -193,6 +193,20 @@ for part in $PARTS; do
               --precision float64 --json "$OUT/${ROT_NAME:-rot_ab}_fp64.json"
           timeout ${TREEAB_LIMIT:-200} $T --solver ${ROT_S32:-chain-onchip-midgt chain-onchip-slimgt chain-onchip-thingt} \
               --precision float32 --json "$OUT/${ROT_NAME:-rot_ab}_fp32.json" ;;
+    # the targets' rows only (N = 30, batch 1e5 and 1e6, carried test): fused chain and mid-global-t
+    confirm) B="python3 -m warp_filament.cli bench --device cuda --steps 200 --newton-test carried --runs 100000 1000000"
+          $B --solver chain-fused chain-onchip-midgt-s32 --json "$OUT/confirm_fp64.json"
+          $B --solver chain-fused chain-onchip-midgt --precision float32 --json "$OUT/confirm_fp32.json" ;;
+    # Fig. 6 left end to end, tree FIG6_A (default .device/old) and this tree, interleaved, twice
+    fig6ab) for t in ${FIG6_A:-.device/old} . ${FIG6_A:-.device/old} .; do
+            (cd "$t" && s=$(date +%s.%N) && PYTHONPATH=$PWD${PYTHONPATH:+:$PYTHONPATH} timeout ${FIG6_LIMIT:-120} \
+               python3 -m warp_filament.cli sweep sweeps/paper_fig6_left.toml --out /tmp/fig6ab --device cuda > /dev/null 2>&1
+             echo "fig6ab $t wall $(python3 -c "print(round($(date +%s.%N) - $s, 1))") s"; rm -rf /tmp/fig6ab)
+          done ;;
+    # the rate solve of the fused variants (init, records: chain.rate_sweep) against the unfused
+    # kernels' (newton.rate_solve): chain-unfused, the on-chip kernels against the fused chain on CUDA
+    ratecheck) tree_check . ratecheck float64 chain-unfused chain-onchip-midgt-s32 chain-onchip-midgt
+          tree_check . ratecheck_fp32 float32 chain-unfused chain-onchip-midgt ;;
     # the on-chip kernels of tree CHECK_TREE (default .) against the fused chain on CUDA (records)
     check) tree_check ${CHECK_TREE:-.} check float64 chain-onchip-midgt chain-onchip-midgt-s32 chain-onchip-leangt-s32
           tree_check ${CHECK_TREE:-.} check_fp32 float32 chain-onchip-midgt chain-onchip-slimgt ;;

@@ -1,6 +1,7 @@
 """On-chip chain kernel against the global fused chain on one device, on a bench batch (a buckled
 Bu = 10 state perturbed per run, as ``warp-filament bench``): max difference of node positions over
-all records (units of L), Newton maxima, storage and block that ran.
+all records (units of L), of the recorded end forces (relative to the largest), Newton maxima,
+storage and block that ran.
 
     python3 bench/onchip_check.py --device cuda --runs 10000 --n 30 --json out.json
 """
@@ -12,7 +13,7 @@ import json
 import numpy as np
 import warp as wp
 
-from warp_filament.benchmark import SOLVER_KW, buckled
+from warp_filament.benchmark import SOLVER_KW, SOLVERS, buckled
 from warp_filament.engine import simulate
 
 
@@ -48,11 +49,14 @@ def main(argv=None):
         ref = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, **kw, **SOLVER_KW["chain-fused"])
         pref = nodes(ref.q)
         for s in a.solvers:
-            r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, **kw, **SOLVER_KW[s])
+            fused = {} if SOLVERS[s][1] is not False else dict(fused=False)      # chain-unfused
+            r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, **kw, **SOLVER_KW[s], **fused)
             d = np.abs(nodes(r.q) - pref)
+            fd = np.abs(r.forces - ref.forces) / np.nanmax(np.abs(ref.forces))
             row = dict(device=wp.get_device(dev).name, n=n, runs=a.runs, steps=a.steps, precision=a.precision,
                        solver=s, storage=r.info["storage"], block_dim=r.info["block_dim"],
                        max_node_diff=float(np.nanmax(d)), bitwise=bool(np.array_equal(r.q, ref.q)),
+                       max_force_diff=float(np.nanmax(fd)),
                        newton_max=int(r.newton_max.max()), newton_max_ref=int(ref.newton_max.max()),
                        failed=int(np.count_nonzero(r.status)), failed_ref=int(np.count_nonzero(ref.status)))
             rows.append(row)

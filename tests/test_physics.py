@@ -98,6 +98,24 @@ def test_closed_form_jacobian_matches_tangent_passes():
     np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-10)
 
 
+@pytest.mark.parametrize("n, bu, a, c, protocol", [(3, 10.0, 0.0, None, "constant"), (9, 3e3, 1.0, 100.0, "ramp")])
+def test_fused_rate_sweep_matches_rate_solve(n, bu, a, c, protocol):
+    """The fused variants' rate solve in four passes (``chain.rate_sweep``: init's contact force, the
+    records' forces) gives the unfused kernels' (``newton.rate_solve``: trig, drag, chain_factor and
+    two chain_solve sweeps) to round-off, from the paper's noise through buckling, with the clamp,
+    a = 1 (proximal end at rest) and a ramped drive; the trajectories too (init's force seeds the
+    Newton predictor of lam; fused and unfused Newton iterates already differed by 1.6e-11 at N = 3
+    with the unfused rate solve in both, summation order)."""
+    th, x1 = noise_state(n=n, seed=4)
+    kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=c is not None, protocol=protocol,
+              protocol_time=None if protocol == "constant" else 0.2)
+    u, f = (simulate(th, x1, bu, a, c, 0.5, 0.6 / bu, fused=v, storage="global", **kw) for v in (False, True))
+    assert f.info["fused"] and not u.info["fused"] and u.status[0] == 0 and f.status[0] == 0
+    assert np.abs(u.forces[0, -1]).max() > 1.0           # buckled: the end forces are not the noise's
+    np.testing.assert_allclose(f.forces, u.forces, rtol=0, atol=1e-12 * np.abs(u.forces).max())
+    np.testing.assert_allclose(f.q, u.q, rtol=0, atol=1e-10)
+
+
 @pytest.mark.parametrize("bu, a, c, gamma, n", [(50.0, 0.3, 1.0, 0.7, 12), (2.0, 1.0, None, 0.5, 12),
                                                 (1e3, 0.0, 100.0, 0.5, 30)])
 def test_chain_solver_matches_dense_lu(bu, a, c, gamma, n):

@@ -83,7 +83,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     contact forces (False: recorded as NaN).  Which solver and scheme each effect needs is the
     registry's (``effects.kernel_rules``).  ``fused`` (chain solver, effects the fused sweep takes):
     each Newton iteration is one ``chain.newton_sweep`` (three passes over the links) instead of
-    separate passes (about half the memory traffic, some more transcendentals).  ``storage`` (fused
+    separate passes (about half the memory traffic, some more transcendentals), and the rate solve
+    of ``init`` and ``record`` is ``chain.rate_sweep`` (four passes instead of ~12).  ``storage`` (fused
     chain only): "global" keeps the per-link vectors in global arrays; "shared" (the on-chip kernel,
     ``solvers/onchip.py``) keeps theta, the BDF history part, the back-substitution vector and the
     factors of a run in dynamic shared memory for all the steps of a launch, ``block`` runs per CUDA

@@ -175,6 +175,8 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
     constraint, targets, proximal_x, at_record = drive.constraint, drive.targets, drive.proximal_x, drive.at_record
     factor_rates, factor_step, solve = solver.factor_rates, solver.factor_step, solver.solve
     newton_sweep = getattr(solver, "newton_sweep", None)
+    # the fused variants' rate solve (init's lam, the records' forces): four passes (chain.rate_sweep)
+    RATE_SWEEP = getattr(solver, "rate_sweep", None) if FUSED else None
     brownian = thermal.draw if THERMAL else None
     interior_crossing = contact.interior_crossing if CONTACT else None
     PREP = fold_prepare(ctx, [t.prepare for t in forces if hasattr(t, "prepare")], "effects_prepare")
@@ -241,6 +243,22 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                 ly = ly + x[n + 1, r]
         fs = drag_f(om, u1x, u1y, gam, cs, sn, fx, fy, tq, res, px, py, gf, r)
         return V4(-fs[0] - lx, -fs[1] - ly, lx, ly), ok
+
+    @wp.func(module=MOD)
+    def end_forces(th: wp.array2d(dtype=S), bu: S, a: S, cc: S, gam: S,
+                   om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
+                   fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
+                   res: wp.array2d(dtype=S), x: wp.array2d(dtype=S),
+                   jac: wp.array3d(dtype=S), piv: wp.array2d(dtype=int), px: S, py: S, gf: V4,
+                   dtq: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S), r: int):
+        """``rate_solve``'s ((f0x, f0y, fNx, fNy), ok) at state theta: in the fused variants by
+        ``chain.rate_sweep`` (four passes, the same numbers to round-off), else by rate_solve."""
+        if wp.static(RATE_SWEEP is not None):
+            f, ok = wp.static(RATE_SWEEP)(th, bu, (one - a) * bu, cc, gam, jac, x, om, cs, sn, r)
+        else:
+            f, ok = rate_solve(th, bu, a, cc, gam, om, cs, sn, fx, fy, tq, res, x, jac, piv, px, py, gf, dtq, ctc,
+                               cpar, r)
+        return f, ok
 
     @wp.func(module=MOD)
     def newton_passes(refactor: bool, c0: S, ccr: S, lx: S, ly: S, gm: S, u1s: S, tx: S, ty: S, px: S, py: S,
@@ -329,7 +347,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
         if wp.static(PROT):
             b = b * spd[0]
         gf = V4(flw[0], flw[1], flw[2], flw[3])
-        f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv,
+        f, ok = end_forces(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv,
                            x1[0, r], x1[1, r], gf, dtq, ctc, cpar, r)
         for i in range(n):
             hist[0, i, r] = th[i, r]
@@ -578,7 +596,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
         for i in range(1, n):
             q_out[r, slot_out, i + 2] = th[i, r] - th[i - 1, r]
         if wp.static(FORCES):
-            f, ok = rate_solve(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv,
+            f, ok = end_forces(th, b, a[r], cc[r], gam[r], om, cs, sn, fx, fy, tq, res, x, jac, piv,
                                q_out[r, slot_out, 0], q_out[r, slot_out, 1], gf, dtq, ctc, cpar, r)
             for i in range(4):
                 if ok:
