@@ -46,11 +46,16 @@ def main(argv=None):
         x1 = np.repeat(x10, a.runs, axis=0)
         kw = dict(steps=a.steps, growth_m=2, first_step=0.5 / a.steps, n_times=max(2, a.steps // 100 + 1), device=dev,
                   precision=a.precision)
-        ref = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, **kw, **SOLVER_KW["chain-fused"])
+
+        def run(name):
+            """The batch on solver ``name`` of the bench (its simulate solver, fused and keywords)."""
+            kind, fused = SOLVERS[name]
+            return simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, solver=kind, fused=fused, **kw, **SOLVER_KW[name])
+
+        ref = run("chain-fused")
         pref = nodes(ref.q)
         for s in a.solvers:
-            fused = {} if SOLVERS[s][1] is not False else dict(fused=False)      # chain-unfused
-            r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, **kw, **SOLVER_KW[s], **fused)
+            r = run(s)
             d = np.abs(nodes(r.q) - pref)
             fd = np.abs(r.forces - ref.forces) / np.nanmax(np.abs(ref.forces))
             row = dict(device=wp.get_device(dev).name, n=n, runs=a.runs, steps=a.steps, precision=a.precision,

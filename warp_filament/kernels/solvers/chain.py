@@ -439,7 +439,6 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
         idd, s0, s1, ux, uy, gvx, gvy, q0, q1 go to cf[0:10, k] (the rates have no elastic coupling:
         s2 = ku = 0; w = h n_k from cs, sn).  Same numbers as rate_solve to round-off (sums taken
         in another order).  Returns ((f0x, f0y, fNx, fNy), ok), as rate_solve."""
-        h2 = h * h
         gf = V4(zero, zero, zero, zero)
         st = chain_start()
         qx = S(0.0)                    # distal drag force sums (lam = 0 in the first solve)
@@ -460,11 +459,9 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
             tprev = S(0.0)
             if k > 0:
                 tprev = th[k - 1, r]
-            vt = u1x * c               # omega = 0: every node moves at (u1x, 0)
-            vn = -u1x * s
-            fx = -h * (gam * vt * c - vn * s)
-            fy = -h * (gam * vt * s + vn * c)
-            xk = -half * h2 * vn + h * (-s * qx + c * qy) - torque_fused(k, tk, tprev, tnext, cc)
+            # omega = 0: every node moves at (u1x, 0)
+            vx, vy, vt, vn, fx, fy, m = fused_segment(u1x, zero, zero, c, s, gam)
+            xk = m + h * (-s * qx + c * qy) - torque_fused(k, tk, tprev, tnext, cc)
             st = eliminate(st, k, c, s, zero, zero, zero, zero, zero, one, zero, zero, zero, gam, gf)
             cf[0, k, r] = st.idd
             cf[1, k, r] = st.s0
@@ -495,19 +492,15 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
         by = -gy
         lx = (c11 * bx - c01 * by) / det
         ly = (c00 * by - c10 * bx) / det
-        dvx = S(0.0)
-        dvy = S(0.0)
         gxo = S(0.0)                   # G omega: the tip's velocity relative to the proximal end
         gyo = S(0.0)
         for k in range(n):
             wx = -h * sn[k, r]
             wy = h * cs[k, r]
-            e = cf[1, k, r] * dvx + cf[2, k, r] * dvy + x[k, r] + cf[8, k, r] * lx + cf[9, k, r] * ly
-            dvx = dvx + wx * e
-            dvy = dvy + wy * e
-            om[k, r] = e
+            e = cf[1, k, r] * gxo + cf[2, k, r] * gyo + x[k, r] + cf[8, k, r] * lx + cf[9, k, r] * ly
             gxo = gxo + wx * e
             gyo = gyo + wy * e
+            om[k, r] = e
         # refinement: the residual at (omega, lam), node velocities rebuilt from the tip
         vx = u1x + gxo
         vy = gyo
@@ -560,12 +553,11 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
             dvx = dvx + wx * e
             dvy = dvy + wy * e
             w = om[k, r] + e
-            vt = vx * c + vy * s
-            vn = -vx * s + vy * c
-            fsx = fsx + (-h * (gam * vt * c - vn * s) + half * h2 * w * s)
-            fsy = fsy + (-h * (gam * vt * s + vn * c) - half * h2 * w * c)
-            vx = vx - h * w * s
-            vy = vy + h * w * c
+            vx = vx + wx * w           # node k+1, from which fused_segment takes link k's drag
+            vy = vy + wy * w
+            vk, vk2, vt, vn, fx, fy, m = fused_segment(vx, vy, w, c, s, gam)
+            fsx = fsx + fx
+            fsy = fsy + fy
         return V4(-fsx - lx, -fsy - ly, lx, ly), ok
 
     @wp.func(module=MOD, inline=True)
