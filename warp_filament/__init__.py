@@ -1,9 +1,34 @@
 """warp_filament: ensembles of elastic filaments buckling in Stokes flow, on Warp (CUDA or CPU).
 
-Data path: scene (``scene``) -> kernel specialisation (``kernels.builder.build``) -> time
-stepping (``engine``, ``schemes``, ``grid``) -> diagnostics (``diagnostics``) -> store (``store``).
+Data path: scene (``scene``) -> kernel specialisation (``kernels.builder.build``, the device code in
+the repository's top-level ``kernels/`` folder, installed as ``warp_filament.kernels``; the choice
+among its variants: ``variants``) -> time stepping (``engine``, ``options``, ``schemes``, ``grid``)
+-> diagnostics (``diagnostics``, ``classify``) -> store (``store``) -> statistics and plots
+(``stats``, ``plots``).
 """
 __version__ = "0.1.0"
+
+
+def _source_kernels():
+    """In a source checkout used without installing (PYTHONPATH), load ../kernels as
+    warp_filament.kernels, which an install maps there (pyproject's package-dir)."""
+    import importlib.util
+    import os
+    import sys
+
+    if "warp_filament.kernels" in sys.modules or importlib.util.find_spec(__name__ + ".kernels") is not None:
+        return
+    src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "kernels")
+    spec = importlib.util.spec_from_file_location(__name__ + ".kernels", os.path.join(src, "__init__.py"),
+                                                  submodule_search_locations=[src])
+    if spec is None:
+        return
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = mod
+    spec.loader.exec_module(mod)
+
+
+_source_kernels()
 
 from .api import run, run_to_store  # noqa: E402
 from .scene import Scene, SceneError, load_scene  # noqa: E402

@@ -6,9 +6,10 @@ import time
 
 import numpy as np
 
-from . import validate
+from . import options, validate
 from .effects import kernel_switches
 from .engine import BatchResult, simulate
+from .options import RunParams
 from .scene import Scene, initial_states
 
 
@@ -63,25 +64,31 @@ def run_params(scene: Scene) -> tuple:
 
 
 def simulate_kwargs(scene: Scene, *, first_step: float | None, steps: int | None = None) -> dict:
-    """The keyword arguments of ``engine.simulate`` that a scene decides: scheme, grid, records
-    (output.times and output.log_times), precision, solver, the effects and their parameters.
-    The one mapping from a scene to the engine call, used by ``run`` and by ``sweep.run_sweep``;
-    what it leaves out is per run (initial states, ``run_params``, noise seeds) or
-    per call (device, progress).  first_step: in units of t_final (``first_step(scene)``, or the
-    sweep's shared one); steps: uniform steps (default the scene's ``n_steps``)."""
+    """The options of the engine call that a scene decides, as flat keywords of ``options`` (2D:
+    ``options.split`` sorts them into Numerics, Physics and SaveAt): scheme, grid, records, precision,
+    solver, Newton test, the effects and their parameters.  The one mapping from a scene to the
+    engine call, used by ``run`` and by ``sweep.run_sweep``; what it leaves out is per run (initial
+    states, ``run_params``, noise seeds) or per call (device, progress).  first_step: in units of
+    t_final (``first_step(scene)``, or the sweep's shared one); steps: uniform steps (default the
+    scene's ``n_steps``).  A 3D scene: the keywords of ``engine3d.simulate3d``."""
     if getattr(scene, "dimension", 2) == 3:            # the keywords of engine3d.simulate3d
         from .api3d import params3d
         return params3d(scene, first_step=first_step, steps=steps)
     on = kernel_switches(scene)
     return dict(scheme=scene.scheme, steps=scene.n_steps if steps is None else steps, first_step=first_step,
-                growth_m=scene.growth_m, n_times=scene.output_times, log_times=scene.output_log_times,
+                growth_m=scene.growth_m, times=scene.output_times, log_times=scene.output_log_times,
                 precision=scene.precision, solver=scene.solver,
                 protocol=scene.protocol, protocol_time=scene.protocol_time,
                 forces=on["forces"], ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt or 0.0,
                 contact=scene.contact, max_newton=scene.max_newton, clamp_on=on["clamp"],
-                newton_test=scene.newton_test,
-                solve_precision=None if scene.solve_precision == "float64" else scene.solve_precision,
-                onchip_layout=scene.onchip_layout, predictor_extra=scene.predictor_extra)
+                newton_test=scene.newton_test, predictor_extra=scene.predictor_extra)
+
+
+def engine_call(scene: Scene, params: tuple, seeds, *, first_step: float | None, steps: int | None = None) -> dict:
+    """``engine.simulate``'s keywords for a 2D scene: params (Bu, a, C, gamma, t_final), scalars or
+    (runs,) arrays, and seeds (runs,) as ``RunParams``, the scene's options sorted by ``options.split``."""
+    return dict(params=RunParams(*params, seeds=seeds),
+                **options.split(**simulate_kwargs(scene, first_step=first_step, steps=steps)))
 
 
 def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult:
@@ -95,9 +102,9 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
         return run3d(scene, device=device, progress=progress, states=states)
     validate.preflight_run(scene, device=device, states=states)
     theta0, x1 = initial_states(scene) if states is None else states
-    return simulate(theta0, x1, *run_params(scene), **simulate_kwargs(scene, first_step=first_step(scene)),
-                    noise_seeds=noise_seeds(scene, np.arange(scene.runs)),
-                    device=device, progress=_progress_printer() if progress else None)
+    call = engine_call(scene, run_params(scene), noise_seeds(scene, np.arange(scene.runs)),
+                       first_step=first_step(scene))
+    return simulate(theta0, x1, **call, device=device, progress=_progress_printer() if progress else None)
 
 
 def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,

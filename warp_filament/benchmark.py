@@ -1,32 +1,22 @@
-"""Throughput benchmark (``warp-filament bench``, ``bench/throughput.py``): filament-steps per
-second on one device, full physics (assembly + Newton solve + a record every 100 steps), over
-solvers, segment counts N and batch sizes.
+"""Throughput benchmark (``warp-filament bench``): filament-steps per second on one device, full
+physics (assembly + Newton solve + a record every 100 steps), over solvers, segment counts N and
+batch sizes.
 
-    warp-filament bench --device cuda --solver chain dense --n 30 --runs 1000 10000 100000 \
-        --steps 200 [--precision float64] [--json out.json]
+    warp-filament bench --device cuda --runs 100000 --steps 200 [--solver chain dense] [--n 30] \
+        [--precision float64] [--json out.json]
 
 Each batch starts from a buckled Bu = 10 state (one run integrated to t = 0.009 from the paper's
 noise, then perturbed by 1e-6 per run) and takes uniform steps over the next 0.02 tau, so that every
 step is a typical post-onset step; the first launch of each module (compilation) is excluded.
-Prints one JSON line per (solver, N, batch): wall time, filament-steps/s, Newton iterations.
-Batches whose scratch would exceed --max-gib are skipped (the dense solver holds (N+2)^2 numbers
-per run).  With several N it also prints the fitted exponent of cost per filament-step vs N.
-Solver names: chain (the device's default Newton iteration: on CUDA the on-chip kernel where it
-is chosen automatically, else fused three-pass; separate passes on the CPU), chain-fused,
-chain-unfused (either, forced, global memory), chain-onchip (fused iteration with the per-link
-working set in shared memory, factors stored in float32, first factorisation reused at iteration
-2; falls back to chain-fused where it does not fit), chain-onchip-f64 (factors in float64, no
-reuse: the same iterates as chain-fused), chain-onchip-nr (float32 factors, iteration 2 refactors),
-chain-fused-r1 (global fused with the first factorisation reused), chain-onchip-lean (float32
-factors, only the 8 numbers per link of the forward sweep stored: every iteration refactors, more
-runs per block), chain-onchip-leang (the same with theta and the BDF part in global memory),
-chain-onchip-leant / chain-onchip-leangt (lean / leang with the update pass's half-angle sines kept
-for the next backward pass: one trig pair per link and iteration, two passes), chain-onchip-s32 /
-chain-onchip-leangt-s32 (chain-onchip-nr / -leangt with the Newton step's linear algebra in float32
-after the first 0.02 of rescaled time: ``solve_precision``), chain-onchip-midgt / -slimgt / -thingt (and
--s32): lean-global-t with 6 / 5 / 3 numbers per link on chip (``kernels.onchip_bytes``; slim and thin:
-blocks up to 448), dense.  On-chip solvers use
-their own block size unless --block-dim is given.
+Prints one JSON line per (solver, N, batch): wall time, filament-steps/s from kernel time, Newton
+iterations, the kernel variant that ran.  Batches whose scratch would exceed --max-gib are skipped
+(the dense solver holds (N+2)^2 numbers per run).  With several N it also prints the fitted
+exponent of cost per filament-step vs N.
+
+Solver names: ``chain`` (the default: the engine's choice, ``warp_filament.variants``: on CUDA the
+on-chip kernel where it wins, else the fused chain in global memory; separate passes on the CPU),
+``chain-global`` (the fused chain in global memory, forced), ``chain-unfused`` (separate passes,
+forced), ``dense`` (LU with partial pivoting, the reference).
 """
 from __future__ import annotations
 
@@ -39,33 +29,12 @@ import numpy as np
 import warp as wp
 
 from .engine import simulate
+from .options import Kernel, Numerics, RunParams, SaveAt
 from .validate import NEWTON_TESTS
 
-
-# simulate() keywords per solver name (storage: None = the engine's automatic choice)
-SOLVER_KW = {"chain": {}, "chain-fused": dict(storage="global", reuse_first=False),
-             "chain-unfused": dict(storage="global", reuse_first=False), "dense": dict(storage="global"),
-             "chain-onchip": dict(storage="shared", reuse_first=True),
-             "chain-onchip-f64": dict(storage="shared", factor_precision="float64", reuse_first=False),
-             "chain-onchip-nr": dict(storage="shared", reuse_first=False),
-             "chain-fused-r1": dict(storage="global", reuse_first=True),
-             "chain-onchip-lean": dict(storage="shared", onchip_layout="lean"),
-             "chain-onchip-leang": dict(storage="shared", onchip_layout="lean-global"),
-             "chain-onchip-leangt": dict(storage="shared", onchip_layout="lean-global-t"),
-             "chain-onchip-leant": dict(storage="shared", onchip_layout="lean-t"),
-             "chain-onchip-s32": dict(storage="shared", reuse_first=False, solve_precision="float32"),
-             "chain-onchip-leangt-s32": dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32"),
-             "chain-onchip-midgt": dict(storage="shared", onchip_layout="mid-global-t"),
-             "chain-onchip-midgt-s32": dict(storage="shared", onchip_layout="mid-global-t", solve_precision="float32"),
-             "chain-onchip-slimgt": dict(storage="shared", onchip_layout="slim-global-t"),
-             "chain-onchip-slimgt-s32": dict(storage="shared", onchip_layout="slim-global-t", solve_precision="float32"),
-             "chain-onchip-thingt": dict(storage="shared", onchip_layout="thin-global-t"),
-             "chain-onchip-thingt-s32": dict(storage="shared", onchip_layout="thin-global-t", solve_precision="float32")}
-
-
-# solver name -> (simulate's solver, fused): every on-chip and fused name runs the fused chain iteration
-SOLVERS = {name: ("dense" if name == "dense" else "chain",
-                  {"chain": None, "dense": None, "chain-unfused": False}.get(name, True)) for name in SOLVER_KW}
+# solver name -> (Numerics.solver, Kernel.variant)
+SOLVERS = {"chain": ("chain", "auto"), "chain-global": ("chain", "global"), "chain-unfused": ("chain", "unfused"),
+           "dense": ("dense", "auto")}
 
 
 def state(runs, n, seed=0):
@@ -75,8 +44,8 @@ def state(runs, n, seed=0):
 
 def buckled(runs, n, dev, precision, solver):
     th, x1 = state(1, n)
-    r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.009, steps=200, growth_m=16, n_times=2, device=dev,
-                 solver=SOLVERS[solver][0])
+    r = simulate(th, x1, RunParams(10.0, t_final=0.009), numerics=Numerics(steps=200, growth_m=16,
+                 solver=SOLVERS[solver][0]), save=SaveAt(times=2), device=dev)
     theta = np.cumsum(r.q[0, -1, 2:])
     pert = np.random.default_rng(1).normal(0.0, 1e-6, (runs, n))
     return theta[None, :] + pert, np.repeat(r.q[0, -1, None, :2], runs, axis=0)
@@ -94,13 +63,13 @@ def main(argv=None):
     p.add_argument("--device", default=None)
     p.add_argument("--runs", type=int, nargs="+", default=[1000])
     p.add_argument("--n", type=int, nargs="+", default=[30])
-    p.add_argument("--solver", nargs="+", default=["chain", "dense"], choices=sorted(SOLVERS))
+    p.add_argument("--solver", nargs="+", default=["chain"], choices=list(SOLVERS))
     p.add_argument("--steps", type=int, default=200)
     p.add_argument("--precision", default="float64")
     p.add_argument("--block-dim", type=int, nargs="+", default=[0],
                    help="CUDA threads per block (0: the solver's default, 256 for global-memory kernels)")
-    p.add_argument("--newton-test", nargs="+", default=["update"], choices=list(NEWTON_TESTS),
-                   help="Newton acceptance test(s), each a row (simulate's newton_test)")
+    p.add_argument("--newton-test", nargs="+", default=[None], choices=list(NEWTON_TESTS),
+                   help="Newton acceptance test(s), each a row (default: the engine's)")
     p.add_argument("--predictor-extra", type=int, nargs="+", default=[None],
                    help="Newton predictor points beyond the scheme order, each a row (simulate's predictor_extra; "
                         "default: the engine's)")
@@ -116,13 +85,13 @@ def main(argv=None):
     name = wp.get_device(dev).name
     rows = []
     for solver in args.solver:
-        kind, fused = SOLVERS[solver]
+        kind, variant = SOLVERS[solver]
         for n in args.n:
             th, x1 = state(8, n)
-            skw = SOLVER_KW[solver]
             for bd in args.block_dim:          # compile / load the modules
-                simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.09, steps=20, growth_m=2, first_step=1e-3, n_times=2,
-                         device=dev, precision=args.precision, solver=kind, fused=fused, block_dim=bd or None, **skw)
+                simulate(th, x1, RunParams(10.0, t_final=0.09), numerics=Numerics(steps=20, growth_m=2, first_step=1e-3,
+                         precision=args.precision, solver=kind), save=SaveAt(times=2),
+                         kernel=Kernel(variant=variant, block_dim=bd or None), device=dev)
             start = None
             for runs, bd, test, pex in itertools.product(args.runs, args.block_dim, args.newton_test,
                                                          args.predictor_extra):
@@ -135,17 +104,18 @@ def main(argv=None):
                 x1 = np.repeat(start[1], runs, axis=0)
                 # first_step large: the grid is (almost) uniform, all steps post-onset
                 t0 = time.perf_counter()
-                r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.02, steps=args.steps, growth_m=2,
-                             first_step=0.5 / args.steps, n_times=max(2, args.steps // 100 + 1), device=dev,
-                             precision=args.precision, solver=kind, fused=fused, block_dim=bd or None,
-                             newton_test=test, predictor_extra=pex, **skw)
+                r = simulate(th, x1, RunParams(10.0, t_final=0.02),
+                             numerics=Numerics(steps=args.steps, growth_m=2, first_step=0.5 / args.steps,
+                                               precision=args.precision, solver=kind, newton_test=test,
+                                               predictor_extra=pex),
+                             save=SaveAt(times=max(2, args.steps // 100 + 1)),
+                             kernel=Kernel(variant=variant, block_dim=bd or None), device=dev)
                 wall = time.perf_counter() - t0
                 steps = r.info["steps_total"]
-                row = dict(device=name, solver=solver, fused=r.info["fused"], storage=r.info["storage"],
-                           layout=r.info["onchip_layout"],
+                row = dict(device=name, solver=solver, variant=r.info["variant"], storage=r.info["storage"],
                            solve_precision=r.info.get("solve_precision_after", r.info["solve_precision"]),
-                           reuse_first=r.info["reuse_first"], block_dim=r.info["block_dim"], runs=runs, n=n,
-                           precision=args.precision, steps=steps, newton_test=test,
+                           block_dim=r.info["block_dim"], runs=runs, n=n,
+                           precision=args.precision, steps=steps, newton_test=r.info["newton_test"],
                            predictor_extra=r.info["predictor_extra"],
                            wall_s=wall, kernel_s=r.wall_s, filament_steps_per_s=runs * steps / r.wall_s,
                            newton_max=int(r.newton_max.max()), failed=int(np.count_nonzero(r.status)))
@@ -154,7 +124,7 @@ def main(argv=None):
     for solver in args.solver:
         big = max(args.runs)
         pts = [(r["n"], 1.0 / r["filament_steps_per_s"]) for r in rows
-               if r["solver"] == solver and r["runs"] == big and r["newton_test"] == args.newton_test[0]
+               if r["solver"] == solver and r["runs"] == big and r["newton_test"] == rows[0]["newton_test"]
                and r["predictor_extra"] == rows[0]["predictor_extra"]]
         if len(pts) >= 2:
             slope = np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0]

@@ -12,9 +12,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import warp as wp
 
-from . import drive, effects, schemes, validate
+from . import drive, effects, schemes, validate, variants
 from .grid import make_grid
 from . import kernels as K
+from .options import Kernel, Numerics, Physics, RunParams, SaveAt
+
+RTOL = {"float64": 1e-10, "float32": 1e-5}     # default Newton tolerances (relative to the largest angle)
 
 STATUS_MESSAGES = {
     K.STATUS_OK: "ok",
@@ -125,45 +128,33 @@ def memory_budget(device: str, fraction: float = 0.8) -> int:
     return 8 << 30
 
 
-ONCHIP_AUTO_BLOCK = 96       # on-chip kernel chosen automatically where a block of this many runs fits
-
-
-def onchip_auto(n: int, precision: str, solver: str, switches: dict) -> bool:
-    """Whether ``simulate`` picks the on-chip kernel (storage None on CUDA): the fused chain's
-    physics and a block of at least ONCHIP_AUTO_BLOCK runs in shared memory (N <= 33 in float64, 37 in float32).
-    Measured on an H100 without reuse_first (docs/performance.md, session 4): 1.9x the global fused
-    kernel at N = 10 (block 256), 1.13x at N = 30 (block 96), 0.46x at N = 100 (block 32)."""
-    return effects.fusable(solver, switches) and K.onchip_block(n, precision) >= ONCHIP_AUTO_BLOCK
-
-
 AOT_ARCH_ENV = "WARP_FILAMENT_AOT_ARCH"
 AOT_DIR_ENV = "WARP_FILAMENT_AOT_DIR"
 _precompiled: set = set()     # variants compiled ahead of time by this process
 _compiled_modules: set = set()   # (arch, module name) compiled ahead of time by this process
 
 
-def precompile(variant: dict) -> None:
+def precompile(variant: dict, cuda_variant: dict) -> None:
     """With the environment variable WARP_FILAMENT_AOT_ARCH set to a CUDA architecture (90 for
-    H100/H200), compile the kernels of ``variant`` (keywords of ``kernels.build``) ahead of
-    time for that GPU, as cubin and PTX, both as given and as a CUDA device would build them (fused
-    chain iteration), into a kernel-cache tree under WARP_FILAMENT_AOT_DIR (default .aotcache).
-    A machine without a GPU runs a job on the CPU device to prepare the cache that a GPU machine
-    then loads instead of compiling (25-35 s per module there; bench/gpu_session.sh).  Does
-    nothing when the variable is unset."""
+    H100/H200), compile the kernels of ``variant`` (keywords of ``kernels.build``, as this device
+    runs them) and of ``cuda_variant`` (as a CUDA device would run the batch) ahead of time for that
+    GPU, as cubin and PTX, into a kernel-cache tree under WARP_FILAMENT_AOT_DIR (default .aotcache),
+    which a GPU machine that should not compile (a cluster node, a container) then loads instead
+    of compiling (25-35 s per module).  Does nothing when the variable is unset."""
     arch = os.environ.get(AOT_ARCH_ENV)
-    key = (arch, tuple(sorted(variant.items())))
+    key = (arch, tuple(sorted(variant.items())), tuple(sorted(cuda_variant.items())))
     if not arch or key in _precompiled:
         return
     _precompiled.add(key)
-    fusable = effects.fusable(variant["solver"], variant)
-    todo = [{**variant, "fused": fused} for fused in sorted({variant["fused"], True} if fusable else {variant["fused"]})]
-    if variant.get("storage") is None and onchip_auto(variant["n"], variant["precision"], variant["solver"], variant):
-        todo.append({**variant, "fused": True, "storage": "shared", "reuse_first": False})   # CUDA's automatic choice
     modules = []
-    for v in todo:
+    for v in (variant, cuda_variant):
         k = K.build(**v)
         modules += [m for m in (k.init.module, k.advance.module, k.record.module) if m not in modules]
+        if v.get("solve_precision"):            # the float64 solve through the singular start
+            k = K.build(**{key: val for key, val in v.items() if key != "solve_precision"})
+            modules += [m for m in (k.advance.module,) if m not in modules]
     compile_aot(modules, arch)
+
 
 
 def compile_aot(modules, arch) -> None:
@@ -193,171 +184,96 @@ def predictor_used(k, extra: int) -> int:
     return int(extra) if k.extended_predictor else 0
 
 
-def simulate(theta0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *,
-             scheme: str = "bdf3", steps: int = 2000, first_step: float | None = None, growth_m: int | None = None,
-             n_times: int = 11, log_times: int = 0, precision: str = "float64", device: str | None = None,
-             max_newton: int = 20, newton_rtol: float | None = None, clamp_on: bool | None = None,
-             reuse_jacobian: bool = True, newton_keep: float = 0.05, closed_jacobian: bool = True,
-             solver: str = "chain", protocol: str = "constant", protocol_time: float | None = None,
-             forces: bool = True, ends: str = "driven", flow=None, kt: float = 0.0, noise_seeds=None,
-             contact=None, fused: bool | None = None, block_dim: int | None = None, max_bytes: int | None = None,
-             progress=None, chunk_steps: int = 250, storage: str | None = None,
-             factor_precision: str | None = None, reuse_first: bool | None = None,
-             onchip_layout: str = "full", solve_precision: str | None = None, mixed_switch: float = 0.02,
-             mixed_newton_rtol: float | None = None, newton_test: str = "update",
-             predictor_extra: int | None = None) -> BatchResult:
-    """Integrate a batch.  theta0: (runs, N) segment angles at t = 0; x1: (runs, 2) proximal end;
-    bu, a, clamp, gamma, t_final: scalars or (runs,) arrays (clamp is C; None/0 with clamp_on False
-    compiles the clamp out).  solver: "chain" (O(N) link-by-link elimination) or "dense"
-    (LU with pivoting, the reference).  protocol, protocol_time: the drive's speed profile
-    (``drive.py``; shared by the batch).  forces: False compiles the force solve out of the
-    record kernel (forces NaN).  ends: "driven" (the paper) or "free" (no end constraint, no
-    drive; x_1 is integrated).  flow: velocity gradient G = ((gxx, gxy), (gyx, gyy)) of a background
-    flow u = G x (None: off).  kt: temperature of the Brownian forces (0: off; bdf1 only);
-    noise_seeds: (runs,) int seeds of each run's random stream.  contact: (range, strength) of the
-    steric repulsion U = strength sum (range / d - 1)^2 between interior nodes and segments more than
-    one link away (None: off; dense solver only).  fused: the chain solver's three-pass Newton
-    iteration (``kernels.build``); None: on for CUDA devices (2.3x faster there, it halves
-    the memory traffic), off on the CPU (1.4x slower there: it computes more sines); measured in
-    docs/performance.md.
-    block_dim: CUDA threads per block of the stepping kernel (one thread per run; None: 256, or the
-    on-chip kernel's own choice).  storage: "shared" runs the fused chain iteration on chip
-    (``kernels.build``: per-run scratch in shared memory, factors in factor_precision,
-    default float32), "global" in global memory; None: "shared" on CUDA where
-    ``engine.onchip_auto`` says it fits and is faster, else "global" (where it does not fit, "shared"
-    falls back to the global fused kernel; ``info["storage"]`` says what ran).  reuse_first:
-    simplified Newton keeps the first factorisation at iteration 2 as well (None: off; +4 % on chip
-    on an H100, but on the Fig. 6 batch it moves 5 of 20 000 final classes and flags 5 more runs,
-    docs/performance.md).  onchip_layout: what the on-chip kernel holds per link (``kernels.onchip_bytes``).
-    solve_precision: "float32" (float64 state, on-chip kernel) runs the Newton step's linear algebra
-    in float32 from rescaled time ``mixed_switch`` on, with the residual and the state in float64
-    (``kernels.build``); before it, through the singular start (where the end constraint's 2x2
-    complement is of the order of the noise squared and float32 finds it singular), in float64.
-    None: the state precision throughout.  newton_test: when a Newton iterate is accepted: "update"
-    (the largest correction within newton_rtol of the largest angle), "rate" (also when the
-    contraction-rate estimate of the new iterate's error is) or "carried" (the rate test from the
-    first iteration on, with the previous step's rate): ``kernels.newton.newton_tally_carried``; 2D kernels.
-    predictor_extra: the Newton predictor extrapolates through order + predictor_extra history
-    points where there are that many, and a step whose Newton iteration fails from it is tried again
-    from the scheme's own (``schemes.predictor``; None: ``schemes.PREDICTOR_EXTRA``, 0 with thermal
-    noise; global-memory kernels: ``info["predictor_extra"]`` says what ran).
-    Every argument is checked first by ``validate.simulate_args`` (shapes, dtypes and ranges of the
-    per-run arrays, integer counts, known names, the effect rules; SceneError, a ValueError, with the
-    scene's message for the field), and the batch by ``validate.check_memory`` (records in host
-    memory, one run on the device) before anything is allocated.
-    max_bytes: device memory the batch may use (default: 80 % of the
-    free memory); a larger batch is run as consecutive sub-batches with the same grid, which gives
-    the same numbers (runs are independent).  progress(done_steps, total_steps) is called after each launch of at
-    most chunk_steps steps.  Returns a BatchResult."""
-    v = validate.simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, scheme=scheme, steps=steps,
-                               first_step=first_step, growth_m=growth_m, n_times=n_times, log_times=log_times,
-                               precision=precision, max_newton=max_newton, newton_rtol=newton_rtol,
-                               newton_keep=newton_keep, solver=solver, protocol=protocol,
-                               protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
-                               noise_seeds=noise_seeds, contact=contact, block_dim=block_dim, max_bytes=max_bytes,
-                               chunk_steps=chunk_steps, newton_test=newton_test, solve_precision=solve_precision,
-                               onchip_layout=onchip_layout, storage=storage, predictor_extra=predictor_extra)
-    theta0, x1, per_run, scheme, steps, first_step, growth_m, n_times, log_times, precision = (v[k] for k in (
-        "theta0", "x1", "per_run", "scheme", "steps", "first_step", "growth_m", "n_times", "log_times", "precision"))
-    max_newton, newton_rtol, newton_keep, solver, protocol, protocol_time, forces, ends, flow, kt = (v[k] for k in (
-        "max_newton", "newton_rtol", "newton_keep", "solver", "protocol", "protocol_time", "forces", "ends", "flow",
-        "kt"))
-    noise_seeds, contact, block_dim, max_bytes, chunk_steps = (v[k] for k in (
-        "noise_seeds", "contact", "block_dim", "max_bytes", "chunk_steps"))
-    runs, n = theta0.shape
+def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: Numerics | None = None,
+             physics: Physics | None = None, save: SaveAt | None = None, kernel: Kernel | None = None,
+             device: str | None = None, progress=None) -> BatchResult:
+    """Integrate a batch.  theta0: (runs, N) segment angles at t = 0 (rad); x1: (runs, 2) proximal end
+    (L); params: the per-run physics (``options.RunParams``: Bu, a, C, gamma, t_final, seeds);
+    numerics, physics, save, kernel: the typed options of ``options`` (None: their defaults).  All
+    runs share the grid in tau / t_final.  Every field is checked first (``validate.simulate_args``:
+    SceneError naming the field) and the batch's memory (``validate.check_memory``) before anything
+    is allocated; a batch larger than the device's budget runs as sub-batches on the same grid (the
+    same numbers).  progress(done, total) is called after each launch, in filament-steps of the
+    batch.  Returns a BatchResult; ``info["variant"]`` names the kernel that ran (``variants``)."""
+    b = validate.simulate_args(theta0, x1, params, numerics or Numerics(), physics or Physics(), save or SaveAt(),
+                               kernel or Kernel())
     device = pick_device(device)
-    if clamp_on is None:
-        clamp_on = bool(np.any(per_run["clamp"] != 0.0))
-    sch = schemes.SCHEMES[scheme]
-    validate.check_memory(runs, n, validate.record_count(n_times, log_times), steps, precision=precision,
-                          solver=solver, contact=contact is not None, device=device,
-                          device_budget=memory_budget(device) if max_bytes is None else None)
-    mixed = precision == "mixed"              # float64 through the singular start, float32 after
-    first_precision = "float64" if mixed else precision
-    rtol_of = {"float64": 1e-10, "float32": 1e-5}
-    if newton_rtol is None:
-        newton_rtol = rtol_of[first_precision]
-    switches = effects.switches(clamp_on=clamp_on, protocol=protocol, forces=forces, ends=ends, flow=flow, kt=kt,
-                                contact=contact)
-    if noise_seeds is None:
-        noise_seeds = np.arange(runs)
-    noise_seeds = np.asarray(noise_seeds, dtype=np.int64) % (2**31 - 1)
+    runs, n = b.theta0.shape
+    nm, ph, sv, kn = b.numerics, b.physics, b.save, b.kernel
+    validate.check_memory(runs, n, validate.record_count(sv.times, sv.log_times), nm.steps, precision=nm.precision,
+                          solver=nm.solver, contact=ph.contact is not None, device=device,
+                          device_budget=memory_budget(device) if kn.max_bytes is None else None)
+    mixed = nm.precision == "mixed"              # float64 through the singular start, float32 after
+    first_precision = "float64" if mixed else nm.precision
+    newton_rtol = RTOL[first_precision] if nm.newton_rtol is None else nm.newton_rtol
+    switches = effects.switches(**{**ph.__dict__, "forces": sv.forces})
+    first_step = nm.first_step
     if first_step is None:
-        first_step = auto_first_step(theta0, per_run["bu"], per_run["t_final"])
-    m = growth_m if growth_m is not None else sch.growth_m
-    grid = make_grid(steps, first_step, m, n_times)
-    cder, cpred, order = schemes.tables(scheme, grid)
-    cpx, npred = schemes.predictor(scheme, grid, v["predictor_extra"])
-    rec = record_steps(grid, n_times, log_times)
-    if fused is None:
-        fused = device.startswith("cuda")
+        first_step = auto_first_step(b.theta0, b.per_run["bu"], b.per_run["t_final"])
+    m = nm.growth_m if nm.growth_m is not None else schemes.SCHEMES[nm.scheme].growth_m
+    grid = make_grid(nm.steps, first_step, m, sv.times)
+    cder, cpred, order = schemes.tables(nm.scheme, grid)
+    cpx, npred = schemes.predictor(nm.scheme, grid, nm.predictor_extra)
+    rec = record_steps(grid, sv.times, sv.log_times)
+
     def kernels(prec, solve32=False):
-        """The kernels of this batch in precision ``prec`` (storage, reuse and layout decided here);
-        solve32: the on-chip kernel's linear algebra in float32."""
-        store = storage
-        if store is None:
-            store = "shared" if device.startswith("cuda") and onchip_auto(n, prec, solver, switches) else "global"
-        reuse = bool(reuse_first)
-        variant = dict(n=n, precision=prec, reuse_jacobian=bool(reuse_jacobian),
-                       closed_jacobian=bool(closed_jacobian), solver=solver, fused=bool(fused), **switches)
-        if store != "global" or reuse:
-            variant.update(storage=store, factor_precision=factor_precision, reuse_first=bool(reuse),
-                           block=int(block_dim or 0) if store == "shared" else 0)
-            if store == "shared" and onchip_layout != "full":
-                variant.update(layout=onchip_layout)
-            if solve32:
-                variant.update(solve_precision="float32")
-        kk = K.build(**variant)
-        precompile(variant)
-        return kk, reuse
-    k, reuse_used = kernels(first_precision)
-    after = None
-    k_after = None
+        """The kernels of this batch in precision ``prec`` (``variants.choose``) and their name."""
+        on = dict(switches)
+        name = variants.choose(kn.variant, device=device, n=n, precision=prec, solver=nm.solver, on=on)
+        base = dict(n=n, precision=prec, reuse_jacobian=bool(nm.reuse_jacobian),
+                    closed_jacobian=bool(kn.closed_jacobian), solver=nm.solver, **switches)
+        variant = {**base, **variants.build_keywords(name, solve32), "block": int(kn.block_dim or 0)
+                   if name == "onchip" else 0}
+        cuda = variants.choose("auto", device="cuda", n=n, precision=prec, solver=nm.solver, on=on)
+        precompile(variant, {**base, **variants.build_keywords(cuda, prec == "float64"), "block": 0})
+        return K.build(**variant), name
+
+    k, name = kernels(first_precision)
+    solve32 = kn.solve32 if kn.solve32 is not None else True
+    after, k_after = None, None
     if mixed:                                 # the switch: the first grid point at or after tau_switch
         k_after = kernels("float32")[0]
-    elif solve_precision == "float32" and precision == "float64" and k.storage == "shared":
+    elif solve32 and nm.precision == "float64" and k.storage == "shared":
         k_after = kernels("float64", solve32=True)[0]       # float64 linear algebra through the singular start
     if k_after is not None:
-        sw = int(np.searchsorted(grid, mixed_switch, side="left"))
+        sw = int(np.searchsorted(grid, nm.mixed_switch, side="left"))
         if not 0 < sw < len(grid) - 1:
-            raise validate.SceneError(f"simulate: mixed_switch = {mixed_switch!r} must lie inside the run "
+            raise validate.SceneError(f"simulate: mixed_switch = {nm.mixed_switch!r} must lie inside the run "
                                       f"(0, 1) of rescaled time, past the first step")
         rtol_after = newton_rtol           # the float32 solve: the same tolerance
         if mixed:
-            rtol_after = rtol_of["float32"] if mixed_newton_rtol is None else mixed_newton_rtol
-        after = dict(k=k_after, step=sw, newton_rtol=rtol_after, block_dim=int(k_after.block or block_dim or 256))
-    block_dim = k.block or block_dim or 256
+            rtol_after = RTOL["float32"] if nm.mixed_newton_rtol is None else nm.mixed_newton_rtol
+        after = dict(k=k_after, step=sw, newton_rtol=rtol_after, block_dim=int(k_after.block or kn.block_dim or 256))
+    block_dim = k.block or kn.block_dim or 256
     tables = dict(grid=grid, cder=cder, cpred=cpred, cpx=cpx, order=order, npred=npred, rec=rec,
-                  dsp=drive.displacement(protocol, protocol_time, grid), spd=drive.speed(protocol, protocol_time, grid),
-                  effects=effects.pack(flow=flow, kt=kt, contact=contact),
-                  block_dim=int(block_dim), max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep,
-                  newton_test=newton_test)
-    budget = memory_budget(device) if max_bytes is None else int(max_bytes)
-    fit = max(1, budget // bytes_per_run(n, len(rec), first_precision, solver, switches["contact"]))
+                  dsp=drive.displacement(ph.protocol, ph.protocol_time, grid),
+                  spd=drive.speed(ph.protocol, ph.protocol_time, grid),
+                  effects=effects.pack(**ph.__dict__), block_dim=int(block_dim), max_newton=nm.max_newton,
+                  newton_rtol=newton_rtol, newton_keep=nm.newton_keep, newton_test=nm.newton_test)
+    budget = memory_budget(device) if kn.max_bytes is None else int(kn.max_bytes)
+    fit = max(1, budget // bytes_per_run(n, len(rec), first_precision, nm.solver, switches["contact"]))
     parts = []
     for lo in range(0, runs, fit):
         sl = slice(lo, min(lo + fit, runs))
-        prog = sub_progress(progress, sl, runs)
-        parts.append(_run_batch(k, device, first_precision, solver, tables, theta0[sl], x1[sl],
-                                {key: v[sl] for key, v in per_run.items()}, noise_seeds[sl], prog, chunk_steps,
-                                after=after))
-    tau = grid[rec]
-    info = {"steps_total": len(grid) - 1, "scheme": scheme, "precision": precision, "solver": solver,
-            "protocol": protocol, "ends": ends, "first_step": first_step, "growth_m": m,
-            "contact": None if contact is None else [float(v) for v in contact],
-            "fused": bool(fused) or k.storage == "shared",
-            "storage": k.storage, "block_dim": int(block_dim), "reuse_first": bool(reuse_used),
-            "onchip_layout": getattr(k, "layout", "full"), "solve_precision": getattr(k, "solve_precision", precision),
-            "newton_test": newton_test, "predictor_extra": predictor_used(k, v["predictor_extra"])}
+        parts.append(_run_batch(k, device, first_precision, nm.solver, tables, b.theta0[sl], b.x1[sl],
+                                {key: v[sl] for key, v in b.per_run.items()}, b.seeds[sl],
+                                sub_progress(progress, sl, runs), kn.chunk_steps, after=after))
+    info = {"steps_total": len(grid) - 1, "scheme": nm.scheme, "precision": nm.precision, "solver": nm.solver,
+            "protocol": ph.protocol, "ends": ph.ends, "first_step": first_step, "growth_m": m,
+            "contact": None if ph.contact is None else [float(v) for v in ph.contact],
+            "variant": name, "fused": name in ("onchip", "global"), "storage": k.storage, "block_dim": int(block_dim),
+            "solve_precision": getattr(k, "solve_precision", nm.precision), "newton_test": nm.newton_test,
+            "predictor_extra": predictor_used(k, nm.predictor_extra)}
     if after is not None:
-        info["predictor_extra_after"] = predictor_used(after["k"], v["predictor_extra"])
+        info["predictor_extra_after"] = predictor_used(after["k"], nm.predictor_extra)
         info.update(mixed_switch_step=after["step"], mixed_switch_tau=float(grid[after["step"]]),
                     storage_after=after["k"].storage, solve_precision_after=after["k"].solve_precision)
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
-    q, f, st, nm = (np.concatenate([p[i] for p in parts]) for i in range(4))
-    return BatchResult(tau=tau, t=per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
-                       newton_max=nm, grid=grid, wall_s=sum(p[4] for p in parts), device=device, info=info)
+    q, f, st, nmax = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    tau = grid[rec]
+    return BatchResult(tau=tau, t=b.per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
+                       newton_max=nmax, grid=grid, wall_s=sum(p[4] for p in parts), device=device, info=info)
 
 
 def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seeds, progress, chunk_steps,

@@ -18,10 +18,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [ensemble]   runs = 1
     [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
                  max_newton = 20, precision = "float64", solver = "chain",
-                 newton_test = "update",                  # or "rate" / "carried": contraction-rate acceptance tests
-                 solve_precision = "float64"              # "float32": the on-chip GPU kernel's Newton
-                                                          #   linear algebra in float32 (engine.simulate)
-                 onchip_layout = "full"                   # what the on-chip GPU kernel keeps per link
+                 newton_test = (carried; update for dense)  # or "update" / "rate": Newton acceptance tests
                  predictor_extra = (engine default)       # Newton predictor through order + this many points
     [output]     times = 11, log_times = 0, forces = true, keep = "all" (or "final")
 
@@ -30,6 +27,7 @@ Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (model.md).
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -40,9 +38,7 @@ from .effects import EFFECTS
 from .schemes import SCHEMES, max_predictor_extra
 
 
-from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, NEWTON_TESTS, ONCHIP_LAYOUTS, PRECISIONS,
-                       SOLVE_PRECISIONS,
-                       SOLVERS, SceneError, check_memory,
+from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, NEWTON_TESTS, PRECISIONS, SOLVERS, SceneError, check_memory,
                        choice, effect_rules, flag, grid_rules, number, reach_rule, read_toml, record_count)
 
 
@@ -75,9 +71,7 @@ class Scene:
     max_newton: int = 20
     precision: str = "float64"
     solver: str = "chain"                 # "chain": O(N) elimination; "dense": LU with pivoting
-    newton_test: str = "update"           # when a Newton iterate is accepted (engine.simulate)
-    solve_precision: str = "float64"      # "float32": on-chip kernel's linear algebra (CUDA; engine.simulate)
-    onchip_layout: str = "full"           # on-chip kernel's per-link storage (CUDA; kernels.onchip_bytes)
+    newton_test: str | None = None        # Newton acceptance (None: validate.default_newton_test)
     predictor_extra: int | None = None    # None: schemes.PREDICTOR_EXTRA (engine.simulate)
     output_times: int = 11
     output_log_times: int = 0             # extra records spaced in log time over the start
@@ -135,8 +129,7 @@ TOML_KEYS = {
     "ensemble": {"runs": "runs"},
     "integrator": {"scheme": "scheme", "steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
                    "max_newton": "max_newton", "precision": "precision",
-                   "solver": "solver", "newton_test": "newton_test", "solve_precision": "solve_precision",
-                   "onchip_layout": "onchip_layout", "predictor_extra": "predictor_extra"},
+                   "solver": "solver", "newton_test": "newton_test", "predictor_extra": "predictor_extra"},
     "output": {"times": "output_times", "log_times": "output_log_times", "keep": "output_keep"},
 }
 for _e in EFFECTS:
@@ -180,9 +173,8 @@ def validate(s: Scene) -> dict:
 
     choice("integrator.scheme", s.scheme, tuple(sorted(SCHEMES)))
     choice("integrator.precision", s.precision, PRECISIONS)
-    choice("integrator.newton_test", s.newton_test, NEWTON_TESTS)
-    choice("integrator.solve_precision", s.solve_precision, SOLVE_PRECISIONS)
-    choice("integrator.onchip_layout", s.onchip_layout, ONCHIP_LAYOUTS)
+    if s.newton_test is not None:
+        choice("integrator.newton_test", s.newton_test, NEWTON_TESTS)
     if s.predictor_extra is not None:
         put("predictor_extra", _num("predictor_extra", s.predictor_extra, lo=0,
                                     hi=max_predictor_extra(s.scheme), integer=True))
@@ -292,14 +284,22 @@ def _validate_3d(s: Scene) -> dict:
              ("[contact]", s.contact_range is not None or s.contact_strength is not None, "no steric contact in 3D"),
              ("initial.file", s.initial_file is not None, "3D starts from noise"),
              ("integrator.precision", s.precision == "mixed", "3D runs in float64 or float32"),
-             ("integrator.newton_test", s.newton_test != "update", "3D accepts on the last correction"),
-             ("integrator.solve_precision", s.solve_precision != "float64", "3D has no on-chip kernel"),
-             ("integrator.onchip_layout", s.onchip_layout != "full", "3D has no on-chip kernel"),
+             ("integrator.newton_test", s.newton_test not in (None, "update"), "3D accepts on the last correction"),
              ("integrator.predictor_extra", s.predictor_extra is not None, "3D extrapolates through order points")]
     for key, bad, why in rules:
         if bad:
             raise SceneError(f"{key} is not available with filament.dimension = 3 ({why})")
     return out
+
+
+# keys of older scene files that no longer mean anything: read with a warning, not an error
+RETIRED_KEYS = {"integrator.onchip_layout": "the engine picks the kernel layout (warp_filament/variants.py)",
+                "integrator.solve_precision": "the on-chip kernel's float32 linear algebra is the engine's choice "
+                                              "(warp_filament/variants.py)"}
+
+
+class RetiredKeyWarning(UserWarning):
+    """A scene file names a key that older versions read and this one ignores."""
 
 
 def scene_from_dict(d: dict) -> Scene:
@@ -312,6 +312,10 @@ def scene_from_dict(d: dict) -> Scene:
         if not isinstance(content, dict):
             raise SceneError(f"[{table}] must be a table")
         for key, value in content.items():
+            if f"{table}.{key}" in RETIRED_KEYS:
+                warnings.warn(f"{table}.{key} is ignored: {RETIRED_KEYS[f'{table}.{key}']}", RetiredKeyWarning,
+                              stacklevel=2)
+                continue
             if key not in TOML_KEYS[table]:
                 raise SceneError(f"unknown key {table}.{key}; allowed in [{table}]: {', '.join(TOML_KEYS[table])}")
             kw[TOML_KEYS[table][key]] = value

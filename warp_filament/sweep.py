@@ -35,7 +35,9 @@ import h5py
 import numpy as np
 
 from . import __version__, validate
+from . import options
 from .api import noise_seeds, run_params, simulate_kwargs
+from .options import RunParams
 from .engine import simulate
 from .scene import Scene, SceneError, noise, scene_from_dict
 
@@ -243,8 +245,8 @@ def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
         p0, _ = initial_states3d(base, runs)
         return pi, ri, simulate3d(p0[inv], np.zeros((len(pi), 3)), *params[pi].T, **kwargs, device=device)
     theta0 = np.cumsum(noise(base, runs), axis=1)[inv]
-    r = simulate(theta0, np.zeros((len(pi), 2)), *params[pi].T, **kwargs,
-                 noise_seeds=noise_seeds(base, runs)[inv], device=device)
+    r = simulate(theta0, np.zeros((len(pi), 2)), params=RunParams(*params[pi].T, seeds=noise_seeds(base, runs)[inv]),
+                 **options.split(**kwargs), device=device)
     return pi, ri, r
 
 

@@ -45,10 +45,6 @@ SCHEME_NAMES = tuple(sorted(SCHEMES))
 PRECISIONS = ("float64", "float32", "mixed")   # mixed: float64 through the singular start, float32 after
 NEWTON_TESTS = ("update", "rate", "carried")   # Newton acceptance: last correction, contraction-rate estimate
                                                # (from the 2nd iteration; carried: from the 1st, the last step's rate)
-SOLVE_PRECISIONS = ("float64", "float32")      # float32: on-chip linear algebra under a float64 residual
-# what the on-chip kernel keeps per link (kernels/solvers/onchip.py: onchip_bytes)
-ONCHIP_LAYOUTS = ("full", "lean", "lean-global", "lean-t", "lean-global-t", "mid-global-t", "slim-global-t",
-                  "thin-global-t")
 ENDS = ("driven", "free")
 KEEP = ("all", "final")          # output.keep: every record, or the last one only (classes from all)
 
@@ -214,22 +210,26 @@ def _first_bad(arr, lo, hi, lo_open, equal):
     return bad[:1]
 
 
-def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, first_step, growth_m, n_times,
-                  log_times, precision, max_newton, newton_rtol, newton_keep, solver, protocol, protocol_time,
-                  forces, ends, flow, kt, noise_seeds, contact, block_dim, max_bytes, chunk_steps,
-                  newton_test="update", solve_precision=None, onchip_layout="full", storage=None,
-                  predictor_extra=None):
+def simulate_args(theta0, x1, params, numerics, physics, save, kernel):
     """Check every argument of ``engine.simulate`` (same rules and messages as the scene's fields) and
-    return them converted, as a dict: theta0 (runs, N) float64 with N >= 3, x1 (runs, 2) float64,
+    return them converted, as a namespace: theta0 (runs, N) float64 with N >= 3, x1 (runs, 2) float64,
     per_run {bu, a, clamp, gamma, t_final} (runs,) float64 (bu > 0 driven / = 0 free, a in [0, 1],
-    C >= 0, gamma in (0, 100], t_final > 0, Bu t_final max D < 1), integer steps / growth_m /
-    n_times / log_times / max_newton / block_dim / chunk_steps, names among the known schemes, solvers,
-    precisions, protocols, ends, Newton tests, solve precisions (float32 not with storage "global")
-    and on-chip layouts, flow (2, 2) finite, kt >= 0, contact (range in (0, 1/N],
-    strength > 0), noise_seeds (runs,) integers, and the effect rules (``effect_rules``).
+    C >= 0, gamma in (0, 100], t_final > 0, Bu t_final max D < 1), seeds (runs,) int64, and the
+    option objects (``options``) with every field checked and converted: integer counts, names among
+    the known schemes, solvers, precisions, protocols, ends, Newton tests and kernel variants, flow
+    (2, 2) finite, kt >= 0, contact (range in (0, 1/N], strength > 0), body force (2,) finite, and
+    the effect rules (``effect_rules``).
 
     NaN or Inf in theta0 / x1 is not refused: such a run is flagged by the engine (status 2) and its
     neighbours are untouched (per-run fault isolation)."""
+    from types import SimpleNamespace
+
+    from .options import Kernel, Numerics, Physics, RunParams, SaveAt
+
+    for key, obj, cls in (("params", params, RunParams), ("numerics", numerics, Numerics),
+                          ("physics", physics, Physics), ("save", save, SaveAt), ("kernel", kernel, Kernel)):
+        if not isinstance(obj, cls):
+            raise SceneError(f"simulate: {key} must be an options.{cls.__name__}, got {_short(obj)}")
     theta0 = array("simulate: theta0 (segment angles, runs x N)", theta0, (None, None))
     runs, n = theta0.shape
     if runs < 1:
@@ -237,56 +237,63 @@ def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, fi
     integer("ensemble.runs", runs, lo=1)
     number("filament.n_segments", n, lo=3, hi=MAX_SEGMENTS, integer=True)
     x1 = array("simulate: x1 (proximal end, runs x 2)", x1, (runs, 2))
-    ends = choice("drive.ends", ends, ENDS)
-    scheme = choice("integrator.scheme", scheme, SCHEME_NAMES)
-    solver = choice("integrator.solver", solver, SOLVERS)
-    precision = choice("integrator.precision", precision, PRECISIONS)
-    protocol = choice("drive.protocol", protocol, PROTOCOLS)
-    if protocol != "constant":
-        if protocol_time is None:
-            raise SceneError(f"drive.protocol_time is required by drive.protocol = {protocol!r} "
-                             "(a fraction of t_final in (0, 1])")
-        protocol_time = number("drive.protocol_time", protocol_time, lo=0.0, lo_open=True, hi=1.0)
-    elif protocol_time is not None:
-        protocol_time = number("drive.protocol_time", protocol_time, lo=0.0, lo_open=True, hi=1.0)
-    if ends == "free":
-        p = {"bu": per_run("drive.bu", bu, runs, equal=0.0)}
+    ph = _physics_args(physics, n)
+    p = _per_run_args(params, runs, ph)
+    if ph.clamp_on is None:                  # the clamp is compiled in where any run has C != 0
+        ph = ph.__class__(**{**ph.__dict__, "clamp_on": bool(np.any(p["clamp"] != 0.0))})
+    nm = _numerics_args(numerics, save, ph, kt=ph.kt)
+    sv = save.__class__(times=nm.pop("times"), log_times=nm.pop("log_times"), forces=flag("output.forces", save.forces))
+    nm = numerics.__class__(**nm)
+    effect_rules(scheme=nm.scheme, solver=nm.solver, on=switches(**{**ph.__dict__, "clamp_on": False,
+                                                                   "forces": sv.forces}))
+    kn = _kernel_args(kernel)
+    seeds = params.seeds
+    if seeds is None:
+        seeds = np.arange(runs)
+    elif np.asarray(seeds).dtype.kind in "iu":
+        seeds = array("simulate: params.seeds", seeds, (runs,), dtype=np.int64)
     else:
-        p = {"bu": per_run("drive.bu", bu, runs, lo=0.0, lo_open=True)}
-    p["a"] = per_run("drive.a", 0.0 if a is None else a, runs, lo=0.0, hi=1.0)
-    p["clamp"] = per_run("clamp.c", 0.0 if clamp is None else clamp, runs, lo=0.0)
-    p["gamma"] = per_run("filament.gamma", gamma, runs, lo=0.0, lo_open=True, hi=100.0)
-    p["t_final"] = per_run("drive.t_final", t_final, runs, lo=0.0, lo_open=True)
-    reach_rule(p["bu"], p["t_final"], protocol, protocol_time)
-    m = SCHEMES[scheme].growth_m if growth_m is None else growth_m
-    steps, m, first_step, n_times, log_times = grid_rules(steps=steps, growth_m=m, first_step=first_step,
-                                                          n_times=n_times, log_times=log_times)
-    if growth_m is not None:
-        growth_m = m
-    max_newton = integer("integrator.max_newton", max_newton, lo=1, hi=1000)
-    if newton_rtol is not None:
-        newton_rtol = number("simulate: newton_rtol", newton_rtol, lo=0.0, lo_open=True, hi=1.0)
-    newton_keep = number("simulate: newton_keep", newton_keep, lo=0.0, hi=1.0)
-    newton_test = choice("integrator.newton_test", newton_test, NEWTON_TESTS)
-    onchip_layout = choice("integrator.onchip_layout", onchip_layout, ONCHIP_LAYOUTS)
-    if solve_precision is not None:
-        solve_precision = choice("integrator.solve_precision", solve_precision, SOLVE_PRECISIONS)
-        if solve_precision == "float32" and storage == "global":
-            raise SceneError("simulate: solve_precision = 'float32' runs in the on-chip kernel only; "
-                             "storage = 'global' has none (use storage 'shared' or None)")
-    forces = flag("output.forces", forces)
+        seeds = _bad_seeds(seeds, runs)
+    seeds = np.asarray(seeds, dtype=np.int64) % (2**31 - 1)
+    return SimpleNamespace(theta0=theta0, x1=x1, per_run=p, seeds=seeds, numerics=nm, physics=ph, save=sv, kernel=kn)
+
+
+def _per_run_args(params, runs: int, ph) -> dict:
+    """The (runs,) float64 arrays of ``RunParams`` (Bu, a, C, gamma, t_final default 0.9 / Bu) and the reach rule."""
+    if ph.ends == "free":
+        p = {"bu": per_run("drive.bu", params.bu, runs, equal=0.0)}
+    else:
+        p = {"bu": per_run("drive.bu", params.bu, runs, lo=0.0, lo_open=True)}
+    p["a"] = per_run("drive.a", 0.0 if params.a is None else params.a, runs, lo=0.0, hi=1.0)
+    p["clamp"] = per_run("clamp.c", 0.0 if params.clamp is None else params.clamp, runs, lo=0.0)
+    p["gamma"] = per_run("filament.gamma", params.gamma, runs, lo=0.0, lo_open=True, hi=100.0)
+    if params.t_final is None:
+        if ph.ends == "free":
+            raise SceneError("drive.t_final is required with drive.ends = 'free' (there is no drive to set it)")
+        p["t_final"] = 0.9 / p["bu"]
+    else:
+        p["t_final"] = per_run("drive.t_final", params.t_final, runs, lo=0.0, lo_open=True)
+    reach_rule(p["bu"], p["t_final"], ph.protocol, ph.protocol_time)
+    return p
+
+
+def _physics_args(ph, n: int):
+    """``options.Physics`` checked and converted (names, protocol_time, flow, kt, contact, body force)."""
+    ends = choice("drive.ends", ph.ends, ENDS)
+    protocol = choice("drive.protocol", ph.protocol, PROTOCOLS)
+    protocol_time = ph.protocol_time
+    if protocol != "constant" and protocol_time is None:
+        raise SceneError(f"drive.protocol_time is required by drive.protocol = {protocol!r} "
+                         "(a fraction of t_final in (0, 1])")
+    if protocol_time is not None:
+        protocol_time = number("drive.protocol_time", protocol_time, lo=0.0, lo_open=True, hi=1.0)
+    flow = ph.flow
     if flow is not None:
         flow = array("flow (velocity gradient ((gxx, gxy), (gyx, gyy)))", flow, (2, 2))
         if not np.all(np.isfinite(flow)):
             raise SceneError(f"flow must be finite, got {flow.tolist()}")
-    kt = 0.0 if kt is None else number("thermal.kt", kt, lo=0.0)
-    if predictor_extra is None:               # the engine's default, none with thermal noise
-        predictor_extra = 0 if kt > 0 else PREDICTOR_EXTRA
-    predictor_extra = integer("integrator.predictor_extra", predictor_extra, lo=0,
-                              hi=max_predictor_extra(scheme))
-    if noise_seeds is not None:
-        noise_seeds = array("simulate: noise_seeds", noise_seeds, (runs,), dtype=np.int64) \
-            if np.asarray(noise_seeds).dtype.kind in "iu" else _bad_seeds(noise_seeds, runs)
+    kt = 0.0 if ph.kt is None else number("thermal.kt", ph.kt, lo=0.0)
+    contact = ph.contact
     if contact is not None:
         try:
             c_range, c_strength = contact
@@ -294,19 +301,67 @@ def simulate_args(theta0, x1, bu, a, clamp, gamma, t_final, *, scheme, steps, fi
             raise SceneError(f"contact must be (range, strength), got {_short(contact)}") from None
         contact = (number("contact.range", c_range, lo=0.0, lo_open=True, hi=1.0 / n),
                    number("contact.strength", c_strength, lo=0.0, lo_open=True))
-    effect_rules(scheme=scheme, solver=solver, on=switches(clamp_on=False, protocol=protocol, forces=forces, ends=ends,
-                                                          flow=flow, kt=kt, contact=contact))
-    block_dim = None if block_dim is None else integer("simulate: block_dim", block_dim, lo=1, hi=1024)
-    chunk_steps = integer("simulate: chunk_steps", chunk_steps, lo=1)
-    if max_bytes is not None:
-        max_bytes = number("simulate: max_bytes", max_bytes, lo=1, hi=2**62, integer=True)
-    return dict(theta0=theta0, x1=x1, per_run=p, scheme=scheme, steps=steps, first_step=first_step,
-                growth_m=growth_m, n_times=n_times, log_times=log_times, precision=precision,
-                max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep, solver=solver,
-                protocol=protocol, protocol_time=protocol_time, forces=forces, ends=ends, flow=flow, kt=kt,
-                noise_seeds=noise_seeds, contact=contact, block_dim=block_dim, max_bytes=max_bytes,
-                chunk_steps=chunk_steps, newton_test=newton_test, solve_precision=solve_precision,
-                onchip_layout=onchip_layout, predictor_extra=predictor_extra)
+    body = ph.body_force
+    if body is not None:
+        body = array("body_force (fx, fy)", body, (2,))
+        if not np.all(np.isfinite(body)):
+            raise SceneError(f"body_force must be finite, got {body.tolist()}")
+        body = tuple(float(v) for v in body)
+    clamp_on = None if ph.clamp_on is None else flag("simulate: physics.clamp_on", ph.clamp_on)
+    return ph.__class__(clamp_on=clamp_on, protocol=protocol, protocol_time=protocol_time, ends=ends, flow=flow,
+                        kt=kt, contact=contact, body_force=body)
+
+
+def _numerics_args(nm, save, ph, *, kt: float) -> dict:
+    """``options.Numerics`` fields (and the record counts of ``SaveAt``) checked and converted, as a dict."""
+    scheme = choice("integrator.scheme", nm.scheme, SCHEME_NAMES)
+    solver = choice("integrator.solver", nm.solver, SOLVERS)
+    precision = choice("integrator.precision", nm.precision, PRECISIONS)
+    m = SCHEMES[scheme].growth_m if nm.growth_m is None else nm.growth_m
+    steps, m, first_step, n_times, log_times = grid_rules(steps=nm.steps, growth_m=m, first_step=nm.first_step,
+                                                          n_times=save.times, log_times=save.log_times)
+    newton_rtol = nm.newton_rtol
+    if newton_rtol is not None:
+        newton_rtol = number("simulate: newton_rtol", newton_rtol, lo=0.0, lo_open=True, hi=1.0)
+    mixed_rtol = nm.mixed_newton_rtol
+    if mixed_rtol is not None:
+        mixed_rtol = number("simulate: mixed_newton_rtol", mixed_rtol, lo=0.0, lo_open=True, hi=1.0)
+    test = default_newton_test(solver) if nm.newton_test is None else nm.newton_test
+    predictor_extra = nm.predictor_extra
+    if predictor_extra is None:               # the engine's default, none with thermal noise
+        predictor_extra = 0 if kt > 0 else PREDICTOR_EXTRA
+    return dict(scheme=scheme, steps=steps, first_step=first_step, growth_m=None if nm.growth_m is None else m,
+                precision=precision, solver=solver,
+                max_newton=integer("integrator.max_newton", nm.max_newton, lo=1, hi=1000), newton_rtol=newton_rtol,
+                newton_test=choice("integrator.newton_test", test, NEWTON_TESTS),
+                predictor_extra=integer("integrator.predictor_extra", predictor_extra, lo=0,
+                                        hi=max_predictor_extra(scheme)),
+                reuse_jacobian=flag("simulate: reuse_jacobian", nm.reuse_jacobian),
+                newton_keep=number("simulate: newton_keep", nm.newton_keep, lo=0.0, hi=1.0),
+                mixed_switch=number("simulate: mixed_switch", nm.mixed_switch, lo=0.0, lo_open=True, hi=1.0,
+                                    hi_open=True),
+                mixed_newton_rtol=mixed_rtol, times=n_times, log_times=log_times)
+
+
+def default_newton_test(solver: str) -> str:
+    """The Newton acceptance test a batch takes unless told: "carried" (measured: the accuracy scenes
+    within 1e-9 L of the update test and no class of the shape-statistics batch changed,
+    docs/performance.md), "update" for the dense reference."""
+    return "update" if solver == "dense" else "carried"
+
+
+def _kernel_args(kn):
+    """``options.Kernel`` checked and converted."""
+    from .variants import VARIANTS
+
+    return kn.__class__(variant=choice("simulate: kernel.variant", kn.variant, VARIANTS),
+                        solve32=None if kn.solve32 is None else flag("simulate: kernel.solve32", kn.solve32),
+                        block_dim=None if kn.block_dim is None else integer("simulate: block_dim", kn.block_dim,
+                                                                             lo=1, hi=1024),
+                        chunk_steps=integer("simulate: chunk_steps", kn.chunk_steps, lo=1),
+                        max_bytes=None if kn.max_bytes is None else number("simulate: max_bytes", kn.max_bytes,
+                                                                           lo=1, hi=2**62, integer=True),
+                        closed_jacobian=flag("simulate: closed_jacobian", kn.closed_jacobian))
 
 
 def _bad_seeds(value, runs):

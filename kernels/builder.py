@@ -65,14 +65,13 @@ def _term(ctx, name):
 def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
           closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
           forces: bool = True, free: bool = False, flow: bool = False, thermal: bool = False,
-          contact: bool = False, fused: bool = False, storage: str = "global",
-          factor_precision: str | None = None, block: int = 0, reuse_first: bool = False, layout: str = "full",
+          contact: bool = False, body: bool = False, fused: bool = False, storage: str = "global", block: int = 0,
           solve_precision: str | None = None):
     """Kernels specialised for ``n`` segments, a precision and the effect switches (the ``switch``
     names of ``warp_filament.effects.EFFECTS``: clamp, protocol, forces, free, flow, thermal,
-    contact; each False compiles its effect out).  Returns a namespace with ``init``, ``advance``
-    and ``record`` kernels (arguments: the structs of ``params.packs``), ``scalar``, ``n``,
-    ``contact``, ``storage``, ``block``, ``layout``.
+    contact, body; each False compiles its effect out).  Returns a namespace with ``init``,
+    ``advance`` and ``record`` kernels (arguments: the structs of ``params.packs``), ``scalar``,
+    ``n``, ``contact``, ``storage``, ``block``.
 
     ``reuse_jacobian``: simplified Newton, the factors of a step's first iterate are kept while
     successive corrections shrink by at least ``newton_keep`` (refactored otherwise); False
@@ -83,22 +82,17 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     contact forces (False: recorded as NaN).  Which solver and scheme each effect needs is the
     registry's (``effects.kernel_rules``).  ``fused`` (chain solver, effects the fused sweep takes):
     each Newton iteration is one ``chain.newton_sweep`` (three passes over the links) instead of
-    separate passes (about half the memory traffic, some more transcendentals), and the rate solve
-    of ``init`` and ``record`` is ``chain.rate_sweep`` (four passes instead of ~12).  ``storage`` (fused
-    chain only): "global" keeps the per-link vectors in global arrays; "shared" (the on-chip kernel,
-    ``solvers/onchip.py``) keeps theta, the BDF history part, the back-substitution vector and the
-    factors of a run in dynamic shared memory for all the steps of a launch, ``block`` runs per CUDA
-    block (0: the largest of ONCHIP_BLOCKS that fits; launch with ``k.block``), factors stored in
-    ``factor_precision`` (None: float32); where the scratch does not fit, the global fused kernel is
-    built instead (``k.storage`` says which).  ``reuse_first``: simplified Newton keeps the first
-    factorisation at iteration 2 too.  ``layout`` (on-chip): what is held per link
-    (``onchip.onchip_bytes``); "lean" layouts refactor at every Newton iteration.  ``solve_precision``
-    (on-chip, float64 state): "float32" runs the Newton step's linear algebra in float32 (factors
-    stored in float32), the residual and theta in float64 (``onchip.make_onchip``); None: the
-    state precision.
+    separate passes, and the rate solve of ``init`` and ``record`` is ``chain.rate_sweep``.
+    ``storage`` (fused chain only): "global" keeps the per-link vectors in global arrays; "shared"
+    (the on-chip kernel, ``solvers/onchip.py``) keeps a run's elimination factors and
+    back-substitution vector in dynamic shared memory for all the steps of a launch, ``block`` runs
+    per CUDA block (0: the largest of ONCHIP_BLOCKS that fits; launch with ``k.block``); where they
+    do not fit, the global fused kernel is built instead (``k.storage`` says which).
+    ``solve_precision`` (on-chip, float64 state): "float32" runs the Newton step's linear algebra in
+    float32, the residual and theta in float64 (``onchip.make_onchip``); None: the state precision.
     """
     on = dict(clamp=clamp, protocol=protocol, forces=forces, free=free, flow=flow, thermal=thermal,
-              contact=contact)
+              contact=contact, body=body)
     if storage not in ("global", "shared"):
         raise ValueError(f"storage must be 'global' or 'shared', got {storage!r}")
     if solve_precision not in (None, "float64", "float32"):
@@ -106,28 +100,25 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     if solve_precision != "float32" or precision != "float64" or storage != "shared":
         solve_precision = None             # the linear algebra in the state precision
     if storage == "shared":
-        fp = "float32" if solve_precision else (factor_precision or "float32")
-        if layout not in onchip_solver.ONCHIP_LAYOUTS:
-            raise ValueError(f"layout must be one of {onchip_solver.ONCHIP_LAYOUTS}, got {layout!r}")
-        fits = onchip_solver.onchip_block(n, precision, fp, layout=layout) if block == 0 else (
-            block if block * onchip_solver.onchip_bytes(n, precision, fp, layout) <= onchip_solver.ONCHIP_SMEM_MAX
-            else 0)
+        fits = onchip_solver.onchip_block(n, precision) if block == 0 else (
+            block if block * onchip_solver.onchip_bytes(n, precision) <= onchip_solver.ONCHIP_SMEM_MAX else 0)
         fusable = registry.fusable(solver, on)
         same = dict(n=n, precision=precision, clamp=clamp, reuse_jacobian=reuse_jacobian,
                     closed_jacobian=closed_jacobian, solver=solver, protocol=protocol, forces=forces, free=free,
-                    flow=flow, thermal=thermal, contact=contact, reuse_first=reuse_first)
+                    flow=flow, thermal=thermal, contact=contact, body=body)
         if not fusable or fits == 0:         # fallback: the global-memory (fused) kernel
             return build(**same, fused=fusable or fused)
-        if (fits, fp, fused) != (block, factor_precision, True):
-            return build(**same, fused=True, storage="shared", factor_precision=fp, block=fits, layout=layout,
-                         solve_precision=solve_precision)
+        if (fits, fused) != (block, True):
+            return build(**same, fused=True, storage="shared", block=fits, solve_precision=solve_precision)
     else:
-        factor_precision, block, layout = None, 0, "full"
+        block = 0
     fused = bool(fused) and registry.fusable(solver, on)        # the fused sweep takes only fusable effects
     variant = dict(locals())
     del variant["on"]
     if not solve_precision:
         del variant["solve_precision"]       # module names (and kernel caches) as before the option
+    if not body:
+        del variant["body"]
     registry.kernel_rules(solver, on)
     if solver not in SOLVERS:
         raise ValueError(f"integrator.solver: unknown solver {solver!r}; choose one of {tuple(SOLVERS)}")
@@ -148,7 +139,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
 
     k = Kernels()
     k.init, k.advance, k.record, k.scalar, k.n, k.contact = kn.init, kn.advance, kn.record, ctx.S, n, contact
-    k.storage, k.block, k.layout = storage, block, layout
+    k.storage, k.block = storage, block
     # the global kernels' Newton predictor takes grid.cpx / npred (with a retry from cpred); the
     # on-chip step loop takes the scheme's cpred only (docs/performance.md, session 14)
     k.extended_predictor = storage != "shared"
@@ -160,7 +151,6 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
                                                               if role == "torque"])
             flow32 = make_flow(c32)
             solve = (c32, chain_solver.make_solver(c32, drag=make_drag(c32, flow32), flow=flow32, torques=t32), t32)
-        k.advance = onchip_solver.make_onchip(ctx, sol, drive, torques, block=block, factor_precision=factor_precision,
-                                              layout=layout, solve=solve).advance
+        k.advance = onchip_solver.make_onchip(ctx, sol, drive, torques, block=block, solve=solve).advance
     k.solve_precision = solve_precision or precision
     return k

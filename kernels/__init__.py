@@ -14,8 +14,8 @@
 from .builder import build, factor_shape, variant_module
 from .newton import STATUS_CROSSED, STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR
 from .params import HISTORY, fill, packs
-from .solvers.onchip import ONCHIP_BLOCKS, ONCHIP_LAYOUTS, ONCHIP_SMEM_MAX, onchip_block, onchip_bytes
+from .solvers.onchip import ONCHIP_BLOCKS, ONCHIP_SMEM_MAX, onchip_block, onchip_bytes
 
 __all__ = ["build", "factor_shape", "variant_module", "STATUS_OK", "STATUS_NEWTON", "STATUS_NONFINITE",
-           "STATUS_SINGULAR", "STATUS_CROSSED", "HISTORY", "packs", "fill", "ONCHIP_BLOCKS", "ONCHIP_LAYOUTS",
+           "STATUS_SINGULAR", "STATUS_CROSSED", "HISTORY", "packs", "fill", "ONCHIP_BLOCKS",
            "ONCHIP_SMEM_MAX", "onchip_block", "onchip_bytes"]

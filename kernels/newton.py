@@ -90,14 +90,10 @@ RATE_KAPPA = 0.1
 
 
 @wp.func
-def newton_start(reuse_first: int, one: Any):
+def newton_start(one: Any):
     """A step's Newton state before its first iteration: (converged, iterations, previous correction,
-    contraction rate), the rate one (so that iteration 2 refactors) or zero with reuse_first (the
-    first factorisation kept), in the precision of one."""
-    rate = one
-    if reuse_first != 0:
-        rate = type(one)(0.0)
-    return bool(False), int(0), type(one)(0.0), rate
+    contraction rate), the rate one (so that iteration 2 refactors), in the precision of one."""
+    return bool(False), int(0), type(one)(0.0), one
 
 
 @wp.func
@@ -166,7 +162,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
     OK, NEWTON, NONFINITE, SINGULAR, CROSSED = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR, \
         STATUS_CROSSED
     PROT, FORCES, FREE, FLOW, THERMAL, CONTACT = sw.protocol, sw.forces, sw.free, sw.flow, sw.thermal, sw.contact
-    REUSE, REUSE_FIRST = sw.reuse_jacobian, sw.reuse_first
+    REUSE = sw.reuse_jacobian
     FUSED = sw.fused              # chain.newton_sweep (the builder keeps it only where the effects allow)
     UNIQUE = {"enable_backward": False}    # each kernel in its own module, named by its content hash
     pk = packs(ctx.precision)
@@ -481,7 +477,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                         slot = (s - j) % H
                         bxs = bxs + cder[s, j + 1] * xs[slot, 0, r] / T
                         bys = bys + cder[s, j + 1] * xs[slot, 1, r] / T
-                converged, it, dprev, rate = newton_start(wp.static(int(REUSE_FIRST)), one)
+                converged, it, dprev, rate = newton_start(one)
                 while it < max_newton and not converged:
                     # simplified Newton: keep the step's factors while the corrections contract fast
                     # enough (carrying them to the next step was measured slower: more iterations)
