@@ -1,14 +1,15 @@
 """Kernel variants against the chain solver on the 27 accuracy scenes of bench/accuracy.py (Bu in
 {0.1, 10, 100}, a in {0, 0.5, 1}, C in {0, 1, 100}; one paper-noise run each at default settings):
 the largest node-position difference over all records (units of L), Newton maxima and status.
-The issue-12 rule for a variant that changes iterates (storage precision, Newton reuse, the float32
-solve, the rate test): within 1e-9 L of the chain on every accuracy scene.
+The rule for a variant that changes iterates (the float32 solve, the Newton test): within 1e-9 L
+of the chain with the update test on every accuracy scene.  Feeds docs/performance.md ("Kernel
+variants", the accuracy column).
 
-    python bench/variants_accuracy.py [--device cpu] [--variants auto s32 ...] [--json out.json]
+    python bench/variants_accuracy.py [--device cpu] [--variants default onchip ...] [--json out.json]
 
-On the CPU device the on-chip kernels run with their static buffer, one run at a time.  The
-reference and every variant take the Newton predictor through order points (predictor_extra = 0),
-unless the variant names another ("-px"), so that a row shows one change.
+On the CPU device the on-chip kernel runs with its static buffer, one run at a time.  The
+reference is the unfused chain with the update test and the Newton predictor through order points
+(predictor_extra = 0); every variant takes predictor_extra = 0 too, so that a row shows one change.
 """
 from __future__ import annotations
 
@@ -19,25 +20,20 @@ import json
 import numpy as np
 import warp as wp
 
-from warp_filament import Scene
-from warp_filament.benchmark import SOLVER_KW
+from warp_filament import Scene, options
 from warp_filament.api import first_step, noise_seeds, run_params, simulate_kwargs
 from warp_filament.diagnostics import nodes
 from warp_filament.engine import simulate
+from warp_filament.options import RunParams
 from warp_filament.scene import initial_states
 
 BUS, AS, CS = (0.1, 10.0, 100.0), (0.0, 0.5, 1.0), (0.0, 1.0, 100.0)
-# simulate() keywords per variant, from the bench's solver names (the reference: the chain solver in the
-# device's default kernels)
-VARIANTS = {"onchip": SOLVER_KW["chain-onchip-nr"],                             # CUDA's automatic choice
-            **{lay: SOLVER_KW[f"chain-onchip-{lay}"] for lay in ("s32", "leangt-s32", "slimgt-s32", "thingt-s32")},
-            "rate": dict(newton_test="rate"),
-            "leangt-s32-rate": {**SOLVER_KW["chain-onchip-leangt-s32"], "newton_test": "rate"},
-            "carried": dict(newton_test="carried"),
-            "slimgt-s32-carried": {**SOLVER_KW["chain-onchip-slimgt-s32"], "newton_test": "carried"},
-            "midgt-s32-carried": {**SOLVER_KW["chain-onchip-midgt-s32"], "newton_test": "carried"},
-            # the Newton predictor through order + x history points ("-px"), against the reference's
-            **{f"{t}-p{x}": dict(newton_test=t, predictor_extra=x) for t in ("update", "carried") for x in (1, 2, 3)}}
+# option keywords per variant; "default" is what a CUDA device runs by default at N = 30
+VARIANTS = {"default": dict(variant="onchip", newton_test=None),
+            "onchip-f64-solve": dict(variant="onchip", solve32=False, newton_test=None),
+            "onchip-update": dict(variant="onchip", newton_test="update"),
+            "global": dict(variant="global", newton_test=None),
+            "carried": dict(newton_test="carried")}
 
 
 def main():
@@ -56,15 +52,15 @@ def main():
         kw = simulate_kwargs(sc, first_step=first_step(sc))
 
         def go(**extra):
-            return simulate(th, x1, *run_params(sc), **{**kw, **extra}, noise_seeds=noise_seeds(sc, np.arange(1)),
-                            device=a.device)
-        ref = go(predictor_extra=0)
+            return simulate(th, x1, RunParams(*run_params(sc), seeds=noise_seeds(sc, np.arange(1))),
+                            **options.split(**{**kw, **extra}), device=a.device)
+        ref = go(predictor_extra=0, newton_test="update", variant="unfused")
         row = dict(bu=bu, a=asym, c=c, newton_ref=int(ref.newton_max[0]), status_ref=int(ref.status[0]), variants={})
         for name in a.variants:
             r = go(**{"predictor_extra": 0, **VARIANTS[name]})
             d = float(np.abs(nodes(r.q[0]) - nodes(ref.q[0])).max())
             row["variants"][name] = dict(max_node_diff=d, newton_max=int(r.newton_max[0]), status=int(r.status[0]),
-                                         storage=r.info["storage"])
+                                         variant=r.info["variant"])
         rows.append(row)
         print(f"| {bu:g} | {asym:g} | {c:g} | " + " | ".join(
             f"{v['max_node_diff']:.1e} ({v['newton_max']})" for v in row["variants"].values()) + " |", flush=True)
