@@ -8,7 +8,8 @@ protocol_time = 1: the constant drive through the protocol tables, and a ramp), 
 output (a record every 10 steps here, so that the rate solve at records is visible; the default
 cadence records far less often), steric contact (dense solver only, so against the dense base; the
 noise start has no touching pair, so this is the cost of the pair search; touching pairs add their
-Hessian, see bench/contact_classes.py).  The base row is the kernel with every effect compiled out.
+Hessian, see bench/contact_classes.py), a uniform body force (transverse, 10 E_b / L^3).  The
+base row is the kernel with every effect compiled out.  Feeds docs/performance.md ("Effects").
 """
 from __future__ import annotations
 
@@ -18,7 +19,9 @@ import json
 import numpy as np
 import warp as wp
 
+from warp_filament import options
 from warp_filament.engine import simulate
+from warp_filament.options import RunParams
 
 
 def main():
@@ -41,14 +44,16 @@ def main():
         "contact forces at every record": dict(forces=True),
         "dense solver, every effect compiled out": dict(solver="dense"),
         "dense + steric contact compiled in (no pair touching)": dict(solver="dense", contact=(1 / 60, 1.0)),
+        "body force (0, -10)": dict(body_force=(0.0, -10.0)),
     }
     n_times = a.steps // 10 + 1
 
     def go(cfg, runs, steps, growth_m, n_times):
         kw = {**base, **cfg}
         c = kw.pop("clamp")
-        return simulate(th[:runs], x1[:runs], 10.0, 0.0, c, 0.5, 0.09, steps=steps, growth_m=growth_m,
-                        n_times=n_times, device=a.device, **kw)
+        return simulate(th[:runs], x1[:runs], RunParams(10.0, 0.0, c, 0.5, 0.09),
+                        **options.split(steps=steps, growth_m=growth_m, times=n_times, newton_test="update", **kw),
+                        device=a.device)
 
     for cfg in configs.values():                                 # compile first
         go(cfg, 2, 20, 2, 2)

@@ -132,7 +132,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     sol = SOLVERS[solver].make_solver(ctx, drag=drag, flow=flow_t, torques=torques, forces=forces_t)
     by_term = {t.name: t for _, t in effect_terms.values()}
     kn = make_newton(ctx, drag=drag, drive=drive, torques=torques, forces=forces_t, solver=sol,
-                     thermal=by_term.get("thermal"), contact=by_term.get("contact"))
+                     thermal=by_term.get("thermal"), contact=by_term.get("contact"), body=by_term.get("body"))
 
     class Kernels:
         pass

@@ -46,16 +46,18 @@ def fold_stiffness(ctx, fns, name):
 
 
 def fold_residual(ctx, fns, name):
-    """x_k -> f_m(...f_1(x_k, k, dtq, ctc, r)...): the effects' generalised forces in the residual."""
+    """x_k -> f_m(...f_1(x_k, k, cs, sn, dtq, ctc, cpar, r)...): the effects' generalised forces in the
+    residual (cs, sn: the links' cosines and sines; cpar: Effects.cpar)."""
     S, prev = ctx.S, None
+    A2, A3, A1 = wp.array2d(dtype=S), wp.array3d(dtype=S), wp.array(dtype=S)
     for i, f in enumerate(fns):
         def level(f=f, prev=prev):
             if prev is None:
-                def g_(xi: S, k: int, dtq: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S), r: int):
-                    return f(xi, k, dtq, ctc, r)
+                def g_(xi: S, k: int, cs: A2, sn: A2, dtq: A2, ctc: A3, cpar: A1, r: int):
+                    return f(xi, k, cs, sn, dtq, ctc, cpar, r)
             else:
-                def g_(xi: S, k: int, dtq: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S), r: int):
-                    return f(prev(xi, k, dtq, ctc, r), k, dtq, ctc, r)
+                def g_(xi: S, k: int, cs: A2, sn: A2, dtq: A2, ctc: A3, cpar: A1, r: int):
+                    return f(prev(xi, k, cs, sn, dtq, ctc, cpar, r), k, cs, sn, dtq, ctc, cpar, r)
             return g_
         prev = _named(level(), f"{name}_{i}", ctx.module)
     return prev

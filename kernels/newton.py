@@ -150,8 +150,8 @@ def make_torques(ctx, terms):
                            coupling=T[0].coupling)
 
 
-def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, contact=None):
-    """The kernels of a variant.  drag, drive, thermal, contact: term namespaces (None: off);
+def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, contact=None, body=None):
+    """The kernels of a variant.  drag, drive, thermal, contact, body: term namespaces (None: off);
     torques: ``make_torques``; forces: the effect terms with a residual, in registry order (each
     ``residual(x_k, k, dtq, ctc, r)``, optional ``prepare(cs, sn, ctc, cpar, r)``, ``in_rates``:
     also in the rate solve); solver: a solver namespace (``solvers``)."""
@@ -174,6 +174,7 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
     # the fused variants' rate solve (init's lam, the records' forces): four passes (chain.rate_sweep)
     RATE_SWEEP = getattr(solver, "rate_sweep", None) if FUSED else None
     brownian = thermal.draw if THERMAL else None
+    BODY = body is not None
     interior_crossing = contact.interior_crossing if CONTACT else None
     PREP = fold_prepare(ctx, [t.prepare for t in forces if hasattr(t, "prepare")], "effects_prepare")
     RATE_RES = fold_residual(ctx, [t.residual for t in forces if t.in_rates], "effects_rate_residual")
@@ -215,10 +216,13 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
             for k in range(n):
                 x[k, r] = -(res[k, r] + torque(th, cc, k, r) - h * (-sn[k, r] * lx + cs[k, r] * ly))
                 if wp.static(RATE_RES is not None):
-                    x[k, r] = RATE_RES(x[k, r], k, dtq, ctc, r)
+                    x[k, r] = RATE_RES(x[k, r], k, cs, sn, dtq, ctc, cpar, r)
             if wp.static(FREE):
                 x[n, r] = -fsum[0]
                 x[n + 1, r] = -fsum[1]
+                if wp.static(BODY):               # the body force's total, f L (body.py)
+                    x[n, r] = x[n, r] - cpar[2]
+                    x[n + 1, r] = x[n + 1, r] - cpar[3]
             else:
                 gxo = S(0.0)
                 gyo = S(0.0)
@@ -238,6 +242,8 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
                 lx = lx + x[n, r]
                 ly = ly + x[n + 1, r]
         fs = drag_f(om, u1x, u1y, gam, cs, sn, fx, fy, tq, res, px, py, gf, r)
+        if wp.static(BODY):                  # f_0 + f_N + drag + f L = 0
+            return V4(-fs[0] - lx - cpar[2], -fs[1] - ly - cpar[3], lx, ly), ok
         return V4(-fs[0] - lx, -fs[1] - ly, lx, ly), ok
 
     @wp.func(module=MOD)
@@ -282,10 +288,13 @@ def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, cont
         for i in range(n):
             x[i, r] = -(res[i, r] + torque(th, ccr, i, r) - h * (-sn[i, r] * lx + cs[i, r] * ly))
             if wp.static(STEP_RES is not None):
-                x[i, r] = STEP_RES(x[i, r], i, dtq, ctc, r)
+                x[i, r] = STEP_RES(x[i, r], i, cs, sn, dtq, ctc, cpar, r)
         if wp.static(FREE):
             x[n, r] = -(fsum[0] + srx)    # total force on the filament vanishes
             x[n + 1, r] = -(fsum[1] + sry)
+            if wp.static(BODY):           # the body force's total, f L (body.py)
+                x[n, r] = x[n, r] - cpar[2]
+                x[n + 1, r] = x[n + 1, r] - cpar[3]
         else:
             gv = constraint(cs, sn, th, r)
             x[n, r] = gv[0] - tx          # x_{N+1} - x_1 = 1 - shortening: residual sign as G

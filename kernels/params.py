@@ -13,7 +13,8 @@ Shapes (R runs, N segments, H = HISTORY, K grid points, P = max scheme order): G
 (K,) points), order, npred; Runs.bu, a, cc, gam, tfin (R,), x1 (2, R), seeds (R,);
 State.th (N, R), hist (H, N, R), lam, xs (H, 2, R), g0 (2, R), status, iters (R,); Scratch: (N, R)
 vectors, res, x (N+2, R), jac (factor shape, R), piv, ctc (5, N+1, R) with contact else (1, 1, 1);
-Effects.flw (4,) = G row-major (1/tau), kt (E_b / L), cpar (2,) = (range L, strength E_b / L).
+Effects.flw (4,) = G row-major (1/tau), kt (E_b / L), cpar (4,) = (contact range L, contact strength
+E_b / L, body force fx, fy E_b / L^3).
 """
 
 import functools

@@ -80,7 +80,7 @@ def simulate_kwargs(scene: Scene, *, first_step: float | None, steps: int | None
                 precision=scene.precision, solver=scene.solver,
                 protocol=scene.protocol, protocol_time=scene.protocol_time,
                 forces=on["forces"], ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt or 0.0,
-                contact=scene.contact, max_newton=scene.max_newton, clamp_on=on["clamp"],
+                contact=scene.contact, body_force=scene.body_force, max_newton=scene.max_newton, clamp_on=on["clamp"],
                 newton_test=scene.newton_test, predictor_extra=scene.predictor_extra)
 
 

@@ -108,8 +108,16 @@ EFFECTS = (
            role="force", fusable=False,
            needs=(Need("solver", ("dense",), "{key}: [contact] needs integrator.solver = 'dense' (the steric "
                        "forces couple distant links, which the chain elimination cannot take)"),),
-           pack=lambda kw: {"cpar": np.zeros(2) if kw.get("contact") is None
-                            else np.asarray(kw["contact"], dtype=np.float64)}),
+           pack=lambda kw: {"cpar": np.zeros(4) if kw.get("contact") is None
+                            else np.r_[np.asarray(kw["contact"], dtype=np.float64), 0.0, 0.0]}),
+    Effect("body force", "[body_force] fx, fy", "body",
+           "uniform force per unit length on every link (gravity, an electric field), E_b / L^3",
+           "tests/test_body_force.py", on=lambda kw: kw.get("body_force") is not None,
+           scene_on=lambda s: s.body_fx is not None or s.body_fy is not None,
+           key=lambda scene=None: "body_force", toml={"body_force": {"fx": "body_fx", "fy": "body_fy"}},
+           term="body", role="force", fusable=False,
+           pack=lambda kw: {"cpar": np.zeros(4) if kw.get("body_force") is None
+                            else np.r_[0.0, 0.0, np.asarray(kw["body_force"], dtype=np.float64)]}),
 )
 
 
@@ -126,14 +134,16 @@ def pack(**kw) -> dict:
     out = {}
     for e in EFFECTS:
         if e.pack is not None:
-            out.update(e.pack(kw))
+            for key, value in e.pack(kw).items():     # effects sharing an array fill their own slots
+                out[key] = value if key not in out else out[key] + value
     return out
 
 
 def kernel_switches(scene) -> dict:
     """``switches`` for a scene (switch -> bool): what its batches compile in."""
     return switches(clamp_on=scene.clamp is not None, protocol=scene.protocol, forces=scene.output_forces,
-                    ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt, contact=scene.contact)
+                    ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt, contact=scene.contact,
+                    body_force=scene.body_force)
 
 
 def enabled(scene) -> list[str]:

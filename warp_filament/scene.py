@@ -13,6 +13,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [flow]       shear = 0.0, extension = 0.0            # u = (extension x + shear y, -extension y)
     [thermal]    kt = 1e-3                               # Brownian forces, kT L / E_b (bdf1 only)
     [contact]    range = 0.5 / N, strength = 1.0         # steric repulsion (dense solver only)
+    [body_force] fx = 0.0, fy = 0.0                      # uniform force per unit length, E_b / L^3
     [initial]    noise_variance = 1e-14, seed = 0, file = "q0.npy"   # file: (runs, N+2) states
                  noise_variance_z = (noise_variance)     # 3D: out-of-plane joint noise (0: planar start)
     [ensemble]   runs = 1
@@ -60,6 +61,8 @@ class Scene:
     kt: float | None = None               # [thermal] temperature kT L / E_b; None: off (not compiled)
     contact_range: float | None = None    # [contact] range delta (L) of the steric repulsion, <= 1/N
     contact_strength: float | None = None  # [contact] strength eps (E_b / L): U = eps (delta / d - 1)^2
+    body_fx: float | None = None          # [body_force] fx: force per unit length along x (E_b / L^3)
+    body_fy: float | None = None          # [body_force] fy
     noise_variance: float = 1e-14
     seed: int = 0
     initial_file: str | None = None
@@ -105,6 +108,13 @@ class Scene:
             return None
         e, g = self.extension or 0.0, self.shear or 0.0
         return ((e, g), (0.0, -e))
+
+    @property
+    def body_force(self):
+        """(fx, fy) of the uniform body force per unit length (E_b / L^3), or None when there is none."""
+        if self.body_fx is None and self.body_fy is None:
+            return None
+        return (self.body_fx or 0.0, self.body_fy or 0.0)
 
     @property
     def contact(self):
@@ -200,6 +210,9 @@ def validate(s: Scene) -> dict:
         put("contact_range", _num("contact_range", s.contact_range, lo=0.0, lo_open=True, hi=1.0 / n))
     if s.contact_strength is not None:
         put("contact_strength", _num("contact_strength", s.contact_strength, lo=0.0, lo_open=True))
+    for name in ("body_fx", "body_fy"):
+        if getattr(s, name) is not None:
+            put(name, _num(name, getattr(s, name)))
     choice("integrator.solver", s.solver, SOLVERS)
     out.update(_validate_3d(s))          # before the 2D effect rules: a 3D scene is told what 3D lacks
     effect_rules(scheme=s.scheme, solver=s.solver, on={e.switch: e.scene_on(s) for e in EFFECTS}, scene=s)
@@ -282,6 +295,7 @@ def _validate_3d(s: Scene) -> dict:
              ("[flow]", s.shear is not None or s.extension is not None, "no background flow in 3D"),
              ("[thermal]", s.kt is not None, "no thermal noise in 3D"),
              ("[contact]", s.contact_range is not None or s.contact_strength is not None, "no steric contact in 3D"),
+             ("[body_force]", s.body_fx is not None or s.body_fy is not None, "no body force in 3D"),
              ("initial.file", s.initial_file is not None, "3D starts from noise"),
              ("integrator.precision", s.precision == "mixed", "3D runs in float64 or float32"),
              ("integrator.newton_test", s.newton_test not in (None, "update"), "3D accepts on the last correction"),

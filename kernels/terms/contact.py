@@ -187,7 +187,8 @@ def make_contact(ctx):
         return hit
 
     @wp.func(module=MOD, inline=True)
-    def contact_residual(xi: S, i: int, dtq: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S), r: int):
+    def contact_residual(xi: S, i: int, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), dtq: wp.array2d(dtype=S),
+                         ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S), r: int):
         """Newton right-hand side of link i minus dU/dtheta_i (from ``prepare``)."""
         return xi - ctc[4, i, r]
 

@@ -39,7 +39,8 @@ def make_thermal(ctx):
         return V2(srx, sry)
 
     @wp.func(module=MOD, inline=True)
-    def thermal_residual(xi: S, i: int, dtq: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S), r: int):
+    def thermal_residual(xi: S, i: int, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), dtq: wp.array2d(dtype=S),
+                         ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S), r: int):
         """Newton right-hand side of link i plus its Brownian torque."""
         return xi + dtq[i, r]
 
