@@ -138,22 +138,13 @@ def onchip_block(n: int, precision: str = "float64", smem_max: int = ONCHIP_SMEM
     per = onchip_bytes(n, precision)
     return next((b for b in ONCHIP_BLOCKS if b * per <= smem_max), 0)
 
-
-def make_onchip(ctx, chain, drive, torques, *, block: int, solve=None):
-    """The on-chip ``advance`` kernel of a variant: ``block`` runs per CUDA block, the layout above.
-    ``solve``: None, or (ctx, chain, torques) of float32 for a float64 state: the Newton step's
-    linear algebra (elimination, both sweeps, the 2x2 complement) in float32, the residual (drag,
-    torques, end constraint) and the update of theta in float64, so that the converged iterate is
-    the float64 one to the Newton tolerance (mixed-precision iterative refinement)."""
+def _iteration(ctx, chain, torques, block: int, solve):
+    """One Newton iteration on chip (``newton_onchip``: backward pass, the 2x2 complement, update
+    pass) and the trig-cache pieces the predictor shares (``fwd_link``, ``SINCOS``), for ``block``
+    runs per CUDA block; ``solve`` as in ``make_onchip``."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
     MOD, tiny, precision = ctx.module, ctx.tiny, ctx.precision
-    H = HISTORY
-    VH = wp.types.vector(length=H, dtype=S)
-    OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
-    UNIQUE = {"enable_backward": False}
-    pk = packs(precision)
-    Grid, Runs, State, Scratch, Effects, Newton = pk.Grid, pk.Runs, pk.State, pk.Scratch, pk.Effects, pk.Newton
-    fused_link, targets = chain.fused_link, drive.targets
+    fused_link = chain.fused_link
     lin_ctx, lin_chain, lin_torques = solve if solve is not None else (ctx, chain, torques)
     chain_start, eliminate, coupling = lin_chain.chain_start, lin_chain.eliminate, lin_torques.coupling
     link_weights = lin_chain.link_weights
@@ -167,8 +158,6 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, solve=None):
     # compiler cannot move them there itself, since it must assume that a link's stores alias the
     # next link's loads)
     UNROLL = 2 if n % 2 == 0 else 1
-    WORDS = (ONCHIP_FACTORS * n * B * 4 + 7) // 8
-    assert ONCHIP_FACTORS * n <= _CPU_WORDS
 
     @wp.func(module=MOD)
     def fget(c: int, k: int):
@@ -199,15 +188,6 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, solve=None):
         cq[k, r] = q
         csv[k, r] = ch
         return V4(acc[0] - h * w * sv, acc[1] + h * w * (one - two * q * q), acc[2] + two * q * q, acc[3] + sv)
-
-    @wp.func(module=MOD)
-    def history_of(hist: wp.array3d(dtype=S), s: int, k: int, i: int, r: int):
-        """Link i's theta at the k steps up to step s (ring slots s, s-1, ...), zero beyond k."""
-        hv = VH()
-        for j in range(wp.static(H)):
-            if j < k:
-                hv[j] = hist[(s - j) % H, i, r]
-        return hv
 
     @wp.func(module=MOD)
     def backward_loads(cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), k: int, r: int):
@@ -377,6 +357,26 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, solve=None):
         dlys = S(dly)
         return dmax, tmax, dsum + dlxs + dlys, V2(lx + dlxs, ly + dlys), ok, acc
 
+    return SimpleNamespace(newton_onchip=newton_onchip, fwd_link=fwd_link, SINCOS=SINCOS, UNROLL=UNROLL)
+
+
+def _predictor(ctx, fwd_link, SINCOS, UNROLL):
+    """The step's predictor on chip: every link's predicted theta (into its history slot), b and
+    trig cache, and the sums at the prediction (``predict``)."""
+    S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
+    MOD = ctx.module
+    H = HISTORY
+    VH = wp.types.vector(length=H, dtype=S)
+
+    @wp.func(module=MOD)
+    def history_of(hist: wp.array3d(dtype=S), s: int, k: int, i: int, r: int):
+        """Link i's theta at the k steps up to step s (ring slots s, s-1, ...), zero beyond k."""
+        hv = VH()
+        for j in range(wp.static(H)):
+            if j < k:
+                hv[j] = hist[(s - j) % H, i, r]
+        return hv
+
     @wp.func(module=MOD)
     def predict_link(hv: VH, cp: VH, cd: VH, T: S):
         """Link i's predicted theta and BDF history part b from its history hv (zero beyond the
@@ -424,6 +424,31 @@ def make_onchip(ctx, chain, drive, torques, *, block: int, solve=None):
                 hn = history_of(hist, s, k, wp.min(i + 1, n - 1), r)     # clamped: unconditional
                 acc = predict_store(thv, bv, cq, csv, i, r, p, bi, c0, acc)
         return acc
+
+    return SimpleNamespace(predict=predict, VH=VH)
+
+
+def make_onchip(ctx, chain, drive, torques, *, block: int, solve=None):
+    """The on-chip ``advance`` kernel of a variant: ``block`` runs per CUDA block, the layout above.
+    ``solve``: None, or (ctx, chain, torques) of float32 for a float64 state: the Newton step's
+    linear algebra (elimination, both sweeps, the 2x2 complement) in float32, the residual (drag,
+    torques, end constraint) and the update of theta in float64, so that the converged iterate is
+    the float64 one to the Newton tolerance (mixed-precision iterative refinement)."""
+    S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
+    MOD, tiny, precision = ctx.module, ctx.tiny, ctx.precision
+    H = HISTORY
+    VH = wp.types.vector(length=H, dtype=S)
+    OK, NEWTON, NONFINITE, SINGULAR = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR
+    UNIQUE = {"enable_backward": False}
+    pk = packs(precision)
+    Grid, Runs, State, Scratch, Effects, Newton = pk.Grid, pk.Runs, pk.State, pk.Scratch, pk.Effects, pk.Newton
+    targets = drive.targets
+    B = block
+    WORDS = (ONCHIP_FACTORS * n * B * 4 + 7) // 8
+    assert ONCHIP_FACTORS * n <= _CPU_WORDS
+    it = _iteration(ctx, chain, torques, block, solve)
+    newton_onchip = it.newton_onchip
+    predict = _predictor(ctx, it.fwd_link, it.SINCOS, it.UNROLL).predict
 
     @wp.func(module=MOD)
     def keep_theta(thv: wp.array2d(dtype=S), th: wp.array2d(dtype=S), r: int):
