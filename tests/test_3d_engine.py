@@ -8,11 +8,20 @@ from scipy.integrate import simpson
 
 from warp_filament import reference3d as R3
 from warp_filament.engine import simulate
+from warp_filament.options import RunParams, split
 from warp_filament.engine3d import bytes_per_run3d, gaussian_start, simulate3d, start_quaternions
 from warp_filament.kernels import rod3d as K3
 from warp_filament.reference import euler_load
 
 N = 30
+
+
+def two_d(kw):
+    """engine.simulate's options from the keywords of a simulate3d call (n_times: SaveAt.times)."""
+    kw = dict(kw)
+    device = kw.pop("device")
+    kw["times"] = kw.pop("n_times")
+    return dict(**split(**kw), device=device)
 
 
 def probe(k, chart, c0, p, pref, bv, lam, mu, prm, tgt):
@@ -79,7 +88,7 @@ def test_planar_start_reproduces_the_2d_engine(bu, a, clamp):
     p0, al = gaussian_start(N, seed=3, var_z=0.0)
     kw = dict(steps=500, growth_m=16, n_times=11, device="cpu", newton_rtol=1e-13, clamp_on=True)
     r3 = simulate3d(p0, np.zeros((1, 3)), bu, a, clamp, 0.5, 0.9 / bu, **kw)
-    r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), bu, a, clamp, 0.5, 0.9 / bu, **kw)
+    r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), RunParams(bu, a, clamp, 0.5, 0.9 / bu), **two_d(kw))
     assert r3.status[0] == 0 and r2.status[0] == 0
     th2 = np.cumsum(r2.q[0, :, 2:], axis=1)
     th3 = 2 * np.arctan2(r3.p[0, :, :, 3], r3.p[0, :, :, 0])
@@ -268,7 +277,7 @@ def test_a_joint_folds_through_pi_as_in_2d():
     p0, al = gaussian_start(n=10, seed=1, var=1e-14, var_z=0.0)
     kw = dict(steps=200, growth_m=16, n_times=201, device="cpu", newton_rtol=1e-13)
     r = simulate3d(p0, np.zeros((1, 3)), 10.0, 0.0, 0.0, 0.5, 0.09, **kw)
-    r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), 10.0, 0.0, 0.0, 0.5, 0.09, **kw)
+    r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), RunParams(10.0, 0.0, 0.0, 0.5, 0.09), **two_d(kw))
     assert r.status[0] == 0 and r2.status[0] == 0
     alpha = np.abs(r2.q[0, :, 3:]).max(axis=1)
     assert alpha[-1] > 1.04 * np.pi

@@ -24,8 +24,7 @@ def test_3d_keys_need_dimension_3():
     (dict(solver="dense"), "integrator.solver"), (dict(protocol="ramp", protocol_time=0.1), "drive.protocol"),
     (dict(kt=1e-3, scheme="bdf1"), r"\[thermal\]"), (dict(contact_strength=1.0), r"\[contact\]"),
     (dict(shear=1.0), r"\[flow\]"), (dict(precision="mixed"), "integrator.precision"),
-    (dict(newton_test="rate"), "integrator.newton_test"), (dict(solve_precision="float32"), "integrator.solve_precision"),
-    (dict(onchip_layout="lean-global-t"), "integrator.onchip_layout"),
+    (dict(newton_test="rate"), "integrator.newton_test"), (dict(newton_test="carried"), "integrator.newton_test"),
     (dict(twist_ratio=0.0), "twist_ratio"), (dict(spin_drag=-1.0), "spin_drag"),
     (dict(twist_bc="clamped"), "twist_bc"), (dict(twist_bc="held", end_moment=1.0), "end_moment"),
     (dict(noise_variance_z=-1.0), "noise_variance_z")])

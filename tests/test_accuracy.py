@@ -5,6 +5,7 @@ import pytest
 
 from warp_filament.diagnostics import nodes
 from warp_filament.engine import simulate
+from warp_filament.options import Numerics, RunParams, SaveAt
 from warp_filament.reference import solve_reference
 from warp_filament.scene import Scene, initial_states
 from warp_filament import api
@@ -40,8 +41,9 @@ def test_scheme_converges_at_its_order(references, scheme, order):
     th, x1 = initial_states(sc)
     errs = []
     for steps, m in [(250, 8), (500, 16), (1000, 32)]:     # halve every step, uniform and geometric
-        r = simulate(th, x1, sc.bu, sc.a, sc.clamp, sc.gamma, sc.t_end, scheme=scheme, steps=steps,
-                     growth_m=m, n_times=N_TIMES, first_step=api.first_step(sc), device="cpu")
+        r = simulate(th, x1, RunParams(sc.bu, sc.a, sc.clamp, sc.gamma, sc.t_end),
+                     numerics=Numerics(scheme=scheme, steps=steps, growth_m=m, first_step=api.first_step(sc)),
+                     save=SaveAt(times=N_TIMES), device="cpu")
         assert r.status[0] == 0
         errs.append(errors(r, q_ref, f_ref)[0])
     rates = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))

@@ -8,6 +8,7 @@ from warp_filament.classify import self_crossings
 from warp_filament.diagnostics import elastic_energy, nodes
 from warp_filament.effects import enabled
 from warp_filament.engine import simulate
+from warp_filament.options import Numerics, Physics, RunParams, SaveAt
 from warp_filament.reference import dissipation, pair_gaps, rates, steric
 from warp_filament.scene import Scene, SceneError, scene_from_dict
 
@@ -40,8 +41,8 @@ def test_contact_forces_match_the_reference_and_energy_balance_holds():
     d(E_elastic + U_steric)/dt = P - D integrates to the energy change."""
     bu = 10.0
     th, x1 = noise_state(seed=2)
-    r = simulate(th, x1, bu, 0.0, 0.0, 0.5, 0.9 / bu, steps=8000, n_times=1601, device="cpu", solver="dense",
-                 contact=CONTACT)
+    r = simulate(th, x1, RunParams(bu, 0.0, 0.0, 0.5, 0.9 / bu), numerics=Numerics(steps=8000, solver="dense"),
+                 physics=Physics(contact=CONTACT), save=SaveAt(times=1601), device="cpu")
     assert r.status[0] == 0
     q, f, t = r.q[0], r.forces[0], r.t[0]
     e = elastic_energy(q)
@@ -69,10 +70,11 @@ def test_interior_segments_never_cross_with_contact(bu, runs):
     rng = np.random.default_rng(7)
     th = np.cumsum(rng.normal(0.0, 1e-7, (runs, N)), axis=1)
     x1 = np.zeros((runs, 2))
-    kw = dict(steps=8000, n_times=201, device="cpu", solver="dense")
-    free = simulate(th, x1, bu, 0.0, 0.0, 0.5, 0.9 / bu, **kw)
+    p = RunParams(bu, 0.0, 0.0, 0.5, 0.9 / bu)
+    kw = dict(numerics=Numerics(steps=8000, solver="dense"), save=SaveAt(times=201), device="cpu")
+    free = simulate(th, x1, p, **kw)
     assert np.all(free.status == 0) and np.all(interior_crossings(free.q[:, -1]) >= 1)
-    r = simulate(th, x1, bu, 0.0, 0.0, 0.5, 0.9 / bu, contact=CONTACT, **kw)
+    r = simulate(th, x1, p, physics=Physics(contact=CONTACT), **kw)
     assert np.all(r.status == 0), r.status
     assert np.all(interior_crossings(r.q) == 0)
     closest = min(np.linalg.norm(pair_gaps(nodes(qq))[3], axis=1).min() for run in r.q for qq in run)

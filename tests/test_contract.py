@@ -20,6 +20,7 @@ from hypothesis import strategies as st
 
 from warp_filament import store, validate
 from warp_filament.cli import EXIT_FLAGGED, EXIT_INPUT, main
+from warp_filament.options import Kernel, Numerics, Physics, RunParams, SaveAt
 from warp_filament.scene import TOML_KEYS, Scene, SceneError
 
 EXAMPLES = int(os.environ.get("WARP_FILAMENT_CONTRACT_EXAMPLES", "60"))
@@ -329,34 +330,34 @@ def test_simulate_arguments(c):
         np.full((runs, n), None)
     x1 = np.zeros((c["x1_rows"], 2))
     try:
-        v = validate.simulate_args(theta0, x1, c["bu"], c["a"], c["clamp"], c["gamma"], c["t_final"],
-                                   scheme=c["scheme"], steps=c["steps"], first_step=None, growth_m=8,
-                                   n_times=c["n_times"], log_times=0, precision="float64", max_newton=20,
-                                   newton_rtol=None, newton_keep=0.05, solver=c["solver"], protocol="constant",
-                                   protocol_time=None, forces=True, ends="driven", flow=c["flow"], kt=c["kt"],
-                                   noise_seeds=c["noise_seeds"], contact=c["contact"], block_dim=256,
-                                   max_bytes=None, chunk_steps=250)
+        v = validate.simulate_args(theta0, x1, RunParams(c["bu"], c["a"], c["clamp"], c["gamma"], c["t_final"],
+                                                         seeds=c["noise_seeds"]),
+                                   Numerics(scheme=c["scheme"], steps=c["steps"], growth_m=8, solver=c["solver"]),
+                                   Physics(flow=c["flow"], kt=c["kt"], contact=c["contact"]),
+                                   SaveAt(times=c["n_times"]), Kernel(block_dim=256))
     except SceneError as e:
         msg = str(e)
         assert "\n" not in msg and any(k in msg for k in NAMES), msg
         count("simulate arguments (validate.simulate_args)", "refused")
         return
     count("simulate arguments (validate.simulate_args)", "accepted")
-    assert v["theta0"].shape == (runs, n) and v["theta0"].dtype == np.float64 and runs >= 1 and n >= 3
-    assert v["x1"].shape == (runs, 2)
-    p = v["per_run"]
+    assert v.theta0.shape == (runs, n) and v.theta0.dtype == np.float64 and runs >= 1 and n >= 3
+    assert v.x1.shape == (runs, 2)
+    p = v.per_run
     for k in ("bu", "a", "clamp", "gamma", "t_final"):
         assert p[k].shape == (runs,) and p[k].dtype == np.float64 and np.all(np.isfinite(p[k])), k
     assert np.all(p["bu"] > 0) and np.all((0 <= p["a"]) & (p["a"] <= 1)) and np.all(p["clamp"] >= 0)
     assert np.all((p["gamma"] > 0) & (p["gamma"] <= 100)) and np.all(p["t_final"] > 0)
     assert np.all(p["bu"] * p["t_final"] < 1.0)
-    assert type(v["steps"]) is int and type(v["n_times"]) is int and v["steps"] % (v["n_times"] - 1) == 0
-    if v["noise_seeds"] is not None:
-        assert v["noise_seeds"].shape == (runs,) and v["noise_seeds"].dtype.kind == "i"
-    if v["contact"] is not None:
-        assert 0 < v["contact"][0] <= 1.0 / n and v["contact"][1] > 0 and v["solver"] == "dense"
-    if v["kt"] > 0:
-        assert v["scheme"] == "bdf1" and v["solver"] == "chain"
+    nm, ph, sv = v.numerics, v.physics, v.save
+    assert type(nm.steps) is int and type(sv.times) is int and nm.steps % (sv.times - 1) == 0
+    assert v.seeds.shape == (runs,) and v.seeds.dtype.kind == "i"
+    if c["noise_seeds"] is not None:
+        np.testing.assert_array_equal(v.seeds, np.asarray(c["noise_seeds"]) % (2**31 - 1))
+    if ph.contact is not None:
+        assert 0 < ph.contact[0] <= 1.0 / n and ph.contact[1] > 0 and nm.solver == "dense"
+    if ph.kt > 0:
+        assert nm.scheme == "bdf1" and nm.solver == "chain"
 
 
 GOOD_FIELDS = {

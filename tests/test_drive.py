@@ -14,9 +14,12 @@ from warp_filament.scene import SceneError
 @pytest.mark.parametrize("protocol, tp, t_final", [("ramp", 0.3, 0.5), ("hold", 0.4, 0.05), ("oscillate", 0.25, 0.4)])
 def test_ends_follow_the_prescribed_motion(protocol, tp, t_final):
     """x_1(t) = (1 - a) Bu t_final D(tau) and the end-to-end distance shrinks by 2 Bu t_final D(tau)
-    at every record, to round-off, for a = 0.3."""
+    at every record, to round-off, for a = 0.3.  The update test (accept on the last correction): the
+    default carried test leaves the end constraint off by up to the Newton tolerance (measured
+    2.9e-13 L with ramp and oscillate)."""
     bu, a = 2.0, 0.3
-    sc = Scene(bu=bu, a=a, t_final=t_final, protocol=protocol, protocol_time=tp, runs=2, output_times=41)
+    sc = Scene(bu=bu, a=a, t_final=t_final, protocol=protocol, protocol_time=tp, runs=2, output_times=41,
+               newton_test="update")
     r = run(sc, device="cpu")
     assert np.all(r.status == 0)
     x = nodes(r.q)

@@ -12,6 +12,7 @@ from warp_filament import Scene, run
 from warp_filament.api import noise_seeds
 from warp_filament.diagnostics import nodes
 from warp_filament.engine import simulate
+from warp_filament.options import Numerics, Physics, RunParams, SaveAt
 from warp_filament.scene import SceneError
 
 N, TH0 = 30, 0.3
@@ -19,8 +20,8 @@ N, TH0 = 30, 0.3
 
 def rod(flow, steps, growth_m):
     th, x1 = np.full((1, N), TH0), np.zeros((1, 2))
-    return simulate(th, x1, 0.0, 0.0, 0.0, 0.5, 1.0, ends="free", flow=flow, steps=steps, first_step=1e-6,
-                    growth_m=growth_m, n_times=11, device="cpu")
+    return simulate(th, x1, RunParams(0.0, 0.0, 0.0, 0.5, 1.0), numerics=Numerics(steps=steps, first_step=1e-6,
+                    growth_m=growth_m), physics=Physics(ends="free", flow=flow), save=SaveAt(times=11), device="cpu")
 
 
 @pytest.mark.parametrize("name, flow, angle, centre", [
@@ -75,8 +76,9 @@ def test_thermal_noise_is_reproducible_and_independent_of_the_batch():
     assert np.abs(a.q[:, -1, 3:]).max() > 0                          # the noise did something
     # run 2 alone (same seed as run 2 of the batch) gives the same trajectory
     th, x1 = np.zeros((1, N)), np.zeros((1, 2))
-    alone = simulate(th, x1, 0.0, 0.0, 0.0, 0.5, 0.001, ends="free", kt=1e-3, scheme="bdf1", steps=200,
-                     first_step=0.5 / 200, n_times=3, device="cpu", noise_seeds=noise_seeds(sc, [2]))
+    alone = simulate(th, x1, RunParams(0.0, 0.0, 0.0, 0.5, 0.001, seeds=noise_seeds(sc, [2])),
+                     numerics=Numerics(scheme="bdf1", steps=200, first_step=0.5 / 200),
+                     physics=Physics(ends="free", kt=1e-3), save=SaveAt(times=3), device="cpu")
     assert np.array_equal(alone.q[0], a.q[2])
 
 

@@ -5,17 +5,20 @@ import pytest
 from conftest import noise_state
 from warp_filament.diagnostics import nodes
 from warp_filament.engine import simulate
+from warp_filament.options import Numerics, RunParams, SaveAt
 
-KW = dict(steps=300, growth_m=8, n_times=11, device="cpu")
+NUM = dict(steps=300, growth_m=8)
+KW = dict(save=SaveAt(times=11), device="cpu")
 
 
 @pytest.fixture(scope="module")
 def runs():
     th, x1 = noise_state(n=8, seed=3)
     th, x1 = np.repeat(th, 3, axis=0) * np.array([[1.0], [0.7], [1.3]]), np.zeros((3, 2))
-    args = (th, x1, 10.0, 0.0, 0.0, 0.5, 0.09)
-    return (simulate(*args, precision="float64", **KW), simulate(*args, precision="mixed", mixed_switch=0.35, **KW),
-            simulate(*args, precision="float32", **KW))
+    args = (th, x1, RunParams(10.0, 0.0, 0.0, 0.5, 0.09))
+    return (simulate(*args, numerics=Numerics(precision="float64", **NUM), **KW),
+            simulate(*args, numerics=Numerics(precision="mixed", mixed_switch=0.35, **NUM), **KW),
+            simulate(*args, numerics=Numerics(precision="float32", **NUM), **KW))
 
 
 def test_mixed_runs_where_float32_cannot_start(runs):

@@ -1,4 +1,4 @@
-"""The on-chip chain kernel (``storage="shared"``: per-run scratch in shared memory on CUDA, a
+"""The on-chip chain kernel (``Kernel(variant="onchip")``: per-run scratch in shared memory on CUDA, a
 static buffer on the CPU device) against the chain and the dense LU on the same states."""
 import numpy as np
 import pytest
@@ -7,6 +7,7 @@ from conftest import noise_state
 import warp_filament.kernels as K
 from warp_filament.benchmark import buckled
 from warp_filament.engine import simulate
+from warp_filament.options import Kernel, Numerics, RunParams, SaveAt, split
 
 
 def nodes(q):
@@ -28,38 +29,30 @@ def batch(n, runs=3):
 
 @pytest.mark.parametrize("reuse, clamp, protocol", [(True, True, "ramp"), (False, False, "constant")])
 def test_onchip_matches_chain_and_dense(reuse, clamp, protocol):
-    """N = 3 from the paper's noise through buckling: the on-chip kernel with float32 factors and
-    the first factorisation reused, with float64 factors (the fused chain's arithmetic), and the
-    lean layouts (float32 factors, refactored every iteration; theta and b on chip or global) give
-    the node positions of the chain (separate passes) and of the dense LU to 1e-9 L, with
-    simplified and with full Newton, with and without the clamp and a drive protocol.  So do the
-    full, lean-global-t, mid-global-t, slim-global-t and thin-global-t layouts with the Newton step's
-    linear algebra in float32 after the singular start (``solve_precision``: residual and theta in
-    float64), and
-    thin-global-t in float64 (wx, wy recomputed in the update pass, x, q0, q1 in global memory)."""
+    """N = 3 from the paper's noise through buckling: the on-chip kernel (float32 factors on chip),
+    with its Newton step's linear algebra in float64 (``solve32=False``) and in float32 after the
+    singular start (``solve32``, the default: residual and theta in float64), gives the node
+    positions of the chain (separate passes) and of the dense LU to 1e-9 L, with simplified and
+    with full Newton, with and without the clamp and a drive protocol; its recorded forces are the
+    chain's to 1e-9."""
     n = 3
     th, x1, bu, a, c = batch(n)
+    p = RunParams(bu, a, c, 0.5, 0.9 / bu)
     # predictor_extra = 0: the on-chip kernel's predictor in the global kernels too (the same iterates)
-    kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=clamp, reuse_jacobian=reuse,
+    kw = dict(steps=300, growth_m=16, times=7, clamp_on=clamp, reuse_jacobian=reuse,
               protocol=protocol, protocol_time=0.3 if protocol != "constant" else None, predictor_extra=0)
-    t_end = 0.9 / bu
-    d = simulate(th, x1, bu, a, c, 0.5, t_end, solver="dense", **kw)
-    k = simulate(th, x1, bu, a, c, 0.5, t_end, solver="chain", **kw)
-    o32 = simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", **kw)
-    o64 = simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", factor_precision="float64", reuse_first=False,
-                   **kw)
-    lean = [simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", onchip_layout=lay, **kw)
-            for lay in ("lean", "lean-global")]
-    lean += [simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", onchip_layout=lay, solve_precision="float32",
-                      reuse_first=False, **kw) for lay in ("full", "lean-global-t", "mid-global-t", "slim-global-t",
-                                                           "thin-global-t")]
-    lean += [simulate(th, x1, bu, a, c, 0.5, t_end, storage="shared", onchip_layout="thin-global-t", **kw)]
-    assert [r.info.get("solve_precision_after") for r in lean] == [None, None] + ["float32"] * 5 + [None]
-    for r in (d, k, o32, o64, *lean):
+    d = simulate(th, x1, p, **split(solver="dense", **kw), device="cpu")
+    k = simulate(th, x1, p, **split(solver="chain", **kw), device="cpu")
+    o32 = simulate(th, x1, p, **split(variant="onchip", **kw), device="cpu")
+    o64 = simulate(th, x1, p, **split(variant="onchip", solve32=False, **kw), device="cpu")
+    assert o32.info.get("solve_precision_after") == "float32" and "solve_precision_after" not in o64.info
+    for r in (d, k, o32, o64):
         assert np.all(r.status == 0), r.status
+    assert o32.info["variant"] == o64.info["variant"] == "onchip" and k.info["variant"] == "unfused"
     assert o32.info["storage"] == o64.info["storage"] == "shared" and k.info["storage"] == "global"
+    assert d.info["variant"] == "dense"
     pk = nodes(k.q)
-    for r in (d, o32, o64, *lean):
+    for r in (d, o32, o64):
         assert np.abs(nodes(r.q) - pk).max() < 1e-9
     assert np.abs(nodes(o32.q) - nodes(d.q)).max() < 1e-9
     if not reuse:                 # full Newton: the same matrix at every iterate, the same counts
@@ -67,39 +60,56 @@ def test_onchip_matches_chain_and_dense(reuse, clamp, protocol):
     np.testing.assert_allclose(o64.forces, k.forces, rtol=1e-9, atol=1e-9 * np.abs(k.forces).max())
 
 
-def test_onchip_large_n_and_fallback():
-    """N = 90 still fits a 32-run block (float32 factors) and matches the fused chain to 1e-9 L
-    after buckling; N = 200 does not fit and falls back to the global fused kernel (same results)."""
-    assert K.onchip_block(90) == 32 and K.onchip_block(200) == 0
-    assert K.build(200, storage="shared").storage == "global"
-    for n in (90, 200):
-        th, x1, bu, a, c = batch(n, runs=2)
-        kw = dict(steps=200, growth_m=16, n_times=3, device="cpu", clamp_on=True)
-        f = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, fused=True, storage="global", **kw)
-        o = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, storage="shared", **kw)
-        assert np.all(f.status == 0) and np.all(o.status == 0)
-        assert o.info["storage"] == ("shared" if n == 90 else "global")
-        assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-9
+def test_onchip_block_sizes_and_fallback():
+    """The on-chip scratch is ONCHIP_FACTORS float32 numbers per link in either precision: N = 90
+    and 100 fit a block of 96 runs (the variants table's on-chip range), N = 200 only 32 (the table
+    takes the global kernel there), and where not even ONCHIP_BLOCKS' smallest fits, ``build``
+    falls back to the global fused kernel."""
+    from warp_filament import variants
+    assert K.onchip_bytes(90) == K.onchip_bytes(90, "float32") == 6 * 90 * 4
+    assert K.onchip_block(90) == K.onchip_block(100) == 96 and K.onchip_block(200) == 32
+    assert variants.onchip_fits(100, "float64") and not variants.onchip_fits(200, "float64")
+    n_max = max(n for n in range(3, 2000) if K.onchip_block(n) > 0)
+    assert K.onchip_block(n_max + 1) == 0
+    assert K.build(n_max, fused=True, storage="shared").storage == "shared"
+    assert K.build(n_max + 1, fused=True, storage="shared").storage == "global"
 
 
-FP32_KW = dict(steps=300, growth_m=8, n_times=11, device="cpu", precision="float32")
+@pytest.mark.parametrize("n", [90, 200])
+def test_onchip_large_n_matches_the_fused_chain(n):
+    """N = 90 and 200 (forced on chip: a block of 96 and of 32 runs) match the global fused chain
+    to 1e-9 L after buckling."""
+    th, x1, bu, a, c = batch(n, runs=2)
+    p = RunParams(bu, a, c, 0.5, 0.9 / bu)
+    kw = dict(steps=200, growth_m=16, times=3, clamp_on=True)
+    f = simulate(th, x1, p, **split(variant="global", **kw), device="cpu")
+    o = simulate(th, x1, p, **split(variant="onchip", **kw), device="cpu")
+    assert np.all(f.status == 0) and np.all(o.status == 0)
+    assert f.info["variant"] == "global" and o.info["variant"] == "onchip" and o.info["storage"] == "shared"
+    assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-9
+
+
+FP32_NUM = Numerics(steps=300, growth_m=8, precision="float32")
+FP32_SAVE = SaveAt(times=11)
 
 
 @pytest.fixture(scope="module")
 def fp32_chain():
     """A buckled N = 12 state (3 runs) and the float32 global fused chain's run from it."""
     th, x1 = buckled(3, 12, "cpu", "float64", "chain")
-    return th, x1, simulate(th, x1, 10.0, 0.3, 5.0, 0.5, 0.09, fused=True, storage="global", **FP32_KW)
+    return th, x1, simulate(th, x1, RunParams(10.0, 0.3, 5.0, 0.5, 0.09), numerics=FP32_NUM, save=FP32_SAVE,
+                            kernel=Kernel(variant="global"), device="cpu")
 
 
-@pytest.mark.parametrize("layout", ["full", "lean-global-t", "mid-global-t", "slim-global-t", "thin-global-t"])
-def test_onchip_float32_matches_the_float32_chain(layout, fp32_chain):
-    """In float32 (the state and the solve) every on-chip layout, with its global loads pipelined
-    (``PIPE``: also slim and thin here), follows the global fused chain from a buckled state to
-    fp32 round-off (measured 9.5e-7 L; a load of the wrong link moves it by O(1))."""
+def test_onchip_float32_matches_the_float32_chain(fp32_chain):
+    """In float32 (the state and the solve) the on-chip kernel, with its global loads pipelined,
+    follows the global fused chain from a buckled state to fp32 round-off (measured 9.5e-7 L; a
+    load of the wrong link moves it by O(1))."""
     th, x1, f = fp32_chain
-    o = simulate(th, x1, 10.0, 0.3, 5.0, 0.5, 0.09, storage="shared", onchip_layout=layout, **FP32_KW)
-    assert o.info["storage"] == "shared" and np.all(f.status == 0) and np.all(o.status == 0)
+    o = simulate(th, x1, RunParams(10.0, 0.3, 5.0, 0.5, 0.09), numerics=FP32_NUM, save=FP32_SAVE,
+                 kernel=Kernel(variant="onchip"), device="cpu")
+    assert o.info["variant"] == "onchip" and o.info["storage"] == "shared"
+    assert f.info["variant"] == "global" and np.all(f.status == 0) and np.all(o.status == 0)
     assert np.abs(nodes(o.q) - nodes(f.q)).max() < 1e-5
 
 
@@ -107,20 +117,21 @@ def test_acceptance_tests_save_iterations_not_accuracy():
     """newton_test = "rate" (accept an iterate once its contraction-rate error estimate is within
     kappa of the tolerance) lowers the Newton maxima of the global fused chain and raises none of
     the on-chip kernel with float32 linear algebra; "carried" (that test from the first iteration on, with the
-    previous step's rate) changes the iterates further, i.e. it accepts some first iterates that
-    the rate test refines.  Both move the node positions by less than 1e-9 L against the update
-    test (N = 12, the paper's noise through buckling)."""
+    previous step's rate; the chain's default) changes the iterates further, i.e. it accepts some
+    first iterates that the rate test refines.  Both move the node positions by less than 1e-9 L
+    against the update test (N = 12, the paper's noise through buckling)."""
     n = 12
     th, x1, bu, a, c = batch(n)
-    kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=True)
-    for extra in (dict(storage="global", fused=True),
-                  dict(storage="shared", onchip_layout="lean-global-t", solve_precision="float32")):
-        u = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, **kw, **extra)
-        r = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="rate", **kw, **extra)
-        f = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, newton_test="carried", **kw, **extra)
+    p = RunParams(bu, a, c, 0.5, 0.9 / bu)
+    kw = dict(steps=300, growth_m=16, times=7, clamp_on=True)
+    for extra in (dict(variant="global"), dict(variant="onchip", solve32=True)):
+        u = simulate(th, x1, p, **split(newton_test="update", **kw, **extra), device="cpu")
+        r = simulate(th, x1, p, **split(newton_test="rate", **kw, **extra), device="cpu")
+        f = simulate(th, x1, p, **split(newton_test="carried", **kw, **extra), device="cpu")
+        assert u.info["newton_test"] == "update" and r.info["newton_test"] == "rate"
         assert np.all(u.status == 0) and np.all(r.status == 0) and np.all(f.status == 0)
         assert np.all(r.newton_max <= u.newton_max)
-        if extra["storage"] == "global":   # float32 linear algebra: the same maxima here (kappa = 0.1)
+        if extra["variant"] == "global":   # float32 linear algebra: the same maxima here (kappa = 0.1)
             assert r.newton_max.sum() < u.newton_max.sum()
         assert f.info["newton_test"] == "carried" and np.abs(nodes(f.q) - nodes(r.q)).max() > 0.0
         for t in (r, f):
@@ -239,13 +250,30 @@ def test_turn_half_is_the_angle_sum():
     assert np.abs(o[:, 2:] - np.stack([np.sin(tt), np.cos(tt)], -1)).max() < 2e-15
 
 
-def test_float32_solve_needs_the_onchip_kernel():
-    """solve_precision = "float32" with the global kernel forced is refused with a clear message
-    (automatic storage on the CPU device runs float64 and says so in info)."""
-    from warp_filament.validate import SceneError
+def test_float32_solve_runs_in_the_onchip_kernel_only():
+    """solve32 (the Newton step's linear algebra in float32 under a float64 residual) is the
+    on-chip kernel's: the global and unfused kernels, and the automatic choice on the CPU device,
+    run the float64 solve and say so in info; the on-chip kernel switches after the singular start."""
     th, x1, bu, a, c = batch(3, runs=1)
-    with pytest.raises(SceneError, match="on-chip kernel only"):
-        simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, steps=40, growth_m=8, device="cpu", storage="global",
-                 solve_precision="float32")
-    r = simulate(th, x1, bu, a, c, 0.5, 0.9 / bu, steps=40, growth_m=8, device="cpu", solve_precision="float32")
-    assert r.info["storage"] == "global" and r.info["solve_precision"] == "float64"
+    p = RunParams(bu, a, c, 0.5, 0.9 / bu)
+    num = Numerics(steps=40, growth_m=8)
+    for variant, name in (("auto", "unfused"), ("global", "global"), ("unfused", "unfused")):
+        r = simulate(th, x1, p, numerics=num, kernel=Kernel(variant=variant, solve32=True), device="cpu")
+        assert r.info["variant"] == name and r.info["storage"] == "global"
+        assert r.info["solve_precision"] == "float64" and "solve_precision_after" not in r.info
+    o = simulate(th, x1, p, numerics=num, kernel=Kernel(variant="onchip"), device="cpu")
+    assert o.info["solve_precision"] == "float64" and o.info["solve_precision_after"] == "float32"
+
+
+@pytest.mark.xfail(strict=True, reason="engine.simulate reports info['variant'] from variants.choose, not from the "
+                   "kernel built: a forced on-chip batch that does not fit falls back to the global kernel "
+                   "(storage 'global') yet says 'onchip' (warp_filament/engine.py, kernels() / info)")
+def test_a_forced_onchip_batch_that_does_not_fit_reports_the_global_kernel():
+    """Kernel(variant="onchip") at an N whose scratch fits no block (kernels.onchip_block = 0) runs
+    the global fused kernel, and info says so: variant "global", storage "global"."""
+    n = max(n for n in range(3, 2000) if K.onchip_block(n) > 0) + 1
+    th = np.cumsum(np.full((1, n), 1e-3), axis=1)
+    r = simulate(th, np.zeros((1, 2)), RunParams(10.0, t_final=0.09), numerics=Numerics(steps=20, growth_m=4),
+                 save=SaveAt(times=3), kernel=Kernel(variant="onchip"), device="cpu")
+    assert r.status[0] == 0 and r.info["storage"] == "global" and r.info["fused"]
+    assert r.info["variant"] == "global"

@@ -5,6 +5,7 @@ import pytest
 from conftest import noise_state
 from warp_filament.diagnostics import elastic_energy, end_error, nodes
 from warp_filament.engine import simulate
+from warp_filament.options import Kernel, Numerics, Physics, RunParams, SaveAt, split
 from warp_filament.reference import dissipation, euler_load, rates
 
 N = 30
@@ -13,8 +14,13 @@ H = 1.0 / N
 
 @pytest.mark.parametrize("bu, a, clamp", [(10.0, 0.5, 1.0), (1.0, 1.0, 0.0), (300.0, 0.0, 100.0)])
 def test_end_positions_follow_the_drive_to_round_off(device, bu, a, clamp):
+    """With the update test (accept on the last correction) the end constraint holds to round-off;
+    the default carried test accepts iterates whose end constraint is off by up to the Newton
+    tolerance (measured 4e-13 .. 1.3e-12 L here), so it is pinned."""
     th, x1 = noise_state(seed=3)
-    r = simulate(th, x1, bu, a, clamp, 0.5, 0.9 / bu, steps=500, growth_m=16, n_times=51, device=device)
+    r = simulate(th, x1, RunParams(bu, a, clamp, 0.5, 0.9 / bu),
+                 numerics=Numerics(steps=500, growth_m=16, newton_test="update"),
+                 save=SaveAt(times=51), device=device)
     assert r.status[0] == 0
     err = end_error(r.q[0], r.t[0], bu, a)
     assert err.max() < 2e-13, err.max()
@@ -26,7 +32,8 @@ def test_energy_balance_and_contact_forces():
     and the elastic energy change over the run equals the integrated power balance."""
     bu, a, clamp, gamma = 10.0, 0.3, 1.0, 0.5
     th, x1 = noise_state(seed=5)
-    r = simulate(th, x1, bu, a, clamp, gamma, 0.9 / bu, steps=2000, n_times=401, device="cpu")
+    r = simulate(th, x1, RunParams(bu, a, clamp, gamma, 0.9 / bu), numerics=Numerics(steps=2000),
+                 save=SaveAt(times=401), device="cpu")
     assert r.status[0] == 0
     q, f, t = r.q[0], r.forces[0], r.t[0]
     diss = np.empty(len(t))
@@ -52,8 +59,8 @@ def test_compressive_force_approaches_euler_load_at_low_bu(clamp):
     th, x1 = noise_state()
     excess = []
     for bu, t_final in [(1e-3, 1.0), (1e-4, 10.0)]:        # same end displacement 2e-3
-        r = simulate(th, x1, bu, 0.0, clamp, 0.5, t_final, steps=400, growth_m=16, n_times=11,
-                     device="cpu", clamp_on=clamp > 0)
+        r = simulate(th, x1, RunParams(bu, 0.0, clamp, 0.5, t_final), numerics=Numerics(steps=400, growth_m=16),
+                     physics=Physics(clamp_on=clamp > 0), save=SaveAt(times=11), device="cpu")
         assert r.status[0] == 0
         ratio = r.forces[0, -1, 0] / pc
         excess.append(ratio - 1.0)
@@ -65,7 +72,8 @@ def test_small_amplitude_mode_follows_linear_theory():
     """The antisymmetric sine mode k = 2 of the curvature, not forced by the symmetric mode 1,
     decays at the linear rate lambda_2 = (2 pi)^2 (P - (2 pi)^2) under the measured load P(t)."""
     th, x1 = noise_state()
-    r = simulate(th, x1, 1e-3, 0.0, 0.0, 0.5, 0.2, steps=2000, n_times=201, device="cpu")
+    r = simulate(th, x1, RunParams(1e-3, 0.0, 0.0, 0.5, 0.2), numerics=Numerics(steps=2000), save=SaveAt(times=201),
+                 device="cpu")
     assert r.status[0] == 0
     t, p = r.t[0], r.forces[0, :, 0]
     s = np.arange(1, N) * H
@@ -80,7 +88,8 @@ def test_small_amplitude_mode_follows_linear_theory():
 
 def test_segment_geometry_is_consistent():
     th, x1 = noise_state()
-    r = simulate(th, x1, 10.0, 0.0, 0.0, 0.5, 0.09, steps=200, growth_m=8, n_times=3, device="cpu")
+    r = simulate(th, x1, RunParams(10.0, 0.0, 0.0, 0.5, 0.09), numerics=Numerics(steps=200, growth_m=8),
+                 save=SaveAt(times=3), device="cpu")
     x = nodes(r.q[0])
     seg = np.linalg.norm(np.diff(x, axis=-2), axis=-1)
     np.testing.assert_allclose(seg, H, rtol=1e-13)
@@ -90,9 +99,11 @@ def test_closed_form_jacobian_matches_tangent_passes():
     """The one-pass closed-form drag Jacobian and the N tangent passes (each checked against finite
     differences when written) drive Newton to the same trajectories, clamp and asymmetry included."""
     th, x1 = noise_state(n=12, seed=2)
-    kw = dict(steps=300, growth_m=8, n_times=4, device="cpu", clamp_on=True, reuse_jacobian=False, solver="dense")
-    a = simulate(th, x1, 50.0, 0.3, 1.0, 0.7, 0.018, closed_jacobian=True, **kw)
-    b = simulate(th, x1, 50.0, 0.3, 1.0, 0.7, 0.018, closed_jacobian=False, **kw)
+    p = RunParams(50.0, 0.3, 1.0, 0.7, 0.018)
+    kw = dict(numerics=Numerics(steps=300, growth_m=8, reuse_jacobian=False, solver="dense"),
+              physics=Physics(clamp_on=True), save=SaveAt(times=4), device="cpu")
+    a = simulate(th, x1, p, kernel=Kernel(closed_jacobian=True), **kw)
+    b = simulate(th, x1, p, kernel=Kernel(closed_jacobian=False), **kw)
     assert a.status[0] == 0 and b.status[0] == 0
     np.testing.assert_array_equal(a.newton_max, b.newton_max)
     np.testing.assert_allclose(a.q, b.q, rtol=0, atol=1e-10)
@@ -107,9 +118,10 @@ def test_fused_rate_sweep_matches_rate_solve(n, bu, a, c, protocol):
     Newton predictor of lam; fused and unfused Newton iterates already differed by 1.6e-11 at N = 3
     with the unfused rate solve in both, summation order)."""
     th, x1 = noise_state(n=n, seed=4)
-    kw = dict(steps=300, growth_m=16, n_times=7, device="cpu", clamp_on=c is not None, protocol=protocol,
+    kw = dict(steps=300, growth_m=16, times=7, clamp_on=c is not None, protocol=protocol,
               protocol_time=None if protocol == "constant" else 0.2)
-    u, f = (simulate(th, x1, bu, a, c, 0.5, 0.6 / bu, fused=v, storage="global", **kw) for v in (False, True))
+    u, f = (simulate(th, x1, RunParams(bu, a, c, 0.5, 0.6 / bu), **split(variant=v, **kw), device="cpu")
+            for v in ("unfused", "global"))
     assert f.info["fused"] and not u.info["fused"] and u.status[0] == 0 and f.status[0] == 0
     assert np.abs(u.forces[0, -1]).max() > 1.0           # buckled: the end forces are not the noise's
     np.testing.assert_allclose(f.forces, u.forces, rtol=0, atol=1e-12 * np.abs(u.forces).max())
@@ -122,23 +134,26 @@ def test_chain_solver_matches_dense_lu(bu, a, c, gamma, n):
     """The O(N) link-by-link elimination solves the same Newton system as the dense LU with
     pivoting: with full Newton the iteration counts are identical and the trajectories and recorded
     forces agree to round-off, from the paper's noise through buckling; so does the fused three-pass
-    iteration (the CUDA default), with full and with simplified Newton."""
+    iteration (the CUDA default beyond the on-chip range, ``Kernel(variant="global")``), with full and
+    with simplified Newton."""
     th, x1 = noise_state(n=n, seed=3)
     t_end = 0.9 / bu
-    kw = dict(steps=300, growth_m=16, n_times=5, device="cpu", clamp_on=True, reuse_jacobian=False)
-    d = simulate(th, x1, bu, a, c, gamma, t_end, solver="dense", **kw)
-    k = simulate(th, x1, bu, a, c, gamma, t_end, solver="chain", **kw)
+    p = RunParams(bu, a, c, gamma, t_end)
+    # iterate for iterate: the same acceptance test for both solvers (their defaults differ)
+    kw = dict(steps=300, growth_m=16, times=5, clamp_on=True, reuse_jacobian=False, newton_test="update")
+    d = simulate(th, x1, p, **split(solver="dense", **kw), device="cpu")
+    k = simulate(th, x1, p, **split(solver="chain", variant="unfused", **kw), device="cpu")
     assert d.status[0] == 0 and k.status[0] == 0
     np.testing.assert_array_equal(d.newton_max, k.newton_max)
     np.testing.assert_allclose(k.q, d.q, rtol=0, atol=1e-9)
     np.testing.assert_allclose(k.forces, d.forces, rtol=1e-9, atol=1e-9 * np.abs(d.forces).max())
-    f = simulate(th, x1, bu, a, c, gamma, t_end, solver="chain", fused=True, **kw)
+    f = simulate(th, x1, p, **split(solver="chain", variant="global", **kw), device="cpu")
     assert f.status[0] == 0 and f.info["fused"] and not k.info["fused"]
     np.testing.assert_array_equal(f.newton_max, k.newton_max)
     np.testing.assert_allclose(f.q, k.q, rtol=0, atol=1e-9)
     np.testing.assert_allclose(f.forces, k.forces, rtol=1e-9, atol=1e-9 * np.abs(d.forces).max())
     kw["reuse_jacobian"] = True
-    ks, fs = (simulate(th, x1, bu, a, c, gamma, t_end, solver="chain", fused=v, **kw) for v in (False, True))
+    ks, fs = (simulate(th, x1, p, **split(solver="chain", variant=v, **kw), device="cpu") for v in ("unfused", "global"))
     assert ks.status[0] == 0 and fs.status[0] == 0
     assert abs(int(fs.newton_max[0]) - int(ks.newton_max[0])) <= 1
     np.testing.assert_allclose(fs.q, ks.q, rtol=0, atol=1e-9)

@@ -25,8 +25,6 @@ from warp_filament.scene import Scene, SceneError, initial_states, load_scene, s
     ("integrator", "steps", 0, "integrator.steps"),
     ("integrator", "precision", "float16", "integrator.precision"),
     ("integrator", "newton_test", "residual", "integrator.newton_test"),
-    ("integrator", "solve_precision", "mixed", "integrator.solve_precision"),
-    ("integrator", "onchip_layout", "tiny", "integrator.onchip_layout"),
     ("ensemble", "runs", 0, "ensemble.runs"),
     ("output", "times", 1, "output.times"),
     ("initial", "noise_variance", -1e-14, "initial.noise_variance"),
@@ -98,16 +96,34 @@ def test_load_scene_resolves_relative_initial_file(tmp_path):
 
 
 def test_integrator_newton_keys_reach_the_engine():
-    """integrator.newton_test, solve_precision and onchip_layout from TOML reach engine.simulate through
-    the one scene-to-engine mapping (``api.simulate_kwargs``, shared by run and sweep)."""
-    from warp_filament import run
-    from warp_filament.api import simulate_kwargs
+    """integrator.newton_test from TOML reaches engine.simulate through the one scene-to-engine
+    mapping (``api.simulate_kwargs`` as flat option keywords, ``api.engine_call`` the whole call;
+    shared by run and sweep); unset, the engine's default (carried for the chain, update for the
+    dense solver).  The retired integrator.solve_precision and onchip_layout are read with a
+    RetiredKeyWarning and change nothing."""
+    from warp_filament import options, run
+    from warp_filament.api import engine_call, run_params, simulate_kwargs
+    from warp_filament.scene import RetiredKeyWarning
     d = {"filament": {"n_segments": 6}, "drive": {"bu": 10.0},
-         "integrator": {"steps": 40, "growth_m": 8, "newton_test": "rate", "solve_precision": "float32",
-                        "onchip_layout": "slim-global-t"}, "output": {"times": 3}}
+         "integrator": {"steps": 40, "growth_m": 8, "newton_test": "rate"}, "output": {"times": 3}}
     sc = scene_from_dict(d)
     kw = simulate_kwargs(sc, first_step=None)
-    assert kw["newton_test"] == "rate" and kw["solve_precision"] == "float32" and kw["onchip_layout"] == "slim-global-t"
-    assert simulate_kwargs(Scene(bu=1.0), first_step=None)["solve_precision"] is None
+    assert kw["newton_test"] == "rate" and kw["times"] == 3
+    assert not {"n_times", "solve_precision", "onchip_layout"} & set(kw)
+    call = engine_call(sc, run_params(sc), np.arange(sc.runs), first_step=None)
+    assert set(call) == {"params", "numerics", "physics", "save", "kernel"}
+    assert isinstance(call["params"], options.RunParams) and call["numerics"].newton_test == "rate"
+    assert call["save"].times == 3 and call["numerics"].steps == 40
     r = run(sc, device="cpu")
-    assert r.info["newton_test"] == "rate" and r.info["solve_precision"] == "float64"   # CPU: global kernel
+    assert r.info["newton_test"] == "rate" and r.info["solve_precision"] == "float64"   # CPU: unfused kernel
+    assert r.info["variant"] == "unfused"
+    retired = {**d, "integrator": {**d["integrator"], "solve_precision": "float32", "onchip_layout": "slim-global-t"}}
+    with pytest.warns(RetiredKeyWarning) as rec:
+        old = scene_from_dict(retired)
+    assert sorted(str(w.message).split(" ")[0] for w in rec) == ["integrator.onchip_layout",
+                                                                 "integrator.solve_precision"]
+    assert old == sc
+    default = Scene(bu=10.0, n_segments=6, steps=40, growth_m=8, output_times=3)
+    assert default.newton_test is None and simulate_kwargs(default, first_step=None)["newton_test"] is None
+    assert run(default, device="cpu").info["newton_test"] == "carried"
+    assert run(Scene(**{**default.to_dict(), "solver": "dense"}), device="cpu").info["newton_test"] == "update"

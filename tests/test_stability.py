@@ -20,6 +20,7 @@ from warp_filament import Scene
 from warp_filament.api import first_step as scene_first_step
 from warp_filament.diagnostics import elastic_energy, end_error, nodes
 from warp_filament.engine import simulate
+from warp_filament.options import Kernel, Numerics, RunParams, SaveAt, split
 from warp_filament.reference import dissipation, rates
 from warp_filament.scene import SceneError, initial_states
 
@@ -89,8 +90,8 @@ def assert_same(r, i, alone, j=0):
 def run_batch(cases, *, device, **kw):
     """cases: dicts with th (N,), x1 (2,), bu, a, clamp, gamma, T."""
     col = lambda key: np.array([c[key] for c in cases])
-    return simulate(np.stack(col("th")), np.stack(col("x1")), col("bu"), col("a"), col("clamp"), col("gamma"),
-                    col("T"), device=device, **kw)
+    return simulate(np.stack(col("th")), np.stack(col("x1")),
+                    RunParams(col("bu"), col("a"), col("clamp"), col("gamma"), col("T")), **split(**kw), device=device)
 
 
 def check_batch(cases, r, *, device, precision="float64", energy=True, every=1, **kw):
@@ -136,8 +137,9 @@ def main_batch(dev):
     th, x1, _ = paper_state()
     th30, x30, fs30 = paper_state(var=1e-30)
     # strongly buckled start: a Bu = 10 run stopped at 0.3 of its final time
-    part = simulate(th[None], x1[None], 10.0, 0.0, 0.0, 0.5, 0.027, n_times=11, device=dev,
-                    first_step=scene_first_step(Scene(bu=10.0, t_final=0.027)))
+    part = simulate(th[None], x1[None], RunParams(10.0, 0.0, 0.0, 0.5, 0.027),
+                    numerics=Numerics(first_step=scene_first_step(Scene(bu=10.0, t_final=0.027))),
+                    save=SaveAt(times=11), device=dev)
     qb = part.q[0, -1]
     nan_start = th.copy()
     nan_start[5] = np.nan
@@ -160,7 +162,7 @@ def main_batch(dev):
         case("noise var 1e-30", th30, x30, 100.0),
         case("NaN start", nan_start, x1, 100.0, "flagged"),
     ]
-    kw = dict(steps=2000, n_times=201, first_step=fs30, clamp_on=True)
+    kw = dict(steps=2000, times=201, first_step=fs30, clamp_on=True)
     return cases, run_batch(cases, device=dev, **kw), kw
 
 
@@ -177,7 +179,8 @@ def test_buckled_restart_continues_the_original_run(main_batch, dev):
     """Restarting from the recorded state at 0.3 T ends where the uninterrupted run ends."""
     cases, r, _ = main_batch
     th, x1, fs = paper_state(bu=10.0)
-    full = simulate(th[None], x1[None], 10.0, 0.0, 0.0, 0.5, 0.09, n_times=11, device=dev, first_step=fs)
+    full = simulate(th[None], x1[None], RunParams(10.0, 0.0, 0.0, 0.5, 0.09), numerics=Numerics(first_step=fs),
+                    save=SaveAt(times=11), device=dev)
     i = [c["name"] for c in cases].index("buckled, rest 0.7 T")
     assert np.abs(nodes(r.q[i, -1]) - nodes(full.q[0, -1])).max() < 1e-6
 
@@ -190,13 +193,13 @@ def test_small_noise_start_gets_a_suitable_first_step(dev):
     _, _, fs_paper = paper_state()
     assert fs == pytest.approx(1e-16 * fs_paper)
     cases = [case("api", th, x1, 100.0)]
-    r_api = run_batch(cases, device=dev, steps=1000, n_times=101, first_step=fs)
-    r_auto = run_batch(cases, device=dev, steps=1000, n_times=101, first_step=None)
+    r_api = run_batch(cases, device=dev, steps=1000, times=101, first_step=fs)
+    r_auto = run_batch(cases, device=dev, steps=1000, times=101, first_step=None)
     assert r_auto.info["first_step"] < 1e-30
     for r in (r_api, r_auto):
         assert_held(r, 0, 100.0, 0.0, 0.0, 0.5, every=2)
     assert np.abs(nodes(r_api.q[0, -1]) - nodes(r_auto.q[0, -1])).max() < 1e-3
-    r_bad = run_batch(cases, device=dev, steps=1000, n_times=101, first_step=fs_paper)
+    r_bad = run_batch(cases, device=dev, steps=1000, times=101, first_step=fs_paper)
     if r_bad.status[0] == 0:
         assert_held(r_bad, 0, 100.0, 0.0, 0.0, 0.5, energy=False)
     else:
@@ -206,7 +209,7 @@ def test_small_noise_start_gets_a_suitable_first_step(dev):
 def test_low_bu_holds_with_enough_steps(dev):
     """Bu = 1e-3 over T = 0.9/Bu: the flip after the ends cross needs more than the default steps."""
     th, x1, fs = paper_state()
-    r = run_batch([case("Bu=1e-3", th, x1, 1e-3)], device=dev, steps=8000, n_times=2001, first_step=fs)
+    r = run_batch([case("Bu=1e-3", th, x1, 1e-3)], device=dev, steps=8000, times=2001, first_step=fs)
     assert_held(r, 0, 1e-3, 0.0, 0.0, 0.5)
 
 
@@ -215,7 +218,7 @@ def test_too_large_steps_hold_or_are_flagged(dev):
     for steps, m in ((20, 8), (10, 4), (4, 2)):
         cases = [case(f"Bu={bu:g}", th, x1, bu, "either") for bu in (1.0, 100.0, 1e4)]
         cases.append(case("straight", np.zeros(30), np.zeros(2), 100.0, "flagged"))
-        kw = dict(steps=steps, growth_m=m, n_times=steps + 1, first_step=fs)
+        kw = dict(steps=steps, growth_m=m, times=steps + 1, first_step=fs)
         # steps + 1 records are too few for a meaningful energy quadrature: not checked here
         check_batch(cases, run_batch(cases, device=dev, **kw), device=dev, energy=False, **kw)
 
@@ -229,27 +232,28 @@ def test_float32(dev):
     th30, x30, fs30 = paper_state(var=1e-30)
     cases = [case("Bu=100", th, x1, 100.0), case("Bu=1e4", th, x1, 1e4),
              case("straight", np.zeros(30), np.zeros(2), 100.0, "flagged")]
-    kw = dict(steps=1000, n_times=201, first_step=fs, solver="dense")
+    kw = dict(steps=1000, times=201, first_step=fs, solver="dense")
     r = run_batch(cases, device=dev, precision="float32", **kw)
     check_batch(cases, r, device=dev, precision="float32", **kw)
     assert r.status[0] == 0 and r.status[1] == 0
-    part = simulate(th[None], x1[None], 10.0, 0.0, 0.0, 0.5, 0.027, n_times=2, device=dev, first_step=fs)
+    part = simulate(th[None], x1[None], RunParams(10.0, 0.0, 0.0, 0.5, 0.027), numerics=Numerics(first_step=fs),
+                    save=SaveAt(times=2), device=dev)
     qb = part.q[0, -1]
     cases = [case("Bu=100", th, x1, 100.0, "either"),
              case("buckled, rest 0.7 T", np.cumsum(qb[2:]), qb[:2], 10.0, T=0.063)]
-    kw = dict(steps=1000, n_times=201, first_step=fs, solver="chain")
+    kw = dict(steps=1000, times=201, first_step=fs, solver="chain")
     r = run_batch(cases, device=dev, precision="float32", **kw)
     check_batch(cases, r, device=dev, precision="float32", **kw)
     assert r.status[1] == 0
     cases = [case("noise var 1e-30", th30, x30, 100.0, "either"), case("Bu=100", th, x1, 100.0, "either")]
-    kw = dict(steps=1000, n_times=201, first_step=fs30)
+    kw = dict(steps=1000, times=201, first_step=fs30)
     r = run_batch(cases, device=dev, precision="float32", **kw)
     check_batch(cases, r, device=dev, precision="float32", **kw)
 
 
 def test_n100_at_bu_1e3(dev):
     th, x1, fs = paper_state(n=100)
-    r = run_batch([case("N=100", th, x1, 1e3)], device=dev, steps=500, n_times=101, first_step=fs)
+    r = run_batch([case("N=100", th, x1, 1e3)], device=dev, steps=500, times=101, first_step=fs)
     assert_held(r, 0, 1e3, 0.0, 0.0, 0.5)
 
 
@@ -265,7 +269,7 @@ def test_drive_past_full_reversal_is_refused_up_front():
 
     th, x1, _ = paper_state()
     with pytest.raises(ValueError, match="Bu \\* t_final \\* max D must be < 1"):
-        simulate(th[None], x1[None], 100.0, 0.0, 0.0, 0.5, 0.09, device="cpu")
+        simulate(th[None], x1[None], RunParams(100.0, 0.0, 0.0, 0.5, 0.09), device="cpu")
     with pytest.raises(SceneError, match="drive.t_final"):
         Scene(bu=100.0, t_final=0.09)
 
@@ -276,9 +280,10 @@ def test_batch_larger_than_the_memory_budget_runs_in_sub_batches():
     from warp_filament.engine import bytes_per_run
 
     th, x1 = initial_states(Scene(bu=50.0, runs=7))
-    kw = dict(steps=200, growth_m=8, n_times=5, device="cpu")
-    whole = simulate(th, x1, 50.0, 0.2, 0.0, 0.5, 0.018, **kw)
-    split = simulate(th, x1, 50.0, 0.2, 0.0, 0.5, 0.018, max_bytes=3 * bytes_per_run(30, 5), **kw)
-    assert split.info["sub_batches"] == 3 and "sub_batches" not in whole.info
+    p = RunParams(50.0, 0.2, 0.0, 0.5, 0.018)
+    kw = dict(numerics=Numerics(steps=200, growth_m=8), save=SaveAt(times=5), device="cpu")
+    whole = simulate(th, x1, p, **kw)
+    parts = simulate(th, x1, p, kernel=Kernel(max_bytes=3 * bytes_per_run(30, 5)), **kw)
+    assert parts.info["sub_batches"] == 3 and "sub_batches" not in whole.info
     for name in ("q", "forces", "status", "newton_max", "grid"):
-        assert np.array_equal(getattr(whole, name), getattr(split, name), equal_nan=True), name
+        assert np.array_equal(getattr(whole, name), getattr(parts, name), equal_nan=True), name

@@ -11,6 +11,7 @@ from conftest import noise_state
 from warp_filament import Scene, run, store
 from warp_filament.api import run_to_store
 from warp_filament.engine import simulate
+from warp_filament.options import Numerics, RunParams, SaveAt
 
 SCENE = textwrap.dedent("""
     [filament]
@@ -72,9 +73,10 @@ def test_runs_are_reproducible_run_by_run():
 def test_a_failing_run_is_flagged_and_does_not_poison_its_neighbours():
     th, x1 = noise_state(n=10)
     straight = np.zeros_like(th)
-    kw = dict(steps=200, growth_m=8, n_times=5, first_step=1e-19, device="cpu")
-    both = simulate(np.concatenate([straight, th]), np.zeros((2, 2)), 20.0, 0.0, 0.0, 0.5, 0.045, **kw)
-    alone = simulate(th, x1, 20.0, 0.0, 0.0, 0.5, 0.045, **kw)
+    p = RunParams(20.0, 0.0, 0.0, 0.5, 0.045)
+    kw = dict(numerics=Numerics(steps=200, growth_m=8, first_step=1e-19), save=SaveAt(times=5), device="cpu")
+    both = simulate(np.concatenate([straight, th]), np.zeros((2, 2)), p, **kw)
+    alone = simulate(th, x1, p, **kw)
     assert both.status[0] != 0 and both.status[1] == 0
     assert np.all(np.isnan(both.q[0, 1:]))
     np.testing.assert_array_equal(both.q[1], alone.q[0])
@@ -112,3 +114,27 @@ def test_bench_subcommand_reports_throughput(tmp_path, capsys):
     assert [(r["solver"], r["runs"]) for r in rows] == [("chain", 2), ("chain", 4)]
     for r in rows:
         assert r["failed"] == 0 and r["steps"] >= 20 and r["filament_steps_per_s"] > 0
+
+
+def test_bench_solver_names_run_their_variants(tmp_path, capsys):
+    """The bench's solver names (``benchmark.SOLVERS``: chain, chain-global, chain-unfused, dense) run
+    the kernel variant each names (CPU device: chain is the engine's choice, separate passes); a
+    retired name (chain-onchip) is refused with exit status 2."""
+    import json
+
+    import pytest
+
+    from warp_filament.benchmark import SOLVERS
+    from warp_filament.cli import main
+
+    assert list(SOLVERS) == ["chain", "chain-global", "chain-unfused", "dense"]
+    out = tmp_path / "thr.json"
+    assert main(["bench", "--device", "cpu", "--solver", *SOLVERS, "--n", "6", "--runs", "2", "--steps", "20",
+                 "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert {r["solver"]: r["variant"] for r in rows} == {"chain": "unfused", "chain-global": "global",
+                                                         "chain-unfused": "unfused", "dense": "dense"}
+    assert all(r["failed"] == 0 for r in rows)
+    with pytest.raises(SystemExit) as e:
+        main(["bench", "--device", "cpu", "--solver", "chain-onchip", "--runs", "2", "--steps", "20"])
+    assert e.value.code == 2

@@ -20,6 +20,7 @@ from warp_filament.kernels.terms.flow import make_flow
 from warp_filament.kernels.terms.thermal import make_thermal
 from warp_filament import effects
 from warp_filament.engine import simulate
+from warp_filament.options import Numerics, Physics, RunParams
 from warp_filament.reference import steric
 from warp_filament.scene import Scene, SceneError
 
@@ -362,13 +363,13 @@ def test_scenes_breaking_a_rule_are_refused_with_the_message(fields, message):
 
 def test_engine_and_builder_apply_the_same_rules():
     th, x1 = np.cumsum(np.full((1, 8), 1e-3), axis=1), np.zeros((1, 2))
-    args = (th, x1, 10.0, 0.0, 0.0, 0.5, 0.09)
+    args = (th, x1, RunParams(10.0, 0.0, 0.0, 0.5, 0.09))
     with pytest.raises(SceneError, match=r"^flow needs integrator.solver = 'chain'$"):
-        simulate(*args, solver="dense", flow=((0.0, 1.0), (0.0, 0.0)), device="cpu")
+        simulate(*args, numerics=Numerics(solver="dense"), physics=Physics(flow=((0.0, 1.0), (0.0, 0.0))), device="cpu")
     with pytest.raises(SceneError, match=r"^contact.range: \[contact\] needs integrator.solver = 'dense'"):
-        simulate(*args, contact=(0.01, 1.0), device="cpu")
+        simulate(*args, physics=Physics(contact=(0.01, 1.0)), device="cpu")
     with pytest.raises(SceneError, match=r"^thermal.kt: \[thermal\] needs integrator.scheme = 'bdf1'"):
-        simulate(*args, kt=1e-3, device="cpu")
+        simulate(*args, physics=Physics(kt=1e-3), device="cpu")
     with pytest.raises(ValueError, match=r"^contact.range: \[contact\] needs integrator.solver = 'dense'"):
         K.build(8, contact=True)
     with pytest.raises(ValueError, match=r"^drive.ends = 'free' needs integrator.solver = 'chain'"):

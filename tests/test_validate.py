@@ -16,6 +16,7 @@ import pytest
 from warp_filament import Scene, store
 from warp_filament.cli import EXIT_FLAGGED, EXIT_INPUT, EXIT_INTERRUPTED, main
 from warp_filament.engine import simulate
+from warp_filament.options import Numerics, RunParams, SaveAt, split
 from warp_filament.mapping import map_from_dict
 from warp_filament.scene import SceneError, scene_from_dict
 from warp_filament.sweep import run_sweep, sweep_from_dict
@@ -57,25 +58,27 @@ def th(runs=2, n=6, seed=0):
     (dict(t_final=0.2), "drive.t_final"),            # Bu t_final >= 1
     (dict(steps=200.5), "integrator.steps"),
     (dict(steps=10**9), "integrator.steps"),
-    (dict(steps=201), "integrator.steps"),            # not a multiple of n_times - 1
-    (dict(n_times=1), "output.times"),
+    (dict(steps=201), "integrator.steps"),            # not a multiple of times - 1
+    (dict(times=1), "output.times"),
     (dict(scheme="rk4"), "integrator.scheme"),
     (dict(solver="qr"), "integrator.solver"),
     (dict(precision="float16"), "integrator.precision"),
     (dict(kt=1e-3), "bdf1"),
     (dict(contact=(0.01, 1.0)), "solver = 'dense'"),
     (dict(contact=(1.0, 1.0), solver="dense"), "contact.range"),
-    (dict(noise_seeds=[1, 2, 3]), "noise_seeds"),
+    (dict(seeds=[1, 2, 3]), "params.seeds"),
+    (dict(seeds=[0.5, 1.0]), "seeds"),
     (dict(block_dim=0), "block_dim"),
     (dict(max_newton=2.5), "integrator.max_newton"),
 ])
 def test_simulate_refuses_bad_arguments_naming_them(change, field):
-    kw = dict(theta0=th(), x1=np.zeros((2, 2)), bu=10.0, a=0.0, clamp=0.0, gamma=0.5, t_final=0.09)
+    kw = dict(theta0=th(), x1=np.zeros((2, 2)), bu=10.0, a=0.0, clamp=0.0, gamma=0.5, t_final=0.09, seeds=None)
     kw.update(change)
-    pos = [kw.pop(k) for k in ("theta0", "x1", "bu", "a", "clamp", "gamma", "t_final")]
-    kw = {"steps": 200, "growth_m": 8, "n_times": 5, "device": "cpu", **kw}
+    th0, x1 = kw.pop("theta0"), kw.pop("x1")
+    params = RunParams(*(kw.pop(k) for k in ("bu", "a", "clamp", "gamma", "t_final", "seeds")))
+    kw = {"steps": 200, "growth_m": 8, "times": 5, **kw}
     with pytest.raises(SceneError, match=field.replace("(", r"\(").replace(")", r"\)")) as e:
-        simulate(*pos, **kw)
+        simulate(th0, x1, params, **split(**kw), device="cpu")
     assert "\n" not in str(e.value)
 
 
@@ -88,8 +91,8 @@ def test_scene_and_engine_share_the_messages():
         args = dict(bu=10.0, a=0.0, gamma=0.5)
         args.update({k: v for k, v in sim_kw.items() if k in args})
         with pytest.raises(SceneError) as e:
-            simulate(th(), np.zeros((2, 2)), args["bu"], args["a"], 0.0, args["gamma"], 0.09, n_times=5,
-                     steps=sim_kw.get("steps", 200), growth_m=8, device="cpu")
+            simulate(th(), np.zeros((2, 2)), RunParams(args["bu"], args["a"], 0.0, args["gamma"], 0.09),
+                     numerics=Numerics(steps=sim_kw.get("steps", 200), growth_m=8), save=SaveAt(times=5), device="cpu")
         assert str(s.value).split(",")[0] == str(e.value).split(",")[0], (str(s.value), str(e.value))
 
 
