@@ -14,19 +14,21 @@ from types import SimpleNamespace
 
 import warp as wp
 
+from .rate_sweep import make_rate_sweep
+
 
 def factor_shape(n: int) -> tuple:
     """Per-run factor storage (without the run axis): 15 numbers per link and the complement."""
     return (16, max(n, 8))
 
-
-def make_solver(ctx, *, drag, flow, torques, forces=()):
-    """drag, flow: term namespaces; torques: the composed joint torques (``newton.make_torques``);
-    forces: the effect terms (local ones only enter the residual, not this matrix)."""
+def _elimination(ctx, *, drag, flow, torques):
+    """The distal-end elimination of one link (``eliminate``, its ``Chain`` state, ``chain_start``,
+    ``link_weights``, ``eliminate_link``, ``chain_finish``): shared by every chain variant."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
     MOD, FREE, FLOW, tiny = ctx.module, ctx.sw.free, ctx.sw.flow, ctx.tiny
     rel_tn, link_flow, fused_segment = flow.rel_tn, flow.link_jacobian, drag.fused_segment
     stiffness, coupling, torque_fused = torques.stiffness, torques.coupling, torques.torque_fused
+
 
     @wp.struct(None, module=MOD)
     class Chain:
@@ -223,6 +225,20 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
         cf[15, 3, r] = c11
         return st.ok == 1 and c00 * c11 - c01 * c10 != zero
 
+    return SimpleNamespace(Chain=Chain, chain_start=chain_start, link_weights=link_weights, eliminate=eliminate,
+                           eliminate_link=eliminate_link, chain_finish=chain_finish)
+
+
+def _separate(ctx, el, *, drag, flow, torques):
+    """The chain's separate passes: ``chain_factor`` (the factors into the global array cf) and
+    ``chain_solve`` (the two sweeps with them), every effect the chain takes."""
+    S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
+    MOD, FREE, FLOW, tiny = ctx.module, ctx.sw.free, ctx.sw.flow, ctx.tiny
+    rel_tn, link_flow, fused_segment = flow.rel_tn, flow.link_jacobian, drag.fused_segment
+    stiffness, coupling, torque_fused = torques.stiffness, torques.coupling, torques.torque_fused
+
+    Chain, chain_start, eliminate_link, chain_finish = el.Chain, el.chain_start, el.eliminate_link, el.chain_finish
+
     @wp.func(module=MOD)
     def chain_factor(c0: S, dcoef: S, kel: S, cc: S, lx: S, ly: S, gam: S, om: wp.array2d(dtype=S),
                      u1x: S, u1y: S, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
@@ -312,6 +328,20 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
             ep = e
         x[n, r] = dlx
         x[n + 1, r] = dly
+
+    return SimpleNamespace(chain_factor=chain_factor, chain_solve=chain_solve)
+
+
+def _fused(ctx, el, *, drag, flow, torques):
+    """The fused Newton iteration of the driven chain (the paper's physics): ``fused_link`` (one
+    link's residual and drag) and ``newton_sweep`` (a Newton iteration in three passes)."""
+    S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
+    MOD, FREE, FLOW, tiny = ctx.module, ctx.sw.free, ctx.sw.flow, ctx.tiny
+    rel_tn, link_flow, fused_segment = flow.rel_tn, flow.link_jacobian, drag.fused_segment
+    stiffness, coupling, torque_fused = torques.stiffness, torques.coupling, torques.torque_fused
+
+    Chain, chain_start, eliminate, link_weights = el.Chain, el.chain_start, el.eliminate, el.link_weights
+    eliminate_link, chain_finish = el.eliminate_link, el.chain_finish
 
     @wp.func(module=MOD, inline=True)
     def fused_link(k: int, tk: S, tprev: S, tnext: S, bk: S, q: S, sv: S, c0: S, vx: S, vy: S, qx: S, qy: S,
@@ -423,142 +453,23 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
             dsum = dsum + e
         return dmax, tmax, dsum + dlx + dly, V2(lx + dlx, ly + dly), ok
 
-    @wp.func(module=MOD)
-    def rate_sweep(th: wp.array2d(dtype=S), bu: S, u1x: S, cc: S, gam: S, cf: wp.array3d(dtype=S),
-                   x: wp.array2d(dtype=S), om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S),
-                   sn: wp.array2d(dtype=S), r: int):
-        """``newton.rate_solve`` of the driven chain (the fused sweep's physics: no flow, noise or
-        free ends) in four passes over the links instead of ~12: the rate system
-        [R, -G^T; G, 0] [omega; lam] = [-R_x u1 - grad E; (-2 Bu, 0)] at theta = th, factored and
-        solved from omega = 0, lam = 0 with one step of iterative refinement, as rate_solve.
-        Backward: cos / sin theta (into cs, sn), the residual at omega = 0 (node velocities all u1),
-        the elimination (``eliminate``: the same factors as ``chain_factor``) and the back
-        substitution.  Forward: omega (into om) and its constraint sums.  Backward: the residual at
-        (omega, lam), drag rebuilt from the tip velocity (``fused_segment``), back substitution with
-        the stored factors.  Forward: the corrected omega and the total drag force.  The factors
-        idd, s0, s1, ux, uy, gvx, gvy, q0, q1 go to cf[0:10, k] (the rates have no elastic coupling:
-        s2 = ku = 0; w = h n_k from cs, sn).  Same numbers as rate_solve to round-off (sums taken
-        in another order).  Returns ((f0x, f0y, fNx, fNy), ok), as rate_solve."""
-        gf = V4(zero, zero, zero, zero)
-        st = chain_start()
-        qx = S(0.0)                    # distal drag force sums (lam = 0 in the first solve)
-        qy = S(0.0)
-        ps = S(0.0)
-        phx = S(0.0)
-        phy = S(0.0)
-        gx = S(0.0)
-        gy = S(0.0)
-        tk = th[n - 1, r]
-        tnext = S(0.0)
-        for j in range(n):
-            k = n - 1 - j
-            c = wp.cos(tk)
-            s = wp.sin(tk)
-            cs[k, r] = c
-            sn[k, r] = s
-            tprev = S(0.0)
-            if k > 0:
-                tprev = th[k - 1, r]
-            # omega = 0: every node moves at (u1x, 0)
-            vx, vy, vt, vn, fx, fy, m = fused_segment(u1x, zero, zero, c, s, gam)
-            xk = m + h * (-s * qx + c * qy) - torque_fused(k, tk, tprev, tnext, cc)
-            st = eliminate(st, k, c, s, zero, zero, zero, zero, zero, one, zero, zero, zero, gam, gf)
-            cf[0, k, r] = st.idd
-            cf[1, k, r] = st.s0
-            cf[2, k, r] = st.s1
-            cf[4, k, r] = st.ux
-            cf[5, k, r] = st.uy
-            cf[6, k, r] = st.gvx
-            cf[7, k, r] = st.gvy
-            cf[8, k, r] = st.q0
-            cf[9, k, r] = st.q1
-            ps = (xk - h * s * phx + h * c * phy) * st.idd
-            phx = phx + st.ux * ps
-            phy = phy + st.uy * ps
-            gx = gx + st.gvx * ps
-            gy = gy + st.gvy * ps
-            x[k, r] = ps
-            qx = qx + fx
-            qy = qy + fy
-            tnext = tk
-            tk = tprev
-        ok = st.ok == 1 and st.c00 * st.c11 - st.c01 * st.c10 != zero
-        c00 = st.c00
-        c01 = st.c01
-        c10 = st.c10
-        c11 = st.c11
-        det = c00 * c11 - c01 * c10
-        bx = -two * bu - gx
-        by = -gy
-        lx = (c11 * bx - c01 * by) / det
-        ly = (c00 * by - c10 * bx) / det
-        gxo = S(0.0)                   # G omega: the tip's velocity relative to the proximal end
-        gyo = S(0.0)
-        for k in range(n):
-            wx = -h * sn[k, r]
-            wy = h * cs[k, r]
-            e = cf[1, k, r] * gxo + cf[2, k, r] * gyo + x[k, r] + cf[8, k, r] * lx + cf[9, k, r] * ly
-            gxo = gxo + wx * e
-            gyo = gyo + wy * e
-            om[k, r] = e
-        # refinement: the residual at (omega, lam), node velocities rebuilt from the tip
-        vx = u1x + gxo
-        vy = gyo
-        qx = lx
-        qy = ly
-        ps = S(0.0)
-        phx = S(0.0)
-        phy = S(0.0)
-        gx = S(0.0)
-        gy = S(0.0)
-        tk = th[n - 1, r]
-        tnext = S(0.0)
-        for j in range(n):
-            k = n - 1 - j
-            c = cs[k, r]
-            s = sn[k, r]
-            tprev = S(0.0)
-            if k > 0:
-                tprev = th[k - 1, r]
-            vx, vy, vt, vn, fx, fy, m = fused_segment(vx, vy, om[k, r], c, s, gam)
-            xk = m + h * (-s * qx + c * qy) - torque_fused(k, tk, tprev, tnext, cc)
-            ps = (xk - h * s * phx + h * c * phy) * cf[0, k, r]
-            phx = phx + cf[4, k, r] * ps
-            phy = phy + cf[5, k, r] * ps
-            gx = gx + cf[6, k, r] * ps
-            gy = gy + cf[7, k, r] * ps
-            x[k, r] = ps
-            qx = qx + fx
-            qy = qy + fy
-            tnext = tk
-            tk = tprev
-        bx = -(gxo + two * bu) - gx
-        by = -gyo - gy
-        dlx = (c11 * bx - c01 * by) / det
-        dly = (c00 * by - c10 * bx) / det
-        lx = lx + dlx
-        ly = ly + dly
-        dvx = S(0.0)
-        dvy = S(0.0)
-        vx = u1x                       # the total drag force at the corrected omega, from the proximal end
-        vy = S(0.0)
-        fsx = S(0.0)
-        fsy = S(0.0)
-        for k in range(n):
-            c = cs[k, r]
-            s = sn[k, r]
-            wx = -h * s
-            wy = h * c
-            e = cf[1, k, r] * dvx + cf[2, k, r] * dvy + x[k, r] + cf[8, k, r] * dlx + cf[9, k, r] * dly
-            dvx = dvx + wx * e
-            dvy = dvy + wy * e
-            w = om[k, r] + e
-            vx = vx + wx * w           # node k+1, from which fused_segment takes link k's drag
-            vy = vy + wy * w
-            vk, vk2, vt, vn, fx, fy, m = fused_segment(vx, vy, w, c, s, gam)
-            fsx = fsx + fx
-            fsy = fsy + fy
-        return V4(-fsx - lx, -fsy - ly, lx, ly), ok
+    return SimpleNamespace(fused_link=fused_link, newton_sweep=newton_sweep)
+
+
+
+def make_solver(ctx, *, drag, flow, torques, forces=()):
+    """drag, flow: term namespaces; torques: the composed joint torques (``newton.make_torques``);
+    forces: the effect terms (local ones only enter the residual, not this matrix)."""
+    S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
+    MOD, FREE, FLOW, tiny = ctx.module, ctx.sw.free, ctx.sw.flow, ctx.tiny
+    rel_tn, link_flow, fused_segment = flow.rel_tn, flow.link_jacobian, drag.fused_segment
+    stiffness, coupling, torque_fused = torques.stiffness, torques.coupling, torques.torque_fused
+
+    el = _elimination(ctx, drag=drag, flow=flow, torques=torques)
+    sp = _separate(ctx, el, drag=drag, flow=flow, torques=torques)
+    fu = _fused(ctx, el, drag=drag, flow=flow, torques=torques)
+    rate_sweep = make_rate_sweep(ctx, el, drag=drag, flow=flow, torques=torques)
+    chain_factor, chain_solve = sp.chain_factor, sp.chain_solve
 
     @wp.func(module=MOD, inline=True)
     def chain_rates(gam: S, om: wp.array2d(dtype=S), u1x: S, u1y: S, cs: wp.array2d(dtype=S),
@@ -587,5 +498,6 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
         chain_solve(jac, x, r)
 
     return SimpleNamespace(name="chain", factor_rates=chain_rates, factor_step=chain_step, solve=chain_apply,
-                           Chain=Chain, chain_start=chain_start, eliminate=eliminate, link_weights=link_weights,
-                           fused_link=fused_link, newton_sweep=newton_sweep, rate_sweep=rate_sweep)
+                           Chain=el.Chain, chain_start=el.chain_start, eliminate=el.eliminate,
+                           link_weights=el.link_weights, fused_link=fu.fused_link, newton_sweep=fu.newton_sweep,
+                           rate_sweep=rate_sweep)
