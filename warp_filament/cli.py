@@ -82,6 +82,9 @@ def _main(argv=None) -> int:
     g.add_argument("--out", required=True, help="PNG file to write")
     g.add_argument("--point", type=int, default=None,
                    help="sweep store: draw the runs of this point (shapes: default one row per point)")
+    sm = sub.add_parser("summary", help="class counts and fractions (95 % Wilson) per point of a store")
+    sm.add_argument("store", help="run or sweep store (HDF5), a sweep folder, or a map folder")
+    sm.add_argument("--format", default="table", choices=("table", "csv", "json"))
     sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
                    add_help=False)
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -120,11 +123,14 @@ def _main(argv=None) -> int:
         for z in res["coexistence"]:
             print(f"coexistence observed from Bu = {z[0]:.4g} to {z[1]:.4g}")
         bad = res["flagged"]
+        _print_summary(args.out)
         print(f"-> {args.out}/map.json" + ("" if res["converged"] else "  (max_points reached: not converged)")
               + (f"  ({bad} runs flagged: see /status of the round stores; their class is unsettled)" if bad else ""))
         return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
     if args.cmd == "rerun":
         return _rerun(args)
+    if args.cmd == "summary":
+        return _summary(args)
     if args.cmd == "plot":
         from .plots import JSON_KINDS, plot
         from .validate import input_file, input_store, output_file
@@ -159,9 +165,32 @@ def _main(argv=None) -> int:
     except _input_errors() as e:
         return _fail(e)
     bad = int(np.count_nonzero(result.status))
+    _print_summary(path)
     print(f"{scene.runs} runs x {result.info['steps_total']} steps on {result.device} in {result.wall_s:.2f} s "
           f"-> {path}" + (f"  ({bad} runs flagged: see /status_message)" if bad else ""))
     return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
+
+
+def _summary(args) -> int:
+    """``summary STORE``: the class table of a run or sweep store, a sweep folder or a map folder."""
+    from .summary import format_summary, summarise
+    from .validate import input_store
+
+    try:
+        from pathlib import Path
+        if not Path(args.store).is_dir():
+            input_store(args.store, "summary: store")
+        print(format_summary(summarise(args.store), args.format))
+    except _input_errors() as e:
+        return _fail(e)
+    return EXIT_OK
+
+
+def _print_summary(path) -> None:
+    """The class table of a store or map folder just written, on stdout (``summary.summarise``)."""
+    from .summary import format_summary, summarise
+
+    print(format_summary(summarise(path)))
 
 
 def _cluster_options(parser) -> None:
@@ -250,6 +279,7 @@ def _sweep(args) -> int:
 
     with h5py.File(path, "r") as h:
         bad = int(np.count_nonzero(h["status"][()]))
+    _print_summary(path)
     print(f"-> {path}" + (f"  ({bad} runs flagged: see /status; their class is unsettled)" if bad else ""))
     return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
 
