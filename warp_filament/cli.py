@@ -88,6 +88,8 @@ def _main(argv=None) -> int:
     sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
                    add_help=False)
     argv = sys.argv[1:] if argv is None else list(argv)
+    from . import provenance
+    provenance.set_command(["warp-filament", *argv])
     if argv[:1] == ["bench"]:
         from .benchmark import main as bench_main
         try:

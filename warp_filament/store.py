@@ -6,7 +6,8 @@ x_1..x_{N+1} (float64, ``record_nodes``; dim 2 here, 3 for 3D records), /forces 
 /status (runs,) int codes (attribute 'codes' maps them), /status_message (runs,) strings,
 /newton_max (runs,), /initial_q (runs, N+2), /class (runs,) final-shape codes and /features/*
 (runs,) as in sweep stores (``class_datasets``), /scene attributes (every Scene field, None as "")
-and root attributes with the provenance (code and Warp versions, device, scheme, wall time).
+and root attributes: device, scheme, wall time and the provenance of ``provenance.write`` (package
+version, git commit, UTC time, command line, host, device model, Warp and CUDA versions).
 
 Durability (shared with the sweep's batch files and merged store): ``durable_replace`` fsyncs the
 temporary file, renames it and fsyncs the folder, so a store that has its final name is complete on
@@ -26,7 +27,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
+from . import __version__, provenance
 
 
 FAULT_ENV = "WARP_FILAMENT_FAULT"
@@ -168,6 +169,7 @@ def write_run_info(f, scene, result, status_messages: dict) -> None:
     f.attrs.update({"warp_filament_version": __version__, "warp_version": wp.config.version,
                     "device": result.device, "scheme": scene.scheme, "precision": scene.precision,
                     "steps_total": result.info["steps_total"], "wall_s": result.wall_s})
+    provenance.write(f, result.device)
     f["grid"] = result.grid
     f.attrs["scene_json"] = json.dumps(scene.to_dict())
 

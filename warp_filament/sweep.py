@@ -34,7 +34,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__, validate
+from . import __version__, provenance, validate
 from .api import noise_seeds, run_params, simulate_kwargs
 from .engine import simulate
 from .scene import Scene, SceneError, noise, scene_from_dict
@@ -284,7 +284,7 @@ def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None)
             h["newton_max"] = r.newton_max
             h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
                             "steps_total": r.info["steps_total"], "host": socket.gethostname(),
-                            "pid": os.getpid()})
+                            "pid": os.getpid(), "device_name": provenance.device_name(r.device)})
             add_checksums(h)
         durable_replace(tmp, f, "batch")
     except BaseException:
@@ -404,7 +404,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     keep = slice(None) if sweep.scene.output_keep == "all" else slice(-1, None)   # output.keep
     nt = len(tau_b[keep])
     contact = sweep.scene.contact
-    devices = set()
+    devices, names = set(), {}
     final = out / "sweep.h5"
     tmp = out / "sweep.h5.partial"
     with h5py.File(tmp, "w") as h:
@@ -438,6 +438,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                 rec = {name: hb[name][()] for name in widths if name in hb}
                 st, nw = hb["status"][()], hb["newton_max"][()]
                 devices.add(str(hb.attrs["device"]))
+                names[str(hb.attrs["device"])] = str(hb.attrs.get("device_name", hb.attrs["device"]))
             if three:                                                # 3D batches carry their nodes
                 feats = class_datasets(tau_b, None, st, None, rec["nodes"], d1=rec["frames_d1"])
             else:
@@ -463,6 +464,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                         "warp_filament_version": __version__, "warp_version": wp.config.version,
                         "devices": json.dumps(sorted(devices)), "first_step": first_step,
                         "runs_per_point": R, "scene_json": json.dumps(sweep.scene.to_dict())})
+        provenance.write(h, names)
         describe(h, ("point", "run"), n)
         add_checksums(h)
     return durable_replace(tmp, final, "assemble")
