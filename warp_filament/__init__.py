@@ -3,7 +3,7 @@
 Data path: scene (``scene``) -> kernel specialisation (``kernels.builder.build``) -> time
 stepping (``engine``, ``schemes``, ``grid``) -> diagnostics (``diagnostics``) -> store (``store``).
 """
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 from .api import run, run_to_store  # noqa: E402
 from .scene import Scene, SceneError, load_scene  # noqa: E402
