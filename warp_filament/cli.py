@@ -87,9 +87,14 @@ def _main(argv=None) -> int:
     sm.add_argument("--format", default="table", choices=("table", "csv", "json"))
     sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
                    add_help=False)
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="show Warp's banner, module load lines and warnings (anywhere on the line)")
     argv = sys.argv[1:] if argv is None else list(argv)
-    from . import provenance
+    from . import provenance, quiet
     provenance.set_command(["warp-filament", *argv])
+    verbose = any(a in ("-v", "--verbose") for a in argv)
+    argv = [a for a in argv if a not in ("-v", "--verbose")]
+    quiet.init(verbose)
     if argv[:1] == ["bench"]:
         from .benchmark import main as bench_main
         try:
