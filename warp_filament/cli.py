@@ -56,6 +56,7 @@ def _main(argv=None) -> int:
     r.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     r.add_argument("--allow-flagged", action="store_true", help="exit 0 even when runs were flagged (else 3)")
     r.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
+    _set_option(r)
     w = sub.add_parser("sweep", help="run (or resume) a sweep into a folder of batch files + sweep.h5")
     w.add_argument("sweep", help="sweep TOML file (a scene plus a [sweep] table)")
     w.add_argument("--out", required=True, help="output folder (resumes what it already holds)")
@@ -63,6 +64,7 @@ def _main(argv=None) -> int:
     _cluster_options(w)
     w.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
     w.add_argument("--allow-flagged", action="store_true", help="exit 0 even when runs were flagged (else 3)")
+    _set_option(w)
     mp = sub.add_parser("map", help="locate coexistence zones along Bu by adaptive refinement")
     mp.add_argument("mapfile", help="TOML: a scene plus a [map] table")
     mp.add_argument("--out", required=True, help="output folder (map.json, one sweep per round)")
@@ -70,6 +72,7 @@ def _main(argv=None) -> int:
     _cluster_options(mp)
     mp.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
     mp.add_argument("--allow-flagged", action="store_true", help="exit 0 even when runs were flagged (else 3)")
+    _set_option(mp)
     e = sub.add_parser("rerun", help="run again the scene recorded in a store, from its stored initial states")
     e.add_argument("store", help="HDF5 run store")
     e.add_argument("--out", required=True, help="HDF5 file to write")
@@ -102,12 +105,13 @@ def _main(argv=None) -> int:
         except _input_errors() as e:
             return _fail(e)
     args = p.parse_args(argv)
+    provenance.set_command(["warp-filament", *argv], getattr(args, "overrides", ()))
     if args.cmd == "sweep":
         return _sweep(args)
     if args.cmd == "map":
         from .mapping import load_map, preflight_map, run_map
         try:
-            spec = load_map(args.mapfile)
+            spec = load_map(args.mapfile, args.overrides)
             est = preflight_map(spec, args.out, device=args.device)
             if args.check:
                 print(f"ok: map of at most {spec.max_points} points x {spec.runs_per_point} runs, "
@@ -157,7 +161,7 @@ def _main(argv=None) -> int:
     from .validate import preflight_run
 
     try:
-        scene = load_scene(args.scene)
+        scene = load_scene(args.scene, args.overrides)
         from .api import run_to_store
 
         if args.check:
@@ -176,6 +180,13 @@ def _main(argv=None) -> int:
     print(f"{scene.runs} runs x {result.info['steps_total']} steps on {result.device} in {result.wall_s:.2f} s "
           f"-> {path}" + (f"  ({bad} runs flagged: see /status_message)" if bad else ""))
     return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
+
+
+def _set_option(parser) -> None:
+    """--set KEY=VALUE (repeatable): override a key of the file, validated as the file (overrides.py)."""
+    parser.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
+                        help="override a key of the file (drive.bu=300, sweep.runs_per_point=16; a TOML "
+                             "value); repeatable, checked as the file is, recorded in the store")
 
 
 def _summary(args) -> int:
@@ -267,7 +278,7 @@ def _sweep(args) -> int:
     from .sweep import load_sweep, preflight_sweep, run_sweep
 
     try:
-        sw = load_sweep(args.sweep)
+        sw = load_sweep(args.sweep, args.overrides)
         est = preflight_sweep(sw, args.out, device=args.device)
         print(f"sweep: {len(sw.points)} points x {sw.runs_per_point} runs, batches of {sw.batch_runs}",
               file=sys.stderr)

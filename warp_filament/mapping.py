@@ -47,9 +47,12 @@ class MapSpec:
     batch_runs: int = 20000
 
 
-def load_map(path) -> MapSpec:
-    """Read and check a map file (``validate.read_toml``, ``map_from_dict``)."""
-    return map_from_dict(validate.read_toml(path, "map"))
+def load_map(path, overrides=()) -> MapSpec:
+    """Read and check a map file (``validate.read_toml``, ``map_from_dict``); overrides:
+    ``key=value`` items set before the check (``overrides.apply``)."""
+    from .overrides import apply
+
+    return map_from_dict(apply(validate.read_toml(path, "map"), overrides))
 
 
 def map_from_dict(d: dict) -> MapSpec:

@@ -327,12 +327,14 @@ def scene_from_dict(d: dict) -> Scene:
     return Scene(**kw)
 
 
-def load_scene(path: str | Path) -> Scene:
+def load_scene(path: str | Path, overrides=()) -> Scene:
     """Read and validate a scene TOML file (``validate.read_toml``: a missing path, a folder, non-UTF-8
     bytes or invalid TOML is a SceneError naming the path); a relative initial.file is taken from
-    the file's folder."""
+    the file's folder.  overrides: ``key=value`` items set before validation (``overrides.apply``)."""
+    from .overrides import apply
+
     path = Path(path)
-    scene = scene_from_dict(read_toml(path, "scene"))
+    scene = scene_from_dict(apply(read_toml(path, "scene"), overrides))
     if scene.initial_file is not None and not Path(scene.initial_file).is_absolute():
         kw = scene.to_dict()
         kw["initial_file"] = str(path.parent / scene.initial_file)

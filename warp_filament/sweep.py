@@ -158,9 +158,12 @@ def sweep_from_dict(d: dict) -> Sweep:
     return sweep
 
 
-def load_sweep(path) -> Sweep:
-    """Read and check a sweep file (``validate.read_toml``, ``sweep_from_dict``)."""
-    return sweep_from_dict(validate.read_toml(path, "sweep"))
+def load_sweep(path, overrides=()) -> Sweep:
+    """Read and check a sweep file (``validate.read_toml``, ``sweep_from_dict``); overrides:
+    ``key=value`` items set before the check (``overrides.apply``)."""
+    from .overrides import apply
+
+    return sweep_from_dict(apply(validate.read_toml(path, "sweep"), overrides))
 
 
 def preflight_sweep(sweep: Sweep, out_dir, *, device=None) -> dict:
