@@ -110,3 +110,64 @@ def test_noisemap_cli_takes_the_map_file(stores, tmp_path):
                         "--out", str(tmp_path / "m.png")], capture_output=True, text=True)
     assert p.returncode == 0, p.stderr
     assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+WRONG = {"shapes": "3d", "fourier": "sweep", "fourier3d": "sweep", "modes": "sweep", "forces": "sweep",
+         "peaks": "sweep", "movie": "sweep", "classes": "run", "regions": "run", "forcemap": "run"}
+
+
+@pytest.mark.parametrize("kind", sorted(WRONG))
+def test_every_plot_refuses_the_wrong_store_kind_in_one_line(stores, kind, tmp_path, capsys):
+    from warp_filament.cli import main
+
+    if WRONG[kind] == "3d":                    # a store without /q stands for a 3D one
+        store = tmp_path / "no_q.h5"
+        with h5py.File(store, "w") as f:
+            f["nodes"] = np.zeros((1, 2, 3, 3))
+            f["tau"] = np.linspace(0, 1, 2)
+    else:
+        store = {"run": stores[0], "sweep": stores[1]}[WRONG[kind]]
+    out = tmp_path / ("m.gif" if kind == "movie" else "x.png")
+    assert main(["plot", kind, str(store), "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(store) in err and f"plot {kind}" in err
+    assert not out.exists()
+
+
+def test_sparse_sweep_classes_are_markers_not_lines(stores, tmp_path):
+    from matplotlib.lines import Line2D
+
+    from warp_filament.plots import classes
+
+    fig = classes(stores[1], tmp_path / "c.png")            # 3 points: sparse
+    ax = fig.axes[0]
+    drawn = [ln for ln in ax.get_children() if isinstance(ln, Line2D) and len(ln.get_xdata()) > 1]
+    assert all(ln.get_linestyle() == "None" for ln in drawn)         # nothing joins the points
+    assert sum(ln.get_marker() == "o" for ln in drawn) == 4            # one marker series per class
+    assert ax.get_xlabel() == "Bu" and "fraction" in ax.get_ylabel()
+
+
+def test_axes_name_quantity_and_unit(stores, tmp_path):
+    from warp_filament.plots import forces, modes
+
+    fig = forces(stores[0], tmp_path / "f.png")
+    assert "E_b / L^2" in fig.axes[0].get_ylabel() and "L^4 / E_b" in fig.axes[0].get_xlabel()
+    assert fig.axes[0].get_legend().get_texts()[0].get_text().startswith("run 0: ")
+    fig = forces(stores[1], tmp_path / "f.png", point=1)
+    assert fig.axes[0].get_xlabel() == "t / t_final"
+    assert modes(stores[1], tmp_path / "m.png", point=0).axes[0].get_xlabel() == "t / t_final"
+
+
+@pytest.mark.parametrize("where", ["run", "point"])
+def test_movie_has_one_frame_per_record(stores, where, tmp_path):
+    from PIL import Image
+
+    from warp_filament.cli import main
+
+    store, extra = (stores[0], ["--run", "2"]) if where == "run" else (stores[1], ["--point", "1", "--run", "1"])
+    out = tmp_path / "m.gif"
+    assert main(["plot", "movie", str(store), "--out", str(out), *extra]) == 0
+    with h5py.File(store) as f:
+        records = f["tau"].shape[0]
+    with Image.open(out) as im:
+        assert im.n_frames == records > 1

@@ -79,12 +79,13 @@ def _main(argv=None) -> int:
     e.add_argument("--device", default=None, help="cpu or cuda (default: the store's device if present)")
     e.add_argument("--overwrite", action="store_true")
     g = sub.add_parser("plot", help="draw a figure from a run or sweep store")
-    from .plots import KINDS
-    g.add_argument("kind", choices=KINDS)
+    from .plots import ALL_KINDS
+    g.add_argument("kind", choices=ALL_KINDS)
     g.add_argument("store", help="HDF5 store written by run or sweep (noisemap: the JSON of bench/noise_map.py)")
-    g.add_argument("--out", required=True, help="PNG file to write")
+    g.add_argument("--out", required=True, help="PNG file to write (movie: .gif through Pillow, .mp4 through ffmpeg)")
     g.add_argument("--point", type=int, default=None,
                    help="sweep store: draw the runs of this point (shapes: default one row per point)")
+    g.add_argument("--run", type=int, default=None, help="movie: the run to animate (default 0)")
     sm = sub.add_parser("summary", help="class counts and fractions (95 % Wilson) per point of a store")
     sm.add_argument("store", help="run or sweep store (HDF5), a sweep folder, or a map folder")
     sm.add_argument("--format", default="table", choices=("table", "csv", "json"))
@@ -151,7 +152,7 @@ def _main(argv=None) -> int:
             else:
                 input_store(args.store, "store")
             output_file(args.out, overwrite=True)
-            plot(args.kind, args.store, args.out, point=args.point)
+            plot(args.kind, args.store, args.out, point=args.point, run=args.run)
         except _input_errors() as e:
             return _fail(e)
         print(f"-> {args.out}")

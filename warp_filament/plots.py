@@ -9,6 +9,11 @@ against k^(1/4) with the fit T_k = T0 exp(-beta k^(1/4)); needs output.log_times
 axis), ``regions`` (the (Bu, a) region map: which classes coexist at each point) and
 ``forcemap`` (sgn(f)|f|^(1/2) over (t, Bu), run 0).  ``noisemap`` reads the JSON of
 ``bench/noise_map.py``: loop and knot fractions against Bu, one curve per initial noise variance.
+``movie`` (``movie.py``): an animation of one run's shapes (GIF or MP4).
+
+``plot`` checks the store first (``check_store``: one ValueError naming the path for a store of
+the wrong kind).  Axes carry quantity and unit: time t in eta_perp L^4 / E_b for run stores,
+t / t_final for sweep points; forces in E_b / L^2; shape panels name their run and final class.
 """
 from __future__ import annotations
 
@@ -57,9 +62,16 @@ def _plt():
     return _Figures
 
 
+T_UNIT = r"$\eta_\perp L^4 / E_b$"           # the time unit tau of the model
+F_UNIT = r"$E_b / L^2$"                        # the force unit
+TIME_LABELS = {"t": f"t ({T_UNIT})", "tau": "t / t_final"}
+AXIS_LABELS = {"bu": "Bu", "a": "a (drive asymmetry)", "c": "C (clamp stiffness)",
+               "gamma": r"$\gamma = \eta_\parallel / \eta_\perp$", "t_final": f"t_final ({T_UNIT})"}
+
+
 def _run_store(path, point=None):
     """(t, q, forces) of a run store, or of point ``point`` of a sweep store (t is then tau =
-    t / t_final, the sweep's common time axis)."""
+    t / t_final, the sweep's common time axis: ``_time_name`` says which)."""
     with h5py.File(path, "r") as f:
         if "points" in f:
             if point is None:
@@ -73,6 +85,18 @@ def _run_store(path, point=None):
         return f["t"][()], f["q"][()], (f["forces"][()] if "forces" in f else None)
 
 
+def _class_names(path, point=None) -> list:
+    """Final-shape class name of every run of a run store, or of point ``point`` of a sweep store."""
+    from .classify import CLASS_CODES
+
+    by_code = {v: k for k, v in CLASS_CODES.items()}
+    with h5py.File(path, "r") as f:
+        if "class" not in f:
+            return []
+        cls = f["class"][()] if point is None or "points" not in f else f["class"][point]
+    return [by_code.get(int(c), "?") for c in np.atleast_1d(cls)]
+
+
 def _sweep_rows(path):
     """(tau, q of run 0 of every point (P, n_times, N+2), row labels) of a sweep store."""
     with h5py.File(path, "r") as f:
@@ -82,16 +106,21 @@ def _sweep_rows(path):
 
 
 def shapes(path, png, runs=4, snapshots=6, point=None):
-    """Snapshots of the first ``runs`` runs (rows); for a sweep store without ``point``, run 0 of
-    every point (rows labelled by the point, as the paper's Fig. 4)."""
+    """Snapshots of the first ``runs`` runs (rows, labelled by run and final class); for a sweep store
+    without ``point``, run 0 of every point (rows labelled by the point, as the paper's Fig. 4).
+    Columns: records evenly spread in time (t, or t / t_final for a sweep)."""
     labels = None
     with h5py.File(path, "r") as f:
         whole_sweep = "points" in f and point is None
     if whole_sweep:
         t, q, labels = _sweep_rows(path)
         runs = q.shape[0]
+        first = [_class_names(path, p)[:1] for p in range(runs)]
+        labels = [f"{lb}\nrun 0: {c[0]}" if c else lb for lb, c in zip(labels, first)]
     else:
         t, q, _ = _run_store(path, point)
+        names = _class_names(path, point)
+        labels = [f"run {r}: {names[r]}" if names else f"run {r}" for r in range(q.shape[0])]
     plt = _plt()
     runs = min(runs, q.shape[0])
     idx = np.linspace(0, len(t) - 1, snapshots).astype(int)
@@ -106,7 +135,7 @@ def shapes(path, png, runs=4, snapshots=6, point=None):
             ax.set_xticks([])
             ax.set_yticks([])
             if r == 0:
-                ax.set_title(f"{'tau' if labels else 't'} = {t[i]:.3g}", fontsize=8)
+                ax.set_title(f"t / t_final = {t[i] / t[-1]:.3g}", fontsize=8)
             if labels and j == 0:
                 ax.set_ylabel(labels[r], fontsize=7)
     fig.tight_layout()
@@ -120,10 +149,11 @@ def fourier(path, png, runs=20, point=None):
     a = dft_amplitudes(q[:runs])                     # (runs, n_times, N-1); [..., 0] = paper a_1
     fig, ax = plt.subplots(figsize=(4.5, 4))
     for r in range(a.shape[0]):
-        ax.scatter(a[r, :, 0], a[r, :, 1], c=t / t[-1], cmap="cool", s=4)
+        sc = ax.scatter(a[r, :, 0], a[r, :, 1], c=t / t[-1], cmap="cool", s=4, vmin=0.0, vmax=1.0)
         ax.plot(a[r, :, 0], a[r, :, 1], "-", lw=0.4, color="0.6")
-    ax.set_xlabel("$a_1$")
-    ax.set_ylabel("$a_2$")
+    ax.set_xlabel("$a_1$ (rad)")
+    ax.set_ylabel("$a_2$ (rad)")
+    fig.colorbar(sc, ax=ax, label="t / t_final")
     fig.tight_layout()
     fig.savefig(png, dpi=120)
     plt.close(fig)
@@ -139,9 +169,9 @@ def fourier3d(path, png, runs=20, point=None):
     for r in range(a.shape[0]):
         ax.plot(a[r, :, 0], a[r, :, 1], a[r, :, 2], "-", lw=0.5, color="0.6")
         ax.scatter(a[r, :, 0], a[r, :, 1], a[r, :, 2], c=t / t[-1], cmap="cool", s=3)
-    ax.set_xlabel("$a_1$")
-    ax.set_ylabel("$a_2$")
-    ax.set_zlabel("$a_3$")
+    ax.set_xlabel("$a_1$ (rad)")
+    ax.set_ylabel("$a_2$ (rad)")
+    ax.set_zlabel("$a_3$ (rad)")
     fig.tight_layout()
     fig.savefig(png, dpi=120)
     plt.close(fig)
@@ -170,7 +200,7 @@ def peaks(path, png, k_fit=tuple(range(4, 13)), kmax=20):
     ax.semilogy(kf ** 0.25, fit.T0 * np.exp(-fit.beta * kf ** 0.25), "-",
                 label=f"$T_0 e^{{-\\beta k^{{1/4}}}}$, $\\beta$ = {fit.beta:.2f} $\\pm$ {fit.beta_err:.2f}")
     ax.set_xlabel("$k^{1/4}$")
-    ax.set_ylabel("$T_k$")
+    ax.set_ylabel(f"$T_k$ ({T_UNIT})")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(png, dpi=120)
@@ -179,20 +209,22 @@ def peaks(path, png, k_fit=tuple(range(4, 13)), kmax=20):
 
 def modes(path, png, run=0, kmax=20, point=None):
     t, q, _ = _run_store(path, point)
+    tl = TIME_LABELS["tau" if point is not None else "t"]
     plt = _plt()
     b = np.abs(sine_amplitudes(q[run], kmax))        # (n_times, kmax)
     fig, axs = plt.subplots(1, 2, figsize=(10, 3.5))
     k = np.arange(1, kmax + 1)
-    axs[0].pcolormesh(t, k, b.T, cmap="Reds", shading="nearest")
-    axs[0].set_xlabel("t")
+    m = axs[0].pcolormesh(t, k, b.T, cmap="Reds", shading="nearest")
+    axs[0].set_xlabel(tl)
     axs[1].pcolormesh(t[1:], k, b[1:].T, cmap="Reds", shading="nearest")
     axs[1].set_xscale("log")
-    axs[1].set_xlabel("t (log)")
+    axs[1].set_xlabel(f"{tl}, log scale")
     for ax in axs:
         ax.set_ylabel("mode k")
+    fig.colorbar(m, ax=axs[1], label="$|b_k|$ (curvature, 1 / L)")
     fig.tight_layout()
     fig.savefig(png, dpi=120)
-    plt.close(fig)
+    return fig
 
 
 def forces(path, png, runs=8, point=None):
@@ -201,25 +233,33 @@ def forces(path, png, runs=8, point=None):
         raise ValueError(f"{path} holds no forces (output.forces = false)")
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(9, 3.2))
+    names = _class_names(path, point)
     for r in range(min(runs, f.shape[0])):
-        axs[0].plot(t[1:], f[r, 1:, 0], lw=0.8)
+        label = f"run {r}: {names[r]}" if names else f"run {r}"
+        axs[0].plot(t[1:], f[r, 1:, 0], lw=0.8, label=label)
         axs[1].plot(t[1:], f[r, 1:, 1], lw=0.8)
-    axs[0].set_ylabel("$f_{0x}$")
-    axs[1].set_ylabel("$f_{0y}$")
+    axs[0].set_ylabel(f"$f_{{0x}}$ ({F_UNIT})")
+    axs[1].set_ylabel(f"$f_{{0y}}$ ({F_UNIT})")
+    axs[0].legend(fontsize=6)
     for ax in axs:
-        ax.set_xlabel("t")
+        ax.set_xlabel(TIME_LABELS["tau" if point is not None else "t"])
     fig.tight_layout()
     fig.savefig(png, dpi=120)
-    plt.close(fig)
+    return fig
 
 
 CLASS_COLOURS = {"flip": "tab:blue", "loop": "tab:red", "knot": "tab:green", "unsettled": "0.5",
                  "pseudo_knot": "tab:orange", "true_knot": "tab:purple"}   # one colour per class, every plot
 
 
+SPARSE_POINTS = 12     # below this many points along the axis, class fractions are markers with error bars
+
+
 def classes(path, png):
-    """Class frequencies (95 % Wilson bands) against the first axis of a sweep store: the planar
-    classes, or for a 3D store (/quaternions) flip / loop / pseudo_knot / true_knot / unsettled."""
+    """Class frequencies (95 % Wilson intervals) against the first axis of a sweep store: the planar
+    classes, or for a 3D store (/quaternions) flip / loop / pseudo_knot / true_knot / unsettled.
+    Fewer than SPARSE_POINTS points: markers with error bars, nothing drawn between points (a line
+    would claim values where none were computed); more: lines and bands.  Returns the Figure."""
     from .classify import CLASS_CODES, store_class_names
     from .stats import class_frequencies
 
@@ -232,18 +272,24 @@ def classes(path, png):
     plt = _plt()
     x = pts[:, 0]
     fig, ax = plt.subplots(figsize=(7, 3.5))
+    sparse = len(np.unique(x)) < SPARSE_POINTS
     for c in shown:
         j = CLASS_CODES[c]
-        ax.plot(x, fr.fractions[:, j], "o-", ms=3, color=CLASS_COLOURS[c], label=c)
-        ax.fill_between(x, fr.low[:, j], fr.high[:, j], color=CLASS_COLOURS[c], alpha=0.2)
+        y = fr.fractions[:, j]
+        if sparse:
+            ax.errorbar(x, y, yerr=[y - fr.low[:, j], fr.high[:, j] - y], fmt="o", ms=4, capsize=3,
+                        color=CLASS_COLOURS[c], label=c)
+        else:
+            ax.plot(x, y, "o-", ms=3, color=CLASS_COLOURS[c], label=c)
+            ax.fill_between(x, fr.low[:, j], fr.high[:, j], color=CLASS_COLOURS[c], alpha=0.2)
     if np.all(x > 0) and x.max() / x.min() > 20:
         ax.set_xscale("log")
-    ax.set_xlabel(axes[0])
+    ax.set_xlabel(AXIS_LABELS.get(axes[0], axes[0]))
     ax.set_ylabel("fraction of runs (95 % Wilson)")
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(png, dpi=130)
-    plt.close(fig)
+    return fig
 
 
 REGION_P_MIN = 0.02       # a class is "present" at a point when at least 2 % of its settled runs have it
@@ -345,7 +391,7 @@ def forcemap(path, png, run=0):
             ax.set_xlabel("t / t_final")
             ax.set_ylabel("Bu")
             ax.set_title(f"sgn(${name}$) |${name}$|$^{{1/2}}$  {label}", fontsize=8)
-            fig.colorbar(m, ax=ax)
+            fig.colorbar(m, ax=ax, label=f"(${name}$ in {F_UNIT})$^{{1/2}}$")
     fig.tight_layout()
     fig.savefig(png, dpi=110)
     plt.close(fig)
@@ -381,14 +427,51 @@ def noisemap(path, png):
 
 
 RUN_KINDS = ("shapes", "fourier", "fourier3d", "modes", "forces")      # also take --point of a sweep
+ANIMATIONS = ("movie",)                        # ``movie.movie``: GIF or MP4, not PNG
+ALL_KINDS = KINDS + ANIMATIONS
+NEEDS = {"shapes": ("run", "sweep", "point"), "fourier": ("run", "point"), "fourier3d": ("run", "point"),
+         "modes": ("run", "point"), "forces": ("run", "point"), "peaks": ("run",), "movie": ("run", "point"),
+         "classes": ("sweep",), "regions": ("sweep",), "forcemap": ("sweep",)}
+PLANAR = ("shapes", "fourier", "fourier3d", "modes", "forces", "peaks", "regions")   # need /q
 
 
-def plot(kind: str, store, png, point: int | None = None) -> None:
-    if kind not in KINDS:
-        raise ValueError(f"unknown plot {kind!r}; choose one of {', '.join(KINDS)}")
-    if point is not None and kind not in RUN_KINDS:
-        raise ValueError(f"--point applies to the plots {', '.join(RUN_KINDS)}")
-    if kind in RUN_KINDS:
+def check_store(kind: str, path, point=None) -> None:
+    """One clear ValueError naming the path when ``path`` is not a store that plot ``kind`` draws:
+    a run store, a sweep store, or a sweep store with --point (``NEEDS``); a planar store (/q)
+    for the plots of ``PLANAR``."""
+    with h5py.File(path, "r") as f:
+        sweep, planar = "points" in f, "q" in f
+        has_forces = "forces" in f
+    have = "sweep store" if sweep else "run store"
+    ok = NEEDS[kind]
+    if sweep and point is None and "sweep" not in ok:
+        want = "a run store" + (" (or a sweep store with --point I)" if "point" in ok else "")
+        raise ValueError(f"plot {kind}: {path} is a {have}; this plot needs {want}")
+    if not sweep and "run" not in ok:
+        raise ValueError(f"plot {kind}: {path} is a {have}; this plot needs a sweep store")
+    if point is not None and not sweep:
+        raise ValueError(f"plot {kind}: {path} is a run store; --point applies to sweep stores")
+    if point is not None and "point" not in ok:
+        raise ValueError(f"plot {kind}: --point applies to the plots {', '.join(k for k in NEEDS if 'point' in NEEDS[k])}")
+    if kind in PLANAR and not planar:
+        raise ValueError(f"plot {kind}: {path} is a 3D store (no /q); this plot needs a planar store")
+    if kind in ("forces", "forcemap") and not has_forces:
+        raise ValueError(f"plot {kind}: {path} holds no /forces (output.forces = false)")
+
+
+def plot(kind: str, store, png, point: int | None = None, run: int | None = None) -> None:
+    """Draw plot ``kind`` of ``store`` into ``png`` (a GIF or MP4 for ``movie``), after
+    ``check_store``; point: a sweep point for the run plots; run: the run of a movie (default 0)."""
+    if kind not in ALL_KINDS:
+        raise ValueError(f"unknown plot {kind!r}; choose one of {', '.join(ALL_KINDS)}")
+    if run is not None and kind != "movie":
+        raise ValueError("--run applies to plot movie")
+    if kind not in JSON_KINDS:
+        check_store(kind, store, point)
+    if kind == "movie":
+        from .movie import movie
+        movie(store, png, run=0 if run is None else run, point=point)
+    elif kind in RUN_KINDS:
         globals()[kind](store, png, point=point)
     else:
         globals()[kind](store, png)
