@@ -84,20 +84,27 @@ def simulate_kwargs(scene: Scene, *, first_step: float | None, steps: int | None
                 onchip_layout=scene.onchip_layout, predictor_extra=scene.predictor_extra)
 
 
-def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult:
+def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None,
+        classify: bool = True) -> BatchResult:
     """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU).
+    The result holds the records and, with classify, what a store holds per run:
+    ``classes`` (runs,) codes, ``class_names`` and ``features`` (``results.with_classes``).
     states: (theta0, x1) from ``initial_states(scene)`` if already computed.  Checked first
     (``validate.preflight_run``): scene is a Scene, states match it, the device name, the records fit
     the host memory and one run the device; SceneError (a ValueError) naming the field otherwise.
     A 3D scene (filament.dimension = 3) goes to ``api3d.run3d`` (states: (p0, x1) there)."""
+    from .results import with_classes
+
     if getattr(scene, "dimension", 2) == 3:
         from .api3d import run3d
-        return run3d(scene, device=device, progress=progress, states=states)
+        result = run3d(scene, device=device, progress=progress, states=states)
+        return with_classes(result, scene) if classify else result
     validate.preflight_run(scene, device=device, states=states)
     theta0, x1 = initial_states(scene) if states is None else states
-    return simulate(theta0, x1, *run_params(scene), **simulate_kwargs(scene, first_step=first_step(scene)),
-                    noise_seeds=noise_seeds(scene, np.arange(scene.runs)),
-                    device=device, progress=_progress_printer() if progress else None)
+    result = simulate(theta0, x1, *run_params(scene), **simulate_kwargs(scene, first_step=first_step(scene)),
+                      noise_seeds=noise_seeds(scene, np.arange(scene.runs)),
+                      device=device, progress=_progress_printer() if progress else None)
+    return with_classes(result, scene) if classify else result
 
 
 def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,
@@ -114,5 +121,5 @@ def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: boo
     validate.preflight_run(scene, out, overwrite=overwrite, device=device)
     theta0, x1 = initial_states(scene)
     q0 = np.concatenate([x1, theta0[:, :1], np.diff(theta0, axis=1)], axis=1)
-    result = run(scene, device=device, progress=progress, states=(theta0, x1))
+    result = run(scene, device=device, progress=progress, states=(theta0, x1), classify=False)
     return result, store.write(out, scene, result, q0, overwrite=overwrite)
