@@ -93,3 +93,23 @@ def test_summary_refuses_a_file_that_is_not_a_store(tmp_path, capsys):
     assert main(["summary", str(bad)]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and str(bad) in err
+
+
+def test_map_ends_with_the_table_of_its_round_stores(tmp_path, capsys):
+    (tmp_path / "m.toml").write_text(SCENE + "[map]\nbu = [5.0, 50.0]\nstart_points = 2\nruns_per_point = 2\n"
+                                     "max_points = 3\n")
+    assert main(["map", str(tmp_path / "m.toml"), "--out", str(tmp_path / "map"), "--device", "cpu",
+                 "--allow-flagged"]) == 0
+    out = capsys.readouterr().out
+    assert main(["summary", str(tmp_path / "map"), "--format", "json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    bus, counts = [], {}
+    for store in sorted((tmp_path / "map").glob("round_*/sweep.h5")):
+        with h5py.File(store) as f:
+            for b, c in zip(f["points"][:, 0], f["class"][()]):
+                bus.append(float(b))
+                counts[float(b)] = {n: int(np.sum(c == CLASS_CODES[n])) for n in s["classes"]}
+    assert s["kind"] == "map" and [r["bu"] for r in s["rows"]] == sorted(bus)
+    assert all({n: r[n]["count"] for n in s["classes"]} == counts[r["bu"]] for r in s["rows"])
+    assert main(["summary", str(tmp_path / "map")]) == 0
+    assert capsys.readouterr().out.strip() in out

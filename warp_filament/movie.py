@@ -1,7 +1,8 @@
 """Animations of shapes: ``warp-filament plot movie STORE --run i [--point p] --out F.gif|F.mp4``.
 
 One frame per record of the run: the node polyline (/nodes; the x-y projection of a 3D store),
-its ends marked, the time (t / t_final and t) and the run's final class in the title.  The axes
+its ends marked, drawn in its final class's colour (``plots.CLASS_COLOURS``), the time
+(t / t_final and t) and the class in the title.  The axes
 are fixed over the whole run (lengths in L).  ``.gif``: matplotlib's PillowWriter (needs Pillow);
 ``.mp4``: FFMpegWriter (needs ffmpeg on PATH).  Drawn on a ``Figure`` with an Agg canvas: pyplot
 and the user's backend are left alone.
@@ -80,7 +81,9 @@ def movie(path, out, *, run: int = 0, point: int | None = None, fps: int = 10, d
     fig = Figure(figsize=(4, 4))
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    (line,) = ax.plot([], [], "-", lw=1.5, color="tab:blue")
+    from .plots import CLASS_COLOURS
+
+    (line,) = ax.plot([], [], "-", lw=1.5, color=CLASS_COLOURS.get(rec["class"], "tab:blue"))
     (ends,) = ax.plot([], [], "o", ms=3, color="k")
     xl, yl = _limits(xy)
     ax.set_xlim(*xl)
