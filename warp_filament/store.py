@@ -274,42 +274,11 @@ def describe(f, lead: tuple, n: int) -> None:
             f[key].attrs["units"] = unit
 
 
-def open_xarray(path):
-    """A run or sweep store as an ``xarray.Dataset`` (needs xarray: ``pip install xarray``), with the
-    dimensions and coordinates of its HDF5 dimension scales (``describe``): q (run, tau, component)
-    or (point, run, tau, component), nodes (run, tau, node, node_component) or (point, ...), forces, status, class, features/* as variables (named
-    'features/...'), the sweep axes as coordinates of point, units in each variable's attributes.
-    Reads everything into memory (numpy)."""
-    import xarray as xr
+def open_xarray(path, *, lazy: bool | None = None):
+    """The store as an ``xarray.Dataset``, lazily (dask) where dask is installed: ``xarray_store``."""
+    from .xarray_store import open_xarray as open_ds
 
-    def text(v):
-        return np.array([x.decode() if isinstance(x, bytes) else x for x in v])
-
-    with h5py.File(path, "r") as f:
-        variables, coords = {}, {}
-
-        def visit(name, obj):
-            if not isinstance(obj, h5py.Dataset) or obj.ndim == 0:
-                return
-            labels = [d.label for d in obj.dims]
-            if obj.is_scale:
-                data = obj[()]
-                coords[name.split("/")[-1]] = (labels[0] or name.split("/")[-1],
-                                               text(data) if data.dtype.kind in "OS" else data)
-                return
-            if not all(labels):
-                return
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in obj.attrs.items()
-                     if k in ("units", "codes")}
-            variables[name] = (labels, obj[()], attrs)
-        f.visititems(visit)
-        for c in (f["coords"].values() if "coords" in f else ()):
-            coords[c.name.split("/")[-1]] = ("point", c[()])
-        ds = xr.Dataset({k: (d, v, a) for k, (d, v, a) in variables.items()},
-                        coords={k: v for k, v in coords.items()})
-        ds.attrs.update({k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
-                         if isinstance(v, (str, bytes, int, float))})
-    return ds
+    return open_ds(path, lazy=lazy)
 
 
 def class_datasets(tau, q, status, contact=None, nodes=None, d1=None) -> dict:
