@@ -66,7 +66,9 @@ def test_provenance_attributes_exist_and_are_right(stores, kind):
     if (ROOT / ".git").exists():
         head = subprocess.run(["git", "-C", str(ROOT), "rev-parse", "HEAD"], capture_output=True, text=True)
         assert a["git_commit"] == head.stdout.strip() and len(a["git_commit"]) == 40
-        assert a["git_dirty"] in (0, 1)
+        dirty = subprocess.run(["git", "-C", str(ROOT), "status", "--porcelain", "--untracked-files=no"],
+                               capture_output=True, text=True).stdout.strip()
+        assert a["git_dirty"] == int(bool(dirty))
     else:
         assert "git_commit" not in a and "git_dirty" not in a
 
@@ -80,17 +82,17 @@ def test_version_agrees_with_pyproject():
 
 def test_git_state_absent_outside_a_checkout_and_dirty_flag(tmp_path, monkeypatch):
     monkeypatch.setattr(provenance, "PACKAGE_DIR", tmp_path / "warp_filament")
-    assert provenance.git_state.__wrapped__() == {}
+    assert provenance.git_state() == {}
     repo = tmp_path
     for cmd in (["init", "-q"], ["config", "user.email", "a@b"], ["config", "user.name", "a"]):
         subprocess.run(["git", "-C", str(repo), *cmd], check=True)
     (repo / "x.txt").write_text("1")
     subprocess.run(["git", "-C", str(repo), "add", "x.txt"], check=True)
     subprocess.run(["git", "-C", str(repo), "commit", "-qm", "x"], check=True)
-    clean = provenance.git_state.__wrapped__()
+    clean = provenance.git_state()
     assert clean["git_dirty"] == 0 and len(clean["git_commit"]) == 40
     (repo / "x.txt").write_text("2")
-    assert provenance.git_state.__wrapped__() == {**clean, "git_dirty": 1}
+    assert provenance.git_state() == {**clean, "git_dirty": 1}
 
 
 class _Dist:

@@ -21,7 +21,6 @@ import shlex
 import socket
 import subprocess
 import sys
-from functools import lru_cache
 from pathlib import Path
 
 _CONTEXT = {"argv": None, "overrides": ()}
@@ -59,10 +58,9 @@ def package_version() -> str:
     return dist.version if _this_tree(dist) else __version__
 
 
-@lru_cache(maxsize=1)
 def git_state() -> dict:
-    """{'git_commit': sha, 'git_dirty': 0|1} of the checkout the package is imported from; {} when it
-    is not in one (or git is missing)."""
+    """{'git_commit': sha, 'git_dirty': 0|1} of the checkout the package is imported from, at the time
+    of the call (two git commands); {} when it is not in one (or git is missing)."""
     root = PACKAGE_DIR.parent
     if not (root / ".git").exists():
         return {}
