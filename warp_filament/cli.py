@@ -1,4 +1,7 @@
-"""Command line: ``warp-filament run SCENE.toml --out FILE.h5 [--device cpu|cuda]``.
+"""Command line: ``warp-filament run SCENE.toml --out FILE.h5 [--device cpu|cuda] [--set KEY=VALUE ...]``;
+also ``sweep``, ``map``, ``rerun``, ``summary STORE [--format table|csv|json]``, ``plot KIND STORE``
+(``plot movie STORE --run I``) and ``bench``.  Quiet (no Warp banner or module lines); ``-v`` shows
+them.
 
 Exit status: 0 done; 1 ``rerun``: the new store differs from the old one (the differing datasets are
 named); 2 bad input (one line on stderr naming the field or path; nothing written); 3 ``run``,
