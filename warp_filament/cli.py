@@ -89,7 +89,7 @@ def _main(argv=None) -> int:
     g.add_argument("--point", type=int, default=None,
                    help="sweep store: draw the runs of this point (shapes: default one row per point)")
     g.add_argument("--run", type=int, default=None, help="movie: the run to animate (default 0)")
-    sm = sub.add_parser("summary", help="class counts and fractions (95 % Wilson) per point of a store")
+    sm = sub.add_parser("summary", help="class counts and fractions (95 %% Wilson) per point of a store")
     sm.add_argument("store", help="run or sweep store (HDF5), a sweep folder, or a map folder")
     sm.add_argument("--format", default="table", choices=("table", "csv", "json"))
     sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
