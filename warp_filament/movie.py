@@ -1,6 +1,7 @@
 """Animations of shapes: ``warp-filament plot movie STORE --run i [--point p] --out F.gif|F.mp4``.
 
-One frame per record of the run: the node polyline (/nodes; the x-y projection of a 3D store),
+One frame per record of the run (numbered, so that no two frames are alike and a GIF
+writer merges none): the node polyline (/nodes; the x-y projection of a 3D store),
 its ends marked, drawn in its final class's colour (``plots.CLASS_COLOURS``), the time
 (t / t_final and t) and the class in the title.  The axes
 are fixed over the whole run (lengths in L).  ``.gif``: matplotlib's PillowWriter (needs Pillow);
@@ -97,7 +98,8 @@ def movie(path, out, *, run: int = 0, point: int | None = None, fps: int = 10, d
         for i in range(xy.shape[0]):
             line.set_data(xy[i, :, 0], xy[i, :, 1])
             ends.set_data(xy[i, [0, -1], 0], xy[i, [0, -1], 1])
-            when = f"t / t_final = {rec['tau'][i]:.3f}" + (f", t = {rec['t'][i]:.3g}" if rec["t"] is not None else "")
+            when = (f"record {i + 1}/{xy.shape[0]}: t / t_final = {rec['tau'][i]:.4g}"   # distinct per frame
+                    + (f", t = {rec['t'][i]:.3g}" if rec["t"] is not None else ""))
             title.set_text(f"{where}run {run}: {rec['class']} (final class)\n{when}")
             writer.grab_frame()
     return out
