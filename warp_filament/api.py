@@ -12,25 +12,12 @@ from .engine import BatchResult, simulate
 from .scene import Scene, initial_states
 
 
-def _progress_printer(stream=sys.stderr):
-    """Steps done, elapsed and remaining time; redraws one line on a terminal, else every 10 %."""
-    t0 = time.perf_counter()
-    tty = stream.isatty()
-    last = [-1]
+def _progress_printer(stream=sys.stderr, runs: int | None = None):
+    """The progress callback of a batch of ``runs`` runs: ``progress.step_printer`` (steps per run,
+    kernel loading, time left from the stepping alone)."""
+    from .progress import step_printer
 
-    def show(done, total):
-        decile = 10 * done // total
-        if not tty and decile == last[0] and done != total:
-            return
-        last[0] = decile
-        el = time.perf_counter() - t0
-        left = el / done * (total - done) if done else float("nan")
-        msg = f"  step {done}/{total}  {el:7.1f} s elapsed  ~{left:7.1f} s left"
-        stream.write(("\r" + msg) if tty else (msg + "\n"))
-        if tty and done == total:
-            stream.write("\n")
-        stream.flush()
-    return show
+    return step_printer(runs, stream)
 
 
 def first_step(scene: Scene) -> float | None:
@@ -103,7 +90,7 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
     theta0, x1 = initial_states(scene) if states is None else states
     result = simulate(theta0, x1, *run_params(scene), **simulate_kwargs(scene, first_step=first_step(scene)),
                       noise_seeds=noise_seeds(scene, np.arange(scene.runs)),
-                      device=device, progress=_progress_printer() if progress else None)
+                      device=device, progress=_progress_printer(runs=scene.runs) if progress else None)
     return with_classes(result, scene) if classify else result
 
 

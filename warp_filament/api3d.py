@@ -34,7 +34,7 @@ def run3d(scene: Scene, *, device: str | None = None, progress: bool = False, st
         raise validate.SceneError("run3d needs a scene with filament.dimension = 3")
     p0, x1 = initial_states3d(scene) if states is None else states
     return simulate3d(p0, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end, **params3d(scene),
-                      device=device, progress=_progress_printer() if progress else None)
+                      device=device, progress=_progress_printer(runs=scene.runs) if progress else None)
 
 
 def run3d_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,
