@@ -1,4 +1,7 @@
-"""Command line: ``warp-filament run SCENE.toml --out FILE.h5 [--device cpu|cuda]``.
+"""Command line: ``warp-filament run SCENE.toml --out FILE.h5 [--device cpu|cuda] [--set KEY=VALUE ...]``;
+also ``sweep``, ``map``, ``rerun``, ``summary STORE [--format table|csv|json]``, ``plot KIND STORE``
+(``plot movie STORE --run I``) and ``bench``.  Quiet (no Warp banner or module lines); ``-v`` shows
+them.
 
 Exit status: 0 done; 1 ``rerun``: the new store differs from the old one (the differing datasets are
 named); 2 bad input (one line on stderr naming the field or path; nothing written); 3 ``run``,
@@ -56,6 +59,7 @@ def _main(argv=None) -> int:
     r.add_argument("--overwrite", action="store_true", help="replace an existing --out file")
     r.add_argument("--allow-flagged", action="store_true", help="exit 0 even when runs were flagged (else 3)")
     r.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
+    _set_option(r)
     w = sub.add_parser("sweep", help="run (or resume) a sweep into a folder of batch files + sweep.h5")
     w.add_argument("sweep", help="sweep TOML file (a scene plus a [sweep] table)")
     w.add_argument("--out", required=True, help="output folder (resumes what it already holds)")
@@ -63,6 +67,7 @@ def _main(argv=None) -> int:
     _cluster_options(w)
     w.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
     w.add_argument("--allow-flagged", action="store_true", help="exit 0 even when runs were flagged (else 3)")
+    _set_option(w)
     mp = sub.add_parser("map", help="locate coexistence zones along Bu by adaptive refinement")
     mp.add_argument("mapfile", help="TOML: a scene plus a [map] table")
     mp.add_argument("--out", required=True, help="output folder (map.json, one sweep per round)")
@@ -70,21 +75,33 @@ def _main(argv=None) -> int:
     _cluster_options(mp)
     mp.add_argument("--check", action="store_true", help="validate and preflight only: compute and write nothing")
     mp.add_argument("--allow-flagged", action="store_true", help="exit 0 even when runs were flagged (else 3)")
+    _set_option(mp)
     e = sub.add_parser("rerun", help="run again the scene recorded in a store, from its stored initial states")
     e.add_argument("store", help="HDF5 run store")
     e.add_argument("--out", required=True, help="HDF5 file to write")
     e.add_argument("--device", default=None, help="cpu or cuda (default: the store's device if present)")
     e.add_argument("--overwrite", action="store_true")
     g = sub.add_parser("plot", help="draw a figure from a run or sweep store")
-    from .plots import KINDS
-    g.add_argument("kind", choices=KINDS)
+    from .plots import ALL_KINDS
+    g.add_argument("kind", choices=ALL_KINDS)
     g.add_argument("store", help="HDF5 store written by run or sweep (noisemap: the JSON of bench/noise_map.py)")
-    g.add_argument("--out", required=True, help="PNG file to write")
+    g.add_argument("--out", required=True, help="PNG file to write (movie: .gif through Pillow, .mp4 through ffmpeg)")
     g.add_argument("--point", type=int, default=None,
                    help="sweep store: draw the runs of this point (shapes: default one row per point)")
+    g.add_argument("--run", type=int, default=None, help="movie: the run to animate (default 0)")
+    sm = sub.add_parser("summary", help="class counts and fractions (95 %% Wilson) per point of a store")
+    sm.add_argument("store", help="run or sweep store (HDF5), a sweep folder, or a map folder")
+    sm.add_argument("--format", default="table", choices=("table", "csv", "json"))
     sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
                    add_help=False)
+    p.add_argument("-v", "--verbose", action="store_true",
+                   help="show Warp's banner, module load lines and warnings (anywhere on the line)")
     argv = sys.argv[1:] if argv is None else list(argv)
+    from . import provenance, quiet
+    provenance.set_command(["warp-filament", *argv])
+    verbose = any(a in ("-v", "--verbose") for a in argv)
+    argv = [a for a in argv if a not in ("-v", "--verbose")]
+    quiet.init(verbose)
     if argv[:1] == ["bench"]:
         from .benchmark import main as bench_main
         try:
@@ -92,12 +109,13 @@ def _main(argv=None) -> int:
         except _input_errors() as e:
             return _fail(e)
     args = p.parse_args(argv)
+    provenance.set_command(["warp-filament", *argv], getattr(args, "overrides", ()))
     if args.cmd == "sweep":
         return _sweep(args)
     if args.cmd == "map":
         from .mapping import load_map, preflight_map, run_map
         try:
-            spec = load_map(args.mapfile)
+            spec = load_map(args.mapfile, args.overrides)
             est = preflight_map(spec, args.out, device=args.device)
             if args.check:
                 print(f"ok: map of at most {spec.max_points} points x {spec.runs_per_point} runs, "
@@ -120,11 +138,14 @@ def _main(argv=None) -> int:
         for z in res["coexistence"]:
             print(f"coexistence observed from Bu = {z[0]:.4g} to {z[1]:.4g}")
         bad = res["flagged"]
+        _print_summary(args.out)
         print(f"-> {args.out}/map.json" + ("" if res["converged"] else "  (max_points reached: not converged)")
               + (f"  ({bad} runs flagged: see /status of the round stores; their class is unsettled)" if bad else ""))
         return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
     if args.cmd == "rerun":
         return _rerun(args)
+    if args.cmd == "summary":
+        return _summary(args)
     if args.cmd == "plot":
         from .plots import JSON_KINDS, plot
         from .validate import input_file, input_store, output_file
@@ -134,7 +155,7 @@ def _main(argv=None) -> int:
             else:
                 input_store(args.store, "store")
             output_file(args.out, overwrite=True)
-            plot(args.kind, args.store, args.out, point=args.point)
+            plot(args.kind, args.store, args.out, point=args.point, run=args.run)
         except _input_errors() as e:
             return _fail(e)
         print(f"-> {args.out}")
@@ -144,7 +165,7 @@ def _main(argv=None) -> int:
     from .validate import preflight_run
 
     try:
-        scene = load_scene(args.scene)
+        scene = load_scene(args.scene, args.overrides)
         from .api import run_to_store
 
         if args.check:
@@ -159,9 +180,39 @@ def _main(argv=None) -> int:
     except _input_errors() as e:
         return _fail(e)
     bad = int(np.count_nonzero(result.status))
+    _print_summary(path)
     print(f"{scene.runs} runs x {result.info['steps_total']} steps on {result.device} in {result.wall_s:.2f} s "
           f"-> {path}" + (f"  ({bad} runs flagged: see /status_message)" if bad else ""))
     return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
+
+
+def _set_option(parser) -> None:
+    """--set KEY=VALUE (repeatable): override a key of the file, validated as the file (overrides.py)."""
+    parser.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
+                        help="override a key of the file (drive.bu=300, sweep.runs_per_point=16; a TOML "
+                             "value); repeatable, checked as the file is, recorded in the store")
+
+
+def _summary(args) -> int:
+    """``summary STORE``: the class table of a run or sweep store, a sweep folder or a map folder."""
+    from .summary import format_summary, summarise
+    from .validate import input_store
+
+    try:
+        from pathlib import Path
+        if not Path(args.store).is_dir():
+            input_store(args.store, "summary: store")
+        print(format_summary(summarise(args.store), args.format))
+    except _input_errors() as e:
+        return _fail(e)
+    return EXIT_OK
+
+
+def _print_summary(path) -> None:
+    """The class table of a store or map folder just written, on stdout (``summary.summarise``)."""
+    from .summary import format_summary, summarise
+
+    print(format_summary(summarise(path)))
 
 
 def _cluster_options(parser) -> None:
@@ -231,7 +282,7 @@ def _sweep(args) -> int:
     from .sweep import load_sweep, preflight_sweep, run_sweep
 
     try:
-        sw = load_sweep(args.sweep)
+        sw = load_sweep(args.sweep, args.overrides)
         est = preflight_sweep(sw, args.out, device=args.device)
         print(f"sweep: {len(sw.points)} points x {sw.runs_per_point} runs, batches of {sw.batch_runs}",
               file=sys.stderr)
@@ -250,6 +301,7 @@ def _sweep(args) -> int:
 
     with h5py.File(path, "r") as h:
         bad = int(np.count_nonzero(h["status"][()]))
+    _print_summary(path)
     print(f"-> {path}" + (f"  ({bad} runs flagged: see /status; their class is unsettled)" if bad else ""))
     return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
 

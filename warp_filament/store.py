@@ -6,7 +6,8 @@ x_1..x_{N+1} (float64, ``record_nodes``; dim 2 here, 3 for 3D records), /forces 
 /status (runs,) int codes (attribute 'codes' maps them), /status_message (runs,) strings,
 /newton_max (runs,), /initial_q (runs, N+2), /class (runs,) final-shape codes and /features/*
 (runs,) as in sweep stores (``class_datasets``), /scene attributes (every Scene field, None as "")
-and root attributes with the provenance (code and Warp versions, device, scheme, wall time).
+and root attributes: device, scheme, wall time and the provenance of ``provenance.write`` (package
+version, git commit, UTC time, command line, host, device model, Warp and CUDA versions).
 
 Durability (shared with the sweep's batch files and merged store): ``durable_replace`` fsyncs the
 temporary file, renames it and fsyncs the folder, so a store that has its final name is complete on
@@ -26,7 +27,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
+from . import __version__, provenance
 
 
 FAULT_ENV = "WARP_FILAMENT_FAULT"
@@ -168,6 +169,7 @@ def write_run_info(f, scene, result, status_messages: dict) -> None:
     f.attrs.update({"warp_filament_version": __version__, "warp_version": wp.config.version,
                     "device": result.device, "scheme": scene.scheme, "precision": scene.precision,
                     "steps_total": result.info["steps_total"], "wall_s": result.wall_s})
+    provenance.write(f, result.device)
     f["grid"] = result.grid
     f.attrs["scene_json"] = json.dumps(scene.to_dict())
 
@@ -272,42 +274,11 @@ def describe(f, lead: tuple, n: int) -> None:
             f[key].attrs["units"] = unit
 
 
-def open_xarray(path):
-    """A run or sweep store as an ``xarray.Dataset`` (needs xarray: ``pip install xarray``), with the
-    dimensions and coordinates of its HDF5 dimension scales (``describe``): q (run, tau, component)
-    or (point, run, tau, component), nodes (run, tau, node, node_component) or (point, ...), forces, status, class, features/* as variables (named
-    'features/...'), the sweep axes as coordinates of point, units in each variable's attributes.
-    Reads everything into memory (numpy)."""
-    import xarray as xr
+def open_xarray(path, *, lazy: bool | None = None):
+    """The store as an ``xarray.Dataset``, lazily (dask) where dask is installed: ``xarray_store``."""
+    from .xarray_store import open_xarray as open_ds
 
-    def text(v):
-        return np.array([x.decode() if isinstance(x, bytes) else x for x in v])
-
-    with h5py.File(path, "r") as f:
-        variables, coords = {}, {}
-
-        def visit(name, obj):
-            if not isinstance(obj, h5py.Dataset) or obj.ndim == 0:
-                return
-            labels = [d.label for d in obj.dims]
-            if obj.is_scale:
-                data = obj[()]
-                coords[name.split("/")[-1]] = (labels[0] or name.split("/")[-1],
-                                               text(data) if data.dtype.kind in "OS" else data)
-                return
-            if not all(labels):
-                return
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in obj.attrs.items()
-                     if k in ("units", "codes")}
-            variables[name] = (labels, obj[()], attrs)
-        f.visititems(visit)
-        for c in (f["coords"].values() if "coords" in f else ()):
-            coords[c.name.split("/")[-1]] = ("point", c[()])
-        ds = xr.Dataset({k: (d, v, a) for k, (d, v, a) in variables.items()},
-                        coords={k: v for k, v in coords.items()})
-        ds.attrs.update({k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
-                         if isinstance(v, (str, bytes, int, float))})
-    return ds
+    return open_ds(path, lazy=lazy)
 
 
 def class_datasets(tau, q, status, contact=None, nodes=None, d1=None) -> dict:

@@ -34,8 +34,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__, validate
-from . import options
+from . import __version__, options, provenance, validate
 from .api import noise_seeds, run_params, simulate_kwargs
 from .options import RunParams
 from .engine import simulate
@@ -160,9 +159,12 @@ def sweep_from_dict(d: dict) -> Sweep:
     return sweep
 
 
-def load_sweep(path) -> Sweep:
-    """Read and check a sweep file (``validate.read_toml``, ``sweep_from_dict``)."""
-    return sweep_from_dict(validate.read_toml(path, "sweep"))
+def load_sweep(path, overrides=()) -> Sweep:
+    """Read and check a sweep file (``validate.read_toml``, ``sweep_from_dict``); overrides:
+    ``key=value`` items set before the check (``overrides.apply``)."""
+    from .overrides import apply
+
+    return sweep_from_dict(apply(validate.read_toml(path, "sweep"), overrides))
 
 
 def preflight_sweep(sweep: Sweep, out_dir, *, device=None) -> dict:
@@ -286,7 +288,7 @@ def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None)
             h["newton_max"] = r.newton_max
             h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
                             "steps_total": r.info["steps_total"], "host": socket.gethostname(),
-                            "pid": os.getpid()})
+                            "pid": os.getpid(), "device_name": provenance.device_name(r.device)})
             add_checksums(h)
         durable_replace(tmp, f, "batch")
     except BaseException:
@@ -406,7 +408,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     keep = slice(None) if sweep.scene.output_keep == "all" else slice(-1, None)   # output.keep
     nt = len(tau_b[keep])
     contact = sweep.scene.contact
-    devices = set()
+    devices, names = set(), {}
     final = out / "sweep.h5"
     tmp = out / "sweep.h5.partial"
     with h5py.File(tmp, "w") as h:
@@ -440,6 +442,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                 rec = {name: hb[name][()] for name in widths if name in hb}
                 st, nw = hb["status"][()], hb["newton_max"][()]
                 devices.add(str(hb.attrs["device"]))
+                names[str(hb.attrs["device"])] = str(hb.attrs.get("device_name", hb.attrs["device"]))
             if three:                                                # 3D batches carry their nodes
                 feats = class_datasets(tau_b, None, st, None, rec["nodes"], d1=rec["frames_d1"])
             else:
@@ -465,6 +468,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                         "warp_filament_version": __version__, "warp_version": wp.config.version,
                         "devices": json.dumps(sorted(devices)), "first_step": first_step,
                         "runs_per_point": R, "scene_json": json.dumps(sweep.scene.to_dict())})
+        provenance.write(h, names)
         describe(h, ("point", "run"), n)
         add_checksums(h)
     return durable_replace(tmp, final, "assemble")
