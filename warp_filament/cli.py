@@ -82,6 +82,12 @@ def _main(argv=None) -> int:
     g.add_argument("--out", required=True, help="PNG file to write")
     g.add_argument("--point", type=int, default=None,
                    help="sweep store: draw the runs of this point (shapes: default one row per point)")
+    u = sub.add_parser("units", help="buckling number Bu = eta_perp L^3 V_p / E_b from SI units (--table1: the paper's Table 1)")
+    u.add_argument("--length", type=float, help="filament length L (m)")
+    u.add_argument("--viscosity", type=float, help="perpendicular drag coefficient eta_perp (Pa s)")
+    u.add_argument("--stiffness", type=float, help="bending stiffness E_b (N m^2)")
+    u.add_argument("--speed", type=float, help="end speed V_p (m/s)")
+    u.add_argument("--table1", action="store_true", help="recompute the paper's Table 1 from its inputs")
     sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
                    add_help=False)
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -125,6 +131,8 @@ def _main(argv=None) -> int:
         return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
     if args.cmd == "rerun":
         return _rerun(args)
+    if args.cmd == "units":
+        return _units(args)
     if args.cmd == "plot":
         from .plots import JSON_KINDS, plot
         from .validate import input_file, input_store, output_file
@@ -179,6 +187,26 @@ def _cluster_options(parser) -> None:
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the batches on the workers of an existing Dask scheduler "
                         "(tcp://host:8786, or its --scheduler-file)")
+
+
+def _units(args) -> int:
+    """``warp-filament units``: print Bu, tau and the force unit, or Table 1 recomputed."""
+    from .units import describe, table1_rows
+
+    if args.table1:
+        for r in table1_rows():
+            print(f"{r['name']}: Bu = {r['eta_perp']:.3g} * ({r['length']:.3g})^3 * {r['speed']:.3g} / "
+                  f"{r['stiffness']:.3g} = {r['bu']:.4g} (printed {r['bu_printed']:.4g}; "
+                  f"the printed value needs L = {r['length_for_printed'] * 1e6:.3g} um)")
+        return EXIT_OK
+    missing = [n for n in ("length", "viscosity", "stiffness", "speed") if getattr(args, n) is None]
+    if missing:
+        return _fail(f"units: give --{', --'.join(missing)} (SI units), or --table1")
+    try:
+        print(describe(args.length, args.viscosity, args.stiffness, args.speed))
+    except ValueError as e:
+        return _fail(e)
+    return EXIT_OK
 
 
 def _rerun(args) -> int:
