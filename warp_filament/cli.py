@@ -88,6 +88,10 @@ def _main(argv=None) -> int:
     u.add_argument("--stiffness", type=float, help="bending stiffness E_b (N m^2)")
     u.add_argument("--speed", type=float, help="end speed V_p (m/s)")
     u.add_argument("--table1", action="store_true", help="recompute the paper's Table 1 from its inputs")
+    el = sub.add_parser("elastica", help="Fig. 2: the exact static clamped elastica f_0x(d) against engine runs at low Bu (CPU)")
+    el.add_argument("--out", required=True, help="PNG file to write (Fig. 2)")
+    el.add_argument("--table", default=None, help="also write the error table vs Bu, N and C to this JSON file")
+    el.add_argument("--device", default="cpu", help="device of the engine runs (default cpu)")
     sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
                    add_help=False)
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -133,6 +137,8 @@ def _main(argv=None) -> int:
         return _rerun(args)
     if args.cmd == "units":
         return _units(args)
+    if args.cmd == "elastica":
+        return _elastica(args)
     if args.cmd == "plot":
         from .plots import JSON_KINDS, plot
         from .validate import input_file, input_store, output_file
@@ -205,6 +211,33 @@ def _units(args) -> int:
     try:
         print(describe(args.length, args.viscosity, args.stiffness, args.speed))
     except ValueError as e:
+        return _fail(e)
+    return EXIT_OK
+
+
+def _elastica(args) -> int:
+    """``warp-filament elastica``: draw Fig. 2 and (--table) write the error table with its landmarks."""
+    import json
+
+    from . import elastica
+
+    try:
+        from .validate import output_file
+        output_file(args.out, overwrite=True)
+        if args.table:
+            output_file(args.table, overwrite=True)
+        elastica.fig2(args.out, device=args.device)
+        print(f"-> {args.out}")
+        if args.table:
+            rows = elastica.error_table(device=args.device)
+            with open(args.table, "w") as f:
+                json.dump(dict(static=elastica.static_landmarks(), rows=rows), f, indent=1)
+            print("  Bu     N      C    err(0.05-1.0) err(1.0-1.5) err(1.5-1.8)   d1     d2    f_max")
+            for r in rows:
+                print(f"{r['bu']:6g} {r['n']:4d} {r['clamp']:6g}   " + "   ".join(f"{e:10.4f}" for e in r["errors"])
+                      + f"   {r['d1']:.4f} {r['d2']:.4f} {r['f_max']:.3f}")
+            print(f"-> {args.table}")
+    except _input_errors() as e:
         return _fail(e)
     return EXIT_OK
 

@@ -1,0 +1,261 @@
+"""Fig. 2: the static Euler elastica of the paper's clamped case, exactly, and the engine against it.
+
+Boundary conditions (those of the engine with a strong clamp, C -> infinity, and of the paper's
+Fig. 2, "a clamped extremity"): the proximal end x_0 is clamped along e_x (theta(0) = 0), the
+distal end x_L is pinned (free to rotate, zero moment), both ends stay on the x axis and approach
+each other by the end displacement d (chord x_L - x_0 = L - d; d runs from 0 to 1.8 L in the
+paper's runs, the ends cross at d = L).  Units: L = E_b = 1, forces in E_b / L^2.
+
+Static balance: n' = 0, m' + (t x n)_z = 0, m = theta'.  With the contact force on the distal end
+f_N = -P (cos psi, sin psi) and the one on the proximal end f_0 = -f_N, the angle phi = theta - psi
+obeys phi'' + P sin phi = 0 (the paper's E_b theta_ss + F sin theta = 0 in the force's frame),
+phi'(L) = 0 at the pin.  With lambda = sqrt(P) and sin(phi / 2) = k sin u (k = sin(phi_max / 2),
+the elliptic modulus; m = k^2 is scipy's parameter), ds = du / (lambda sqrt(1 - m sin^2 u)), and
+
+    lambda L = F(u_L) - F(u_0),
+    X = int cos phi ds = [2 E(u) - F(u)]_{u_0}^{u_L} / lambda,  Y = int sin phi ds = -2 k [cos u]_{u_0}^{u_L} / lambda,
+
+F, E the incomplete elliptic integrals of the first and second kinds (scipy.special.ellipkinc,
+ellipeinc).  The pin is at u_L = 3 pi / 2, the clamp fixes psi = -2 arcsin(k sin u_0); the chord
+in the lab frame is (X cos psi - Y sin psi, X sin psi + Y cos psi), and its y component must vanish:
+for each u_0 this fixes the modulus k (``modulus``).  u_0 runs from 3 pi / 2 - 4.4934 (Euler's
+onset, tan(lambda L) = lambda L, P_c = 20.19) to pi (d -> 2 L, a tight loop at the clamp) along the
+fundamental branch, and d grows monotonically along it, so ``solve(d)`` finds u_0 by bisection.
+f_0x = P cos psi is > 0 (compressive) for d < 0.80, < 0 (the "flipping" phase) for 0.80 < d < 1.36,
+> 0 again after (the loop tightens).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from scipy.optimize import brentq
+from scipy.special import ellipeinc, ellipj, ellipkinc
+
+U_L = 1.5 * np.pi                       # amplitude at the pin (an inflection point, phi' = 0)
+LAMBDA_C = 4.493409457909064            # first root of tan x = x: clamped-pinned Euler load lambda_c^2
+P_EULER = LAMBDA_C ** 2                 # 20.19 E_b / L^2
+U0_ONSET = U_L - LAMBDA_C               # u_0 at the onset (k -> 0)
+
+
+class Elastica(NamedTuple):
+    """One static state (L = E_b = 1): end displacement d, modulus m = k^2, amplitude u_0 at the
+    clamp, load P = lambda^2 along the angle psi, contact force f_0 = P (cos psi, sin psi) on the
+    clamped end (f_0x > 0 compressive; f_0y's sign is the buckling side's, here y < 0 first)."""
+    d: float
+    m: float
+    u0: float
+    lam: float
+    psi: float
+    f0x: float
+    f0y: float
+
+
+def _frame(u0: float, m: float):
+    """(lambda, X, Y, psi) of the branch at amplitude u0 and parameter m (see module doc)."""
+    k = np.sqrt(m)
+    lam = ellipkinc(U_L, m) - ellipkinc(u0, m)
+    x_f = (2 * ellipeinc(U_L, m) - ellipkinc(U_L, m) - 2 * ellipeinc(u0, m) + ellipkinc(u0, m)) / lam
+    y_f = 2 * k * np.cos(u0) / lam                      # cos(U_L) = 0
+    psi = -2 * np.arcsin(k * np.sin(u0))
+    return lam, x_f, y_f, psi
+
+
+def _chord(u0: float, m: float):
+    """Lab-frame chord (R_x, R_y) = x_L - x_0 of the state (u0, m)."""
+    lam, x_f, y_f, psi = _frame(u0, m)
+    return x_f * np.cos(psi) - y_f * np.sin(psi), x_f * np.sin(psi) + y_f * np.cos(psi)
+
+
+def _m_of(z: float) -> float:
+    """Parameter m = 1 - 10^-z: z in (0, 16) resolves both m -> 0 and m -> 1."""
+    return 1.0 - 10.0 ** (-z)
+
+
+def modulus(u0: float) -> float:
+    """The parameter m = k^2 that puts the pinned end on the x axis (R_y = 0) at amplitude u0,
+    U0_ONSET < u0 < pi.  Bisection in z = -log10(1 - m)."""
+    if not (U0_ONSET < u0 < np.pi):
+        raise ValueError(f"u0 must lie in ({U0_ONSET:.6f}, pi), got {u0}")
+    g = lambda z: _chord(u0, _m_of(z))[1]
+    zs = np.concatenate([np.logspace(-14, -1, 14), np.linspace(0.2, 15.9, 158)])
+    vals = np.array([g(z) for z in zs])
+    sign = np.nonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))[0]
+    if sign.size == 0:
+        raise ValueError(f"no clamped-pinned state at u0 = {u0} (beyond float64 resolution of m near 1)")
+    i = sign[0]
+    return _m_of(brentq(g, zs[i], zs[i + 1], xtol=1e-15, rtol=1e-15))
+
+
+def state_at_u0(u0: float) -> Elastica:
+    """The static state at amplitude u0 (see ``modulus``)."""
+    m = modulus(u0)
+    lam, x_f, y_f, psi = _frame(u0, m)
+    rx, _ = _chord(u0, m)
+    p = lam * lam
+    return Elastica(d=float(1.0 - rx), m=float(m), u0=float(u0), lam=float(lam), psi=float(psi),
+                    f0x=float(p * np.cos(psi)), f0y=float(p * np.sin(psi)))
+
+
+U0_MAX = 3.085                          # d = 1.898: beyond, m is within ~1e-14 of 1
+D_MAX = 1.8                             # the largest end displacement ``solve`` takes (units of L; beyond, 1 - m < 1e-8 and the shape loses digits)
+
+
+def solve(d: float) -> Elastica:
+    """The static state with end displacement d (units of L), 0 < d <= D_MAX = 1.8: bisection on u0."""
+    if not (0.0 < d <= D_MAX):
+        raise ValueError(f"end displacement d must lie in (0, {D_MAX}] (units of L), got {d}")
+    lo = U0_ONSET + 1e-9
+    return state_at_u0(brentq(lambda u: state_at_u0(u).d - d, lo, U0_MAX, xtol=1e-13))
+
+
+def force_displacement(d) -> np.ndarray:
+    """f_0x (units E_b / L^2) of the static clamped-pinned elastica at end displacements d (array,
+    units of L, each in (0, D_MAX = 1.8]); returns an array of d's shape."""
+    d = np.asarray(d, dtype=np.float64)
+    return np.vectorize(lambda x: solve(float(x)).f0x)(d)
+
+
+def shape(st: Elastica, n: int = 201) -> np.ndarray:
+    """Centreline (n, 2) of a static state, from the clamp (0, 0) at s = 0 to the pin at s = L = 1.
+
+    u(s) = am(F(u_0) + lambda s | m) (Jacobi amplitude), then X, Y in the force's frame as in the
+    module doc with u_L -> u(s), rotated by psi into the lab frame."""
+    s = np.linspace(0.0, 1.0, n)
+    m, lam, u0, psi = st.m, st.lam, st.u0, st.psi
+    u = ellipj(ellipkinc(u0, m) + lam * s, m)[3]
+    x_f = (2 * ellipeinc(u, m) - ellipkinc(u, m) - 2 * ellipeinc(u0, m) + ellipkinc(u0, m)) / lam
+    y_f = -2 * np.sqrt(m) * (np.cos(u) - np.cos(u0)) / lam
+    c, sn = np.cos(psi), np.sin(psi)
+    return np.stack([x_f * c - y_f * sn, x_f * sn + y_f * c], axis=1)
+
+
+# --- the engine against the static curve -------------------------------------------------------
+
+WINDOWS = ((0.05, 1.0), (1.0, 1.5), (1.5, 1.8))      # end-displacement windows of the error table
+
+
+def engine_curve(bu: float, n: int, clamp: float = 1e4, *, gamma: float = 0.5, n_times: int = 180,
+                 steps: int = 3580, seed: int = 1, device: str = "cpu"):
+    """One engine run of the paper's set-up (a = 0, noise variance 1e-14, t_final = 0.9 / Bu) with
+    clamp C on the proximal end.  Returns (d, f0x, f0y), each (n_times,): the end displacement
+    d = 2 Bu t (units of L) and the proximal contact force (units of E_b / L^2).
+    The one call of ``engine.simulate`` in this module."""
+    from .engine import simulate
+
+    theta0 = np.cumsum(np.random.default_rng(seed).normal(0.0, 1e-7, n))[None, :]
+    r = simulate(theta0, np.zeros((1, 2)), bu, 0.0, clamp, gamma, 0.9 / bu, steps=steps, n_times=n_times,
+                 device=device, clamp_on=True)
+    if r.status[0] != 0:
+        raise RuntimeError(f"engine run Bu = {bu}, N = {n}, C = {clamp} flagged: status {r.status[0]}")
+    return 2.0 * bu * r.t[0], r.forces[0, :, 0], r.forces[0, :, 1]
+
+
+def static_curve(n_points: int = 176, lo: float = 0.05, hi: float = D_MAX):
+    """(d, f0x) of the exact static curve on n_points displacements from lo to hi (units of L)."""
+    d = np.linspace(lo, hi, n_points)
+    return d, force_displacement(d)
+
+
+def curve_error(d, f0x, static=None, window=(0.05, 1.8)) -> float:
+    """Largest |f0x - f0x_static| / max(P_c, |f0x_static|) over the static curve's displacements in
+    ``window`` (P_c = 20.19: absolute error in units of the Euler load where the force is small,
+    relative error where it is larger); the engine's curve (d, f0x) is interpolated linearly."""
+    ds, fs = static_curve() if static is None else static
+    keep = (ds >= window[0] - 1e-12) & (ds <= window[1] + 1e-12)
+    fi = np.interp(ds[keep], d, f0x)
+    return float(np.max(np.abs(fi - fs[keep]) / np.maximum(P_EULER, np.abs(fs[keep]))))
+
+
+def zero_crossings(d, f0x) -> list[float]:
+    """End displacements where f0x changes sign (linear interpolation between samples), after the
+    first sample with f0x > 0 (the singular start is skipped)."""
+    d, f = np.asarray(d), np.asarray(f0x)
+    out = []
+    for i in range(1, len(d) - 1):
+        if f[i] != 0.0 and np.sign(f[i]) != np.sign(f[i + 1]) and d[i] > 0.02:
+            out.append(float(d[i] - f[i] * (d[i + 1] - d[i]) / (f[i + 1] - f[i])))
+    return out
+
+
+def static_landmarks() -> dict:
+    """The exact curve's landmarks: its zero crossings d1, d2 (units of L) and its largest
+    compressive force f_max (units of E_b / L^2) before d1, with the displacement d_at_max."""
+    d1 = brentq(lambda x: solve(x).f0x, 0.7, 0.9, xtol=1e-12)
+    d2 = brentq(lambda x: solve(x).f0x, 1.2, 1.5, xtol=1e-12)
+    from scipy.optimize import minimize_scalar
+    r = minimize_scalar(lambda x: -solve(x).f0x, bounds=(0.2, 0.7), method="bounded", options=dict(xatol=1e-9))
+    return dict(d1=float(d1), d2=float(d2), f_max=float(-r.fun), d_at_max=float(r.x))
+
+
+def engine_landmarks(d, f0x) -> dict:
+    """The landmarks of ``static_landmarks`` on an engine curve (the first two zero crossings,
+    NaN if absent; the largest f0x for 0.1 <= d <= d1)."""
+    z = zero_crossings(d, f0x) + [np.nan, np.nan]
+    d, f = np.asarray(d), np.asarray(f0x)
+    keep = (d >= 0.1) & (d <= (z[0] if np.isfinite(z[0]) else 0.8))
+    return dict(d1=z[0], d2=z[1], f_max=float(f[keep].max()) if keep.any() else np.nan)
+
+
+def error_table(bus=(0.01, 0.1, 1.0, 10.0), ns=(30, 60, 120), clamps=(100.0, 1e4), windows=WINDOWS,
+                device: str = "cpu") -> list[dict]:
+    """Rows (Bu, N, C, ``curve_error`` per window, landmarks) for every combination."""
+    static = static_curve()
+    rows = []
+    for c in clamps:
+        for n in ns:
+            for bu in bus:
+                d, f, _ = engine_curve(bu, n, c, device=device)
+                rows.append(dict(bu=bu, n=n, clamp=c, windows=[list(w) for w in windows],
+                                 errors=[curve_error(d, f, static, w) for w in windows], **engine_landmarks(d, f)))
+    return rows
+
+
+def _sign_segments(ax, xy, f, lw=1.5):
+    """Draw the shape xy (n, 2) blue where f > 0 (compression), red where f < 0, as the paper's Fig. 2."""
+    ax.plot(xy[:, 0], xy[:, 1], color="tab:blue" if f > 0 else "tab:red", lw=lw)
+
+
+def fig2(png, rows=None, shapes_at=(0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.3, 1.5, 1.7),
+         curves=((0.1, 30, 100.0), (1.0, 30, 100.0), (10.0, 30, 100.0), (0.1, 120, 1e4)), device: str = "cpu") -> None:
+    """Fig. 2 as the paper draws it: left, static clamped-pinned shapes at the end displacements
+    ``shapes_at`` (blue f_0x > 0, red f_0x < 0, each drawn with the clamp at the origin); right,
+    f_0x against d: the exact curve (blue/red by sign) and engine runs (Bu, N, C) of ``curves``."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(13, 5.2))
+    left, right = fig.subfigures(1, 2, width_ratios=[1, 1.2])
+    axs = left.subplots(3, 3, sharex=True, sharey=True)
+    for ax, dd in zip(axs.ravel(), shapes_at):
+        st = solve(dd)
+        xy = shape(st)
+        _sign_segments(ax, xy, st.f0x)
+        ax.plot([xy[0, 0], xy[-1, 0]], [0, 0], "k.", ms=5)
+        ax.axhline(0, color="0.7", lw=0.6)
+        ax.set_aspect("equal")
+        ax.set_title(f"d = {dd:g} L, f_0x = {st.f0x:.1f}", fontsize=8)
+    for ax in axs[-1]:
+        ax.set_xlabel("x / L")
+    for ax in axs[:, 0]:
+        ax.set_ylabel("y / L")
+    left.suptitle("exact static elastica, clamped at x = 0 (left dot), pinned end on the axis;\n"
+                  "blue: f_0x > 0 (compression), red: f_0x < 0 (the flipping phase)", fontsize=9)
+    ax1 = right.subplots()
+    ds, fs = static_curve(400, 0.01, D_MAX)
+    pos = np.where(fs > 0, fs, np.nan)
+    neg = np.where(fs <= 0, fs, np.nan)
+    ax1.plot(ds, pos, color="tab:blue", lw=2.5, label="exact static elastica (f_0x > 0)")
+    ax1.plot(ds, neg, color="tab:red", lw=2.5, label="exact static elastica (f_0x < 0)")
+    styles = ["k-", "g-", "m-", "k--"]
+    for (bu, n, c), st in zip(curves, styles):
+        d, f, _ = engine_curve(bu, n, c, device=device)
+        keep = d >= 0.02
+        ax1.plot(d[keep], f[keep], st, lw=1.1, label=f"engine Bu = {bu:g}, N = {n}, C = {c:g}")
+    ax1.axhline(0, color="0.6", lw=0.6)
+    ax1.set_ylim(-40, 120)
+    ax1.set_xlim(0, 1.8)
+    ax1.set_xlabel("end displacement d / L  (= 2 Bu t for a = 0)")
+    ax1.set_ylabel("horizontal contact force f_0x  (E_b / L^2)")
+    ax1.legend(fontsize=8, loc="upper left")
+    ax1.set_title("f_0x against end displacement: static elastica vs dynamic runs", fontsize=9)
+    fig.savefig(png, dpi=120)
