@@ -6,7 +6,8 @@ h = 1/N.  alpha_j / h approximates the curvature kappa(s_j).
 
 Two mode decompositions are kept, because the paper uses both and its indices are loose:
 
-* ``dft_amplitudes``: the paper's ``a_k = |A_k|``, the modulus of the discrete Fourier transform
+* ``curvature_amplitudes`` (k = 1..kmax; ``curvature_coefficients`` the complex A_k) and
+  ``dft_amplitudes`` (all N-1): the paper's ``a_k = |A_k|``, the modulus of the discrete Fourier transform
   of the joint angles (alpha_2..alpha_N).  Index convention (numpy 0-based array, MATLAB/paper
   1-based names): ``returned[..., k-1]`` is the paper's ``a_k``, so ``returned[..., 0]`` is the
   zero-frequency term, MATLAB's ``A_1`` = the sum of the joint angles = the total turning
@@ -39,6 +40,25 @@ def dft_amplitudes(q: np.ndarray) -> np.ndarray:
     turning), ``returned[..., 1]`` = a_2 (one period over the filament), and so on.  Amplitudes
     k-1 and N-1-(k-1) are equal (real input)."""
     return np.abs(np.fft.fft(_alphas(q), axis=-1))
+
+
+def curvature_coefficients(q: np.ndarray) -> np.ndarray:
+    """The paper's complex discrete Fourier coefficients (A_1, ..., A_{N-1}) of the curvature vector
+    (alpha_2, ..., alpha_N) (Sec. 3.2: "the spatial discrete Fourier transform (A_1, ..., A_{N-1})
+    of the filament curvature vector, described by the angles (alpha_2, ..., alpha_N)"), shape
+    (..., N-1), dimensionless (radians): A_k = sum_{j=2..N} alpha_j exp(-2 pi i (k-1)(j-2) / (N-1)),
+    MATLAB's unnormalised ``fft`` with its 1-based index, so ``returned[..., k-1]`` is A_k and A_1 is
+    the zero-frequency term, the total turning theta_N - theta_1."""
+    return np.fft.fft(_alphas(q), axis=-1)
+
+
+def curvature_amplitudes(q: np.ndarray, kmax: int | None = 20) -> np.ndarray:
+    """The paper's curvature Fourier amplitudes a_k = |A_k|, k = 1..kmax (Figs. 4, 6, 7 plot these),
+    shape (..., kmax): ``returned[..., k-1]`` is a_k (``curvature_coefficients``).  kmax None or
+    larger than N-1 gives all N-1 amplitudes; a_k and a_{N+1-k} are equal for k >= 2 (real input),
+    so the paper's k = 1..20 at N = 30 shows frequencies 0..14 and their mirrors 15..19."""
+    a = np.abs(curvature_coefficients(q))
+    return a if kmax is None else a[..., : int(kmax)]
 
 
 def sine_amplitudes(q: np.ndarray, kmax: int = 20) -> np.ndarray:

@@ -2,12 +2,12 @@
 alone): the paper's panels.
 
 Run stores (``warp-filament run``): ``shapes`` (snapshots), ``fourier`` (the (a_1, a_2) paper
-amplitudes along each run), ``fourier3d`` (a_1, a_2, a_3), ``modes`` (heatmaps of |b_k| over
-linear and log time), ``forces`` (f_0x, f_0y against t), ``peaks`` (peak-time collapse: T_k
-against k^(1/4) with the fit T_k = T0 exp(-beta k^(1/4)); needs output.log_times).  Sweep stores
-(``warp-filament sweep``): ``classes`` (class fractions with Wilson intervals against the first
-axis), ``regions`` (the (Bu, a) region map: which classes coexist at each point) and
-``forcemap`` (sgn(f)|f|^(1/2) over (t, Bu), run 0).  ``noisemap`` reads the JSON of
+amplitudes along each run), ``fourier3d`` (a_1, a_2, a_3), ``modes`` (Fig. 6 heatmaps of the
+paper's a_k = |A_k| over linear and log time; ``modes(..., amplitude="sine")`` the sine |b_k|),
+``forces`` (f_0x, f_0y against t), ``peaks`` (peak-time collapse: T_k against k^(1/4) with the
+fit T_k = T0 exp(-beta k^(1/4)); needs output.log_times).  Sweep stores (``warp-filament sweep``):
+``classes`` (class fractions with Wilson intervals against the first axis), ``regions`` (the
+(Bu, a) region map: which classes coexist at each point) and ``forcemap`` (sgn(f)|f|^(1/2) over (t, Bu), run 0).  ``noisemap`` reads the JSON of
 ``bench/noise_map.py``: loop and knot fractions against Bu, one curve per initial noise variance.
 """
 from __future__ import annotations
@@ -177,19 +177,44 @@ def peaks(path, png, k_fit=tuple(range(4, 13)), kmax=20):
     plt.close(fig)
 
 
-def modes(path, png, run=0, kmax=20, point=None):
+def _store_label(path, point=None) -> str:
+    """"Bu = ..." (and the other sweep axes) of a run store's scene or of a sweep store's point."""
+    with h5py.File(path, "r") as f:
+        if "points" in f and point is not None:
+            axes = json.loads(f["points"].attrs["axes"])
+            return ", ".join(f"{a} = {v:.3g}" for a, v in zip(axes, f["points"][point]))
+        if "scene" in f and "bu" in f["scene"].attrs:
+            return f"Bu = {float(f['scene'].attrs['bu']):.3g}"
+    return ""
+
+
+def modes(path, png, run=0, kmax=20, point=None, amplitude="dft"):
+    """Fig. 6 heatmaps of one run: the paper's curvature amplitudes a_k = |A_k| (amplitude "dft",
+    ``fourier.curvature_amplitudes``, k = 1..kmax) or the sine-mode |b_k| (amplitude "sine",
+    ``fourier.sine_amplitudes``) against linear and log time, white low to dark red high, with a
+    colour bar (radians) and the run's Bu in the title.  Sweep points plot against t / t_final."""
+    from .fourier import curvature_amplitudes
+
+    if amplitude not in ("dft", "sine"):
+        raise ValueError(f"amplitude must be 'dft' (a_k = |A_k|) or 'sine' (|b_k|), got {amplitude!r}")
     t, q, _ = _run_store(path, point)
+    t = t[run] if np.ndim(t) == 2 else t
+    kmax = min(kmax, q.shape[-1] - 3)
+    amp = curvature_amplitudes(q[run], kmax) if amplitude == "dft" else np.abs(sine_amplitudes(q[run], kmax))
+    name = "$a_k = |A_k|$" if amplitude == "dft" else "$|b_k|$ (sine modes)"
+    tname = "t / t_final" if point is not None else "t  ($\\eta_\\perp L^4 / E_b$)"
     plt = _plt()
-    b = np.abs(sine_amplitudes(q[run], kmax))        # (n_times, kmax)
-    fig, axs = plt.subplots(1, 2, figsize=(10, 3.5))
+    fig, axs = plt.subplots(1, 2, figsize=(11, 3.8))
     k = np.arange(1, kmax + 1)
-    axs[0].pcolormesh(t, k, b.T, cmap="Reds", shading="nearest")
-    axs[0].set_xlabel("t")
-    axs[1].pcolormesh(t[1:], k, b[1:].T, cmap="Reds", shading="nearest")
-    axs[1].set_xscale("log")
-    axs[1].set_xlabel("t (log)")
-    for ax in axs:
+    for ax, sl, log in ((axs[0], slice(None), False), (axs[1], slice(1, None), True)):
+        m = ax.pcolormesh(t[sl], k, amp[sl].T, cmap="Reds", shading="nearest")
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlabel(tname + (" (log)" if log else ""))
         ax.set_ylabel("mode k")
+        fig.colorbar(m, ax=ax, label=name + " (rad)")
+    label = _store_label(path, point)
+    fig.suptitle(f"{name} of run {run}" + (f", {label}" if label else ""), fontsize=10)
     fig.tight_layout()
     fig.savefig(png, dpi=120)
     plt.close(fig)
