@@ -7,8 +7,8 @@ paper's a_k = |A_k| over linear and log time; ``modes(..., amplitude="sine")`` t
 ``forces`` (f_0x, f_0y against t), ``peaks`` (peak-time collapse: T_k against k^(1/4) with the
 fit T_k = T0 exp(-beta k^(1/4)); needs output.log_times).  Sweep stores (``warp-filament sweep``):
 ``classes`` (class fractions with Wilson intervals against the first axis), ``regions`` (the
-(Bu, a) region map: which classes coexist at each point) and ``forcemap`` (sgn(f)|f|^(1/2) over (t, Bu), run 0).  ``noisemap`` reads the JSON of
-``bench/noise_map.py``: loop and knot fractions against Bu, one curve per initial noise variance.
+(Bu, a) region map: which classes coexist at each point) and ``forcemap`` (sgn(f)|f|^(1/2) over
+(t, Bu), run 0).  ``noisemap`` reads the JSON of ``bench/noise_map.py``: loop and knot fractions against Bu, one curve per initial noise variance.
 """
 from __future__ import annotations
 
