@@ -230,12 +230,19 @@ def _elastica(args) -> int:
         print(f"-> {args.out}")
         if args.table:
             rows = elastica.error_table(device=args.device)
+            static = {"clamped": elastica.static_landmarks()}
+            static.update({f"C={c:g}": elastica.static_landmarks(c) for c in sorted({r["clamp"] for r in rows})})
             with open(args.table, "w") as f:
-                json.dump(dict(static=elastica.static_landmarks(), rows=rows), f, indent=1)
-            print("  Bu     N      C    err(0.05-1.0) err(1.0-1.5) err(1.5-1.8)   d1     d2    f_max")
+                json.dump(dict(static=static, rows=rows), f, indent=1)
+            for name, lm in static.items():
+                print(f"exact, {name}: d1 {lm['d1']:.4f}  d2 {lm['d2']:.4f}  f_max {lm['f_max']:.3f}")
+            print("errors against the exact curve with the same C | against the exact clamp; windows of d:",
+                  ", ".join(f"{a:g}-{b:g}" for a, b in rows[0]["windows"]))
+            print("    Bu    N      C |        same C       |     exact clamp     |   d1     d2    f_max")
             for r in rows:
-                print(f"{r['bu']:6g} {r['n']:4d} {r['clamp']:6g}   " + "   ".join(f"{e:10.4f}" for e in r["errors"])
-                      + f"   {r['d1']:.4f} {r['d2']:.4f} {r['f_max']:.3f}")
+                print(f"{r['bu']:6g} {r['n']:4d} {r['clamp']:6g} | " + " ".join(f"{e:6.3f}" for e in r["errors"])
+                      + " | " + " ".join(f"{e:6.3f}" for e in r["errors_clamped"])
+                      + f" | {r['d1']:.4f} {r['d2']:.4f} {r['f_max']:.3f}")
             print(f"-> {args.table}")
     except _input_errors() as e:
         return _fail(e)

@@ -21,11 +21,17 @@ in the lab frame is (X cos psi - Y sin psi, X sin psi + Y cos psi), and its y co
 for each u_0 this fixes the modulus k (``modulus``).  u_0 runs from 3 pi / 2 - 4.4934 (Euler's
 onset, tan(lambda L) = lambda L, P_c = 20.19) to pi (d -> 2 L, a tight loop at the clamp) along the
 fundamental branch, and d grows monotonically along it, so ``solve(d)`` finds u_0 by bisection.
-f_0x = P cos psi is > 0 (compressive) for d < 0.80, < 0 (the "flipping" phase) for 0.80 < d < 1.36,
-> 0 again after (the loop tightens).
+f_0x = P cos psi is > 0 (compressive) for d < 0.812, < 0 (the "flipping" phase) for
+0.812 < d < 1.358, > 0 again after (the loop tightens).
+
+The engine's clamp is a torsional spring, moment -C theta(0) (C = 100 in the paper's clamped runs):
+``clamp=C`` solves that problem exactly as well (theta'(0) = C theta(0), so psi gains
+theta(0) = 2 k lambda cos(u_0) / C; onset at cot(lambda) = lambda / C + 1 / lambda, P_c = 19.80
+for C = 100).  ``clamp=None`` is the exact clamp of the paper's Fig. 2.
 """
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import NamedTuple
 
 import numpy as np
@@ -41,7 +47,8 @@ U0_ONSET = U_L - LAMBDA_C               # u_0 at the onset (k -> 0)
 class Elastica(NamedTuple):
     """One static state (L = E_b = 1): end displacement d, modulus m = k^2, amplitude u_0 at the
     clamp, load P = lambda^2 along the angle psi, contact force f_0 = P (cos psi, sin psi) on the
-    clamped end (f_0x > 0 compressive; f_0y's sign is the buckling side's, here y < 0 first)."""
+    clamped end (f_0x > 0 compressive; f_0y's sign is the buckling side's, here y < 0 first), and
+    the clamp's spring stiffness C (None: an exact clamp, theta(0) = 0)."""
     d: float
     m: float
     u0: float
@@ -49,21 +56,37 @@ class Elastica(NamedTuple):
     psi: float
     f0x: float
     f0y: float
+    clamp: float | None = None
 
 
-def _frame(u0: float, m: float):
-    """(lambda, X, Y, psi) of the branch at amplitude u0 and parameter m (see module doc)."""
+def onset_lambda(clamp: float | None = None) -> float:
+    """lambda_c = sqrt(Euler load) of the clamped-pinned elastica: the first root of tan x = x for
+    an exact clamp (4.4934, P_c = 20.19), of cot x = x / C + 1 / x for a spring clamp C > 0
+    (C = 100: 4.4494, P_c = 19.80; C -> 0 gives pi, the pinned-pinned load)."""
+    if clamp is None:
+        return LAMBDA_C
+    if not clamp > 0:
+        raise ValueError(f"clamp C must be > 0 (or None: exact clamp), got {clamp}")
+    return brentq(lambda x: 1.0 / np.tan(x) - x / clamp - 1.0 / x, np.pi + 1e-12, LAMBDA_C)
+
+
+def _frame(u0: float, m: float, clamp: float | None = None):
+    """(lambda, X, Y, psi) of the branch at amplitude u0 and parameter m (see module doc).  A spring
+    clamp C adds theta(0) = theta'(0) / C = 2 k lambda cos(u0) / C to psi (the clamp's moment
+    balance, C theta(0) = E_b theta'(0))."""
     k = np.sqrt(m)
     lam = ellipkinc(U_L, m) - ellipkinc(u0, m)
     x_f = (2 * ellipeinc(U_L, m) - ellipkinc(U_L, m) - 2 * ellipeinc(u0, m) + ellipkinc(u0, m)) / lam
     y_f = 2 * k * np.cos(u0) / lam                      # cos(U_L) = 0
     psi = -2 * np.arcsin(k * np.sin(u0))
+    if clamp is not None:
+        psi = psi + 2 * k * lam * np.cos(u0) / clamp
     return lam, x_f, y_f, psi
 
 
-def _chord(u0: float, m: float):
+def _chord(u0: float, m: float, clamp: float | None = None):
     """Lab-frame chord (R_x, R_y) = x_L - x_0 of the state (u0, m)."""
-    lam, x_f, y_f, psi = _frame(u0, m)
+    lam, x_f, y_f, psi = _frame(u0, m, clamp)
     return x_f * np.cos(psi) - y_f * np.sin(psi), x_f * np.sin(psi) + y_f * np.cos(psi)
 
 
@@ -72,12 +95,14 @@ def _m_of(z: float) -> float:
     return 1.0 - 10.0 ** (-z)
 
 
-def modulus(u0: float) -> float:
+def modulus(u0: float, clamp: float | None = None) -> float:
     """The parameter m = k^2 that puts the pinned end on the x axis (R_y = 0) at amplitude u0,
-    U0_ONSET < u0 < pi.  Bisection in z = -log10(1 - m)."""
-    if not (U0_ONSET < u0 < np.pi):
-        raise ValueError(f"u0 must lie in ({U0_ONSET:.6f}, pi), got {u0}")
-    g = lambda z: _chord(u0, _m_of(z))[1]
+    onset < u0 < pi: the root of smallest m (the fundamental branch), by bisection in
+    z = -log10(1 - m)."""
+    lo = U_L - onset_lambda(clamp)
+    if not (lo < u0 < np.pi):
+        raise ValueError(f"u0 must lie in ({lo:.6f}, pi), got {u0}")
+    g = lambda z: _chord(u0, _m_of(z), clamp)[1]
     zs = np.concatenate([np.logspace(-14, -1, 14), np.linspace(0.2, 15.9, 158)])
     vals = np.array([g(z) for z in zs])
     sign = np.nonzero(np.sign(vals[:-1]) != np.sign(vals[1:]))[0]
@@ -87,33 +112,51 @@ def modulus(u0: float) -> float:
     return _m_of(brentq(g, zs[i], zs[i + 1], xtol=1e-15, rtol=1e-15))
 
 
-def state_at_u0(u0: float) -> Elastica:
+def state_at_u0(u0: float, clamp: float | None = None) -> Elastica:
     """The static state at amplitude u0 (see ``modulus``)."""
-    m = modulus(u0)
-    lam, x_f, y_f, psi = _frame(u0, m)
-    rx, _ = _chord(u0, m)
+    m = modulus(u0, clamp)
+    lam, x_f, y_f, psi = _frame(u0, m, clamp)
+    rx, _ = _chord(u0, m, clamp)
     p = lam * lam
     return Elastica(d=float(1.0 - rx), m=float(m), u0=float(u0), lam=float(lam), psi=float(psi),
-                    f0x=float(p * np.cos(psi)), f0y=float(p * np.sin(psi)))
+                    f0x=float(p * np.cos(psi)), f0y=float(p * np.sin(psi)), clamp=clamp)
 
 
-U0_MAX = 3.085                          # d = 1.898: beyond, m is within ~1e-14 of 1
-D_MAX = 1.8                             # the largest end displacement ``solve`` takes (units of L; beyond, 1 - m < 1e-8 and the shape loses digits)
+U0_MAX = 3.085          # exact clamp: d = 1.898 there; beyond, m is within ~1e-14 of 1
+D_MAX = 1.8             # the largest end displacement ``solve`` takes (units of L; beyond, 1 - m < 1e-8
+                        # for the exact clamp and the shape loses digits)
 
 
-def solve(d: float) -> Elastica:
-    """The static state with end displacement d (units of L), 0 < d <= D_MAX = 1.8: bisection on u0."""
+def solve(d: float, clamp: float | None = None) -> Elastica:
+    """The static state with end displacement d (units of L), 0 < d <= D_MAX = 1.8: bisection on
+    u0 along the fundamental branch (d grows with u0).  clamp: None (exact clamp) or a spring
+    stiffness C > 0 (units E_b / L, the engine's C)."""
     if not (0.0 < d <= D_MAX):
         raise ValueError(f"end displacement d must lie in (0, {D_MAX}] (units of L), got {d}")
-    lo = U0_ONSET + 1e-9
-    return state_at_u0(brentq(lambda u: state_at_u0(u).d - d, lo, U0_MAX, xtol=1e-13))
+    lo = U_L - onset_lambda(clamp) + 1e-9
+    hi = _u0_hi(clamp)
+    return state_at_u0(brentq(lambda u: state_at_u0(u, clamp).d - d, lo, hi, xtol=1e-13), clamp)
 
 
-def force_displacement(d) -> np.ndarray:
+@lru_cache(maxsize=32)
+def _u0_hi(clamp: float | None) -> float:
+    """Upper end of the bisection in u0: the first of pi - 1e-9, 3.12, 3.1, U0_MAX where the state
+    exists in float64 and reaches d >= D_MAX (a stiff spring clamp behaves as the exact one, whose
+    modulus reaches 1 before u0 = pi)."""
+    for u in (np.pi - 1e-9, 3.12, 3.1, U0_MAX):
+        try:
+            if state_at_u0(u, clamp).d >= D_MAX:
+                return u
+        except ValueError:
+            continue
+    raise ValueError(f"clamp C = {clamp}: the static branch does not reach d = {D_MAX} L")
+
+
+def force_displacement(d, clamp: float | None = None) -> np.ndarray:
     """f_0x (units E_b / L^2) of the static clamped-pinned elastica at end displacements d (array,
     units of L, each in (0, D_MAX = 1.8]); returns an array of d's shape."""
     d = np.asarray(d, dtype=np.float64)
-    return np.vectorize(lambda x: solve(float(x)).f0x)(d)
+    return np.vectorize(lambda x: solve(float(x), clamp).f0x)(d)
 
 
 def shape(st: Elastica, n: int = 201) -> np.ndarray:
@@ -151,10 +194,10 @@ def engine_curve(bu: float, n: int, clamp: float = 1e4, *, gamma: float = 0.5, n
     return 2.0 * bu * r.t[0], r.forces[0, :, 0], r.forces[0, :, 1]
 
 
-def static_curve(n_points: int = 176, lo: float = 0.05, hi: float = D_MAX):
+def static_curve(n_points: int = 176, lo: float = 0.05, hi: float = D_MAX, clamp: float | None = None):
     """(d, f0x) of the exact static curve on n_points displacements from lo to hi (units of L)."""
     d = np.linspace(lo, hi, n_points)
-    return d, force_displacement(d)
+    return d, force_displacement(d, clamp)
 
 
 def curve_error(d, f0x, static=None, window=(0.05, 1.8)) -> float:
@@ -178,13 +221,15 @@ def zero_crossings(d, f0x) -> list[float]:
     return out
 
 
-def static_landmarks() -> dict:
+def static_landmarks(clamp: float | None = None) -> dict:
     """The exact curve's landmarks: its zero crossings d1, d2 (units of L) and its largest
     compressive force f_max (units of E_b / L^2) before d1, with the displacement d_at_max."""
-    d1 = brentq(lambda x: solve(x).f0x, 0.7, 0.9, xtol=1e-12)
-    d2 = brentq(lambda x: solve(x).f0x, 1.2, 1.5, xtol=1e-12)
     from scipy.optimize import minimize_scalar
-    r = minimize_scalar(lambda x: -solve(x).f0x, bounds=(0.2, 0.7), method="bounded", options=dict(xatol=1e-9))
+
+    d1 = brentq(lambda x: solve(x, clamp).f0x, 0.7, 0.9, xtol=1e-12)
+    d2 = brentq(lambda x: solve(x, clamp).f0x, 1.2, 1.5, xtol=1e-12)
+    r = minimize_scalar(lambda x: -solve(x, clamp).f0x, bounds=(0.2, 0.7), method="bounded",
+                        options=dict(xatol=1e-9))
     return dict(d1=float(d1), d2=float(d2), f_max=float(-r.fun), d_at_max=float(r.x))
 
 
@@ -199,15 +244,20 @@ def engine_landmarks(d, f0x) -> dict:
 
 def error_table(bus=(0.01, 0.1, 1.0, 10.0), ns=(30, 60, 120), clamps=(100.0, 1e4), windows=WINDOWS,
                 device: str = "cpu") -> list[dict]:
-    """Rows (Bu, N, C, ``curve_error`` per window, landmarks) for every combination."""
-    static = static_curve()
+    """Rows (Bu, N, C, landmarks, ``curve_error`` per window) for every combination: ``errors``
+    against the exact elastica with the same spring clamp C, ``errors_clamped`` against the exact
+    clamp (the paper's Fig. 2)."""
+    clamped = static_curve()
     rows = []
     for c in clamps:
+        spring = static_curve(clamp=c)
         for n in ns:
             for bu in bus:
                 d, f, _ = engine_curve(bu, n, c, device=device)
                 rows.append(dict(bu=bu, n=n, clamp=c, windows=[list(w) for w in windows],
-                                 errors=[curve_error(d, f, static, w) for w in windows], **engine_landmarks(d, f)))
+                                 errors=[curve_error(d, f, spring, w) for w in windows],
+                                 errors_clamped=[curve_error(d, f, clamped, w) for w in windows],
+                                 **engine_landmarks(d, f)))
     return rows
 
 
