@@ -211,8 +211,8 @@ def curve_error(d, f0x, static=None, window=(0.05, 1.8)) -> float:
 
 
 def zero_crossings(d, f0x) -> list[float]:
-    """End displacements where f0x changes sign (linear interpolation between samples), after the
-    first sample with f0x > 0 (the singular start is skipped)."""
+    """End displacements where f0x changes sign (linear interpolation between samples) for
+    d > 0.02 L (the singular start is skipped)."""
     d, f = np.asarray(d), np.asarray(f0x)
     out = []
     for i in range(1, len(d) - 1):
@@ -261,25 +261,14 @@ def error_table(bus=(0.01, 0.1, 1.0, 10.0), ns=(30, 60, 120), clamps=(100.0, 1e4
     return rows
 
 
-def _sign_segments(ax, xy, f, lw=1.5):
-    """Draw the shape xy (n, 2) blue where f > 0 (compression), red where f < 0, as the paper's Fig. 2."""
-    ax.plot(xy[:, 0], xy[:, 1], color="tab:blue" if f > 0 else "tab:red", lw=lw)
-
-
-def fig2(png, rows=None, shapes_at=(0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.3, 1.5, 1.7),
-         curves=((0.1, 30, 100.0), (1.0, 30, 100.0), (10.0, 30, 100.0), (0.1, 120, 1e4)), device: str = "cpu") -> None:
-    """Fig. 2 as the paper draws it: left, static clamped-pinned shapes at the end displacements
-    ``shapes_at`` (blue f_0x > 0, red f_0x < 0, each drawn with the clamp at the origin); right,
-    f_0x against d: the exact curve (blue/red by sign) and engine runs (Bu, N, C) of ``curves``."""
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(13, 5.2))
-    left, right = fig.subfigures(1, 2, width_ratios=[1, 1.2])
+def _fig2_shapes(left, shapes_at) -> None:
+    """Fig. 2 left: a 3 x 3 grid of exact static shapes at the end displacements ``shapes_at``,
+    blue while f_0x > 0 (compression), red while f_0x < 0, as the paper draws them."""
     axs = left.subplots(3, 3, sharex=True, sharey=True)
     for ax, dd in zip(axs.ravel(), shapes_at):
         st = solve(dd)
         xy = shape(st)
-        _sign_segments(ax, xy, st.f0x)
+        ax.plot(xy[:, 0], xy[:, 1], color="tab:blue" if st.f0x > 0 else "tab:red", lw=1.5)
         ax.plot([xy[0, 0], xy[-1, 0]], [0, 0], "k.", ms=5)
         ax.axhline(0, color="0.7", lw=0.6)
         ax.set_aspect("equal")
@@ -290,22 +279,39 @@ def fig2(png, rows=None, shapes_at=(0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.3, 1.5, 1.7)
         ax.set_ylabel("y / L")
     left.suptitle("exact static elastica, clamped at x = 0 (left dot), pinned end on the axis;\n"
                   "blue: f_0x > 0 (compression), red: f_0x < 0 (the flipping phase)", fontsize=9)
-    ax1 = right.subplots()
+
+
+def _fig2_curves(ax, curves, device) -> None:
+    """Fig. 2 right: f_0x against d, the exact clamp (blue/red by sign), the exact spring clamp
+    C = 100 (grey dashes) and the engine runs (Bu, N, C) of ``curves``."""
     ds, fs = static_curve(400, 0.01, D_MAX)
-    pos = np.where(fs > 0, fs, np.nan)
-    neg = np.where(fs <= 0, fs, np.nan)
-    ax1.plot(ds, pos, color="tab:blue", lw=2.5, label="exact static elastica (f_0x > 0)")
-    ax1.plot(ds, neg, color="tab:red", lw=2.5, label="exact static elastica (f_0x < 0)")
-    styles = ["k-", "g-", "m-", "k--"]
-    for (bu, n, c), st in zip(curves, styles):
+    ax.plot(ds, np.where(fs > 0, fs, np.nan), color="tab:blue", lw=2.5, label="exact static elastica (f_0x > 0)")
+    ax.plot(ds, np.where(fs <= 0, fs, np.nan), color="tab:red", lw=2.5, label="exact static elastica (f_0x < 0)")
+    ds, fs = static_curve(200, 0.01, D_MAX, clamp=100.0)
+    ax.plot(ds, fs, color="0.45", ls=(0, (4, 3)), lw=1.2, label="exact, spring clamp C = 100")
+    for (bu, n, c), st in zip(curves, ["k-", "g-", "m-", "k--"]):
         d, f, _ = engine_curve(bu, n, c, device=device)
         keep = d >= 0.02
-        ax1.plot(d[keep], f[keep], st, lw=1.1, label=f"engine Bu = {bu:g}, N = {n}, C = {c:g}")
-    ax1.axhline(0, color="0.6", lw=0.6)
-    ax1.set_ylim(-40, 120)
-    ax1.set_xlim(0, 1.8)
-    ax1.set_xlabel("end displacement d / L  (= 2 Bu t for a = 0)")
-    ax1.set_ylabel("horizontal contact force f_0x  (E_b / L^2)")
-    ax1.legend(fontsize=8, loc="upper left")
-    ax1.set_title("f_0x against end displacement: static elastica vs dynamic runs", fontsize=9)
+        ax.plot(d[keep], f[keep], st, lw=1.1, label=f"engine Bu = {bu:g}, N = {n}, C = {c:g}")
+    ax.axhline(0, color="0.6", lw=0.6)
+    ax.set_ylim(-40, 120)
+    ax.set_xlim(0, 1.8)
+    ax.set_xlabel("end displacement d / L  (= 2 Bu t for a = 0)")
+    ax.set_ylabel("horizontal contact force f_0x  (E_b / L^2)")
+    ax.legend(fontsize=8, loc="upper left")
+    ax.set_title("f_0x against end displacement: static elastica vs dynamic runs", fontsize=9)
+
+
+def fig2(png, shapes_at=(0.1, 0.3, 0.5, 0.7, 0.9, 1.1, 1.3, 1.5, 1.7),
+         curves=((0.1, 30, 100.0), (1.0, 30, 100.0), (10.0, 30, 100.0), (0.1, 120, 1e4)),
+         device: str = "cpu") -> None:
+    """Fig. 2 as the paper draws it, saved to ``png``: left, exact clamped-pinned shapes at the end
+    displacements ``shapes_at`` (units of L); right, f_0x against d, exact and engine runs
+    (Bu, N, C) of ``curves``."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(13, 5.2))
+    left, right = fig.subfigures(1, 2, width_ratios=[1, 1.2])
+    _fig2_shapes(left, shapes_at)
+    _fig2_curves(right.subplots(), curves, device)
     fig.savefig(png, dpi=120)
