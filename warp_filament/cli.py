@@ -92,6 +92,16 @@ def _main(argv=None) -> int:
     sm = sub.add_parser("summary", help="class counts and fractions (95 %% Wilson) per point of a store")
     sm.add_argument("store", help="run or sweep store (HDF5), a sweep folder, or a map folder")
     sm.add_argument("--format", default="table", choices=("table", "csv", "json"))
+    u = sub.add_parser("units", help="buckling number Bu = eta_perp L^3 V_p / E_b from SI units (--table1: the paper's Table 1)")
+    u.add_argument("--length", type=float, help="filament length L (m)")
+    u.add_argument("--viscosity", type=float, help="perpendicular drag coefficient eta_perp (Pa s)")
+    u.add_argument("--stiffness", type=float, help="bending stiffness E_b (N m^2)")
+    u.add_argument("--speed", type=float, help="end speed V_p (m/s)")
+    u.add_argument("--table1", action="store_true", help="recompute the paper's Table 1 from its inputs")
+    el = sub.add_parser("elastica", help="Fig. 2: the exact static clamped elastica f_0x(d) against engine runs at low Bu (CPU)")
+    el.add_argument("--out", required=True, help="PNG file to write (Fig. 2)")
+    el.add_argument("--table", default=None, help="also write the error table vs Bu, N and C to this JSON file")
+    el.add_argument("--device", default="cpu", help="device of the engine runs (default cpu)")
     sub.add_parser("bench", help="throughput benchmark (filament-steps/s); bench --help for options",
                    add_help=False)
     p.add_argument("-v", "--verbose", action="store_true",
@@ -146,6 +156,10 @@ def _main(argv=None) -> int:
         return _rerun(args)
     if args.cmd == "summary":
         return _summary(args)
+    if args.cmd == "units":
+        return _units(args)
+    if args.cmd == "elastica":
+        return _elastica(args)
     if args.cmd == "plot":
         from .plots import JSON_KINDS, plot
         from .validate import input_file, input_store, output_file
@@ -230,6 +244,60 @@ def _cluster_options(parser) -> None:
     g.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="run the batches on the workers of an existing Dask scheduler "
                         "(tcp://host:8786, or its --scheduler-file)")
+
+
+def _units(args) -> int:
+    """``warp-filament units``: print Bu, tau and the force unit, or Table 1 recomputed."""
+    from .units import describe, table1_rows
+
+    if args.table1:
+        for r in table1_rows():
+            print(f"{r['name']}: Bu = {r['eta_perp']:.3g} * ({r['length']:.3g})^3 * {r['speed']:.3g} / "
+                  f"{r['stiffness']:.3g} = {r['bu']:.4g} (printed {r['bu_printed']:.4g}; "
+                  f"the printed value needs L = {r['length_for_printed'] * 1e6:.3g} um)")
+        return EXIT_OK
+    missing = [n for n in ("length", "viscosity", "stiffness", "speed") if getattr(args, n) is None]
+    if missing:
+        return _fail(f"units: give --{', --'.join(missing)} (SI units), or --table1")
+    try:
+        print(describe(args.length, args.viscosity, args.stiffness, args.speed))
+    except ValueError as e:
+        return _fail(e)
+    return EXIT_OK
+
+
+def _elastica(args) -> int:
+    """``warp-filament elastica``: draw Fig. 2 and (--table) write the error table with its landmarks."""
+    import json
+
+    from . import elastica
+
+    try:
+        from .validate import output_file
+        output_file(args.out, overwrite=True)
+        if args.table:
+            output_file(args.table, overwrite=True)
+        elastica.fig2(args.out, device=args.device)
+        print(f"-> {args.out}")
+        if args.table:
+            rows = elastica.error_table(device=args.device)
+            static = {"clamped": elastica.static_landmarks()}
+            static.update({f"C={c:g}": elastica.static_landmarks(c) for c in sorted({r["clamp"] for r in rows})})
+            with open(args.table, "w") as f:
+                json.dump(dict(static=static, rows=rows), f, indent=1)
+            for name, lm in static.items():
+                print(f"exact, {name}: d1 {lm['d1']:.4f}  d2 {lm['d2']:.4f}  f_max {lm['f_max']:.3f}")
+            print("errors against the exact curve with the same C | against the exact clamp; windows of d:",
+                  ", ".join(f"{a:g}-{b:g}" for a, b in rows[0]["windows"]))
+            print("    Bu    N      C |        same C       |     exact clamp     |   d1     d2    f_max")
+            for r in rows:
+                print(f"{r['bu']:6g} {r['n']:4d} {r['clamp']:6g} | " + " ".join(f"{e:6.3f}" for e in r["errors"])
+                      + " | " + " ".join(f"{e:6.3f}" for e in r["errors_clamped"])
+                      + f" | {r['d1']:.4f} {r['d2']:.4f} {r['f_max']:.3f}")
+            print(f"-> {args.table}")
+    except _input_errors() as e:
+        return _fail(e)
+    return EXIT_OK
 
 
 def _rerun(args) -> int:
