@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import validate
+from .atomic import write_text
 from .scene import SceneError
 
 MAP_KEYS = {"bu", "start_points", "runs_per_point", "p_min", "tol_log10", "max_points", "batch_runs"}
@@ -187,7 +188,7 @@ def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=None, 
               "boundaries": boundaries(points, spec.p_min), "coexistence": coexistence(points, spec.p_min),
               "p_min": spec.p_min, "tol_log10": spec.tol_log10, "runs_per_point": spec.runs_per_point,
               "converged": not todo, "classes": {"0": "flip", "1": "loop", "2": "knot", "3": "unsettled"}}
-    (out / "map.json").write_text(json.dumps(result, indent=1))
+    write_text(out / "map.json", json.dumps(result, indent=1))       # temporary name, fsync, rename
     return result
 
 

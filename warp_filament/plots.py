@@ -57,6 +57,14 @@ def _plt():
     return _Figures
 
 
+def _save(fig, png, dpi: int) -> None:
+    """Save ``fig`` as the PNG ``png`` atomically (``atomic.writing``: temporary name, fsync, rename)."""
+    from .atomic import writing
+
+    with writing(png) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+
+
 def _run_store(path, point=None):
     """(t, q, forces) of a run store, or of point ``point`` of a sweep store (t is then tau =
     t / t_final, the sweep's common time axis)."""
@@ -110,7 +118,7 @@ def shapes(path, png, runs=4, snapshots=6, point=None):
             if labels and j == 0:
                 ax.set_ylabel(labels[r], fontsize=7)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    _save(fig, png, 110)
     plt.close(fig)
 
 
@@ -125,7 +133,7 @@ def fourier(path, png, runs=20, point=None):
     ax.set_xlabel("$a_1$")
     ax.set_ylabel("$a_2$")
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     plt.close(fig)
 
 
@@ -143,7 +151,7 @@ def fourier3d(path, png, runs=20, point=None):
     ax.set_ylabel("$a_2$")
     ax.set_zlabel("$a_3$")
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     plt.close(fig)
 
 
@@ -173,7 +181,7 @@ def peaks(path, png, k_fit=tuple(range(4, 13)), kmax=20):
     ax.set_ylabel("$T_k$")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     plt.close(fig)
 
 
@@ -191,7 +199,7 @@ def modes(path, png, run=0, kmax=20, point=None):
     for ax in axs:
         ax.set_ylabel("mode k")
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     plt.close(fig)
 
 
@@ -209,7 +217,7 @@ def forces(path, png, runs=8, point=None):
     for ax in axs:
         ax.set_xlabel("t")
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     plt.close(fig)
 
 
@@ -242,7 +250,7 @@ def classes(path, png):
     ax.set_ylabel("fraction of runs (95 % Wilson)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(png, dpi=130)
+    _save(fig, png, 130)
     plt.close(fig)
 
 
@@ -313,7 +321,7 @@ def regions_map(bu, a, counts, png, p_min: float = REGION_P_MIN):
               loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title(f"classes present (>= {100 * p_min:g} % of settled runs)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(png, dpi=130)
+    _save(fig, png, 130)
     plt.close(fig)
 
 
@@ -347,7 +355,7 @@ def forcemap(path, png, run=0):
             ax.set_title(f"sgn(${name}$) |${name}$|$^{{1/2}}$  {label}", fontsize=8)
             fig.colorbar(m, ax=ax)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    _save(fig, png, 110)
     plt.close(fig)
 
 
@@ -376,7 +384,7 @@ def noisemap(path, png):
     ax.set_ylabel("fraction of runs (95 % Wilson)")
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
-    fig.savefig(png, dpi=130)
+    _save(fig, png, 130)
     plt.close(fig)
 
 

@@ -48,29 +48,17 @@ def fault_point(name: str) -> None:
 
 
 def fsync_dir(folder) -> None:
-    """fsync a folder, so that a rename in it is on disk."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+    """fsync a folder, so that a rename in it is on disk (``atomic.fsync_dir``)."""
+    from .atomic import fsync_dir as _fsync_dir
+
+    _fsync_dir(folder)
 
 
-def durable_replace(tmp, final, fault: str = "store") -> Path:
-    """fsync ``tmp``, rename it to ``final``, fsync the folder."""
-    tmp, final = Path(tmp), Path(final)
-    with open(tmp, "rb+") as f:
-        os.fsync(f.fileno())
-    fault_point(f"{fault}:written")
-    os.replace(tmp, final)
-    fsync_dir(final.parent)
-    fault_point(f"{fault}:renamed")
-    return final
+def durable_replace(tmp, final, fault: str = "store", *, no_clobber: bool = False) -> Path:
+    """fsync ``tmp``, rename it to ``final``, fsync the folder (``atomic.replace``)."""
+    from .atomic import replace
+
+    return replace(tmp, final, no_clobber=no_clobber, fault=fault)
 
 
 CHECKSUM_BLOCK = 32 << 20      # bytes of a dataset read at a time to checksum it
@@ -135,20 +123,20 @@ def verify(path, require=True) -> str | None:
 
 
 def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
-    """Write the store atomically and durably (``durable_replace``, a ``sha256`` per dataset); refuses
-    an existing path unless overwrite, a folder, or a missing parent folder (``validate.output_file``).
-    A failed write leaves no temporary file."""
+    """Write the store atomically and durably (``atomic.writing``: a temporary name unique to this
+    process, fsynced and renamed; a ``sha256`` per dataset); refuses an existing path unless overwrite,
+    a folder, or a missing parent folder (``validate.output_file``); without overwrite a store that
+    another process put under ``path`` meanwhile is kept (FileExistsError).  A failed write leaves no
+    temporary file of this process; stale ones of dead processes are removed."""
     from .engine import STATUS_MESSAGES
     from .validate import output_file
 
+    from .atomic import writing
+
     path = output_file(path, overwrite=overwrite)
-    tmp = path.with_name(path.name + ".partial")
-    try:
+    with writing(path, no_clobber=not overwrite, fault="store") as tmp:    # unique to this process
         _write(tmp, scene, result, initial_q, STATUS_MESSAGES)
-        return durable_replace(tmp, path, "store")
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    return path
 
 
 def write_run_info(f, scene, result, status_messages: dict) -> None:

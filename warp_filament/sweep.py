@@ -35,6 +35,7 @@ import h5py
 import numpy as np
 
 from . import __version__, validate
+from .atomic import clean_stale, writing
 from .api import noise_seeds, run_params, simulate_kwargs
 from .engine import simulate
 from .scene import Scene, SceneError, noise, scene_from_dict
@@ -267,14 +268,13 @@ def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None)
     /forces (n, times, 4) of the last ``records`` records (None: all), /status, /newton_max (n,),
     each with its checksum, written to a temporary name unique to this process (two processes that
     compute the same batch, a rerun after a presumed-dead worker, cannot mix their bytes), fsynced
-    and renamed to f (``store.durable_replace``).  Node positions are not kept here: the merge
+    and renamed to f (``atomic.writing``).  Node positions are not kept here: the merge
     computes them from /q (``store.record_nodes``)."""
-    from .store import add_checksums, durable_replace
+    from .store import add_checksums
 
     keep = slice(None) if records is None else slice(-records, None)
     f.parent.mkdir(parents=True, exist_ok=True)
-    tmp = f.with_name(f"{f.name}.{socket.gethostname()}-{os.getpid()}.partial")
-    try:
+    with writing(f, fault="batch", clean=False) as tmp:        # a name unique to this process
         with h5py.File(tmp, "w") as h:
             h["point"], h["run"] = pi, ri
             h["tau"] = r.tau
@@ -286,10 +286,6 @@ def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None)
                             "steps_total": r.info["steps_total"], "host": socket.gethostname(),
                             "pid": os.getpid()})
             add_checksums(h)
-        durable_replace(tmp, f, "batch")
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return f
 
 
@@ -318,8 +314,8 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) 
     out = Path(out_dir)
     preflight_sweep(sweep, out, device=device)
     (out / "batches").mkdir(parents=True, exist_ok=True)
-    for stale in (out / "batches").glob("*.partial"):
-        stale.unlink(missing_ok=True)
+    clean_stale(out / "batches")                  # of dead processes only: a live batch's file is kept
+    clean_stale(out, "sweep.h5.")
     batches = list(_batches(sweep))
     fs = _sweep_plan(sweep)[0]
     total_runs = len(sweep.points) * sweep.runs_per_point
@@ -391,7 +387,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
 
     from .classify import CLASS_CODES
     from .engine import STATUS_MESSAGES
-    from .store import add_checksums, class_datasets, describe, durable_replace, record_nodes
+    from .store import add_checksums, class_datasets, describe, record_nodes
 
     pts = sweep.points
     P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
@@ -406,8 +402,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     contact = sweep.scene.contact
     devices = set()
     final = out / "sweep.h5"
-    tmp = out / "sweep.h5.partial"
-    with h5py.File(tmp, "w") as h:
+    with writing(final, fault="assemble") as tmp, h5py.File(tmp, "w") as h:
         h["points"] = pts
         h["points"].attrs["axes"] = json.dumps(sweep.names)
         for k, v in sweep.axes.items():
@@ -465,4 +460,4 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                         "runs_per_point": R, "scene_json": json.dumps(sweep.scene.to_dict())})
         describe(h, ("point", "run"), n)
         add_checksums(h)
-    return durable_replace(tmp, final, "assemble")
+    return final

@@ -1,0 +1,152 @@
+"""Robustness, second pass (issue 37): concurrent writers, batch files that lie, what --overwrite may
+replace, rerun onto its input, SIGTERM / SIGHUP, environment failures and numbers at the edge.
+CPU device; the subprocess tests run the CLI as a user would."""
+import contextlib
+import errno
+import io
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import h5py
+import numpy as np
+import pytest
+
+from warp_filament import atomic, store
+from warp_filament.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENE = ("[filament]\nn_segments = 6\n[drive]\nbu = 50.0\n[ensemble]\nruns = 6\n[initial]\nseed = 3\n"
+         "[integrator]\nsteps = 200\ngrowth_m = 8\n[output]\ntimes = 5\n")
+SWEEP = SCENE.replace("[ensemble]\nruns = 6\n", "") + \
+    "[sweep]\nruns_per_point = 3\nbatch_runs = 2\n[sweep.axes]\nbu = [40.0, 50.0, 60.0]\n"   # 5 batches
+
+
+def cmd(*args):
+    return [sys.executable, "-m", "warp_filament.cli", *map(str, args), "--device", "cpu"]
+
+
+def env():
+    e = {**os.environ, "PYTHONPATH": str(ROOT)}
+    e.pop("WARP_FILAMENT_FAULT", None)
+    return e
+
+
+def quiet_main(*args, device=True):
+    with contextlib.redirect_stdout(io.StringIO()) as out, contextlib.redirect_stderr(io.StringIO()) as err:
+        rc = main([*map(str, args), *(["--device", "cpu"] if device else [])])
+    return rc, err.getvalue(), out.getvalue()
+
+
+def partials(folder):
+    return sorted(Path(folder).rglob("*.partial"))
+
+
+def error_lines(text):
+    return [ln for ln in text.splitlines() if ln.startswith("warp-filament: error:")]
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("robust")
+    (d / "s.toml").write_text(SCENE)
+    (d / "w.toml").write_text(SWEEP)
+    assert quiet_main("run", d / "s.toml", "--out", d / "ref.h5", "--allow-flagged")[0] == 0
+    assert quiet_main("sweep", d / "w.toml", "--out", d / "ref")[0] == 0
+    return d
+
+
+def dead_pid():
+    p = subprocess.Popen([sys.executable, "-c", "pass"])
+    p.wait()
+    return p.pid
+
+
+# ------------------------------------------------------------------ 1. concurrent writers
+
+def test_two_runs_racing_on_one_out_leave_one_store_and_one_message(files, tmp_path):
+    out = tmp_path / "race.h5"
+    procs = [subprocess.Popen(cmd("run", files / "s.toml", "--out", out, "--allow-flagged"), env=env(),
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    res = [(p.wait(), p.stderr.read()) for p in procs]
+    codes = sorted(r[0] for r in res)
+    assert codes == [0, 2], res
+    loser = next(err for rc, err in res if rc == 2)
+    assert len(error_lines(loser)) == 1 and ("exists" in loser or "another process" in loser), loser
+    assert store.verify(out) is None
+    assert store.compare(out, files / "ref.h5") == []
+    assert partials(tmp_path) == []
+
+
+def test_no_clobber_rename_keeps_a_file_written_meanwhile(tmp_path):
+    final = tmp_path / "x.h5"
+    with pytest.raises(FileExistsError, match="another process"):
+        with atomic.writing(final, no_clobber=True) as tmp:
+            Path(tmp).write_bytes(b"mine")
+            final.write_bytes(b"theirs")                 # another process got there first
+    assert final.read_bytes() == b"theirs"
+    assert partials(tmp_path) == []
+
+
+def test_temporary_names_are_unique_and_only_stale_ones_are_cleaned(tmp_path):
+    a, b = atomic.temp_name(tmp_path / "f.h5"), atomic.temp_name(tmp_path / "f.h5")
+    assert a != b and atomic.owner(a)[1] == os.getpid()
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        host = atomic._host()
+        live = tmp_path / f"f.h5.wf-{sleeper.pid}-0000abcd-{host}.partial"
+        dead = tmp_path / f"f.h5.wf-{dead_pid()}-0000abce-{host}.partial"
+        other_new = tmp_path / "f.h5.wf-12-0000abcf-elsewhere.partial"
+        other_old = tmp_path / "f.h5.wf-13-0000abd0-elsewhere.partial"
+        legacy_old = tmp_path / "f.h5.partial"
+        for p in (live, dead, other_new, other_old, legacy_old):
+            p.write_bytes(b"x")
+        old = time.time() - 2 * atomic.STALE_AGE_S
+        os.utime(other_old, (old, old))
+        os.utime(legacy_old, (old, old))
+        gone = atomic.clean_stale(tmp_path, "f.h5.")
+        assert sorted(gone) == sorted([dead, other_old, legacy_old])
+        assert live.exists() and other_new.exists()
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+
+def test_a_second_sweep_keeps_a_live_batch_partial_file(files, tmp_path):
+    out = tmp_path / "sw"
+    (out / "batches").mkdir(parents=True)
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(120)"])
+    try:
+        host = atomic._host()
+        live = out / "batches" / f"batch_00002.h5.wf-{sleeper.pid}-00000001-{host}.partial"
+        dead = out / "batches" / f"batch_00003.h5.wf-{dead_pid()}-00000002-{host}.partial"
+        live.write_bytes(b"being written")
+        dead.write_bytes(b"left by a killed sweep")
+        rc, err, _ = quiet_main("sweep", files / "w.toml", "--out", out)
+        assert rc == 0, err
+        assert live.exists() and live.read_bytes() == b"being written"
+        assert not dead.exists()
+        assert store.compare(out / "sweep.h5", files / "ref" / "sweep.h5") == []
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+
+
+def test_map_json_and_plots_are_written_atomically(files, tmp_path, monkeypatch):
+    from warp_filament import mapping
+
+    calls = []
+    real = atomic.replace
+    monkeypatch.setattr(atomic, "replace", lambda tmp, final, **kw: calls.append(Path(final).name) or
+                        real(tmp, final, **kw))
+    spec = mapping.MapSpec(scene={}, bu_lo=1.0, bu_hi=10.0, start_points=2, max_points=2)
+    mapping.run_map(spec, tmp_path / "m", evaluate=lambda bus, rnd: {b: np.array([1.0, 0, 0, 0]) for b in bus},
+                    stream=io.StringIO())
+    rc, err, _ = quiet_main("plot", "shapes", files / "ref.h5", "--out", tmp_path / "s.png", device=False)
+    assert rc == 0, err
+    assert calls == ["map.json", "s.png"]
+    assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
+    assert partials(tmp_path) == []
