@@ -150,3 +150,76 @@ def test_map_json_and_plots_are_written_atomically(files, tmp_path, monkeypatch)
     assert calls == ["map.json", "s.png"]
     assert (tmp_path / "s.png").read_bytes()[:4] == b"\x89PNG"
     assert partials(tmp_path) == []
+
+
+# ------------------------------------------------------------------ 2. batch files prove what they hold
+
+def sweep_copy(files, tmp_path, name="copy"):
+    import shutil
+
+    out = tmp_path / name
+    shutil.copytree(files / "ref", out)
+    (out / "sweep.h5").unlink()
+    return out
+
+
+def test_a_foreign_batch_file_under_another_name_is_recomputed(files, tmp_path):
+    import shutil
+
+    out = sweep_copy(files, tmp_path)
+    shutil.copyfile(out / "batches" / "batch_00001.h5", out / "batches" / "batch_00003.h5")
+    rc, err, _ = quiet_main("sweep", files / "w.toml", "--out", out)
+    assert rc == 0, err
+    assert "batch_00003.h5: damaged (does not prove it is this batch" in err, err
+    assert "batch_00001.h5: damaged" not in err
+    assert store.compare(out / "sweep.h5", files / "ref" / "sweep.h5") == []
+    with h5py.File(out / "sweep.h5", "r") as h:
+        assert not np.any(h["status"][()] == -1)          # no run left unfilled
+
+
+def test_a_stripped_and_edited_batch_file_is_not_trusted(files, tmp_path):
+    out = sweep_copy(files, tmp_path)
+    with h5py.File(out / "batches" / "batch_00002.h5", "r+") as h:
+        for ds in ("q", "status"):
+            del h[ds].attrs["sha256"]
+        h["q"][0, -1, 3] += 1.0
+        h["status"][0] = 0
+    with h5py.File(out / "batches" / "batch_00004.h5", "r+") as h:     # an earlier version: no proof
+        for k in ("batch", "pair_start", "pair_stop"):
+            del h.attrs[k]
+    rc, err, _ = quiet_main("sweep", files / "w.toml", "--out", out)
+    assert rc == 0, err
+    assert "batch_00002.h5: damaged (/q has no checksum" in err, err
+    assert "batch_00004.h5: damaged (does not prove" in err, err
+    assert store.compare(out / "sweep.h5", files / "ref" / "sweep.h5") == []
+
+
+def test_check_refuses_a_batch_of_another_sweep_as_the_real_command_does(files, tmp_path):
+    import shutil
+
+    out = sweep_copy(files, tmp_path)
+    other = tmp_path / "other.toml"
+    other.write_text(SWEEP.replace("bu = [40.0, 50.0, 60.0]", "bu = [41.0, 50.0, 60.0]"))
+    assert quiet_main("sweep", other, "--out", tmp_path / "o")[0] == 0
+    shutil.copyfile(tmp_path / "o" / "batches" / "batch_00000.h5", out / "batches" / "batch_00000.h5")
+    before = sorted(p.name for p in out.rglob("*"))
+    answers = [quiet_main("sweep", files / "w.toml", "--out", out, *extra) for extra in (["--check"], [])]
+    for rc, err, _ in answers:
+        assert rc == 2 and len(error_lines(err)) == 1 and "different sweep definition" in err, err
+    assert error_lines(answers[0][1]) == error_lines(answers[1][1])
+    assert sorted(p.name for p in out.rglob("*")) == before
+
+
+def test_map_check_refuses_a_first_round_of_another_definition(files, tmp_path):
+    import shutil
+
+    mp = tmp_path / "m.toml"
+    mp.write_text(SCENE.replace("[ensemble]\nruns = 6\n", "") +
+                  "[map]\nbu = [40.0, 60.0]\nstart_points = 2\nruns_per_point = 2\nmax_points = 2\nbatch_runs = 4\n")
+    (tmp_path / "m" / "round_00" / "batches").mkdir(parents=True)
+    shutil.copyfile(files / "ref" / "batches" / "batch_00000.h5",
+                    tmp_path / "m" / "round_00" / "batches" / "batch_00000.h5")
+    for extra in (["--check"], []):
+        rc, err, _ = quiet_main("map", mp, "--out", tmp_path / "m", *extra)
+        assert rc == 2 and len(error_lines(err)) == 1 and "different sweep definition" in err, (extra, err)
+    assert not (tmp_path / "m" / "map.json").exists()

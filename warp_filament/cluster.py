@@ -35,6 +35,7 @@ import time
 import warnings
 from pathlib import Path
 
+from . import batches
 from .scene import SceneError
 
 DEVICE_ENV = "WARP_FILAMENT_DEVICE"      # a worker's own device, set by the local cluster (or by the user)
@@ -212,11 +213,8 @@ def batch_task(definition: dict, digest: str, b: int, out_dir: str, device: str 
     try:
         sweep = _sweep_of(definition, digest)
         f = batch_path(out_dir, b)
-        if f.exists():                   # written meanwhile (a presumed-dead worker, another client)
-            with h5py.File(f, "r") as h:
-                if h.attrs.get("sweep_digest") != digest:
-                    raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
-        else:
+        # written meanwhile (a presumed-dead worker, another client): kept when it proves to be this batch
+        if not (f.exists() and batches.problem(f, sweep, b) is None):
             f = run_batch(sweep, b, out_dir, device=dev)
         with h5py.File(f, "r") as h:
             runs, written_on = len(h["run"]), str(h.attrs["device"])
@@ -232,17 +230,12 @@ def batch_task(definition: dict, digest: str, b: int, out_dir: str, device: str 
 
 def _pending(sweep, out: Path):
     """(runs already on disk, [(batch index, runs)] still to compute) of a sweep in out."""
-    import h5py
-
     from .sweep import _batches, batch_path
 
     done, todo = 0, []
     for b, pi, _ in _batches(sweep):
         f = batch_path(out, b)
-        if f.exists():
-            with h5py.File(f, "r") as h:
-                if h.attrs.get("sweep_digest") != sweep.digest:
-                    raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
+        if f.exists() and batches.problem(f, sweep, b) is None:     # proven; else computed again
             done += len(pi)
         else:
             todo.append((b, len(pi)))

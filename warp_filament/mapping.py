@@ -117,7 +117,20 @@ def preflight_map(spec: MapSpec, out_dir, *, device=None) -> dict:
     runs = max(spec.start_points, spec.max_points) * spec.runs_per_point
     need = validate.sweep_bytes(runs, _n_segments(spec.scene), _times(spec.scene))
     validate.check_disk(out_dir, need)
+    from . import batches                      # round 0 is known now: refuse what its sweep would refuse
+    start = list(np.geomspace(spec.bu_lo, spec.bu_hi, spec.start_points))[: spec.max_points]
+    batches.foreign(Path(out_dir) / "round_00", round_sweep(spec, start))
     return {"runs": runs, "disk_bytes": need}
+
+
+def round_sweep(spec: MapSpec, bus):
+    """The sweep of one round: the map's scene over the Bu values ``bus``."""
+    from .sweep import sweep_from_dict
+
+    d = json.loads(json.dumps(spec.scene))
+    d["sweep"] = {"runs_per_point": spec.runs_per_point, "batch_runs": spec.batch_runs,
+                  "axes": {"bu": [float(b) for b in bus]}}
+    return sweep_from_dict(d)
 
 
 def present(fractions: np.ndarray, p_min: float) -> frozenset:
@@ -196,15 +209,12 @@ def _sweep_evaluator(spec: MapSpec, out: Path, device, stream, sweep_runner=None
     import h5py
 
     from .stats import class_frequencies
-    from .sweep import run_sweep, sweep_from_dict
+    from .sweep import run_sweep
 
     def evaluate(bus, rnd):
         """Fractions of the 4 classes per Bu of round ``rnd``; counts the round's flagged runs
         (non-zero /status) in ``evaluate.flagged[rnd]``."""
-        d = json.loads(json.dumps(spec.scene))
-        d["sweep"] = {"runs_per_point": spec.runs_per_point, "batch_runs": spec.batch_runs,
-                      "axes": {"bu": [float(b) for b in bus]}}
-        sw, where = sweep_from_dict(d), out / f"round_{rnd:02d}"
+        sw, where = round_sweep(spec, bus), out / f"round_{rnd:02d}"
         path = (sweep_runner(sw, where, stream) if sweep_runner is not None
                 else run_sweep(sw, where, device=device, stream=stream))
         with h5py.File(path, "r") as f:

@@ -34,7 +34,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__, validate
+from . import __version__, batches, validate
 from .atomic import clean_stale, writing
 from .api import noise_seeds, run_params, simulate_kwargs
 from .engine import simulate
@@ -179,6 +179,7 @@ def preflight_sweep(sweep: Sweep, out_dir, *, device=None) -> dict:
                           precision=base.precision, solver=base.solver, contact=base.contact is not None,
                           device=dev, device_budget=memory_budget(dev), runs_key="sweep.batch_runs")
     need = validate.sweep_bytes(runs, base.n_segments, base.output_times, base.dimension)
+    batches.foreign(out_dir, sweep)                # what the real command refuses, --check refuses too
     done = Path(out_dir) / "batches"
     if done.is_dir():
         need -= sum(f.stat().st_size for f in done.glob("batch_*.h5"))
@@ -263,13 +264,14 @@ def batch_records(sweep: Sweep) -> int | None:
     return None if sweep.scene.output_keep == "all" else 2
 
 
-def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None) -> Path:
+def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None, proof: dict | None = None) -> Path:
     """One batch file: /point, /run (n,), /tau (every record's grid time), /q (n, times, N+2),
     /forces (n, times, 4) of the last ``records`` records (None: all), /status, /newton_max (n,),
     each with its checksum, written to a temporary name unique to this process (two processes that
     compute the same batch, a rerun after a presumed-dead worker, cannot mix their bytes), fsynced
     and renamed to f (``atomic.writing``).  Node positions are not kept here: the merge
-    computes them from /q (``store.record_nodes``)."""
+    computes them from /q (``store.record_nodes``).  proof: the attributes that tie the file to its
+    sweep and batch (``batches.proof``; a file without them is not trusted by a resume)."""
     from .store import add_checksums
 
     keep = slice(None) if records is None else slice(-records, None)
@@ -284,7 +286,7 @@ def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None)
             h["newton_max"] = r.newton_max
             h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
                             "steps_total": r.info["steps_total"], "host": socket.gethostname(),
-                            "pid": os.getpid()})
+                            "pid": os.getpid(), **(proof or {})})
             add_checksums(h)
     return f
 
@@ -299,7 +301,8 @@ def run_batch(sweep: Sweep, b: int, out_dir, *, device: str | None = None) -> Pa
     not on the process, the other batches or the batch count -- so any worker may run it; returns
     the file's path."""
     pi, ri, r = compute_batch(sweep, b, device=device)
-    return _write_batch(batch_path(out_dir, b), pi, ri, r, sweep.digest, records=batch_records(sweep))
+    return _write_batch(batch_path(out_dir, b), pi, ri, r, sweep.digest, records=batch_records(sweep),
+                        proof=batches.proof(sweep, b))
 
 
 def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) -> Path:
@@ -316,14 +319,14 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) 
     (out / "batches").mkdir(parents=True, exist_ok=True)
     clean_stale(out / "batches")                  # of dead processes only: a live batch's file is kept
     clean_stale(out, "sweep.h5.")
-    batches = list(_batches(sweep))
+    plan = list(_batches(sweep))
     fs = _sweep_plan(sweep)[0]
     total_runs = len(sweep.points) * sweep.runs_per_point
     done_runs = 0
     todo = []
-    for b, pi, ri in batches:
+    for b, pi, ri in plan:
         f = batch_path(out, b)
-        if f.exists() and _batch_ok(f, sweep, stream):
+        if f.exists() and _batch_ok(f, sweep, stream, b):
             done_runs += len(pi)
         else:
             todo.append((b, pi, ri, f))
@@ -335,7 +338,8 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) 
             pi, ri, r = compute_batch(sweep, b, device=device)
             if pending is not None:
                 pending.result()                                   # the previous batch is on disk
-            pending = writer.submit(_write_batch, f, pi, ri, r, sweep.digest, records=batch_records(sweep))
+            pending = writer.submit(_write_batch, f, pi, ri, r, sweep.digest, records=batch_records(sweep),
+                                    proof=batches.proof(sweep, b))
             new_runs += len(pi)
             done_runs += len(pi)
             el = time.perf_counter() - t0
@@ -348,20 +352,12 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) 
     return assemble(sweep, out, fs)
 
 
-def _batch_ok(f: Path, sweep: Sweep, stream) -> bool:
-    """A batch file already on disk: True when it is sound and of this sweep; a damaged one (cannot be
-    opened, a dataset fails its checksum) is reported by name, removed, and False returned; one of
-    another sweep definition is refused (SceneError)."""
-    from .store import verify
-
-    damage = verify(f, require=False)          # files of earlier versions have no checksums
-    if damage is None:
-        with h5py.File(f, "r") as h:
-            rec = ("q",) if sweep.scene.dimension == 2 else ("quaternions", "nodes", "frames_d1")
-            missing = [k for k in ("point", "run", *rec, "forces", "status", "newton_max") if k not in h]
-            if not missing and h.attrs.get("sweep_digest") != sweep.digest:
-                raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
-        damage = f"no /{', /'.join(missing)}" if missing else None
+def _batch_ok(f: Path, sweep: Sweep, stream, b: int) -> bool:
+    """A batch file already on disk: True when it proves to be batch ``b`` of this sweep, sound
+    (``batches.problem``: checksums present and matching, its proof attributes and /point, /run);
+    otherwise the reason is reported by name, the file removed and False returned; one of another
+    sweep definition is refused (SceneError)."""
+    damage = batches.problem(f, sweep, b)
     if damage is None:
         return True
     stream.write(f"  {f}: damaged ({damage}); computing it again\n")
