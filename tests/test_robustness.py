@@ -223,3 +223,49 @@ def test_map_check_refuses_a_first_round_of_another_definition(files, tmp_path):
         rc, err, _ = quiet_main("map", mp, "--out", tmp_path / "m", *extra)
         assert rc == 2 and len(error_lines(err)) == 1 and "different sweep definition" in err, (extra, err)
     assert not (tmp_path / "m" / "map.json").exists()
+
+
+# ------------------------------------------------------------------ 3. what --overwrite may replace
+
+def test_overwrite_refuses_devices_fifos_and_other_files(files, tmp_path):
+    fifo = tmp_path / "pipe.h5"
+    os.mkfifo(fifo)
+    text = tmp_path / "notes.h5"
+    text.write_text("my notes, not a store\n")
+    for out, words in ((fifo, "is a FIFO"), (text, "is not an HDF5 store")):
+        for extra in (["--check"], []):
+            rc, err, _ = quiet_main("run", files / "s.toml", "--out", out, "--overwrite", *extra)
+            assert rc == 2 and len(error_lines(err)) == 1 and words in err and str(out) in err, err
+    assert text.read_text() == "my notes, not a store\n" and fifo.is_fifo()
+    png = tmp_path / "p.png"
+    png.write_text("not an image")
+    rc, err, _ = quiet_main("plot", "shapes", files / "ref.h5", "--out", png, device=False)
+    assert rc == 2 and "is not a PNG image" in err and png.read_text() == "not an image", err
+    (tmp_path / "sw").mkdir()
+    os.mkfifo(tmp_path / "sw" / "sweep.h5")
+    rc, err, _ = quiet_main("sweep", files / "w.toml", "--out", tmp_path / "sw", "--check")
+    assert rc == 2 and "sweep.h5 is a FIFO" in err, err
+    mp = tmp_path / "sw" / "m.toml"
+    mp.write_text(SCENE.replace("[ensemble]\nruns = 6\n", "") + "[map]\nbu = [40.0, 60.0]\nstart_points = 2\n")
+    (tmp_path / "sw" / "map.json").unlink(missing_ok=True)
+    (tmp_path / "sw" / "map.json").write_text("\x00binary")
+    rc, err, _ = quiet_main("map", mp, "--out", tmp_path / "sw", "--check")
+    assert rc == 2 and "map.json exists and is not a JSON file" in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["notes.h5", "p.png", "pipe.h5", "sw"]
+
+
+def test_overwrite_replaces_a_store_even_a_truncated_one(files, tmp_path):
+    out = tmp_path / "x.h5"
+    out.write_bytes((files / "ref.h5").read_bytes()[:5])          # a prefix of the HDF5 signature
+    assert quiet_main("run", files / "s.toml", "--out", out, "--overwrite", "--allow-flagged")[0] == 0
+    assert store.compare(out, files / "ref.h5") == []
+    rc, err, _ = quiet_main("plot", "shapes", out, "--out", tmp_path / "a.png", device=False)
+    assert rc == 0 and quiet_main("plot", "shapes", out, "--out", tmp_path / "a.png", device=False)[0] == 0
+
+
+def test_out_with_a_trailing_slash_names_a_folder(files, tmp_path):
+    rc, err, _ = quiet_main("run", files / "s.toml", "--out", f"{tmp_path / 'newdir'}/")
+    assert rc == 2 and "ends with a slash" in err and len(error_lines(err)) == 1, err
+    assert not (tmp_path / "newdir").exists()
+    rc, err, _ = quiet_main("sweep", files / "w.toml", "--out", f"{tmp_path / 'newdir'}/", "--check")
+    assert rc == 0, err

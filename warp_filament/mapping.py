@@ -114,6 +114,7 @@ def preflight_map(spec: MapSpec, out_dir, *, device=None) -> dict:
 
     validate.output_dir(out_dir)
     pick_device(device)
+    _map_json_replaceable(out_dir)
     runs = max(spec.start_points, spec.max_points) * spec.runs_per_point
     need = validate.sweep_bytes(runs, _n_segments(spec.scene), _times(spec.scene))
     validate.check_disk(out_dir, need)
@@ -121,6 +122,14 @@ def preflight_map(spec: MapSpec, out_dir, *, device=None) -> dict:
     start = list(np.geomspace(spec.bu_lo, spec.bu_hi, spec.start_points))[: spec.max_points]
     batches.foreign(Path(out_dir) / "round_00", round_sweep(spec, start))
     return {"runs": runs, "disk_bytes": need}
+
+
+def _map_json_replaceable(out_dir) -> None:
+    """Refuse a DIR/map.json that is not a regular JSON file (a device, a FIFO, another file)."""
+    import os
+
+    if os.path.lexists(Path(out_dir) / "map.json"):
+        validate.replaceable(Path(out_dir) / "map.json", "json")
 
 
 def round_sweep(spec: MapSpec, bus):
@@ -184,6 +193,7 @@ def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=None, 
     stream = sys.stderr if stream is None else stream
     out = Path(out_dir)
     validate.output_dir(out)
+    _map_json_replaceable(out)
     out.mkdir(parents=True, exist_ok=True)
     if evaluate is None:
         evaluate = _sweep_evaluator(spec, out, device, stream, sweep_runner)

@@ -180,6 +180,8 @@ def preflight_sweep(sweep: Sweep, out_dir, *, device=None) -> dict:
                           device=dev, device_budget=memory_budget(dev), runs_key="sweep.batch_runs")
     need = validate.sweep_bytes(runs, base.n_segments, base.output_times, base.dimension)
     batches.foreign(out_dir, sweep)                # what the real command refuses, --check refuses too
+    if os.path.lexists(Path(out_dir) / "sweep.h5"):  # replaced at the end: only if it is an HDF5 store
+        validate.replaceable(Path(out_dir) / "sweep.h5", "hdf5")
     done = Path(out_dir) / "batches"
     if done.is_dir():
         need -= sum(f.stat().st_size for f in done.glob("batch_*.h5"))

@@ -428,12 +428,72 @@ def _probe_writable(folder: Path, what: str, path) -> None:
     os.unlink(folder / f".wf_probe_{os.getpid()}")
 
 
-def output_file(path, *, overwrite: bool = False, what: str = "--out") -> Path:
-    """An output file: not a directory, its parent an existing writable directory, and not an
-    existing file unless ``overwrite`` (FileExistsError, exit 2 in the CLI).  Writes nothing (a probe
+OUTPUT_KINDS = {"hdf5": "an HDF5 store", "png": "a PNG image", "json": "a JSON file"}
+_SIGNATURES = {"hdf5": b"\x89HDF\r\n\x1a\n", "png": b"\x89PNG\r\n\x1a\n"}
+
+
+def output_kind(path) -> str:
+    """The kind of output a path names by its suffix: 'png', 'json', else 'hdf5'."""
+    suffix = Path(str(path)).suffix.lower()
+    return {".png": "png", ".json": "json"}.get(suffix, "hdf5")
+
+
+def _is_kind(p: Path, kind: str) -> bool:
+    """Whether the regular file ``p`` holds output of ``kind`` (OUTPUT_KINDS): its signature (HDF5 at
+    offset 0, 512, 1024, ...: a user block; a truncated store, a prefix of it, counts), or for JSON a
+    first character '{' or '['.  An empty file counts as any kind (nothing is lost)."""
+    with open(p, "rb") as f:
+        head = f.read(4096)
+    if not head:
+        return True
+    if kind == "json":
+        return head.lstrip()[:1] in (b"{", b"[", b"")
+    sig = _SIGNATURES[kind]
+    offsets = [0] + ([512 * 2 ** k for k in range(12)] if kind == "hdf5" else [])
+    for off in offsets:
+        if off == 0 and sig.startswith(head[:len(sig)]):
+            return True
+        if off and p.stat().st_size >= off + len(sig):
+            with open(p, "rb") as f:
+                f.seek(off)
+                if f.read(len(sig)) == sig:
+                    return True
+    return False
+
+
+def replaceable(p: Path, kind: str, what: str = "--out") -> None:
+    """Refuse (SceneError) to replace ``p`` unless it is a regular file holding output of ``kind``:
+    never a device, a FIFO, a socket, or another kind of file."""
+    import stat
+
+    try:
+        mode = os.stat(p).st_mode
+    except OSError as e:
+        raise SceneError(f"{what} {p}: cannot inspect it: {e.strerror}") from None
+    if not stat.S_ISREG(mode):
+        sort = ("a character device" if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode)
+                else "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise SceneError(f"{what} {p} is {sort}; --overwrite replaces only a regular file holding "
+                         f"{OUTPUT_KINDS[kind]}")
+    try:
+        ok = _is_kind(p, kind)
+    except OSError as e:
+        raise SceneError(f"{what} {p}: cannot read it: {e.strerror}") from None
+    if not ok:
+        raise SceneError(f"{what} {p} exists and is not {OUTPUT_KINDS[kind]}; --overwrite replaces only "
+                         f"{OUTPUT_KINDS[kind]} (remove the file or choose another path)")
+
+
+def output_file(path, *, overwrite: bool = False, what: str = "--out", kind: str | None = None) -> Path:
+    """An output file: not a directory (nor a path ending with a slash, which names one), its parent
+    an existing writable directory, and not an existing file unless ``overwrite`` (FileExistsError,
+    exit 2 in the CLI); with overwrite an existing path must be a regular file holding output of
+    ``kind`` (``replaceable``; default from the suffix, ``output_kind``).  Writes nothing (a probe
     file is created in the parent and removed)."""
     if path is None or str(path) == "":
         raise SceneError(f"{what}: give a file path")
+    if str(path).endswith(("/", os.sep)):
+        raise SceneError(f"{what} {path} ends with a slash, so it names a folder; give a file path")
     p = Path(path)
     if p.is_dir():
         raise SceneError(f"{what} {path} is a directory; give a file path")
@@ -442,13 +502,15 @@ def output_file(path, *, overwrite: bool = False, what: str = "--out") -> Path:
         raise SceneError(f"{what} {path}: folder {parent} does not exist")
     if not parent.is_dir():
         raise SceneError(f"{what} {path}: {parent} is not a folder")
-    if p.exists() and not overwrite:
+    if os.path.lexists(p) and not overwrite:
         damage = None
-        if p.suffix in (".h5", ".hdf5"):
+        if p.suffix in (".h5", ".hdf5") and p.is_file():
             from .store import verify
             damage = verify(p, require=False)
         raise FileExistsError(f"{path} exists{f' (and is damaged: {damage})' if damage else ''}; pass --overwrite "
                               "(overwrite=True) to replace it")
+    if os.path.lexists(p):
+        replaceable(p, kind or output_kind(p), what)
     _probe_writable(parent, what, path)
     return p
 
