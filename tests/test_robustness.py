@@ -269,3 +269,42 @@ def test_out_with_a_trailing_slash_names_a_folder(files, tmp_path):
     assert not (tmp_path / "newdir").exists()
     rc, err, _ = quiet_main("sweep", files / "w.toml", "--out", f"{tmp_path / 'newdir'}/", "--check")
     assert rc == 0, err
+
+
+# ------------------------------------------------------------------ 4. rerun
+
+def test_rerun_refuses_its_input_as_output(files, tmp_path):
+    import shutil
+
+    a = tmp_path / "a.h5"
+    shutil.copyfile(files / "ref.h5", a)
+    before = a.read_bytes()
+    os.symlink(a, tmp_path / "link.h5")
+    for out in (a, tmp_path / "link.h5", tmp_path / "." / "a.h5"):
+        rc, err, _ = quiet_main("rerun", a, "--out", out, "--overwrite")
+        assert rc == 2 and len(error_lines(err)) == 1 and "is the input store" in err, err
+    assert a.read_bytes() == before and partials(tmp_path) == []
+
+
+def test_rerun_reads_its_input_once_and_stores_its_initial_states(files, tmp_path, monkeypatch):
+    import shutil
+
+    from warp_filament import api
+
+    a = tmp_path / "a.h5"
+    shutil.copyfile(files / "ref.h5", a)
+    real = api.run
+
+    def run_then_rewrite_input(*args, **kw):       # another process rewrites the input meanwhile
+        r = real(*args, **kw)
+        with h5py.File(a, "r+") as h:
+            h["q"][0, -1, 3] += 1.0
+        return r
+    monkeypatch.setattr(api, "run", run_then_rewrite_input)
+    rc, err, out = quiet_main("rerun", a, "--out", tmp_path / "b.h5")
+    assert rc == 0 and "identical" in out, err + out          # compared with what was read at the start
+    with h5py.File(tmp_path / "b.h5", "r") as h:
+        init = h["scene"].attrs["initial_file"]
+        assert init in ("", b""), init                          # no temporary path named
+        np.testing.assert_array_equal(h["initial_q"][()], store.read(files / "ref.h5")["initial_q"])
+    assert store.compare(tmp_path / "b.h5", files / "ref.h5") == []

@@ -183,41 +183,12 @@ def _cluster_options(parser) -> None:
 
 def _rerun(args) -> int:
     """Reproduce a store: same scene, same initial states (kept in /initial_q), same grid; compare
-    every dataset of both stores and name those that differ (exit 1)."""
-    import tempfile
-    from pathlib import Path
-
-    from . import store
-    from .api import run_to_store
-    from .scene import Scene, SceneError
-    from .validate import input_store, output_file
+    every dataset of both stores and name those that differ (exit 1).  ``rerun.rerun``: the input is
+    read once and may not be the output."""
+    from .rerun import rerun
 
     try:
-        import h5py
-        input_store(args.store, "rerun: store")
-        with h5py.File(args.store, "r") as f:
-            if "points" in f and "initial_q" not in f:
-                raise SceneError(f"rerun: store {args.store} is a sweep store; rerun takes a run store "
-                                 "(run the sweep again into another folder to compare)")
-        input_store(args.store, "rerun: store", need=("initial_q", "grid", "q", "scene"))
-        output_file(args.out, overwrite=args.overwrite)
-        d = store.read(args.store)
-        scene = store.scene_of(args.store)
-        device = args.device or str(d["attrs"].get("device", "")) or None
-        if device is not None and device.startswith("cuda"):
-            import warp as wp
-            wp.init()
-            if not wp.is_cuda_available() and args.device is None:
-                device = None                  # made on a GPU, rerun here on what there is
-        with tempfile.TemporaryDirectory(prefix="wf_rerun_") as tmpdir:
-            tmp = Path(tmpdir) / "q0.npy"
-            np.save(tmp, d["initial_q"])
-            first = scene.first_step
-            if first is None:                     # keep the original grid: its first step is in /grid
-                first = float(d["grid"][1])
-            again = Scene(**{**scene.to_dict(), "initial_file": str(tmp), "first_step": first})
-            result, path = run_to_store(again, args.out, device=device, overwrite=args.overwrite)
-        differ = store.compare(args.store, path)
+        path, differ = rerun(args.store, args.out, device=args.device, overwrite=args.overwrite)
     except _input_errors() as e:
         return _fail(e)
     if differ:

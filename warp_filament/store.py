@@ -343,9 +343,13 @@ def read(path) -> dict:
 
 def scene_of(path):
     """The Scene a run store was made from (its /scene attributes; "" stands for None)."""
+    return scene_from_attrs(read(path)["scene"])
+
+
+def scene_from_attrs(attrs: dict):
+    """The Scene of a run store's /scene attributes (``"" stands for None``)."""
     from .scene import Scene, scene_fields
 
-    attrs = read(path)["scene"]
     kw = {}
     for k in scene_fields():
         v = attrs.get(k, None)
@@ -381,7 +385,11 @@ def fingerprint(path) -> dict:
 def compare(a, b) -> list[str]:
     """Names of the datasets that differ between two stores (content, dtype or shape; NaN equal to
     NaN), or that only one of them holds: q, forces, status, newton_max, class, features/*, ... ."""
-    da, db = datasets(a), datasets(b)
+    return compare_datasets(datasets(a), datasets(b), a, b)
+
+
+def compare_datasets(da: dict, db: dict, a="a", b="b") -> list[str]:
+    """``compare`` of two {'/name': array} dicts (``datasets``); a, b name them in the messages."""
     differ = []
     for name in sorted(set(da) | set(db)):
         if name not in da or name not in db:
