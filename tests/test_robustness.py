@@ -308,3 +308,68 @@ def test_rerun_reads_its_input_once_and_stores_its_initial_states(files, tmp_pat
         assert init in ("", b""), init                          # no temporary path named
         np.testing.assert_array_equal(h["initial_q"][()], store.read(files / "ref.h5")["initial_q"])
     assert store.compare(tmp_path / "b.h5", files / "ref.h5") == []
+
+
+# ------------------------------------------------------------------ 5. SIGTERM and SIGHUP as SIGINT
+
+def fault_env(fault):
+    return {**env(), "WARP_FILAMENT_FAULT": fault}
+
+
+def stop_after(args, first_words, sig, tmp):
+    """Start the CLI, wait for a stderr line starting with ``first_words``, send ``sig``; returns
+    (status, stderr)."""
+    p = subprocess.Popen(cmd(*args), env=env(), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    seen = []
+    for line in p.stderr:
+        seen.append(line)
+        if line.strip().startswith(first_words):
+            break
+    assert p.poll() is None, "".join(seen)
+    p.send_signal(sig)
+    _, rest = p.communicate(timeout=120)
+    return p.returncode, "".join(seen) + rest
+
+
+def cli_lines(err):
+    return [ln for ln in err.splitlines() if ln.startswith("warp-filament") or "Traceback" in ln]
+
+
+def test_sigterm_mid_run_and_sighup_mid_write(files, tmp_path):
+    long = tmp_path / "long.toml"
+    long.write_text(SCENE.replace("steps = 200", "steps = 40000"))
+    rc, err = stop_after(("run", long, "--out", tmp_path / "x.h5"), "step ", signal.SIGTERM, tmp_path)
+    assert rc == 143, err[-2000:]
+    assert cli_lines(err) == ["warp-filament: terminated (SIGTERM) (a sweep or map resumes with the same command)"]
+    assert not (tmp_path / "x.h5").exists() and partials(tmp_path) == []
+    for fault, code in (("store:written=HUP", 129), ("store:written=TERM", 143)):
+        p = subprocess.run(cmd("run", files / "s.toml", "--out", tmp_path / "y.h5"), env=fault_env(fault),
+                           capture_output=True, text=True)
+        assert p.returncode == code and len(cli_lines(p.stderr)) == 1, p.stderr[-2000:]
+        assert not (tmp_path / "y.h5").exists() and partials(tmp_path) == []
+    assert quiet_main("run", files / "s.toml", "--out", tmp_path / "y.h5", "--allow-flagged")[0] == 0
+    assert store.compare(tmp_path / "y.h5", files / "ref.h5") == []
+
+
+def test_sigterm_mid_sweep_then_resume_bit_for_bit(files, tmp_path):
+    long = tmp_path / "long.toml"
+    long.write_text(SWEEP.replace("steps = 200", "steps = 100000"))
+    out = tmp_path / "a"
+    rc, err = stop_after(("sweep", long, "--out", out), "2/9 runs", signal.SIGTERM, tmp_path)
+    assert rc == 143 and len(cli_lines(err)) == 1 and "terminated (SIGTERM)" in err, err[-2000:]
+    assert partials(out) == [] and not (out / "sweep.h5").exists()
+    assert (out / "batches" / "batch_00000.h5").exists()
+    rc, err, _ = quiet_main("sweep", long, "--out", out)
+    assert rc == 0 and "damaged" not in err, err
+    assert quiet_main("sweep", long, "--out", tmp_path / "whole")[0] == 0
+    assert store.compare(out / "sweep.h5", tmp_path / "whole" / "sweep.h5") == []
+    ref = files / "ref" / "sweep.h5"
+    for k, fault in enumerate(("batch:written@3=TERM", "batch:written@2=HUP", "assemble:written=TERM")):
+        out = tmp_path / f"f{k}"
+        p = subprocess.run(cmd("sweep", files / "w.toml", "--out", out), env=fault_env(fault),
+                           capture_output=True, text=True)
+        assert p.returncode in (129, 143) and len(cli_lines(p.stderr)) == 1, p.stderr[-2000:]
+        assert partials(out) == []
+        rc, err, _ = quiet_main("sweep", files / "w.toml", "--out", out)
+        assert rc == 0 and "damaged" not in err, err
+        assert store.compare(out / "sweep.h5", ref) == []

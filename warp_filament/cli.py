@@ -38,12 +38,17 @@ def _input_errors():
 
 
 def main(argv=None) -> int:
-    """Entry point; Ctrl-C stops with one line and exit status 130."""
+    """Entry point; Ctrl-C, SIGTERM and SIGHUP stop with one line, this process's temporary files
+    removed, and exit status 130, 143 or 129 (``signals``)."""
+    from . import atomic, signals
+
     try:
-        return _main(argv)
-    except KeyboardInterrupt:
-        print("warp-filament: interrupted (a sweep or map resumes with the same command)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        with signals.handled():
+            return _main(argv)
+    except KeyboardInterrupt as e:
+        atomic.remove_live()
+        print(signals.message(e), file=sys.stderr)
+        return signals.exit_status(e)
 
 
 def _main(argv=None) -> int:

@@ -35,16 +35,18 @@ _fault_counts: dict = {}
 
 def fault_point(name: str) -> None:
     """Kill this process with SIGKILL when WARP_FILAMENT_FAULT names this point (fault-injection tests;
-    "name@k": on its k-th passage).  Does nothing otherwise."""
+    "name@k": on its k-th passage; "name@k=TERM": send SIGTERM (or =HUP, =INT) once instead).  Does
+    nothing otherwise."""
     want = os.environ.get(FAULT_ENV)
     if not want:
         return
+    want, _, sig = want.partition("=")              # "name@k=TERM": send SIGTERM instead
     point, _, k = want.partition("@")
     if point != name:
         return
     _fault_counts[name] = _fault_counts.get(name, 0) + 1
-    if _fault_counts[name] >= (int(k) if k else 1):
-        os.kill(os.getpid(), signal.SIGKILL)
+    if _fault_counts[name] == (int(k) if k else 1) or (not sig and _fault_counts[name] > (int(k) if k else 1)):
+        os.kill(os.getpid(), getattr(signal, f"SIG{sig}") if sig else signal.SIGKILL)
 
 
 def fsync_dir(folder) -> None:
