@@ -373,3 +373,48 @@ def test_sigterm_mid_sweep_then_resume_bit_for_bit(files, tmp_path):
         rc, err, _ = quiet_main("sweep", files / "w.toml", "--out", out)
         assert rc == 0 and "damaged" not in err, err
         assert store.compare(out / "sweep.h5", ref) == []
+
+
+# ------------------------------------------------------------------ 6. exit codes and edge cases
+
+H5_FULL = ("Can't write data (file write failed: time = Wed Dec 23 00:00:00 2026, filename = 'x', "
+           "file descriptor = 5, errno = 28, error message = 'No space left on device', buf = 0x1, "
+           "total write size = 4096, bytes this sub-write = 4096, bytes actually written = "
+           "18446744073709551615, offset = 0)")
+
+
+@pytest.mark.parametrize("failure", [OSError(errno.ENOSPC, "No space left on device"), OSError(H5_FULL),
+                                     PermissionError(errno.EACCES, "Permission denied")])
+def test_a_failing_environment_is_exit_74_not_bad_input(files, tmp_path, monkeypatch, failure):
+    def broken(tmp, *a, **kw):
+        Path(tmp).write_bytes(b"half")
+        raise failure
+    monkeypatch.setattr(store, "_write", broken)
+    rc, err, _ = quiet_main("run", files / "s.toml", "--out", tmp_path / "x.h5")
+    assert rc == 74 and len(error_lines(err)) == 1 and "environment failure" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_permission_lost_at_the_rename_and_a_full_disk_mid_sweep(files, tmp_path, monkeypatch):
+    from warp_filament import sweep
+
+    real = os.replace
+    monkeypatch.setattr(os, "replace", lambda a, b: (_ for _ in ()).throw(PermissionError(errno.EACCES, "Permission denied", str(b))))
+    rc, err, _ = quiet_main("run", files / "s.toml", "--out", tmp_path / "x.h5", "--overwrite")
+    assert rc == 74 and "Permission denied" in err and len(error_lines(err)) == 1, err
+    monkeypatch.setattr(os, "replace", real)
+    assert list(tmp_path.iterdir()) == []
+    calls = []
+    write = sweep._write_batch
+
+    def full_on_third(*a, **kw):
+        calls.append(1)
+        if len(calls) == 3:
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return write(*a, **kw)
+    monkeypatch.setattr(sweep, "_write_batch", full_on_third)
+    rc, err, _ = quiet_main("sweep", files / "w.toml", "--out", tmp_path / "sw")
+    assert rc == 74 and len(error_lines(err)) == 1, err
+    monkeypatch.setattr(sweep, "_write_batch", write)
+    assert quiet_main("sweep", files / "w.toml", "--out", tmp_path / "sw")[0] == 0
+    assert store.compare(tmp_path / "sw" / "sweep.h5", files / "ref" / "sweep.h5") == []

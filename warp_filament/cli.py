@@ -3,8 +3,9 @@
 Exit status: 0 done; 1 ``rerun``: the new store differs from the old one (the differing datasets are
 named); 2 bad input (one line on stderr naming the field or path; nothing written); 3 ``run``,
 ``sweep`` or ``map``: some runs were flagged (non-zero /status; the stores are written;
-``--allow-flagged`` gives 0); 130
-interrupted (Ctrl-C; a sweep or map resumes with the same command).
+``--allow-flagged`` gives 0); 74 the environment failed (full disk, permission lost while writing;
+the input is fine: run the same command again); 130 interrupted (Ctrl-C), 143 SIGTERM, 129 SIGHUP
+(one line; a sweep or map resumes with the same command).
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import sys
 import numpy as np
 
 EXIT_OK, EXIT_DIFFERS, EXIT_INPUT, EXIT_FLAGGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_ENVIRONMENT, EXIT_TERMINATED, EXIT_HANGUP = 74, 143, 129
 
 
 class _Parser(argparse.ArgumentParser):
@@ -25,7 +27,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _fail(err) -> int:
-    """Print one line naming the field or path; exit status 2."""
+    """Print one line naming the field or path; exit status 2 (bad input), or 74 when the
+    environment failed (full disk, permission lost while writing: ``failures``)."""
+    from . import failures
+
+    if failures.environment_errno(err) is not None:
+        print(f"warp-filament: error: {failures.message(err)}", file=sys.stderr)
+        return failures.EXIT_ENVIRONMENT
     msg = " ".join(str(err).split()) or type(err).__name__
     print(f"warp-filament: error: {msg}", file=sys.stderr)
     return EXIT_INPUT
