@@ -418,3 +418,41 @@ def test_permission_lost_at_the_rename_and_a_full_disk_mid_sweep(files, tmp_path
     monkeypatch.setattr(sweep, "_write_batch", write)
     assert quiet_main("sweep", files / "w.toml", "--out", tmp_path / "sw")[0] == 0
     assert store.compare(tmp_path / "sw" / "sweep.h5", files / "ref" / "sweep.h5") == []
+
+
+@pytest.mark.parametrize("text, key", [
+    ("[map]\nbu = [1.0, 1979-05-27]\nstart_points = 2\n", "map.bu[1]"),
+    ("[map]\nbu = [1.0, 10.0]\nstart_points = 07:32:00\n", "map.start_points"),
+    ("when = 1979-05-27T07:32:00Z\n[map]\nbu = [1.0, 10.0]\n", "when")])
+def test_a_toml_date_in_a_map_file_is_one_line(tmp_path, text, key):
+    mp = tmp_path / "m.toml"
+    mp.write_text(SCENE.replace("[ensemble]\nruns = 6\n", "") + text)
+    rc, err, _ = quiet_main("map", mp, "--out", tmp_path / "m", "--check")
+    assert rc == 2 and error_lines(err) and len(err.strip().splitlines()) == 1 and key in err, err
+
+
+@pytest.mark.parametrize("args, words", [(["--runs", "-5"], "--runs"), (["--runs=0"], "--runs"),
+                                         (["--steps", "0"], "--steps"), (["--max-gib", "-1"], "--max-gib"),
+                                         (["--steps", "10", "--block-dim", "-3"], "--block-dim")])
+def test_bench_counts_out_of_range_are_one_line(args, words):
+    rc, err, _ = quiet_main("bench", "--solver", "chain", *args)
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and words in err and "Traceback" not in err, err
+
+
+def test_device_and_progress_arguments_are_checked_in_the_api(files, tmp_path):
+    from warp_filament import Scene, api
+
+    sc = Scene(n_segments=6, bu=50.0, runs=2, steps=200, growth_m=8, output_times=5)
+    for kw, words in (({"device": 3}, "device"), ({"device": "gpu7"}, "device"), ({"progress": 3}, "progress")):
+        with pytest.raises(ValueError, match=words):              # SceneError is a ValueError
+            api.run(sc, **kw)
+        with pytest.raises(ValueError, match=words):
+            api.run_to_store(sc, tmp_path / "x.h5", **kw)
+    assert not (tmp_path / "x.h5").exists()
+
+
+def test_plot_errors_name_the_path(files, tmp_path):
+    for kind, extra in (("peaks", []), ("classes", []), ("shapes", ["--point", "0"])):
+        rc, err, _ = quiet_main("plot", kind, files / "ref.h5", "--out", tmp_path / "p.png", *extra, device=False)
+        assert rc == 2 and len(error_lines(err)) == 1 and str(files / "ref.h5") in err, (kind, err)
+    assert not (tmp_path / "p.png").exists()

@@ -9,6 +9,7 @@ import numpy as np
 from . import validate
 from .effects import kernel_switches
 from .engine import BatchResult, simulate
+from .guards import check_call
 from .scene import Scene, initial_states
 
 
@@ -90,6 +91,7 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
     (``validate.preflight_run``): scene is a Scene, states match it, the device name, the records fit
     the host memory and one run the device; SceneError (a ValueError) naming the field otherwise.
     A 3D scene (filament.dimension = 3) goes to ``api3d.run3d`` (states: (p0, x1) there)."""
+    check_call(device, progress)
     if getattr(scene, "dimension", 2) == 3:
         from .api3d import run3d
         return run3d(scene, device=device, progress=progress, states=states)
@@ -108,6 +110,7 @@ def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: boo
     what ``run`` checks."""
     from . import store
 
+    check_call(device, progress)
     if getattr(scene, "dimension", 2) == 3:          # 3D: its own store layout (store3d.py)
         from .api3d import run3d_to_store
         return run3d_to_store(scene, out, device=device, overwrite=overwrite, progress=progress)

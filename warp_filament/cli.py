@@ -100,7 +100,9 @@ def _main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv[:1] == ["bench"]:
         from .benchmark import main as bench_main
+        from .guards import check_bench
         try:
+            check_bench(argv[1:])
             return bench_main(argv[1:])
         except _input_errors() as e:
             return _fail(e)
@@ -146,10 +148,11 @@ def _main(argv=None) -> int:
                 input_file(args.store, f"plot {args.kind}: map file")
             else:
                 input_store(args.store, "store")
-            output_file(args.out, overwrite=True)
+            output_file(args.out, overwrite=True, kind="png")
             plot(args.kind, args.store, args.out, point=args.point)
         except _input_errors() as e:
-            return _fail(e)
+            from .guards import name_the_path
+            return _fail(name_the_path(e, args.kind, args.store))
         print(f"-> {args.out}")
         return 0
 

@@ -555,9 +555,27 @@ def read_toml(path, what: str = "scene") -> dict:
     except OSError as e:
         raise SceneError(f"{what} {path}: cannot read: {e.strerror}") from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: not valid TOML: {e}") from None
+    no_dates(data, path)
+    return data
+
+
+def no_dates(value, path, key: str = "") -> None:
+    """Refuse a TOML date, time or date-time anywhere in a parsed file (no field takes one); the
+    message names the key (``map.bu[1]``)."""
+    import datetime
+
+    if isinstance(value, (datetime.date, datetime.time)):
+        raise SceneError(f"{key or 'a value'} in {path}: a TOML date or time ({value.isoformat()}) where a "
+                         "number, string or table is expected")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            no_dates(v, path, f"{key}.{k}" if key else str(k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            no_dates(v, path, f"{key}[{i}]")
 
 
 def input_store(path, what: str = "store", need=()) -> Path:
