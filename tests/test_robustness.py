@@ -456,3 +456,37 @@ def test_plot_errors_name_the_path(files, tmp_path):
         rc, err, _ = quiet_main("plot", kind, files / "ref.h5", "--out", tmp_path / "p.png", *extra, device=False)
         assert rc == 2 and len(error_lines(err)) == 1 and str(files / "ref.h5") in err, (kind, err)
     assert not (tmp_path / "p.png").exists()
+
+
+# ------------------------------------------------------------------ numbers at the edge
+
+@pytest.mark.parametrize("scheme", ["bdf1", "bdf2", "bdf3", "bdf4"])
+def test_the_first_step_floor_keeps_the_scheme_tables_finite(scheme):
+    from warp_filament import schemes, validate
+    from warp_filament.grid import make_grid
+
+    for extra in range(0, schemes.max_predictor_extra(scheme) + 1):
+        floor = validate.table_floor(scheme, extra)
+        grid = make_grid(2000, floor, 64, 2001)
+        arrays = (*schemes.tables(scheme, grid), *schemes.predictor(scheme, grid, extra))
+        assert np.all(np.diff(grid) > 0) and all(np.all(np.isfinite(a)) for a in arrays), (scheme, extra)
+
+
+def test_tiny_noise_or_first_step_is_refused_naming_the_field(files, tmp_path):
+    from warp_filament import Scene, api, validate
+    from warp_filament.scene import SceneError
+
+    with pytest.raises(SceneError, match="initial.noise_variance"):
+        Scene(bu=100.0, noise_variance=1e-200)
+    with pytest.raises(SceneError, match="integrator.first_step"):
+        Scene(bu=100.0, first_step=1e-200)
+    ok = Scene(bu=100.0, noise_variance=1e-30)                 # docs/stability.md: held
+    assert api.first_step(ok) >= validate.table_floor("bdf3")
+    just = Scene(bu=100.0, noise_variance=1e-88)               # the derived first step is api.first_step's
+    assert validate.table_floor("bdf3") <= api.first_step(just)
+    for text, key in (("noise_variance = 1e-200", "initial.noise_variance"), ("first_step = 1e-200", "first_step")):
+        s = tmp_path / "tiny.toml"
+        s.write_text(SCENE.replace("[initial]\n", f"[initial]\n{text}\n" if "noise" in text else "[initial]\n")
+                     .replace("[integrator]\n", "[integrator]\n" + ("" if "noise" in text else text + "\n")))
+        rc, err, _ = quiet_main("run", s, "--out", tmp_path / "x.h5", "--check")
+        assert rc == 2 and len(error_lines(err)) == 1 and key in err and "overflow" in err, err

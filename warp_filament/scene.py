@@ -250,7 +250,25 @@ def validate(s: Scene) -> dict:
     if s.initial_file is None and s.noise_variance == 0.0 and s.ends != "free":
         raise SceneError("initial.noise_variance = 0 gives an exactly straight filament, where the system is "
                          "singular (the two x-constraints coincide); use a positive variance or initial.file")
+    _table_rule(s, first, steps, bu)
     return out
+
+
+def _table_rule(s: Scene, first, steps: int, bu: float) -> None:
+    """The grid's first step (given, or for a 2D noise start the one ``api.first_step`` derives from
+    initial.noise_variance: 1e-5 of var (N+1) / (8 Bu t_final), at most 0.1/steps) must keep the
+    scheme tables finite (``validate.first_step_floor_rule``)."""
+    from .validate import first_step_floor_rule
+
+    kw = dict(scheme=s.scheme, predictor_extra=s.predictor_extra)
+    if first is not None:
+        first_step_floor_rule(first, **kw)
+    elif s.initial_file is None and s.ends != "free" and s.dimension == 2 and s.noise_variance > 0:
+        t_end = s.t_final if s.t_final is not None else 0.9 / bu
+        onset = s.noise_variance * (s.n_segments + 1) / (8.0 * bu * t_end)
+        derived = min(1e-5 * onset, 0.1 / steps)
+        first_step_floor_rule(derived, key="initial.noise_variance", **kw,
+                              why=f" = {s.noise_variance:g} (no integrator.first_step given)")
 
 
 THREE_D_FIELDS = ("twist_ratio", "spin_drag", "twist_bc", "end_moment", "noise_variance_z")

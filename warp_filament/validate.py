@@ -132,6 +132,30 @@ def grid_rules(*, steps, growth_m, first_step, n_times, log_times, steps_key: st
     return steps, growth_m, first_step, n_times, log_times
 
 
+TABLE_TINY = 1e-280     # smallest h^P kept for the scheme tables' Lagrange weights (float64 limit 2.2e-308)
+
+
+def table_floor(scheme: str, predictor_extra: int | None = None) -> float:
+    """Smallest first step (units of t_final) whose grid and scheme tables stay finite in float64:
+    the BDF derivative weights scale like 1 / h^k (k + 1 nodes) and the predictor's like 1 / h^(p - 1)
+    (p = order + predictor_extra points), so h^P must stay above TABLE_TINY for P = max(k, p - 1).
+    Measured on the 2000-step grid: tables finite down to 1e-100 (bdf3), 1e-160 (bdf2), 1e-300 (bdf1)."""
+    k = SCHEMES[scheme].order
+    extra = PREDICTOR_EXTRA if predictor_extra is None else int(predictor_extra)
+    power = max(k, k + extra - 1, 1)
+    return TABLE_TINY ** (1.0 / power)
+
+
+def first_step_floor_rule(first: float, *, scheme: str, predictor_extra=None, key: str = "integrator.first_step",
+                          why: str = "") -> None:
+    """Refuse a first step below ``table_floor`` (SceneError naming ``key``; ``why``: how it was
+    derived, e.g. from initial.noise_variance)."""
+    floor = table_floor(scheme, predictor_extra)
+    if first < floor:
+        raise SceneError(f"{key}{why}: the first step {first:.3g} (units of t_final) is below {floor:.3g}, where "
+                         f"the {scheme} scheme tables overflow float64 (every run would be flagged singular)")
+
+
 def reach_rule(bu, t_final, protocol, protocol_time, where: str = "") -> None:
     """Bu * t_final * max D < 1: beyond it the ends are one length apart on the other side and no
     inextensible filament can follow the drive.  bu, t_final: scalars or (runs,) arrays."""
