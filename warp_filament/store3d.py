@@ -15,34 +15,32 @@ from __future__ import annotations
 
 import h5py
 
-from .store import add_checksums, describe, durable_replace, write_classes, write_run_info
+from .atomic import writing
+from .store import add_checksums, describe, write_classes, write_run_info
 
 
 def write(path, scene, result, initial_p, *, overwrite: bool = False):
-    """Write the 3D store atomically and durably; refuses an existing path unless overwrite."""
+    """Write the 3D store atomically and durably (``atomic.writing``: a temporary name unique to this
+    process); refuses an existing path unless overwrite, and keeps a store another process wrote
+    meanwhile (FileExistsError)."""
     from .engine3d import STATUS_MESSAGES3D as STATUS_MESSAGES
     from .validate import output_file
 
     path = output_file(path, overwrite=overwrite)
-    tmp = path.with_name(path.name + ".partial")
-    try:
-        keep = slice(None) if scene.output_keep == "all" else slice(-1, None)
-        with h5py.File(tmp, "w") as f:
-            f["t"] = result.t[0][keep]
-            f["tau"] = result.tau[keep]
-            f["nodes"] = result.nodes[:, keep]
-            f["frames_d1"] = result.d1[:, keep]
-            f["quaternions"] = result.p[:, keep]
-            if scene.output_forces:
-                f["forces"] = result.forces[:, keep]
-                f["forces"].attrs["components"] = "f_0x f_0y f_0z f_Nx f_Ny f_Nz"
-            f["initial_quaternions"] = initial_p
-            write_run_info(f, scene, result, STATUS_MESSAGES)
-            f.attrs.update({"dimension": 3, "solver": result.info["solver"], "twist_bc": result.info["twist_bc"]})
-            write_classes(f, result.tau, None, result.status, nodes=result.nodes, d1=result.d1)
-            describe(f, ("run",), scene.n_segments)          # dimension scales and units, as 2D stores
-            add_checksums(f)
-        return durable_replace(tmp, path, "store")
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    keep = slice(None) if scene.output_keep == "all" else slice(-1, None)
+    with writing(path, no_clobber=not overwrite, fault="store") as tmp, h5py.File(tmp, "w") as f:
+        f["t"] = result.t[0][keep]
+        f["tau"] = result.tau[keep]
+        f["nodes"] = result.nodes[:, keep]
+        f["frames_d1"] = result.d1[:, keep]
+        f["quaternions"] = result.p[:, keep]
+        if scene.output_forces:
+            f["forces"] = result.forces[:, keep]
+            f["forces"].attrs["components"] = "f_0x f_0y f_0z f_Nx f_Ny f_Nz"
+        f["initial_quaternions"] = initial_p
+        write_run_info(f, scene, result, STATUS_MESSAGES)
+        f.attrs.update({"dimension": 3, "solver": result.info["solver"], "twist_bc": result.info["twist_bc"]})
+        write_classes(f, result.tau, None, result.status, nodes=result.nodes, d1=result.d1)
+        describe(f, ("run",), scene.n_segments)          # dimension scales and units, as 2D stores
+        add_checksums(f)
+    return path
