@@ -19,6 +19,34 @@ from warp_filament import atomic, store
 from warp_filament.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
+ROUNDS = int(os.environ.get("WARP_FILAMENT_RACE_ROUNDS", "1"))      # races of two processes per test
+COUNTS: dict = {}
+CLASSES = {   # test -> the row of docs/stability.md ("Bad input and faults") it counts in
+    "test_two_runs_racing_on_one_out_leave_one_store_and_one_message": "concurrent writers",
+    "test_no_clobber_rename_keeps_a_file_written_meanwhile": "concurrent writers",
+    "test_temporary_names_are_unique_and_only_stale_ones_are_cleaned": "concurrent writers",
+    "test_a_second_sweep_keeps_a_live_batch_partial_file": "concurrent writers",
+    "test_map_json_and_plots_are_written_atomically": "concurrent writers",
+    "test_a_foreign_batch_file_under_another_name_is_recomputed": "batch files that lie",
+    "test_a_stripped_and_edited_batch_file_is_not_trusted": "batch files that lie",
+    "test_check_refuses_a_batch_of_another_sweep_as_the_real_command_does": "batch files that lie",
+    "test_map_check_refuses_a_first_round_of_another_definition": "batch files that lie",
+    "test_overwrite_refuses_devices_fifos_and_other_files": "what --overwrite may replace",
+    "test_overwrite_replaces_a_store_even_a_truncated_one": "what --overwrite may replace",
+    "test_out_with_a_trailing_slash_names_a_folder": "what --overwrite may replace",
+    "test_rerun_refuses_its_input_as_output": "rerun verdicts",
+    "test_rerun_reads_its_input_once_and_stores_its_initial_states": "rerun verdicts",
+    "test_sigterm_mid_run_and_sighup_mid_write": "SIGTERM / SIGHUP",
+    "test_sigterm_mid_sweep_then_resume_bit_for_bit": "SIGTERM / SIGHUP",
+    "test_a_failing_environment_is_exit_74_not_bad_input": "environment failures (exit 74)",
+    "test_permission_lost_at_the_rename_and_a_full_disk_mid_sweep": "environment failures (exit 74)",
+    "test_a_toml_date_in_a_map_file_is_one_line": "smaller cases",
+    "test_bench_counts_out_of_range_are_one_line": "smaller cases",
+    "test_device_and_progress_arguments_are_checked_in_the_api": "smaller cases",
+    "test_plot_errors_name_the_path": "smaller cases",
+    "test_the_first_step_floor_keeps_the_scheme_tables_finite": "numbers at the edge",
+    "test_tiny_noise_or_first_step_is_refused_naming_the_field": "numbers at the edge",
+}
 SCENE = ("[filament]\nn_segments = 6\n[drive]\nbu = 50.0\n[ensemble]\nruns = 6\n[initial]\nseed = 3\n"
          "[integrator]\nsteps = 200\ngrowth_m = 8\n[output]\ntimes = 5\n")
 SWEEP = SCENE.replace("[ensemble]\nruns = 6\n", "") + \
@@ -49,6 +77,15 @@ def error_lines(text):
     return [ln for ln in text.splitlines() if ln.startswith("warp-filament: error:")]
 
 
+@pytest.fixture(autouse=True)
+def counted(request):
+    """Count each passing test (one case per parametrization) in its row of docs/stability.md."""
+    yield
+    row = CLASSES.get(request.node.originalname)
+    if row is not None:
+        COUNTS.setdefault(row, {"tried": 0, "violations": 0})["tried"] += 1
+
+
 @pytest.fixture(scope="module")
 def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("robust")
@@ -67,7 +104,8 @@ def dead_pid():
 
 # ------------------------------------------------------------------ 1. concurrent writers
 
-def test_two_runs_racing_on_one_out_leave_one_store_and_one_message(files, tmp_path):
+@pytest.mark.parametrize("k", range(ROUNDS))
+def test_two_runs_racing_on_one_out_leave_one_store_and_one_message(files, tmp_path, k):
     out = tmp_path / "race.h5"
     procs = [subprocess.Popen(cmd("run", files / "s.toml", "--out", out, "--allow-flagged"), env=env(),
                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) for _ in range(2)]
@@ -490,3 +528,13 @@ def test_tiny_noise_or_first_step_is_refused_naming_the_field(files, tmp_path):
                      .replace("[integrator]\n", "[integrator]\n" + ("" if "noise" in text else text + "\n")))
         rc, err, _ = quiet_main("run", s, "--out", tmp_path / "x.h5", "--check")
         assert rc == 2 and len(error_lines(err)) == 1 and key in err and "overflow" in err, err
+
+
+def test_zz_report():
+    path = os.environ.get("WARP_FILAMENT_CONTRACT_REPORT")
+    if path:
+        import json
+
+        old = json.loads(Path(path).read_text()) if Path(path).exists() else {}
+        old.update({f"robustness: {k}": v for k, v in COUNTS.items()})
+        Path(path).write_text(json.dumps(old, indent=1))
