@@ -322,6 +322,11 @@ def test_rerun_refuses_its_input_as_output(files, tmp_path):
         rc, err, _ = quiet_main("rerun", a, "--out", out, "--overwrite")
         assert rc == 2 and len(error_lines(err)) == 1 and "is the input store" in err, err
     assert a.read_bytes() == before and partials(tmp_path) == []
+    os.mkfifo(tmp_path / "pipe.h5")                            # an input that would block HDF5
+    for args in (("rerun", tmp_path / "pipe.h5", "--out", tmp_path / "n.h5"),
+                 ("plot", "shapes", tmp_path / "pipe.h5", "--out", tmp_path / "n.png")):
+        rc, err, _ = quiet_main(*args, device=args[0] == "rerun")
+        assert rc == 2 and "not a regular file" in err, err
 
 
 def test_rerun_reads_its_input_once_and_stores_its_initial_states(files, tmp_path, monkeypatch):

@@ -26,9 +26,9 @@ def snapshot(path) -> dict:
     that is not HDF5, a sweep store, or a store without /initial_q, /grid, /q, /scene."""
     import h5py
 
-    from .validate import input_file
+    from .validate import input_store
 
-    p = input_file(path, "rerun: store")
+    p = input_store(path, "rerun: store")             # a regular HDF5 file (no data read yet)
     try:
         with h5py.File(p, "r") as f:
             if "points" in f and "initial_q" not in f:

@@ -603,10 +603,13 @@ def no_dates(value, path, key: str = "") -> None:
 
 
 def input_store(path, what: str = "store", need=()) -> Path:
-    """An existing HDF5 file that holds the datasets or groups ``need``."""
+    """An existing regular HDF5 file (not a FIFO or device: HDF5 would block on it) that holds the
+    datasets or groups ``need``."""
     import h5py
 
     p = input_file(path, what)
+    if not p.is_file():
+        raise SceneError(f"{what} {path} is not a regular file (a FIFO or a device?); give an HDF5 store")
     try:
         ok = h5py.is_hdf5(p)
     except OSError as e:
