@@ -23,6 +23,7 @@ ROUNDS = int(os.environ.get("WARP_FILAMENT_RACE_ROUNDS", "1"))      # races of t
 COUNTS: dict = {}
 CLASSES = {   # test -> the row of docs/stability.md ("Bad input and faults") it counts in
     "test_two_runs_racing_on_one_out_leave_one_store_and_one_message": "concurrent writers",
+    "test_two_sweeps_racing_on_one_folder_end_with_the_reference_store": "concurrent writers",
     "test_no_clobber_rename_keeps_a_file_written_meanwhile": "concurrent writers",
     "test_temporary_names_are_unique_and_only_stale_ones_are_cleaned": "concurrent writers",
     "test_a_second_sweep_keeps_a_live_batch_partial_file": "concurrent writers",
@@ -117,6 +118,17 @@ def test_two_runs_racing_on_one_out_leave_one_store_and_one_message(files, tmp_p
     assert store.verify(out) is None
     assert store.compare(out, files / "ref.h5") == []
     assert partials(tmp_path) == []
+
+
+def test_two_sweeps_racing_on_one_folder_end_with_the_reference_store(files, tmp_path):
+    out = tmp_path / "sw"
+    procs = [subprocess.Popen(cmd("sweep", files / "w.toml", "--out", out), env=env(), stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(2)]
+    res = [(p.wait(), p.stderr.read()) for p in procs]
+    assert [r[0] for r in res] == [0, 0], res
+    assert store.verify(out / "sweep.h5") is None
+    assert store.compare(out / "sweep.h5", files / "ref" / "sweep.h5") == []
+    assert partials(out) == []
 
 
 def test_no_clobber_rename_keeps_a_file_written_meanwhile(tmp_path):
