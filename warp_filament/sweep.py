@@ -14,7 +14,8 @@ scene (common random numbers across points).  Every batch is written to its own 
 ``DIR/batches/batch_NNNNN.h5`` (temporary name, then renamed), so a killed sweep loses at most
 the batch in flight and resumes where it stopped; ``DIR/sweep.h5`` is assembled (atomically)
 from the batch files once all are there.  The sweep's definition is hashed into every file and a
-resume with a different definition is refused.
+resume with a different definition is refused; each batch file also records its batch index and
+range of runs, and a resume recomputes one that does not prove it is that batch (``batches``).
 """
 from __future__ import annotations
 
