@@ -10,6 +10,7 @@ from . import options, validate
 from .effects import kernel_switches
 from .engine import BatchResult, simulate
 from .options import RunParams
+from .guards import check_call
 from .scene import Scene, initial_states
 
 
@@ -87,6 +88,7 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
     (``validate.preflight_run``): scene is a Scene, states match it, the device name, the records fit
     the host memory and one run the device; SceneError (a ValueError) naming the field otherwise.
     A 3D scene (filament.dimension = 3) goes to ``api3d.run3d`` (states: (p0, x1) there)."""
+    check_call(device, progress)
     from .results import with_classes
 
     if getattr(scene, "dimension", 2) == 3:
@@ -110,6 +112,7 @@ def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: boo
     what ``run`` checks."""
     from . import store
 
+    check_call(device, progress)
     if getattr(scene, "dimension", 2) == 3:          # 3D: its own store layout (store3d.py)
         from .api3d import run3d_to_store
         return run3d_to_store(scene, out, device=device, overwrite=overwrite, progress=progress)

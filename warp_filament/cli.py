@@ -6,8 +6,9 @@ them.
 Exit status: 0 done; 1 ``rerun``: the new store differs from the old one (the differing datasets are
 named); 2 bad input (one line on stderr naming the field or path; nothing written); 3 ``run``,
 ``sweep`` or ``map``: some runs were flagged (non-zero /status; the stores are written;
-``--allow-flagged`` gives 0); 130
-interrupted (Ctrl-C; a sweep or map resumes with the same command).
+``--allow-flagged`` gives 0); 74 the environment failed (full disk, permission lost while writing;
+the input is fine: run the same command again); 130 interrupted (Ctrl-C), 143 SIGTERM, 129 SIGHUP
+(one line; a sweep or map resumes with the same command).
 """
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ import sys
 import numpy as np
 
 EXIT_OK, EXIT_DIFFERS, EXIT_INPUT, EXIT_FLAGGED, EXIT_INTERRUPTED = 0, 1, 2, 3, 130
+EXIT_ENVIRONMENT, EXIT_TERMINATED, EXIT_HANGUP = 74, 143, 129
 
 
 class _Parser(argparse.ArgumentParser):
@@ -28,7 +30,13 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _fail(err) -> int:
-    """Print one line naming the field or path; exit status 2."""
+    """Print one line naming the field or path; exit status 2 (bad input), or 74 when the
+    environment failed (full disk, permission lost while writing: ``failures``)."""
+    from . import failures
+
+    if failures.environment_errno(err) is not None:
+        print(f"warp-filament: error: {failures.message(err)}", file=sys.stderr)
+        return failures.EXIT_ENVIRONMENT
     msg = " ".join(str(err).split()) or type(err).__name__
     print(f"warp-filament: error: {msg}", file=sys.stderr)
     return EXIT_INPUT
@@ -41,12 +49,17 @@ def _input_errors():
 
 
 def main(argv=None) -> int:
-    """Entry point; Ctrl-C stops with one line and exit status 130."""
+    """Entry point; Ctrl-C, SIGTERM and SIGHUP stop with one line, this process's temporary files
+    removed, and exit status 130, 143 or 129 (``signals``)."""
+    from . import atomic, signals
+
     try:
-        return _main(argv)
-    except KeyboardInterrupt:
-        print("warp-filament: interrupted (a sweep or map resumes with the same command)", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        with signals.handled():
+            return _main(argv)
+    except KeyboardInterrupt as e:
+        atomic.remove_live()
+        print(signals.message(e), file=sys.stderr)
+        return signals.exit_status(e)
 
 
 def _main(argv=None) -> int:
@@ -114,7 +127,9 @@ def _main(argv=None) -> int:
     quiet.init(verbose)
     if argv[:1] == ["bench"]:
         from .benchmark import main as bench_main
+        from .guards import check_bench
         try:
+            check_bench(argv[1:])
             return bench_main(argv[1:])
         except _input_errors() as e:
             return _fail(e)
@@ -168,10 +183,11 @@ def _main(argv=None) -> int:
                 input_file(args.store, f"plot {args.kind}: map file")
             else:
                 input_store(args.store, "store")
-            output_file(args.out, overwrite=True)
+            output_file(args.out, overwrite=True, kind="png")
             plot(args.kind, args.store, args.out, point=args.point, run=args.run)
         except _input_errors() as e:
-            return _fail(e)
+            from .guards import name_the_path
+            return _fail(name_the_path(e, args.kind, args.store))
         print(f"-> {args.out}")
         return 0
 
@@ -302,41 +318,12 @@ def _elastica(args) -> int:
 
 def _rerun(args) -> int:
     """Reproduce a store: same scene, same initial states (kept in /initial_q), same grid; compare
-    every dataset of both stores and name those that differ (exit 1)."""
-    import tempfile
-    from pathlib import Path
-
-    from . import store
-    from .api import run_to_store
-    from .scene import Scene, SceneError
-    from .validate import input_store, output_file
+    every dataset of both stores and name those that differ (exit 1).  ``rerun.rerun``: the input is
+    read once and may not be the output."""
+    from .rerun import rerun
 
     try:
-        import h5py
-        input_store(args.store, "rerun: store")
-        with h5py.File(args.store, "r") as f:
-            if "points" in f and "initial_q" not in f:
-                raise SceneError(f"rerun: store {args.store} is a sweep store; rerun takes a run store "
-                                 "(run the sweep again into another folder to compare)")
-        input_store(args.store, "rerun: store", need=("initial_q", "grid", "q", "scene"))
-        output_file(args.out, overwrite=args.overwrite)
-        d = store.read(args.store)
-        scene = store.scene_of(args.store)
-        device = args.device or str(d["attrs"].get("device", "")) or None
-        if device is not None and device.startswith("cuda"):
-            import warp as wp
-            wp.init()
-            if not wp.is_cuda_available() and args.device is None:
-                device = None                  # made on a GPU, rerun here on what there is
-        with tempfile.TemporaryDirectory(prefix="wf_rerun_") as tmpdir:
-            tmp = Path(tmpdir) / "q0.npy"
-            np.save(tmp, d["initial_q"])
-            first = scene.first_step
-            if first is None:                     # keep the original grid: its first step is in /grid
-                first = float(d["grid"][1])
-            again = Scene(**{**scene.to_dict(), "initial_file": str(tmp), "first_step": first})
-            result, path = run_to_store(again, args.out, device=device, overwrite=args.overwrite)
-        differ = store.compare(args.store, path)
+        path, differ = rerun(args.store, args.out, device=args.device, overwrite=args.overwrite)
     except _input_errors() as e:
         return _fail(e)
     if differ:

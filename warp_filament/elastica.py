@@ -185,10 +185,11 @@ def engine_curve(bu: float, n: int, clamp: float = 1e4, *, gamma: float = 0.5, n
     d = 2 Bu t (units of L) and the proximal contact force (units of E_b / L^2).
     The one call of ``engine.simulate`` in this module."""
     from .engine import simulate
+    from .options import Numerics, Physics, RunParams, SaveAt
 
     theta0 = np.cumsum(np.random.default_rng(seed).normal(0.0, 1e-7, n))[None, :]
-    r = simulate(theta0, np.zeros((1, 2)), bu, 0.0, clamp, gamma, 0.9 / bu, steps=steps, n_times=n_times,
-                 device=device, clamp_on=True)
+    r = simulate(theta0, np.zeros((1, 2)), RunParams(bu, 0.0, clamp, gamma, 0.9 / bu), numerics=Numerics(steps=steps),
+                 physics=Physics(clamp_on=True), save=SaveAt(times=n_times), device=device)
     if r.status[0] != 0:
         raise RuntimeError(f"engine run Bu = {bu}, N = {n}, C = {clamp} flagged: status {r.status[0]}")
     return 2.0 * bu * r.t[0], r.forces[0, :, 0], r.forces[0, :, 1]

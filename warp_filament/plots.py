@@ -69,6 +69,14 @@ AXIS_LABELS = {"bu": "Bu", "a": "a (drive asymmetry)", "c": "C (clamp stiffness)
                "gamma": r"$\gamma = \eta_\parallel / \eta_\perp$", "t_final": f"t_final ({T_UNIT})"}
 
 
+def _save(fig, png, dpi: int) -> None:
+    """Save ``fig`` as the PNG ``png`` atomically (``atomic.writing``: temporary name, fsync, rename)."""
+    from .atomic import writing
+
+    with writing(png) as tmp:
+        fig.savefig(tmp, dpi=dpi, format="png")
+
+
 def _run_store(path, point=None):
     """(t, q, forces) of a run store, or of point ``point`` of a sweep store (t is then tau =
     t / t_final, the sweep's common time axis: ``_time_name`` says which)."""
@@ -139,7 +147,7 @@ def shapes(path, png, runs=4, snapshots=6, point=None):
             if labels and j == 0:
                 ax.set_ylabel(labels[r], fontsize=7)
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    _save(fig, png, 110)
     plt.close(fig)
 
 
@@ -155,7 +163,7 @@ def fourier(path, png, runs=20, point=None):
     ax.set_ylabel("$a_2$ (rad)")
     fig.colorbar(sc, ax=ax, label="t / t_final")
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     plt.close(fig)
 
 
@@ -173,7 +181,7 @@ def fourier3d(path, png, runs=20, point=None):
     ax.set_ylabel("$a_2$ (rad)")
     ax.set_zlabel("$a_3$ (rad)")
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     plt.close(fig)
 
 
@@ -203,7 +211,7 @@ def peaks(path, png, k_fit=tuple(range(4, 13)), kmax=20):
     ax.set_ylabel(f"$T_k$ ({T_UNIT})")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     plt.close(fig)
 
 
@@ -246,7 +254,7 @@ def modes(path, png, run=0, kmax=20, point=None, amplitude="dft"):
     label = _store_label(path, point)
     fig.suptitle(f"{name} of run {run}" + (f", {label}" if label else ""), fontsize=10)
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     return fig
 
 
@@ -267,7 +275,7 @@ def forces(path, png, runs=8, point=None):
     for ax in axs:
         ax.set_xlabel(TIME_LABELS["tau" if point is not None else "t"])
     fig.tight_layout()
-    fig.savefig(png, dpi=120)
+    _save(fig, png, 120)
     return fig
 
 
@@ -311,7 +319,7 @@ def classes(path, png):
     ax.set_ylabel("fraction of runs (95 % Wilson)")
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(png, dpi=130)
+    _save(fig, png, 130)
     return fig
 
 
@@ -382,7 +390,7 @@ def regions_map(bu, a, counts, png, p_min: float = REGION_P_MIN):
               loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title(f"classes present (>= {100 * p_min:g} % of settled runs)", fontsize=9)
     fig.tight_layout()
-    fig.savefig(png, dpi=130)
+    _save(fig, png, 130)
     plt.close(fig)
 
 
@@ -416,7 +424,7 @@ def forcemap(path, png, run=0):
             ax.set_title(f"sgn(${name}$) |${name}$|$^{{1/2}}$  {label}", fontsize=8)
             fig.colorbar(m, ax=ax, label=f"(${name}$ in {F_UNIT})$^{{1/2}}$")
     fig.tight_layout()
-    fig.savefig(png, dpi=110)
+    _save(fig, png, 110)
     plt.close(fig)
 
 
@@ -445,7 +453,7 @@ def noisemap(path, png):
     ax.set_ylabel("fraction of runs (95 % Wilson)")
     ax.legend(fontsize=7, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
-    fig.savefig(png, dpi=130)
+    _save(fig, png, 130)
     plt.close(fig)
 
 

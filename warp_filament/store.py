@@ -36,42 +36,32 @@ _fault_counts: dict = {}
 
 def fault_point(name: str) -> None:
     """Kill this process with SIGKILL when WARP_FILAMENT_FAULT names this point (fault-injection tests;
-    "name@k": on its k-th passage).  Does nothing otherwise."""
+    "name@k": on its k-th passage; "name@k=TERM": send SIGTERM (or =HUP, =INT) once instead).  Does
+    nothing otherwise."""
     want = os.environ.get(FAULT_ENV)
     if not want:
         return
+    want, _, sig = want.partition("=")              # "name@k=TERM": send SIGTERM instead
     point, _, k = want.partition("@")
     if point != name:
         return
     _fault_counts[name] = _fault_counts.get(name, 0) + 1
-    if _fault_counts[name] >= (int(k) if k else 1):
-        os.kill(os.getpid(), signal.SIGKILL)
+    if _fault_counts[name] == (int(k) if k else 1) or (not sig and _fault_counts[name] > (int(k) if k else 1)):
+        os.kill(os.getpid(), getattr(signal, f"SIG{sig}") if sig else signal.SIGKILL)
 
 
 def fsync_dir(folder) -> None:
-    """fsync a folder, so that a rename in it is on disk."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+    """fsync a folder, so that a rename in it is on disk (``atomic.fsync_dir``)."""
+    from .atomic import fsync_dir as _fsync_dir
+
+    _fsync_dir(folder)
 
 
-def durable_replace(tmp, final, fault: str = "store") -> Path:
-    """fsync ``tmp``, rename it to ``final``, fsync the folder."""
-    tmp, final = Path(tmp), Path(final)
-    with open(tmp, "rb+") as f:
-        os.fsync(f.fileno())
-    fault_point(f"{fault}:written")
-    os.replace(tmp, final)
-    fsync_dir(final.parent)
-    fault_point(f"{fault}:renamed")
-    return final
+def durable_replace(tmp, final, fault: str = "store", *, no_clobber: bool = False) -> Path:
+    """fsync ``tmp``, rename it to ``final``, fsync the folder (``atomic.replace``)."""
+    from .atomic import replace
+
+    return replace(tmp, final, no_clobber=no_clobber, fault=fault)
 
 
 CHECKSUM_BLOCK = 32 << 20      # bytes of a dataset read at a time to checksum it
@@ -136,20 +126,20 @@ def verify(path, require=True) -> str | None:
 
 
 def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
-    """Write the store atomically and durably (``durable_replace``, a ``sha256`` per dataset); refuses
-    an existing path unless overwrite, a folder, or a missing parent folder (``validate.output_file``).
-    A failed write leaves no temporary file."""
+    """Write the store atomically and durably (``atomic.writing``: a temporary name unique to this
+    process, fsynced and renamed; a ``sha256`` per dataset); refuses an existing path unless overwrite,
+    a folder, or a missing parent folder (``validate.output_file``); without overwrite a store that
+    another process put under ``path`` meanwhile is kept (FileExistsError).  A failed write leaves no
+    temporary file of this process; stale ones of dead processes are removed."""
     from .engine import STATUS_MESSAGES
     from .validate import output_file
 
+    from .atomic import writing
+
     path = output_file(path, overwrite=overwrite)
-    tmp = path.with_name(path.name + ".partial")
-    try:
+    with writing(path, no_clobber=not overwrite, fault="store") as tmp:    # unique to this process
         _write(tmp, scene, result, initial_q, STATUS_MESSAGES)
-        return durable_replace(tmp, path, "store")
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    return path
 
 
 def write_run_info(f, scene, result, status_messages: dict) -> None:
@@ -326,9 +316,13 @@ def read(path) -> dict:
 
 def scene_of(path):
     """The Scene a run store was made from (its /scene attributes; "" stands for None)."""
+    return scene_from_attrs(read(path)["scene"])
+
+
+def scene_from_attrs(attrs: dict):
+    """The Scene of a run store's /scene attributes (``"" stands for None``)."""
     from .scene import Scene, scene_fields
 
-    attrs = read(path)["scene"]
     kw = {}
     for k in scene_fields():
         v = attrs.get(k, None)
@@ -364,7 +358,11 @@ def fingerprint(path) -> dict:
 def compare(a, b) -> list[str]:
     """Names of the datasets that differ between two stores (content, dtype or shape; NaN equal to
     NaN), or that only one of them holds: q, forces, status, newton_max, class, features/*, ... ."""
-    da, db = datasets(a), datasets(b)
+    return compare_datasets(datasets(a), datasets(b), a, b)
+
+
+def compare_datasets(da: dict, db: dict, a="a", b="b") -> list[str]:
+    """``compare`` of two {'/name': array} dicts (``datasets``); a, b name them in the messages."""
     differ = []
     for name in sorted(set(da) | set(db)):
         if name not in da or name not in db:

@@ -14,7 +14,8 @@ scene (common random numbers across points).  Every batch is written to its own 
 ``DIR/batches/batch_NNNNN.h5`` (temporary name, then renamed), so a killed sweep loses at most
 the batch in flight and resumes where it stopped; ``DIR/sweep.h5`` is assembled (atomically)
 from the batch files once all are there.  The sweep's definition is hashed into every file and a
-resume with a different definition is refused.
+resume with a different definition is refused; each batch file also records its batch index and
+range of runs, and a resume recomputes one that does not prove it is that batch (``batches``).
 """
 from __future__ import annotations
 
@@ -34,7 +35,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__, options, provenance, validate
+from . import __version__, batches, options, provenance, validate
+from .atomic import clean_stale, writing
 from .api import noise_seeds, run_params, simulate_kwargs
 from .options import RunParams
 from .engine import simulate
@@ -182,6 +184,9 @@ def preflight_sweep(sweep: Sweep, out_dir, *, device=None) -> dict:
                           precision=base.precision, solver=base.solver, contact=base.contact is not None,
                           device=dev, device_budget=memory_budget(dev), runs_key="sweep.batch_runs")
     need = validate.sweep_bytes(runs, base.n_segments, base.output_times, base.dimension)
+    batches.foreign(out_dir, sweep)                # what the real command refuses, --check refuses too
+    if os.path.lexists(Path(out_dir) / "sweep.h5"):  # replaced at the end: only if it is an HDF5 store
+        validate.replaceable(Path(out_dir) / "sweep.h5", "hdf5")
     done = Path(out_dir) / "batches"
     if done.is_dir():
         need -= sum(f.stat().st_size for f in done.glob("batch_*.h5"))
@@ -266,19 +271,19 @@ def batch_records(sweep: Sweep) -> int | None:
     return None if sweep.scene.output_keep == "all" else 2
 
 
-def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None) -> Path:
+def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None, proof: dict | None = None) -> Path:
     """One batch file: /point, /run (n,), /tau (every record's grid time), /q (n, times, N+2),
     /forces (n, times, 4) of the last ``records`` records (None: all), /status, /newton_max (n,),
     each with its checksum, written to a temporary name unique to this process (two processes that
     compute the same batch, a rerun after a presumed-dead worker, cannot mix their bytes), fsynced
-    and renamed to f (``store.durable_replace``).  Node positions are not kept here: the merge
-    computes them from /q (``store.record_nodes``)."""
-    from .store import add_checksums, durable_replace
+    and renamed to f (``atomic.writing``).  Node positions are not kept here: the merge
+    computes them from /q (``store.record_nodes``).  proof: the attributes that tie the file to its
+    sweep and batch (``batches.proof``; a file without them is not trusted by a resume)."""
+    from .store import add_checksums
 
     keep = slice(None) if records is None else slice(-records, None)
     f.parent.mkdir(parents=True, exist_ok=True)
-    tmp = f.with_name(f"{f.name}.{socket.gethostname()}-{os.getpid()}.partial")
-    try:
+    with writing(f, fault="batch", clean=False) as tmp:        # a name unique to this process
         with h5py.File(tmp, "w") as h:
             h["point"], h["run"] = pi, ri
             h["tau"] = r.tau
@@ -288,12 +293,8 @@ def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None)
             h["newton_max"] = r.newton_max
             h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
                             "steps_total": r.info["steps_total"], "host": socket.gethostname(),
-                            "pid": os.getpid(), "device_name": provenance.device_name(r.device)})
+                            "pid": os.getpid(), "device_name": provenance.device_name(r.device), **(proof or {})})
             add_checksums(h)
-        durable_replace(tmp, f, "batch")
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
     return f
 
 
@@ -307,7 +308,8 @@ def run_batch(sweep: Sweep, b: int, out_dir, *, device: str | None = None) -> Pa
     not on the process, the other batches or the batch count -- so any worker may run it; returns
     the file's path."""
     pi, ri, r = compute_batch(sweep, b, device=device)
-    return _write_batch(batch_path(out_dir, b), pi, ri, r, sweep.digest, records=batch_records(sweep))
+    return _write_batch(batch_path(out_dir, b), pi, ri, r, sweep.digest, records=batch_records(sweep),
+                        proof=batches.proof(sweep, b))
 
 
 def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) -> Path:
@@ -322,16 +324,16 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) 
     out = Path(out_dir)
     preflight_sweep(sweep, out, device=device)
     (out / "batches").mkdir(parents=True, exist_ok=True)
-    for stale in (out / "batches").glob("*.partial"):
-        stale.unlink(missing_ok=True)
-    batches = list(_batches(sweep))
+    clean_stale(out / "batches")                  # of dead processes only: a live batch's file is kept
+    clean_stale(out, "sweep.h5.")
+    plan = list(_batches(sweep))
     fs = _sweep_plan(sweep)[0]
     total_runs = len(sweep.points) * sweep.runs_per_point
     done_runs = 0
     todo = []
-    for b, pi, ri in batches:
+    for b, pi, ri in plan:
         f = batch_path(out, b)
-        if f.exists() and _batch_ok(f, sweep, stream):
+        if f.exists() and _batch_ok(f, sweep, stream, b):
             done_runs += len(pi)
         else:
             todo.append((b, pi, ri, f))
@@ -343,7 +345,8 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) 
             pi, ri, r = compute_batch(sweep, b, device=device)
             if pending is not None:
                 pending.result()                                   # the previous batch is on disk
-            pending = writer.submit(_write_batch, f, pi, ri, r, sweep.digest, records=batch_records(sweep))
+            pending = writer.submit(_write_batch, f, pi, ri, r, sweep.digest, records=batch_records(sweep),
+                                    proof=batches.proof(sweep, b))
             new_runs += len(pi)
             done_runs += len(pi)
             el = time.perf_counter() - t0
@@ -356,20 +359,12 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) 
     return assemble(sweep, out, fs)
 
 
-def _batch_ok(f: Path, sweep: Sweep, stream) -> bool:
-    """A batch file already on disk: True when it is sound and of this sweep; a damaged one (cannot be
-    opened, a dataset fails its checksum) is reported by name, removed, and False returned; one of
-    another sweep definition is refused (SceneError)."""
-    from .store import verify
-
-    damage = verify(f, require=False)          # files of earlier versions have no checksums
-    if damage is None:
-        with h5py.File(f, "r") as h:
-            rec = ("q",) if sweep.scene.dimension == 2 else ("quaternions", "nodes", "frames_d1")
-            missing = [k for k in ("point", "run", *rec, "forces", "status", "newton_max") if k not in h]
-            if not missing and h.attrs.get("sweep_digest") != sweep.digest:
-                raise SceneError(f"{f} belongs to a different sweep definition; use another --out")
-        damage = f"no /{', /'.join(missing)}" if missing else None
+def _batch_ok(f: Path, sweep: Sweep, stream, b: int) -> bool:
+    """A batch file already on disk: True when it proves to be batch ``b`` of this sweep, sound
+    (``batches.problem``: checksums present and matching, its proof attributes and /point, /run);
+    otherwise the reason is reported by name, the file removed and False returned; one of another
+    sweep definition is refused (SceneError)."""
+    damage = batches.problem(f, sweep, b)
     if damage is None:
         return True
     stream.write(f"  {f}: damaged ({damage}); computing it again\n")
@@ -395,7 +390,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
 
     from .classify import CLASS_CODES
     from .engine import STATUS_MESSAGES
-    from .store import add_checksums, class_datasets, describe, durable_replace, record_nodes
+    from .store import add_checksums, class_datasets, describe, record_nodes
 
     pts = sweep.points
     P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
@@ -410,8 +405,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     contact = sweep.scene.contact
     devices, names = set(), {}
     final = out / "sweep.h5"
-    tmp = out / "sweep.h5.partial"
-    with h5py.File(tmp, "w") as h:
+    with writing(final, fault="assemble") as tmp, h5py.File(tmp, "w") as h:
         h["points"] = pts
         h["points"].attrs["axes"] = json.dumps(sweep.names)
         for k, v in sweep.axes.items():
@@ -471,4 +465,4 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         provenance.write(h, names)
         describe(h, ("point", "run"), n)
         add_checksums(h)
-    return durable_replace(tmp, final, "assemble")
+    return final

@@ -128,6 +128,30 @@ def grid_rules(*, steps, growth_m, first_step, n_times, log_times, steps_key: st
     return steps, growth_m, first_step, n_times, log_times
 
 
+TABLE_TINY = 1e-280     # smallest h^P kept for the scheme tables' Lagrange weights (float64 limit 2.2e-308)
+
+
+def table_floor(scheme: str, predictor_extra: int | None = None) -> float:
+    """Smallest first step (units of t_final) whose grid and scheme tables stay finite in float64:
+    the BDF derivative weights scale like 1 / h^k (k + 1 nodes) and the predictor's like 1 / h^(p - 1)
+    (p = order + predictor_extra points), so h^P must stay above TABLE_TINY for P = max(k, p - 1).
+    Measured on the 2000-step grid: tables finite down to 1e-100 (bdf3), 1e-160 (bdf2), 1e-300 (bdf1)."""
+    k = SCHEMES[scheme].order
+    extra = PREDICTOR_EXTRA if predictor_extra is None else int(predictor_extra)
+    power = max(k, k + extra - 1, 1)
+    return TABLE_TINY ** (1.0 / power)
+
+
+def first_step_floor_rule(first: float, *, scheme: str, predictor_extra=None, key: str = "integrator.first_step",
+                          why: str = "") -> None:
+    """Refuse a first step below ``table_floor`` (SceneError naming ``key``; ``why``: how it was
+    derived, e.g. from initial.noise_variance)."""
+    floor = table_floor(scheme, predictor_extra)
+    if first < floor:
+        raise SceneError(f"{key}{why}: the first step {first:.3g} (units of t_final) is below {floor:.3g}, where "
+                         f"the {scheme} scheme tables overflow float64 (every run would be flagged singular)")
+
+
 def reach_rule(bu, t_final, protocol, protocol_time, where: str = "") -> None:
     """Bu * t_final * max D < 1: beyond it the ends are one length apart on the other side and no
     inextensible filament can follow the drive.  bu, t_final: scalars or (runs,) arrays."""
@@ -483,12 +507,72 @@ def _probe_writable(folder: Path, what: str, path) -> None:
     os.unlink(folder / f".wf_probe_{os.getpid()}")
 
 
-def output_file(path, *, overwrite: bool = False, what: str = "--out") -> Path:
-    """An output file: not a directory, its parent an existing writable directory, and not an
-    existing file unless ``overwrite`` (FileExistsError, exit 2 in the CLI).  Writes nothing (a probe
+OUTPUT_KINDS = {"hdf5": "an HDF5 store", "png": "a PNG image", "json": "a JSON file"}
+_SIGNATURES = {"hdf5": b"\x89HDF\r\n\x1a\n", "png": b"\x89PNG\r\n\x1a\n"}
+
+
+def output_kind(path) -> str:
+    """The kind of output a path names by its suffix: 'png', 'json', else 'hdf5'."""
+    suffix = Path(str(path)).suffix.lower()
+    return {".png": "png", ".json": "json"}.get(suffix, "hdf5")
+
+
+def _is_kind(p: Path, kind: str) -> bool:
+    """Whether the regular file ``p`` holds output of ``kind`` (OUTPUT_KINDS): its signature (HDF5 at
+    offset 0, 512, 1024, ...: a user block; a truncated store, a prefix of it, counts), or for JSON a
+    first character '{' or '['.  An empty file counts as any kind (nothing is lost)."""
+    with open(p, "rb") as f:
+        head = f.read(4096)
+    if not head:
+        return True
+    if kind == "json":
+        return head.lstrip()[:1] in (b"{", b"[", b"")
+    sig = _SIGNATURES[kind]
+    offsets = [0] + ([512 * 2 ** k for k in range(12)] if kind == "hdf5" else [])
+    for off in offsets:
+        if off == 0 and sig.startswith(head[:len(sig)]):
+            return True
+        if off and p.stat().st_size >= off + len(sig):
+            with open(p, "rb") as f:
+                f.seek(off)
+                if f.read(len(sig)) == sig:
+                    return True
+    return False
+
+
+def replaceable(p: Path, kind: str, what: str = "--out") -> None:
+    """Refuse (SceneError) to replace ``p`` unless it is a regular file holding output of ``kind``:
+    never a device, a FIFO, a socket, or another kind of file."""
+    import stat
+
+    try:
+        mode = os.stat(p).st_mode
+    except OSError as e:
+        raise SceneError(f"{what} {p}: cannot inspect it: {e.strerror}") from None
+    if not stat.S_ISREG(mode):
+        sort = ("a character device" if stat.S_ISCHR(mode) else "a block device" if stat.S_ISBLK(mode)
+                else "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise SceneError(f"{what} {p} is {sort}; --overwrite replaces only a regular file holding "
+                         f"{OUTPUT_KINDS[kind]}")
+    try:
+        ok = _is_kind(p, kind)
+    except OSError as e:
+        raise SceneError(f"{what} {p}: cannot read it: {e.strerror}") from None
+    if not ok:
+        raise SceneError(f"{what} {p} exists and is not {OUTPUT_KINDS[kind]}; --overwrite replaces only "
+                         f"{OUTPUT_KINDS[kind]} (remove the file or choose another path)")
+
+
+def output_file(path, *, overwrite: bool = False, what: str = "--out", kind: str | None = None) -> Path:
+    """An output file: not a directory (nor a path ending with a slash, which names one), its parent
+    an existing writable directory, and not an existing file unless ``overwrite`` (FileExistsError,
+    exit 2 in the CLI); with overwrite an existing path must be a regular file holding output of
+    ``kind`` (``replaceable``; default from the suffix, ``output_kind``).  Writes nothing (a probe
     file is created in the parent and removed)."""
     if path is None or str(path) == "":
         raise SceneError(f"{what}: give a file path")
+    if str(path).endswith(("/", os.sep)):
+        raise SceneError(f"{what} {path} ends with a slash, so it names a folder; give a file path")
     p = Path(path)
     if p.is_dir():
         raise SceneError(f"{what} {path} is a directory; give a file path")
@@ -497,13 +581,15 @@ def output_file(path, *, overwrite: bool = False, what: str = "--out") -> Path:
         raise SceneError(f"{what} {path}: folder {parent} does not exist")
     if not parent.is_dir():
         raise SceneError(f"{what} {path}: {parent} is not a folder")
-    if p.exists() and not overwrite:
+    if os.path.lexists(p) and not overwrite:
         damage = None
-        if p.suffix in (".h5", ".hdf5"):
+        if p.suffix in (".h5", ".hdf5") and p.is_file():
             from .store import verify
             damage = verify(p, require=False)
         raise FileExistsError(f"{path} exists{f' (and is damaged: {damage})' if damage else ''}; pass --overwrite "
                               "(overwrite=True) to replace it")
+    if os.path.lexists(p):
+        replaceable(p, kind or output_kind(p), what)
     _probe_writable(parent, what, path)
     return p
 
@@ -548,16 +634,37 @@ def read_toml(path, what: str = "scene") -> dict:
     except OSError as e:
         raise SceneError(f"{what} {path}: cannot read: {e.strerror}") from None
     try:
-        return tomllib.loads(text)
+        data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise SceneError(f"{path}: not valid TOML: {e}") from None
+    no_dates(data, path)
+    return data
+
+
+def no_dates(value, path, key: str = "") -> None:
+    """Refuse a TOML date, time or date-time anywhere in a parsed file (no field takes one); the
+    message names the key (``map.bu[1]``)."""
+    import datetime
+
+    if isinstance(value, (datetime.date, datetime.time)):
+        raise SceneError(f"{key or 'a value'} in {path}: a TOML date or time ({value.isoformat()}) where a "
+                         "number, string or table is expected")
+    if isinstance(value, dict):
+        for k, v in value.items():
+            no_dates(v, path, f"{key}.{k}" if key else str(k))
+    elif isinstance(value, list):
+        for i, v in enumerate(value):
+            no_dates(v, path, f"{key}[{i}]")
 
 
 def input_store(path, what: str = "store", need=()) -> Path:
-    """An existing HDF5 file that holds the datasets or groups ``need``."""
+    """An existing regular HDF5 file (not a FIFO or device: HDF5 would block on it) that holds the
+    datasets or groups ``need``."""
     import h5py
 
     p = input_file(path, what)
+    if not p.is_file():
+        raise SceneError(f"{what} {path} is not a regular file (a FIFO or a device?); give an HDF5 store")
     try:
         ok = h5py.is_hdf5(p)
     except OSError as e:
