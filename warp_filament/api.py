@@ -10,28 +10,16 @@ from . import options, validate
 from .effects import kernel_switches
 from .engine import BatchResult, simulate
 from .options import RunParams
+from .guards import check_call
 from .scene import Scene, initial_states
 
 
-def _progress_printer(stream=sys.stderr):
-    """Steps done, elapsed and remaining time; redraws one line on a terminal, else every 10 %."""
-    t0 = time.perf_counter()
-    tty = stream.isatty()
-    last = [-1]
+def _progress_printer(stream=sys.stderr, runs: int | None = None):
+    """The progress callback of a batch of ``runs`` runs: ``progress.step_printer`` (steps per run,
+    kernel loading, time left from the stepping alone)."""
+    from .progress import step_printer
 
-    def show(done, total):
-        decile = 10 * done // total
-        if not tty and decile == last[0] and done != total:
-            return
-        last[0] = decile
-        el = time.perf_counter() - t0
-        left = el / done * (total - done) if done else float("nan")
-        msg = f"  step {done}/{total}  {el:7.1f} s elapsed  ~{left:7.1f} s left"
-        stream.write(("\r" + msg) if tty else (msg + "\n"))
-        if tty and done == total:
-            stream.write("\n")
-        stream.flush()
-    return show
+    return step_printer(runs, stream)
 
 
 def first_step(scene: Scene) -> float | None:
@@ -91,20 +79,29 @@ def engine_call(scene: Scene, params: tuple, seeds, *, first_step: float | None,
                 **options.split(**simulate_kwargs(scene, first_step=first_step, steps=steps)))
 
 
-def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult:
+def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None,
+        classify: bool = True) -> BatchResult:
     """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU).
+    The result holds the records and, with classify, what a store holds per run:
+    ``classes`` (runs,) codes, ``class_names`` and ``features`` (``results.with_classes``).
     states: (theta0, x1) from ``initial_states(scene)`` if already computed.  Checked first
     (``validate.preflight_run``): scene is a Scene, states match it, the device name, the records fit
     the host memory and one run the device; SceneError (a ValueError) naming the field otherwise.
     A 3D scene (filament.dimension = 3) goes to ``api3d.run3d`` (states: (p0, x1) there)."""
+    check_call(device, progress)
+    from .results import with_classes
+
     if getattr(scene, "dimension", 2) == 3:
         from .api3d import run3d
-        return run3d(scene, device=device, progress=progress, states=states)
+        result = run3d(scene, device=device, progress=progress, states=states)
+        return with_classes(result, scene) if classify else result
     validate.preflight_run(scene, device=device, states=states)
     theta0, x1 = initial_states(scene) if states is None else states
     call = engine_call(scene, run_params(scene), noise_seeds(scene, np.arange(scene.runs)),
                        first_step=first_step(scene))
-    return simulate(theta0, x1, **call, device=device, progress=_progress_printer() if progress else None)
+    result = simulate(theta0, x1, **call, device=device,
+                      progress=_progress_printer(runs=scene.runs) if progress else None)
+    return with_classes(result, scene) if classify else result
 
 
 def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,
@@ -115,11 +112,12 @@ def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: boo
     what ``run`` checks."""
     from . import store
 
+    check_call(device, progress)
     if getattr(scene, "dimension", 2) == 3:          # 3D: its own store layout (store3d.py)
         from .api3d import run3d_to_store
         return run3d_to_store(scene, out, device=device, overwrite=overwrite, progress=progress)
     validate.preflight_run(scene, out, overwrite=overwrite, device=device)
     theta0, x1 = initial_states(scene)
     q0 = np.concatenate([x1, theta0[:, :1], np.diff(theta0, axis=1)], axis=1)
-    result = run(scene, device=device, progress=progress, states=(theta0, x1))
+    result = run(scene, device=device, progress=progress, states=(theta0, x1), classify=False)
     return result, store.write(out, scene, result, q0, overwrite=overwrite)

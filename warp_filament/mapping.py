@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from . import validate
+from .atomic import write_text
 from .scene import SceneError
 
 MAP_KEYS = {"bu", "start_points", "runs_per_point", "p_min", "tol_log10", "max_points", "batch_runs"}
@@ -47,9 +48,12 @@ class MapSpec:
     batch_runs: int = 20000
 
 
-def load_map(path) -> MapSpec:
-    """Read and check a map file (``validate.read_toml``, ``map_from_dict``)."""
-    return map_from_dict(validate.read_toml(path, "map"))
+def load_map(path, overrides=()) -> MapSpec:
+    """Read and check a map file (``validate.read_toml``, ``map_from_dict``); overrides:
+    ``key=value`` items set before the check (``overrides.apply``)."""
+    from .overrides import apply
+
+    return map_from_dict(apply(validate.read_toml(path, "map"), overrides))
 
 
 def map_from_dict(d: dict) -> MapSpec:
@@ -113,10 +117,32 @@ def preflight_map(spec: MapSpec, out_dir, *, device=None) -> dict:
 
     validate.output_dir(out_dir)
     pick_device(device)
+    _map_json_replaceable(out_dir)
     runs = max(spec.start_points, spec.max_points) * spec.runs_per_point
     need = validate.sweep_bytes(runs, _n_segments(spec.scene), _times(spec.scene))
     validate.check_disk(out_dir, need)
+    from . import batches                      # round 0 is known now: refuse what its sweep would refuse
+    start = list(np.geomspace(spec.bu_lo, spec.bu_hi, spec.start_points))[: spec.max_points]
+    batches.foreign(Path(out_dir) / "round_00", round_sweep(spec, start))
     return {"runs": runs, "disk_bytes": need}
+
+
+def _map_json_replaceable(out_dir) -> None:
+    """Refuse a DIR/map.json that is not a regular JSON file (a device, a FIFO, another file)."""
+    import os
+
+    if os.path.lexists(Path(out_dir) / "map.json"):
+        validate.replaceable(Path(out_dir) / "map.json", "json")
+
+
+def round_sweep(spec: MapSpec, bus):
+    """The sweep of one round: the map's scene over the Bu values ``bus``."""
+    from .sweep import sweep_from_dict
+
+    d = json.loads(json.dumps(spec.scene))
+    d["sweep"] = {"runs_per_point": spec.runs_per_point, "batch_runs": spec.batch_runs,
+                  "axes": {"bu": [float(b) for b in bus]}}
+    return sweep_from_dict(d)
 
 
 def present(fractions: np.ndarray, p_min: float) -> frozenset:
@@ -170,6 +196,7 @@ def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=None, 
     stream = sys.stderr if stream is None else stream
     out = Path(out_dir)
     validate.output_dir(out)
+    _map_json_replaceable(out)
     out.mkdir(parents=True, exist_ok=True)
     if evaluate is None:
         evaluate = _sweep_evaluator(spec, out, device, stream, sweep_runner)
@@ -187,7 +214,7 @@ def run_map(spec: MapSpec, out_dir, *, device=None, evaluate=None, stream=None, 
               "boundaries": boundaries(points, spec.p_min), "coexistence": coexistence(points, spec.p_min),
               "p_min": spec.p_min, "tol_log10": spec.tol_log10, "runs_per_point": spec.runs_per_point,
               "converged": not todo, "classes": {"0": "flip", "1": "loop", "2": "knot", "3": "unsettled"}}
-    (out / "map.json").write_text(json.dumps(result, indent=1))
+    write_text(out / "map.json", json.dumps(result, indent=1))       # temporary name, fsync, rename
     return result
 
 
@@ -195,15 +222,12 @@ def _sweep_evaluator(spec: MapSpec, out: Path, device, stream, sweep_runner=None
     import h5py
 
     from .stats import class_frequencies
-    from .sweep import run_sweep, sweep_from_dict
+    from .sweep import run_sweep
 
     def evaluate(bus, rnd):
         """Fractions of the 4 classes per Bu of round ``rnd``; counts the round's flagged runs
         (non-zero /status) in ``evaluate.flagged[rnd]``."""
-        d = json.loads(json.dumps(spec.scene))
-        d["sweep"] = {"runs_per_point": spec.runs_per_point, "batch_runs": spec.batch_runs,
-                      "axes": {"bu": [float(b) for b in bus]}}
-        sw, where = sweep_from_dict(d), out / f"round_{rnd:02d}"
+        sw, where = round_sweep(spec, bus), out / f"round_{rnd:02d}"
         path = (sweep_runner(sw, where, stream) if sweep_runner is not None
                 else run_sweep(sw, where, device=device, stream=stream))
         with h5py.File(path, "r") as f:

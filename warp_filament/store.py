@@ -6,7 +6,8 @@ x_1..x_{N+1} (float64, ``record_nodes``; dim 2 here, 3 for 3D records), /forces 
 /status (runs,) int codes (attribute 'codes' maps them), /status_message (runs,) strings,
 /newton_max (runs,), /initial_q (runs, N+2), /class (runs,) final-shape codes and /features/*
 (runs,) as in sweep stores (``class_datasets``), /scene attributes (every Scene field, None as "")
-and root attributes with the provenance (code and Warp versions, device, scheme, wall time).
+and root attributes: device, scheme, wall time and the provenance of ``provenance.write`` (package
+version, git commit, UTC time, command line, host, device model, Warp and CUDA versions).
 
 Durability (shared with the sweep's batch files and merged store): ``durable_replace`` fsyncs the
 temporary file, renames it and fsyncs the folder, so a store that has its final name is complete on
@@ -26,7 +27,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
+from . import __version__, provenance
 
 
 FAULT_ENV = "WARP_FILAMENT_FAULT"
@@ -35,42 +36,32 @@ _fault_counts: dict = {}
 
 def fault_point(name: str) -> None:
     """Kill this process with SIGKILL when WARP_FILAMENT_FAULT names this point (fault-injection tests;
-    "name@k": on its k-th passage).  Does nothing otherwise."""
+    "name@k": on its k-th passage; "name@k=TERM": send SIGTERM (or =HUP, =INT) once instead).  Does
+    nothing otherwise."""
     want = os.environ.get(FAULT_ENV)
     if not want:
         return
+    want, _, sig = want.partition("=")              # "name@k=TERM": send SIGTERM instead
     point, _, k = want.partition("@")
     if point != name:
         return
     _fault_counts[name] = _fault_counts.get(name, 0) + 1
-    if _fault_counts[name] >= (int(k) if k else 1):
-        os.kill(os.getpid(), signal.SIGKILL)
+    if _fault_counts[name] == (int(k) if k else 1) or (not sig and _fault_counts[name] > (int(k) if k else 1)):
+        os.kill(os.getpid(), getattr(signal, f"SIG{sig}") if sig else signal.SIGKILL)
 
 
 def fsync_dir(folder) -> None:
-    """fsync a folder, so that a rename in it is on disk."""
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    except OSError:
-        pass
-    finally:
-        os.close(fd)
+    """fsync a folder, so that a rename in it is on disk (``atomic.fsync_dir``)."""
+    from .atomic import fsync_dir as _fsync_dir
+
+    _fsync_dir(folder)
 
 
-def durable_replace(tmp, final, fault: str = "store") -> Path:
-    """fsync ``tmp``, rename it to ``final``, fsync the folder."""
-    tmp, final = Path(tmp), Path(final)
-    with open(tmp, "rb+") as f:
-        os.fsync(f.fileno())
-    fault_point(f"{fault}:written")
-    os.replace(tmp, final)
-    fsync_dir(final.parent)
-    fault_point(f"{fault}:renamed")
-    return final
+def durable_replace(tmp, final, fault: str = "store", *, no_clobber: bool = False) -> Path:
+    """fsync ``tmp``, rename it to ``final``, fsync the folder (``atomic.replace``)."""
+    from .atomic import replace
+
+    return replace(tmp, final, no_clobber=no_clobber, fault=fault)
 
 
 CHECKSUM_BLOCK = 32 << 20      # bytes of a dataset read at a time to checksum it
@@ -135,20 +126,20 @@ def verify(path, require=True) -> str | None:
 
 
 def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
-    """Write the store atomically and durably (``durable_replace``, a ``sha256`` per dataset); refuses
-    an existing path unless overwrite, a folder, or a missing parent folder (``validate.output_file``).
-    A failed write leaves no temporary file."""
+    """Write the store atomically and durably (``atomic.writing``: a temporary name unique to this
+    process, fsynced and renamed; a ``sha256`` per dataset); refuses an existing path unless overwrite,
+    a folder, or a missing parent folder (``validate.output_file``); without overwrite a store that
+    another process put under ``path`` meanwhile is kept (FileExistsError).  A failed write leaves no
+    temporary file of this process; stale ones of dead processes are removed."""
     from .engine import STATUS_MESSAGES
     from .validate import output_file
 
+    from .atomic import writing
+
     path = output_file(path, overwrite=overwrite)
-    tmp = path.with_name(path.name + ".partial")
-    try:
+    with writing(path, no_clobber=not overwrite, fault="store") as tmp:    # unique to this process
         _write(tmp, scene, result, initial_q, STATUS_MESSAGES)
-        return durable_replace(tmp, path, "store")
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    return path
 
 
 def write_run_info(f, scene, result, status_messages: dict) -> None:
@@ -168,6 +159,7 @@ def write_run_info(f, scene, result, status_messages: dict) -> None:
     f.attrs.update({"warp_filament_version": __version__, "warp_version": wp.config.version,
                     "device": result.device, "scheme": scene.scheme, "precision": scene.precision,
                     "steps_total": result.info["steps_total"], "wall_s": result.wall_s})
+    provenance.write(f, result.device)
     f["grid"] = result.grid
     f.attrs["scene_json"] = json.dumps(scene.to_dict())
 
@@ -272,42 +264,11 @@ def describe(f, lead: tuple, n: int) -> None:
             f[key].attrs["units"] = unit
 
 
-def open_xarray(path):
-    """A run or sweep store as an ``xarray.Dataset`` (needs xarray: ``pip install xarray``), with the
-    dimensions and coordinates of its HDF5 dimension scales (``describe``): q (run, tau, component)
-    or (point, run, tau, component), nodes (run, tau, node, node_component) or (point, ...), forces, status, class, features/* as variables (named
-    'features/...'), the sweep axes as coordinates of point, units in each variable's attributes.
-    Reads everything into memory (numpy)."""
-    import xarray as xr
+def open_xarray(path, *, lazy: bool | None = None):
+    """The store as an ``xarray.Dataset``, lazily (dask) where dask is installed: ``xarray_store``."""
+    from .xarray_store import open_xarray as open_ds
 
-    def text(v):
-        return np.array([x.decode() if isinstance(x, bytes) else x for x in v])
-
-    with h5py.File(path, "r") as f:
-        variables, coords = {}, {}
-
-        def visit(name, obj):
-            if not isinstance(obj, h5py.Dataset) or obj.ndim == 0:
-                return
-            labels = [d.label for d in obj.dims]
-            if obj.is_scale:
-                data = obj[()]
-                coords[name.split("/")[-1]] = (labels[0] or name.split("/")[-1],
-                                               text(data) if data.dtype.kind in "OS" else data)
-                return
-            if not all(labels):
-                return
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in obj.attrs.items()
-                     if k in ("units", "codes")}
-            variables[name] = (labels, obj[()], attrs)
-        f.visititems(visit)
-        for c in (f["coords"].values() if "coords" in f else ()):
-            coords[c.name.split("/")[-1]] = ("point", c[()])
-        ds = xr.Dataset({k: (d, v, a) for k, (d, v, a) in variables.items()},
-                        coords={k: v for k, v in coords.items()})
-        ds.attrs.update({k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()
-                         if isinstance(v, (str, bytes, int, float))})
-    return ds
+    return open_ds(path, lazy=lazy)
 
 
 def class_datasets(tau, q, status, contact=None, nodes=None, d1=None) -> dict:
@@ -355,9 +316,13 @@ def read(path) -> dict:
 
 def scene_of(path):
     """The Scene a run store was made from (its /scene attributes; "" stands for None)."""
+    return scene_from_attrs(read(path)["scene"])
+
+
+def scene_from_attrs(attrs: dict):
+    """The Scene of a run store's /scene attributes (``"" stands for None``)."""
     from .scene import Scene, scene_fields
 
-    attrs = read(path)["scene"]
     kw = {}
     for k in scene_fields():
         v = attrs.get(k, None)
@@ -393,7 +358,11 @@ def fingerprint(path) -> dict:
 def compare(a, b) -> list[str]:
     """Names of the datasets that differ between two stores (content, dtype or shape; NaN equal to
     NaN), or that only one of them holds: q, forces, status, newton_max, class, features/*, ... ."""
-    da, db = datasets(a), datasets(b)
+    return compare_datasets(datasets(a), datasets(b), a, b)
+
+
+def compare_datasets(da: dict, db: dict, a="a", b="b") -> list[str]:
+    """``compare`` of two {'/name': array} dicts (``datasets``); a, b name them in the messages."""
     differ = []
     for name in sorted(set(da) | set(db)):
         if name not in da or name not in db:
