@@ -141,7 +141,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     k.init, k.advance, k.record, k.scalar, k.n, k.contact = kn.init, kn.advance, kn.record, ctx.S, n, contact
     k.storage, k.block = storage, block
     # the global kernels' Newton predictor takes grid.cpx / npred (with a retry from cpred); the
-    # on-chip step loop takes the scheme's cpred only (docs/performance.md, session 14)
+    # on-chip step loop takes the scheme's cpred only (docs/performance.md)
     k.extended_predictor = storage != "shared"
     if storage == "shared":
         solve = None

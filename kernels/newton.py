@@ -301,7 +301,7 @@ def _advance(sc, rt, newton_passes):
                 sry = sr[1]
             # Newton from the predictor through kp points; where that fails with kp > k, once more
             # from the one through k points (a closer start where the motion is smooth, the robust one
-            # where it is not: docs/performance.md, session 14)
+            # where it is not: docs/performance.md)
             spent = int(0)
             fail = int(OK)
             rold0 = rold

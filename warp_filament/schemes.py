@@ -18,7 +18,7 @@ MAX_HISTORY = 6   # kernel history depth (kernels.params.HISTORY)
 # the 2D engine's Newton predictor: extrapolation through order + PREDICTOR_EXTRA history points
 # where the history has them (``predictor``; a step that fails from it is retried from the scheme's
 # own); 0 with thermal noise, whose rough paths an extrapolation of higher degree follows worse
-# (``validate.simulate_args``).  Measured in docs/performance.md, session 14.
+# (``validate.simulate_args``).  Measured in docs/performance.md.
 PREDICTOR_EXTRA = 1
 
 

@@ -78,7 +78,7 @@ _SINCOS_SNIPPET = """
 @wp.func_native(_SINCOS_SNIPPET.replace("T", "double").replace("SINCOS", "sincos"))
 def sincos_f64(x: wp.float64) -> wp.vec2d:
     """(sin x, cos x) from one argument reduction (CUDA ``sincos``: not bitwise ``sin`` and ``cos`` on
-    an H100, trajectories within 6.7e-16 L: docs/performance.md, session 13); on the CPU, Warp's sin
+    an H100, trajectories within 6.7e-16 L: docs/performance.md); on the CPU, Warp's sin
     and cos."""
     ...
 
@@ -94,7 +94,7 @@ def sincos_f32(x: wp.float32) -> wp.vec2f:
 # polynomials, |e / 2| <= TURN_MAX; truncation below 3e-17 in float64, 3e-10 in float32) instead of
 # a sincos; the predictor recomputes them at every step, so that at most max_newton turns accumulate
 # round-off.  (Turning them in the predictor too, from the last converged angles, needs two more
-# global loads per link and was slower: docs/performance.md, session 15.)
+# global loads per link and was slower: docs/performance.md.)
 ROTATE = True
 TURN_MAX = 1.0 / 32.0
 
