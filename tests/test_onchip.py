@@ -3,6 +3,8 @@ static buffer on the CPU device) against the chain and the dense LU on the same 
 import numpy as np
 import pytest
 
+from warp_filament.validate import SceneError
+
 from conftest import noise_state
 import warp_filament.kernels as K
 from warp_filament.benchmark import buckled
@@ -252,22 +254,22 @@ def test_turn_half_is_the_angle_sum():
 
 def test_float32_solve_runs_in_the_onchip_kernel_only():
     """solve32 (the Newton step's linear algebra in float32 under a float64 residual) is the
-    on-chip kernel's: the global and unfused kernels, and the automatic choice on the CPU device,
-    run the float64 solve and say so in info; the on-chip kernel switches after the singular start."""
+    on-chip kernel's: the automatic choice on the CPU device (the unfused chain) runs the float64 solve
+    and says so in info, a forced global or unfused kernel with solve32 is refused naming the field,
+    and the on-chip kernel switches after the singular start."""
     th, x1, bu, a, c = batch(3, runs=1)
     p = RunParams(bu, a, c, 0.5, 0.9 / bu)
     num = Numerics(steps=40, growth_m=8)
-    for variant, name in (("auto", "unfused"), ("global", "global"), ("unfused", "unfused")):
-        r = simulate(th, x1, p, numerics=num, kernel=Kernel(variant=variant, solve32=True), device="cpu")
-        assert r.info["variant"] == name and r.info["storage"] == "global"
-        assert r.info["solve_precision"] == "float64" and "solve_precision_after" not in r.info
+    r = simulate(th, x1, p, numerics=num, kernel=Kernel(solve32=True), device="cpu")
+    assert r.info["variant"] == "unfused" and r.info["storage"] == "global"
+    assert r.info["solve_precision"] == "float64" and "solve_precision_after" not in r.info
+    for variant in ("global", "unfused"):
+        with pytest.raises(SceneError, match="kernel.solve32"):
+            simulate(th, x1, p, numerics=num, kernel=Kernel(variant=variant, solve32=True), device="cpu")
     o = simulate(th, x1, p, numerics=num, kernel=Kernel(variant="onchip"), device="cpu")
     assert o.info["solve_precision"] == "float64" and o.info["solve_precision_after"] == "float32"
 
 
-@pytest.mark.xfail(strict=True, reason="engine.simulate reports info['variant'] from variants.choose, not from the "
-                   "kernel built: a forced on-chip batch that does not fit falls back to the global kernel "
-                   "(storage 'global') yet says 'onchip' (warp_filament/engine.py, kernels() / info)")
 def test_a_forced_onchip_batch_that_does_not_fit_reports_the_global_kernel():
     """Kernel(variant="onchip") at an N whose scratch fits no block (kernels.onchip_block = 0) runs
     the global fused kernel, and info says so: variant "global", storage "global"."""

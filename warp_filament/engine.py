@@ -226,7 +226,10 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
                    if name == "onchip" else 0}
         cuda = variants.choose("auto", device="cuda", n=n, precision=prec, solver=nm.solver, on=on)
         precompile(variant, {**base, **variants.build_keywords(cuda, prec == "float64"), "block": 0})
-        return K.build(**variant), name
+        kk = K.build(**variant)
+        if name == "onchip" and kk.storage != "shared":     # no block fits: the builder's global fused kernel
+            name = "global"
+        return kk, name
 
     k, name = kernels(first_precision)
     solve32 = kn.solve32 if kn.solve32 is not None else True

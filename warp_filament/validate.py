@@ -378,6 +378,9 @@ def _kernel_args(kn):
     """``options.Kernel`` checked and converted."""
     from .variants import VARIANTS
 
+    if kn.solve32 and kn.variant in ("global", "unfused"):
+        raise SceneError(f"simulate: kernel.solve32 = True needs the on-chip kernel; kernel.variant = "
+                         f"{kn.variant!r} has none (use variant 'auto' or 'onchip')")
     return kn.__class__(variant=choice("simulate: kernel.variant", kn.variant, VARIANTS),
                         solve32=None if kn.solve32 is None else flag("simulate: kernel.solve32", kn.solve32),
                         block_dim=None if kn.block_dim is None else integer("simulate: block_dim", kn.block_dim,
@@ -392,7 +395,7 @@ def _bad_seeds(value, runs):
     arr = np.asarray(value)
     if arr.dtype.kind == "f" and arr.shape == (runs,) and np.all(np.isfinite(arr)) and np.all(arr == np.floor(arr)):
         return arr.astype(np.int64)
-    raise SceneError(f"simulate: noise_seeds must be {runs} integers (one per run), got dtype {arr.dtype} "
+    raise SceneError(f"simulate: params.seeds must be {runs} integers (one per run), got dtype {arr.dtype} "
                      f"shape {arr.shape}")
 
 
