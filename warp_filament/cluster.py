@@ -3,7 +3,7 @@
 ``warp-filament sweep FILE --out DIR --workers K`` starts a local Dask cluster (K worker processes,
 one thread each; ``--workers auto``: one per visible GPU, pinned with CUDA_VISIBLE_DEVICES, or one
 per CPU core when there is no GPU); ``--scheduler ADDRESS`` sends the batches to an existing
-scheduler instead (``dask scheduler`` / ``dask worker``, dask-jobqueue on SLURM: see README.md).
+scheduler instead (``dask scheduler`` / ``dask worker``, dask-jobqueue on SLURM: see docs/distributed.md).
 
 A batch is a pure task ``batch_task(definition, b, out_dir, device) -> batch file``: the worker
 rebuilds the sweep from its definition (the parsed TOML), integrates batch b with

@@ -1,6 +1,6 @@
 """Independent reference: the N+6 system of model.md assembled densely in numpy, integrated by scipy.
 
-This follows ``shared/docs/model.md`` literally (coordinates q = (x_1, y_1, theta_1, alpha_2..alpha_N),
+This follows ``docs/model.md`` literally (coordinates q = (x_1, y_1, theta_1, alpha_2..alpha_N),
 torque balances of the sub-filaments j..N about x_j) and shares no code with the Warp engine, which
 works in segment angles.  It is slow (O(N^3) per right-hand side) and meant for tests and benchmarks.
 scipy is imported lazily: it is a test/bench dependency, not a runtime one.

@@ -1,4 +1,4 @@
-"""One module per physical term of the model (docs: /work/shared/docs/model.md).
+"""One module per physical term of the model (docs/model.md).
 
 Each module has one factory ``make_<term>(ctx, ...)`` returning a namespace of ``wp.func``s: the
 term's contribution to the residual of the step equations (generalised torques conjugate to the
