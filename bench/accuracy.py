@@ -6,6 +6,8 @@ C in {0, 1, 100}) against the references of bench/reference_set.py.
 
 Error measures: final node positions (max distance, L); f_0x over the last 90 % of the run
 (max |error| / max |reference|, records at tau = 0.1, 0.125, ..., 1).  Targets: 1e-3 L and 1 %.
+Runs with the update test, as the documented numbers.  Feeds docs/performance.md ("Accuracy at
+default settings").
 """
 from __future__ import annotations
 
@@ -36,7 +38,8 @@ def main():
         if key + "_q" not in refs:
             continue
         qr, fr = refs[key + "_q"], refs[key + "_f"]
-        r = run(Scene(bu=bu, a=a, clamp=c or None, runs=1, output_times=len(qr)), device=args.device)
+        r = run(Scene(bu=bu, a=a, clamp=c or None, runs=1, output_times=len(qr), newton_test="update"),
+                device=args.device)
         pos = np.abs(nodes(r.q[0, -1]) - nodes(qr[-1])).max()
         late = slice(len(qr) // 10, None)
         force = np.abs(r.forces[0, late, 0] - fr[late, 0]).max() / np.abs(fr[late, 0]).max()

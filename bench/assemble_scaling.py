@@ -8,6 +8,7 @@ that 1e6 runs fit the disk) are written for a sweep of 10 Bu points, then ``swee
 them into DIR/sweep.h5 (streamed: one batch at a time, classified per batch, chunked and
 compressed datasets, checksummed block by block).  Peak memory is Python's tracemalloc peak
 (numpy buffers included; HDF5's own C buffers are not) and the process's peak RSS growth.
+Feeds docs/performance.md ("Host cost of a sweep").
 """
 from __future__ import annotations
 

@@ -13,6 +13,7 @@ changing one setting from our defaults (t_final = 0.9 / Bu, N = 30):
     (``fourier_class``) with its knot threshold on a_1 = |theta_N - theta_1| swept, next to our
     crossing classifier.
 Prints markdown tables of class counts and writes them as JSON.
+Feeds docs/results.md ("Final time, N and classifier").
 """
 from __future__ import annotations
 

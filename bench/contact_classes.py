@@ -11,6 +11,7 @@ wrapped round by 3 pi / 2 that touches itself is a loop, and 'crossings_only' gi
 flagged per status code, and the mean number of crossings among interior segments at the end
 (zero whenever contact is on and the run finished: the end links ride on the drive guides and may
 cross, which is how the ends pass each other).
+Feeds docs/results.md ("Steric self-contact suppresses the loop").
 """
 from __future__ import annotations
 
@@ -23,7 +24,9 @@ import numpy as np
 
 from warp_filament.classify import CLASS_NAMES, classify, self_crossings
 from warp_filament.diagnostics import nodes
+from warp_filament import options
 from warp_filament.engine import simulate
+from warp_filament.options import RunParams
 from warp_filament.scene import Scene, noise
 from warp_filament.stats import class_frequencies
 
@@ -46,8 +49,8 @@ def main():
     rows = []
     for label, ct in (("no contact", None), ("contact", contact)):
         t0 = time.perf_counter()
-        r = simulate(thb, np.zeros((len(bu), 2)), bu, 0.0, 0.0, 0.5, 0.9 / bu, steps=args.steps, n_times=51,
-                     solver="dense", contact=ct, device=args.device)
+        r = simulate(thb, np.zeros((len(bu), 2)), RunParams(bu, 0.0, 0.0, 0.5, 0.9 / bu),
+                     **options.split(steps=args.steps, times=51, solver="dense", contact=ct), device=args.device)
         wall = time.perf_counter() - t0
         cls, feat = classify(r.t, r.q, r.status, contact_range=None if ct is None else ct[0])
         inner = self_crossings(nodes(np.nan_to_num(r.q[:, -1]))[:, 1:n, :])

@@ -8,6 +8,8 @@ angles start at 1e-7); the engine on a batch of ``--batch`` filaments at default
 device.  Error = max final node distance to the reference (units of L).  The speed-up is the time
 of the loosest scipy tolerance that is at least as accurate as the engine, over the engine's time
 per filament, both measured here in this run.
+The engine runs with the update test, as the documented numbers.  Feeds docs/performance.md ("CPU
+device against scipy BDF at equal final-shape error").
 """
 from __future__ import annotations
 
@@ -40,9 +42,9 @@ def main():
     os.makedirs(os.path.dirname(args.csv) or ".", exist_ok=True)
     rows = []
     for bu in args.bu:
-        sc = Scene(bu=bu, runs=args.batch, output_times=2)
+        sc = Scene(bu=bu, runs=args.batch, output_times=2, newton_test="update")
         theta0, x1 = initial_states(sc)
-        run(Scene(bu=bu, runs=2, output_times=2), device="cpu")       # load the module
+        run(Scene(bu=bu, runs=2, output_times=2, newton_test="update"), device="cpu")       # load the module
         t0 = time.perf_counter()
         r = run(sc, device="cpu")
         eng_per = (time.perf_counter() - t0) / args.batch

@@ -10,6 +10,7 @@ time (submission of the batches to the merged store, which includes the assembly
 runs/s; the engine's own time per batch (``simulate``'s wall_s, kept in each batch file) tells the compute
 from the overheads; the merged stores are checked identical, bit for bit in every dataset, to the serial one.
 The load average of the machine is printed with each measurement (other processes share the cores).
+Feeds docs/performance.md ("Sweeps on Dask workers").
 """
 from __future__ import annotations
 

@@ -13,6 +13,7 @@ flip / loop / pseudo_knot (>= 2 projected crossings, knot determinant 1) / true_
 != 1) / unsettled; planar classes (``classify.classify``): flip / loop / knot / unsettled.  Each
 count comes with its 95 % Wilson interval (``stats.wilson_interval``).  The first call of each engine
 includes its kernel compile.
+Feeds docs/results.md ("The 3D counterpart of Fig. 6 left").
 """
 from __future__ import annotations
 

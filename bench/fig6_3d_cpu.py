@@ -7,6 +7,8 @@ final shape from d1 (twist computed here crudely as the angle between d1 transpo
 rotation from link to link and the next link's d1, per unit length).
 
     python bench/fig6_3d_cpu.py --bu 1 3 10 100 --runs 12 --out-dir /tmp/fig6_3d --json docs/fig6_3d_cpu_summary.json
+Writes docs/fig6_3d_cpu_summary.json; no docs page cites it (docs/results.md, "The 3D counterpart
+of Fig. 6 left", comes from bench/fig6_3d.py).
 """
 import argparse
 import json

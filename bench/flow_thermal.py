@@ -8,6 +8,8 @@
 2. Free filaments with Brownian forces (kT = 1e-3, implicit Euler, from straight, t = 0.01) at
    dt = 2e-6 and 1e-6: <(c_k . alpha)^2> / (kT h) for normalised sine vectors c_k, k = 1..20
    (equipartition: 1), with the standard error sqrt(2 / runs).
+No docs table: tests/test_flow_thermal.py asserts these checks (docs/scenes.md, [flow] and [thermal],
+describes the effects).
 """
 from __future__ import annotations
 
@@ -16,7 +18,9 @@ import argparse
 import numpy as np
 
 from warp_filament import Scene, run
+from warp_filament import options
 from warp_filament.engine import simulate
+from warp_filament.options import RunParams
 
 N, TH0 = 30, 0.3
 FLOWS = {"shear": (((0.0, 1.0), (0.0, 0.0)), lambda t: np.arctan2(1.0, 1.0 / np.tan(TH0) + t)),
@@ -31,8 +35,9 @@ def main():
     for name, (flow, angle) in FLOWS.items():
         errs = []
         for steps, m in ((200, 8), (400, 16), (800, 32)):
-            r = simulate(np.full((1, N), TH0), np.zeros((1, 2)), 0.0, 0.0, 0.0, 0.5, 1.0, ends="free", flow=flow,
-                         steps=steps, first_step=1e-6, growth_m=m, n_times=11, device=args.device)
+            r = simulate(np.full((1, N), TH0), np.zeros((1, 2)), RunParams(0.0, 0.0, 0.0, 0.5, 1.0),
+                         **options.split(ends="free", flow=flow, steps=steps, first_step=1e-6, growth_m=m, times=11),
+                         device=args.device)
             th = np.cumsum(r.q[0, :, 2:], axis=-1)
             errs.append(np.abs(th[:, 0] - angle(r.t[0])).max())
         orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))

@@ -8,6 +8,7 @@ records) get tiny random heights z_j = 1e-4 L x N(0, 1), --draws times (a random
 every crossing), and are classified by ``topology.classify`` (the shape held over two records).
 Counts of the 3D classes per 2D class, over runs x draws; the same for each run's most tangled
 record (the most planar self-crossings; the final 2D "knots" are crossing-free S-shapes).
+Feeds docs/results.md ("Classes of 3D filaments and what the planar \"knot\" is in 3D").
 """
 from __future__ import annotations
 

@@ -25,6 +25,7 @@ edge sits at a fixed k_bar, so the edge at variance v lies where k_bar(Bu, v) eq
 edge measured for the reference variance.  The script prints those predicted edges for every v
 (from the reference edge given or read from ``--noise-map``) and, with a noise map, the measured
 edges (loop fraction crossing 50 %) beside them.
+Feeds docs/results.md ("Linear theory for the zone edges").
 """
 from __future__ import annotations
 

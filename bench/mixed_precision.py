@@ -10,7 +10,10 @@ run continued in float32: plain float32 flags paper-noise starts as singular).  
 classified; the table gives the class counts, the runs whose class differs from float64 with the
 95 % Wilson interval of that fraction, the largest final node difference, and the wall time of each.
 Several ``--switch`` values give one row each; ``--fp64-steps S`` adds a row comparing float64 at S
-steps with float64 at ``--steps`` (how many classes a truncation change alone moves, for scale).
+steps with float64 at ``--steps`` (how many classes a truncation change alone moves, for scale);
+``--onchip`` and ``--solve32`` add rows of the on-chip kernel (float64 state; float64 or float32
+Newton linear algebra after the first --switch).  Every run takes the update test, as the documented
+numbers.  Feeds docs/performance.md ("Single and mixed precision").
 """
 from __future__ import annotations
 
@@ -34,10 +37,10 @@ def main():
     p.add_argument("--switch", type=float, nargs="+", default=[0.02])
     p.add_argument("--fp64-steps", type=int, default=None)
     p.add_argument("--onchip", action="store_true",
-                   help="add a row: float64 state on the on-chip kernel (fp32 factors computed in float64)")
-    p.add_argument("--solve32", nargs="*", default=None, metavar="LAYOUT",
-                   help="add a row per on-chip layout (none given: full): float64 state and residual, the Newton "
-                        "linear algebra in float32 after the first --switch (solve_precision)")
+                   help="add a row: float64 state on the on-chip kernel with a float64 solve")
+    p.add_argument("--solve32", action="store_true",
+                   help="add a row: the on-chip kernel, float64 state and residual, the Newton linear algebra in "
+                        "float32 after the first --switch (Kernel.solve32)")
     p.add_argument("--rtol32", type=float, default=None, help="Newton tolerance after the switch (default 1e-5)")
     p.add_argument("--device", default=None)
     p.add_argument("--json", default=None)
@@ -47,7 +50,7 @@ def main():
           "| wall float64 / variant (s) |")
     print("|---|---|---|---|---|---|---|")
     for bu in args.bu:
-        sc = Scene(bu=bu, runs=args.runs, seed=0, steps=args.steps, output_times=51)
+        sc = Scene(bu=bu, runs=args.runs, seed=0, steps=args.steps, output_times=51, newton_test="update")
         t0 = time.perf_counter()
         r64 = run(Scene(**{**sc.to_dict(), "precision": "float64"}), device=args.device)
         w64 = time.perf_counter() - t0
@@ -57,11 +60,12 @@ def main():
             others.append((f"float64, {args.fp64_steps} steps",
                            lambda: run(Scene(**{**sc.to_dict(), "steps": args.fp64_steps}), device=args.device)))
         if args.onchip:
-            others.append(("float64, on-chip fp32 factors", lambda: _mixed(sc, None, args.device, storage="shared")))
-        for lay in ([] if args.solve32 is None else args.solve32 or ["full"]):
-            others.append((f"float64, on-chip {lay}, float32 solve after {args.switch[0]:g}",
-                           lambda lay=lay: _mixed(sc, None, args.device, storage="shared", onchip_layout=lay,
-                                                  solve_precision="float32", mixed_switch=args.switch[0])))
+            others.append(("float64, on-chip, float64 solve",
+                           lambda: _mixed(sc, None, args.device, variant="onchip", solve32=False)))
+        if args.solve32:
+            others.append((f"float64, on-chip, float32 solve after {args.switch[0]:g}",
+                           lambda: _mixed(sc, None, args.device, variant="onchip", solve32=True,
+                                          mixed_switch=args.switch[0])))
         for label, make in others:
             t0 = time.perf_counter()
             rm = make()
@@ -87,11 +91,13 @@ def main():
             json.dump(rows, f, indent=1)
 
 
-def _mixed(sc, switch, device, rtol32=None, storage=None, **engine):
-    """precision "mixed" switching at ``switch`` (None: float64 throughout), kernel storage ``storage``;
-    engine: more ``simulate`` keywords (onchip_layout, solve_precision, mixed_switch)."""
+def _mixed(sc, switch, device, rtol32=None, **engine):
+    """precision "mixed" switching at ``switch`` (None: float64 throughout); engine: more flat option
+    keywords of ``options`` (variant, solve32, mixed_switch)."""
+    from warp_filament import options
     from warp_filament.api import first_step, noise_seeds, run_params, simulate_kwargs
     from warp_filament.engine import simulate
+    from warp_filament.options import RunParams
     from warp_filament.scene import initial_states
 
     th, x1 = initial_states(sc)
@@ -99,8 +105,8 @@ def _mixed(sc, switch, device, rtol32=None, storage=None, **engine):
     kw = simulate_kwargs(Scene(**{**sc.to_dict(), "precision": prec}), first_step=first_step(sc), steps=sc.n_steps)
     kw.update(engine)
     extra = {} if switch is None else dict(mixed_switch=switch, mixed_newton_rtol=rtol32)
-    return simulate(th, x1, *run_params(sc), **kw, noise_seeds=noise_seeds(sc, np.arange(sc.runs)),
-                    device=device, storage=storage, **extra)
+    return simulate(th, x1, RunParams(*run_params(sc), seeds=noise_seeds(sc, np.arange(sc.runs))),
+                    **options.split(**kw, **extra), device=device)
 
 
 if __name__ == "__main__":

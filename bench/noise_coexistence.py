@@ -6,6 +6,7 @@
 Driven ends, a = 0, C = 0, the paper's initial noise (seed 0), implicit Euler (the thermal
 scheme) for every kT including kT = 0, so that the comparison isolates the Brownian forces.
 Prints class counts with 95 % Wilson intervals of the flip fraction among settled runs.
+Feeds docs/results.md ("Thermal noise moves the flip/loop zone").
 """
 from __future__ import annotations
 

@@ -9,7 +9,7 @@ a = 0, C = 0, t_final = 0.9 / Bu, ``--steps`` uniform steps as in the Fig. 6 swe
 integrates ``--runs`` runs from the same standard-normal draws (seed 0: run i of every variance is
 the same draw scaled by sqrt(variance)), classifies them and records the class counts with 95 %
 Wilson intervals of the loop fraction.  ``linear_theory.py`` predicts how the zone edges move with
-the variance; docs/results.md compares the two.
+the variance; docs/results.md compares the two ("The (Bu, noise) map").
 """
 from __future__ import annotations
 

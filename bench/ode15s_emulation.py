@@ -13,6 +13,7 @@ and both ensembles are classified by the same rules (``classify``; and the paper
 criterion, ``fourier_class``).  Differences that remain: scipy's error norm is an RMS over
 components where ode15s takes a max-type norm, and its step-size heuristics differ in detail.
 Prints one row per Bu with the class counts of both and writes them as JSON.
+Feeds docs/results.md ("The paper's integrator, emulated").
 """
 from __future__ import annotations
 

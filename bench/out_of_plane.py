@@ -6,6 +6,7 @@ largest principal extent of the nodes), the largest |z| of any node over the rec
 out-of-plane perturbation grew), and the same at twice the steps (is it the time step?).
 
     python bench/out_of_plane.py [--bu 10] [--runs 4] [--vz 0 1e-30 1e-22 1e-18 1e-14] [--json F]
+Feeds docs/results.md ("The 3D counterpart of Fig. 6 left", why the planar loop is not stable).
 """
 from __future__ import annotations
 

@@ -8,6 +8,7 @@ records are spaced in log time over the start (output.log_times).  T_k is the ti
 of a_k over t <= min(t_final / 2, 0.01 tau), averaged over runs; the fit's standard errors come from the
 regression.  The paper reports (beta, T0) = (10.8, 3.9e2), (10.6, 2.8e2), (11.1, 7.4e2),
 (9.5, 4.6e1), (8.4, 6.2) for Bu = 0.1, 1, 10, 100, 1000.
+Feeds docs/results.md ("Mode peak times").
 """
 from __future__ import annotations
 

@@ -1,6 +1,7 @@
 """Class frequencies per sweep point with Wilson intervals, from a sweep store, as JSON + a figure.
 
     python bench/phase_summary.py out/fig6/sweep.h5 --json out/fig6/summary.json --png out/fig6/classes.png
+Feeds docs/results.md (the class-frequency tables and figures of the Fig. 6 sections).
 """
 from __future__ import annotations
 

@@ -1,5 +1,7 @@
 """The 3D physics checks' measured numbers in one JSON (the tests in tests/test_3d_engine.py assert on
-the same quantities; this prints their values).  CPU device, chain solver unless stated.
+the same quantities; this prints their values).  CPU device, chain solver unless stated; the planar
+reduction's 2D runs take the update test (the 3D engine accepts on the last correction too).  Feeds
+docs/model3d.md ("Checks").
 
     python bench/physics3d_summary.py --out docs/physics3d_cpu.json
 """
@@ -10,9 +12,11 @@ import time
 import numpy as np
 from scipy.integrate import simpson
 
+from warp_filament import options
 from warp_filament import reference3d as R3
 from warp_filament.engine import simulate
 from warp_filament.engine3d import gaussian_start, simulate3d, start_quaternions
+from warp_filament.options import RunParams
 from warp_filament.reference import euler_load
 
 N = 30
@@ -29,7 +33,9 @@ def main(argv=None):
         p0, al = gaussian_start(N, seed=3, var_z=0.0)
         kw = dict(steps=500, growth_m=16, n_times=11, device="cpu", newton_rtol=1e-13, clamp_on=True)
         r3 = simulate3d(p0, np.zeros((1, 3)), bu, aa, c, 0.5, 0.9 / bu, **kw)
-        r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), bu, aa, c, 0.5, 0.9 / bu, **kw)
+        r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), RunParams(bu, aa, c, 0.5, 0.9 / bu),
+                      **options.split(steps=500, growth_m=16, times=11, newton_rtol=1e-13, clamp_on=True,
+                                      newton_test="update"), device="cpu")        # update: as the 3D engine accepts
         th2 = np.cumsum(r2.q[0, :, 2:], axis=1)
         th3 = 2 * np.arctan2(r3.p[0, :, :, 3], r3.p[0, :, :, 0])
         d = np.abs(np.mod(th3 - th2 + np.pi, 2 * np.pi) - np.pi).max()

@@ -5,6 +5,7 @@ accuracy scenes: Bu in {0.1, 10, 100}, a in {0, 0.5, 1}, C in {0, 1, 100}, N = 3
 
 Each scene's initial state is run 0 of seed 0 (what the engine draws for that scene), so the engine
 can be compared run by run.  Resumable: scenes already in --out are skipped.
+Feeds docs/performance.md ("Accuracy at default settings", through bench/accuracy.py).
 """
 from __future__ import annotations
 

@@ -1,7 +1,9 @@
 """Region map over (Bu, a) (paper Fig. 6 right) from a class summary JSON of ``bench/phase_summary.py``,
-for a sweep whose store stayed on another machine (a GPU session's $OUT keeps only the summary):
+when only the summary is at hand, not the sweep store:
 
-    python bench/regions_from_summary.py docs/gpu/h100_s4/paper_fig6_right_full_summary.json --png docs/fig6_right_full_regions_gpu.png
+    python bench/regions_from_summary.py SUMMARY.json --png docs/fig6_right_full_regions_gpu.png
+
+Feeds docs/results.md ("The full right panel on the GPU").
 """
 from __future__ import annotations
 

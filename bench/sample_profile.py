@@ -2,7 +2,9 @@
 thread's stack every --interval seconds and rewrites --out with the most frequent frames so far.
 
     python3 bench/sample_profile.py --out prof.txt -- -m warp_filament.cli sweep S.toml --out DIR
+A tool for profiling, not a docs table.
 """
+import argparse
 import collections
 import runpy
 import sys
@@ -12,13 +14,15 @@ import traceback
 
 
 def main():
-    argv = sys.argv[1:]
-    out, interval = "profile.txt", 0.2
-    while argv and argv[0] != "--":
-        k, v = argv[0], argv[1]
-        argv = argv[2:]
-        out, interval = (v, interval) if k == "--out" else (out, float(v))
-    argv = argv[1:]
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="profile.txt")
+    p.add_argument("--interval", type=float, default=0.2)
+    p.add_argument("command", nargs=argparse.REMAINDER, help="-- then a script and its arguments, or -m MODULE ...")
+    a = p.parse_args()
+    out, interval = a.out, a.interval
+    argv = a.command[1:] if a.command[:1] == ["--"] else a.command
+    if not argv:
+        p.error("no command after --")
     main_id = threading.get_ident()
     lines, stacks, t0 = collections.Counter(), collections.Counter(), time.time()
 

@@ -24,6 +24,9 @@ assembly of model.md).  Reported: max over records j >= k0 of
 records (skips the singular start); for a flagged run, over its records before the failure.  The
 trapezoid on the records is second order, so the number is an upper bound that includes the
 quadrature error: records are every grid point of the uniform part where affordable.
+
+Every run takes the Newton test ``--newton-test`` (default update, the test docs/stability.md was
+measured with; the engine's default is carried).  Feeds docs/stability.md (the whole page).
 """
 from __future__ import annotations
 
@@ -39,10 +42,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 import warp as wp
 
-from warp_filament import Scene
+from warp_filament import Scene, options
 from warp_filament.api import first_step as scene_first_step
 from warp_filament.diagnostics import elastic_energy, end_error, nodes
 from warp_filament.engine import STATUS_MESSAGES, simulate
+from warp_filament.options import RunParams
 from warp_filament.reference import dissipation, rates
 from warp_filament.scene import SceneError, initial_states
 from warp_filament.validate import NEWTON_TESTS
@@ -74,9 +78,11 @@ def buckled_state(n=30, bu=10.0, frac=0.3, device="cpu"):
     continued to 0.9 / Bu uninterrupted, for comparison)."""
     th, x1, fs = noise_state(n, bu=bu)
     t_full = 0.9 / bu
-    part = simulate(th, x1, bu, 0.0, 0.0, 0.5, frac * t_full, steps=2000, n_times=11, device=device,
-                    first_step=scene_first_step(Scene(bu=bu, n_segments=n, t_final=frac * t_full)))
-    full = simulate(th, x1, bu, 0.0, 0.0, 0.5, t_full, steps=2000, n_times=11, device=device, first_step=fs)
+    fs_part = scene_first_step(Scene(bu=bu, n_segments=n, t_final=frac * t_full))
+    part = simulate(th, x1, RunParams(bu, 0.0, 0.0, 0.5, frac * t_full),
+                    **options.split(steps=2000, times=11, first_step=fs_part, newton_test=NEWTON_TEST), device=device)
+    full = simulate(th, x1, RunParams(bu, 0.0, 0.0, 0.5, t_full),
+                    **options.split(steps=2000, times=11, first_step=fs, newton_test=NEWTON_TEST), device=device)
     q = part.q[0, -1]
     return np.cumsum(q[2:])[None, :], q[None, :2].copy(), full
 
@@ -246,15 +252,16 @@ def energy_balance(q, f, t, n, gamma, bu, a, clamp, max_evals=2000):
     return float(err), float(diss.min() / np.abs(diss).max()), len(idx)
 
 
-NEWTON_TEST = "update"      # --newton-test: simulate's newton_test for the hard cases
+NEWTON_TEST = "update"      # --newton-test: the Newton test of every run (docs/stability.md: update)
 
 
 def run_case(c: Case, device, first_step=None):
     fs = c.first_step if first_step is None else first_step
     th, x1 = c.state
-    return simulate(th, x1, c.bu, c.a, c.clamp, c.gamma, c.T, scheme=c.scheme, steps=c.steps, first_step=fs,
-                    growth_m=c.growth_m, n_times=c.n_times, precision=c.precision, device=device,
-                    clamp_on=c.clamp_on, newton_test=NEWTON_TEST)
+    return simulate(th, x1, RunParams(c.bu, c.a, c.clamp, c.gamma, c.T),
+                    **options.split(scheme=c.scheme, steps=c.steps, first_step=fs, growth_m=c.growth_m,
+                                    times=c.n_times, precision=c.precision, clamp_on=c.clamp_on,
+                                    newton_test=NEWTON_TEST), device=device)
 
 
 _warm = set()
@@ -266,8 +273,9 @@ def warm_up(n, precision, clamp_on, device):
     if key in _warm:
         return
     th, x1, _ = noise_state(n)
-    simulate(th, x1, 100.0, 0.0, 1.0 if clamp_on else 0.0, 0.5, 0.009, steps=10, growth_m=4, first_step=1e-6,
-             n_times=2, precision=precision, device=device, clamp_on=clamp_on)
+    simulate(th, x1, RunParams(100.0, 0.0, 1.0 if clamp_on else 0.0, 0.5, 0.009),
+             **options.split(steps=10, growth_m=4, first_step=1e-6, times=2, precision=precision, clamp_on=clamp_on,
+                             newton_test=NEWTON_TEST), device=device)
     _warm.add(key)
 
 
@@ -319,8 +327,9 @@ def isolation_check(cases, device):
     arr = lambda name: np.array([getattr(c, name) for c in group])
     tf = np.array([c.T for c in group])
     warm_up(30, "float64", True, device)
-    batch = simulate(th, x1, arr("bu"), arr("a"), arr("clamp"), arr("gamma"), tf, steps=2000, n_times=2001,
-                     first_step=fs, device=device, clamp_on=True, newton_test=NEWTON_TEST)
+    batch = simulate(th, x1, RunParams(arr("bu"), arr("a"), arr("clamp"), arr("gamma"), tf),
+                     **options.split(steps=2000, times=2001, first_step=fs, clamp_on=True, newton_test=NEWTON_TEST),
+                     device=device)
     rows = []
     for i, c in enumerate(group):
         alone = run_case(replace(c, clamp_on=True), device, first_step=fs)
@@ -345,8 +354,9 @@ def scan(scheme, n, bus, steps_list, device):
     for steps in steps_list:
         m = min(64, steps // 2)
         nt = max(d for d in range(1, 51) if steps % d == 0) + 1
-        r = simulate(thb, x1b, bus, 0.0, 0.0, 0.5, 0.9 / bus, scheme=scheme, steps=steps, growth_m=m,
-                     first_step=min(fs, 0.1 / steps), n_times=nt, device=device)
+        r = simulate(thb, x1b, RunParams(bus, 0.0, 0.0, 0.5, 0.9 / bus),
+                     **options.split(scheme=scheme, steps=steps, growth_m=m, first_step=min(fs, 0.1 / steps),
+                                     times=nt, newton_test=NEWTON_TEST), device=device)
         final = nodes(r.q[:, -1])
         if ref is None:
             ref = [None] * runs
@@ -402,7 +412,7 @@ def write_report(path, device, results, iso, regions, elapsed, argv):
               "Initial noise is the engine's own (Scene sampling, seed 0, run 0); first step `api` = "
               "`warp_filament.api.first_step(scene)`, `auto` = `simulate(first_step=None)` (estimated from "
               "the state).  Defaults: N = 30, a = 0, C = 0, gamma = 0.5, T = 0.9/Bu, bdf3, growth_m = 64, "
-              "float64.", "",
+              f"float64, Newton test `{NEWTON_TEST}`.", "",
               f"* **held**: status 0, every record finite, ends on the drive to < "
               f"{CONSTRAINT_TOL['float64']:g} L (float64) / {CONSTRAINT_TOL['float32']:g} L (float32).",
               "* **flagged**: status != 0 with the engine's message; the interval says between which records "
@@ -469,7 +479,8 @@ def main(argv=None):
     p.add_argument("--no-scan", action="store_true")
     p.add_argument("--only", nargs="*", help="run only cases whose name contains one of these strings")
     p.add_argument("--newton-test", default="update", choices=list(NEWTON_TESTS),
-                   help="Newton acceptance test of the hard cases (simulate's newton_test)")
+                   help="Newton acceptance test of every run (default update: the test docs/stability.md was "
+                        "measured with; the engine's default is carried)")
     args = p.parse_args(argv)
     global NEWTON_TEST
     NEWTON_TEST = args.newton_test

@@ -2,10 +2,12 @@
 on each device, merged by case name.
 
     python bench/stability_compare.py docs/stability.md docs/gpu/fused/h100_stability.md
+
+Feeds docs/stability.md ("CPU and GPU side by side").
 """
 from __future__ import annotations
 
-import sys
+import argparse
 
 
 def cases(path):
@@ -26,8 +28,12 @@ def cases(path):
     return rows
 
 
-def main():
-    cpu, gpu = cases(sys.argv[1]), cases(sys.argv[2])
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("cpu", help="stability.md written on the CPU device")
+    p.add_argument("gpu", help="stability.md written on a CUDA device")
+    a = p.parse_args(argv)
+    cpu, gpu = cases(a.cpu), cases(a.gpu)
     print("| case | CPU outcome | CPU constraint [L] | CPU energy | GPU outcome | GPU constraint [L] | GPU energy |")
     print("|---|---|---|---|---|---|---|")
     for name, (o, c, e) in cpu.items():

@@ -11,6 +11,7 @@ docs/performance.md).  Each run is classified (flip/loop/knot/unsettled); the ta
 class counts with 95 % Wilson intervals and the fraction of runs whose class differs from the
 finest fp64 setting (unsettled runs included: a run that settles at one resolution and not at
 another counts as changed).
+Feeds docs/results.md ("Statistics accuracy").
 """
 from __future__ import annotations
 

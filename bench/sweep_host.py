@@ -23,6 +23,8 @@ merging and classification at Fig. 6 scale, without a GPU.  The stub's records c
 
 Run it from the repository root (it imports the checkout's warp_filament); WARP_CACHE_PATH sets
 Warp's kernel cache.
+
+Feeds docs/performance.md ("Host cost of a sweep").
 """
 from __future__ import annotations
 
@@ -157,16 +159,18 @@ def cmd_host(a) -> dict:
     d = tomllib.loads(open(a.sweep_file).read())
     d.setdefault("output", {})["times"] = a.times
 
-    def stub_simulate(theta0, x1, bu, a_, clamp, gamma, t_final, *, scheme="bdf3", steps=2000, first_step=None,
-                      growth_m=None, n_times=11, log_times=0, **kw):
+    def stub_simulate(theta0, x1, params, *, numerics, save, **kw):
         runs, n = theta0.shape
-        m = growth_m if growth_m is not None else schemes.SCHEMES[scheme].growth_m
-        grid = make_grid(steps, first_step, m, n_times)
-        schemes.tables(scheme, grid)
-        rec = record_steps(grid, n_times, log_times)
+        nm = numerics
+        m = nm.growth_m if nm.growth_m is not None else schemes.SCHEMES[nm.scheme].growth_m
+        grid = make_grid(nm.steps, nm.first_step, m, save.times)
+        schemes.tables(nm.scheme, grid)
+        rec = record_steps(grid, save.times, save.log_times)
+        bu = np.broadcast_to(np.asarray(params.bu, dtype=float), (runs,))
         q = synthetic(runs, n, len(rec), seed=int(1e6 * float(np.sum(bu[:3]))) % 2**32)
         tau = grid[rec]
-        return BatchResult(tau=tau, t=np.asarray(t_final)[:, None] * tau, q=q, forces=np.zeros(q.shape[:2] + (4,)),
+        t_final = np.broadcast_to(np.asarray(params.t_final, dtype=float), (runs,))
+        return BatchResult(tau=tau, t=t_final[:, None] * tau, q=q, forces=np.zeros(q.shape[:2] + (4,)),
                            status=np.zeros(runs, dtype=np.int32), newton_max=np.full(runs, 3, dtype=np.int32),
                            grid=grid, wall_s=0.0, device="stub", info={"steps_total": len(grid) - 1})
 

@@ -2,7 +2,9 @@
 
     python bench/throughput.py --device cuda --solver chain dense --n 30 --runs 1000 10000 100000 --steps 200
 
-See warp_filament/benchmark.py for what is measured."""
+See warp_filament/benchmark.py for what is measured and the solver names (``SOLVERS``: chain,
+chain-global, chain-unfused, dense).  Feeds docs/performance.md ("Solver: O(N) chain elimination
+against dense LU", "Kernel variants and the default")."""
 import sys
 
 from warp_filament.benchmark import main

@@ -5,7 +5,9 @@ the stepping, kernels compiled and loaded before timing), same grid, scheme and 
 
 2D: engine.simulate (chain solver, the CPU default; also the dense LU as the like-for-like solver);
 3D: engine3d.simulate3d, chain solver (O(N), full Newton) with out-of-plane noise on (a genuinely 3D
-run) and off (planar start), and the dense LU (simplified Newton) with noise on.  Bu = 10, the paper's noise, t_final = 0.9 / Bu, records 11.
+run) and off (planar start), and the dense LU (simplified Newton) with noise on.  Bu = 10, the paper's
+noise, t_final = 0.9 / Bu, records 11; 2D with the update test, as the documented rows.  Feeds
+docs/performance.md ("3D filaments against 2D").
 """
 import argparse
 import json
@@ -14,8 +16,10 @@ import time
 
 import numpy as np
 
+from warp_filament import options
 from warp_filament.engine import simulate
 from warp_filament.engine3d import simulate3d, start_quaternions
+from warp_filament.options import RunParams
 
 
 def case(n, runs, seed=0, var=1e-14, var_z=1e-14):
@@ -46,12 +50,15 @@ def main(argv=None):
                                "of repeats; kernel_: the stepping launches only (result.wall_s, no allocation or "
                                "copies)", rows=rows), f, indent=1)
     kw = dict(steps=a.steps, growth_m=16, n_times=11, device=a.device)
+
+    def planar(al, solver):                          # 2D: the update test (docs/performance.md's rows)
+        return simulate(np.cumsum(al, 1), np.zeros((len(al), 2)), RunParams(a.bu, 0.0, 0.0, 0.5, 0.9 / a.bu),
+                        **options.split(steps=a.steps, growth_m=16, times=11, solver=solver, newton_test="update"),
+                        device=a.device)
     for n, runs in [(n, runs) for n in a.n for runs in a.runs]:
         for label, fn in [
-            ("2d chain", lambda al, be: simulate(np.cumsum(al, 1), np.zeros((len(al), 2)), a.bu, 0.0, 0.0, 0.5,
-                                                 0.9 / a.bu, solver="chain", **kw)),
-            ("2d dense", lambda al, be: simulate(np.cumsum(al, 1), np.zeros((len(al), 2)), a.bu, 0.0, 0.0, 0.5,
-                                                 0.9 / a.bu, solver="dense", **kw)),
+            ("2d chain", lambda al, be: planar(al, "chain")),
+            ("2d dense", lambda al, be: planar(al, "dense")),
             ("3d chain, planar start", lambda al, be: simulate3d(start_quaternions(al), np.zeros((len(al), 3)), a.bu,
                                                                  0.0, 0.0, 0.5, 0.9 / a.bu, **kw)),
             ("3d chain, 3d noise", lambda al, be: simulate3d(start_quaternions(al, be), np.zeros((len(al), 3)), a.bu,

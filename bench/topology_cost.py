@@ -10,6 +10,7 @@ compare the last two).  Rows: ``topology.classify`` (two records, the default 11
 parts on one record (``knot_determinant_open`` with k = 1, 5, 11, 21 closures, open-chain
 ``writhe``), and ``classify.classify`` on planar records of the same N (2D classes, for scale).
 Best of --repeat, seconds per 1000 shapes.
+Feeds docs/topology.md ("Cost") and docs/results.md ("Classes of 3D filaments ...").
 """
 from __future__ import annotations
 

@@ -1,7 +1,8 @@
 """Work-precision study: error against a tight adaptive reference vs wall time per filament.
 
     python bench/work_precision.py [--device cpu] [--bu 0.1 10 100 1000 10000] [--clamp 0 100]
-        [--batch 64] [--refs out/wp_refs.npz] [--csv out/work_precision.csv] [--png out/work_precision.png]
+        [--batch 64] [--levels 500,16 1000,32 ...] [--refs out/wp_refs.npz] [--csv out/work_precision.csv]
+        [--png out/work_precision.png] [--no-scipy]
 
 For each scene (Bu x C, a = 0, N = 30, the paper's noise, run 0 of seed 0): the reference is scipy
 LSODA at rtol 1e-10 on the independent dense assembly (cached in --refs); the engine runs a batch of
@@ -11,7 +12,8 @@ paper-noise starts as singular); scipy BDF at --rtols (default 1e-6 and 1e-8), o
 a time, are points on the same axes.
 Errors: final node positions (max distance, L), f_0x over the last 90 % (max error / max |f_0x|),
 and the curvature sine amplitudes b_1..b_5 at the final time (max error / max |b|).
-Time: wall time of the batch / batch size (engine), of one solve (scipy), on --device.
+Time: wall time of the batch / batch size (engine), of one solve (scipy), on --device.  The engine
+runs with the update test, as the documented numbers.  Feeds docs/performance.md ("Work-precision").
 """
 from __future__ import annotations
 
@@ -25,9 +27,10 @@ import warp as wp
 
 from warp_filament.diagnostics import nodes
 from warp_filament.engine import simulate
+from warp_filament.options import RunParams
 from warp_filament.reference import solve_reference
 from warp_filament.scene import Scene, initial_states
-from warp_filament import api
+from warp_filament import api, options
 
 N_TIMES = 11
 LEVELS = [(500, 16), (1000, 32), (2000, 64), (4000, 128)]
@@ -58,7 +61,10 @@ def main():
     p.add_argument("--png", default="out/work_precision.png")
     p.add_argument("--no-scipy", action="store_true")
     p.add_argument("--rtols", type=float, nargs="+", default=[1e-6, 1e-8])
+    p.add_argument("--levels", nargs="+", default=[f"{s},{m}" for s, m in LEVELS],
+                   help="resolutions STEPS,GROWTH_M (default: %(default)s)")
     args = p.parse_args()
+    levels = [tuple(int(v) for v in lv.split(",")) for lv in args.levels]
     wp.config.quiet = True
     os.makedirs(os.path.dirname(args.csv) or ".", exist_ok=True)
     refs = dict(np.load(args.refs)) if os.path.exists(args.refs) else {}
@@ -80,14 +86,16 @@ def main():
             x1b = np.repeat(x1, args.batch, axis=0)
             for scheme in ("bdf2", "bdf3"):
                 for prec in ("float64", "float32"):
-                    for steps, m in LEVELS:
+                    for steps, m in levels:
                         solver = "chain" if prec == "float64" else "dense"
-                        kw = dict(scheme=scheme, steps=steps, growth_m=m, n_times=N_TIMES, precision=prec,
-                                  first_step=api.first_step(sc), device=args.device, clamp_on=c > 0,
-                                  solver=solver)
-                        simulate(th, x1, bu, 0.0, c, sc.gamma, sc.t_end, **{**kw, "steps": 20, "growth_m": 2})
+                        kw = dict(scheme=scheme, steps=steps, growth_m=m, times=N_TIMES, precision=prec,
+                                  first_step=api.first_step(sc), clamp_on=c > 0, solver=solver,
+                                  newton_test="update")
+                        prm = RunParams(bu, 0.0, c, sc.gamma, sc.t_end)
+                        simulate(th, x1, prm, **options.split(**{**kw, "steps": 20, "growth_m": 2}),
+                                 device=args.device)
                         t0 = time.perf_counter()
-                        r = simulate(thb, x1b, bu, 0.0, c, sc.gamma, sc.t_end, **kw)
+                        r = simulate(thb, x1b, prm, **options.split(**kw), device=args.device)
                         wall = (time.perf_counter() - t0) / args.batch
                         ok = r.status[0] == 0
                         e = errors(r.q[0], r.forces[0], qr, fr) if ok else (np.inf,) * 3
