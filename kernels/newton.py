@@ -75,7 +75,7 @@ def ring_predict(ring: wp.array3d(dtype=Any), cpx: wp.array2d(dtype=Any), cpred:
 
 
 # newton_test "carried": the previous step's first rate times this, as the first iteration's estimate
-# (CPU device, the 27 accuracy scenes of bench/variants_accuracy.py against the chain, with kappa = 1:
+# (CPU device, the 27 accuracy scenes of benchmarks/variants_accuracy.py against the chain, with kappa = 1:
 # 1 gave 2.2e-9 L, 4 1.3e-9 L, 16 4.0e-10 L, 64 9.3e-11 L; docs/performance.md)
 FIRST_RATE_SAFETY = 16.0
 # from the second iteration on, both rate tests accept an estimated error up to RATE_KAPPA x the

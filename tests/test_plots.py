@@ -31,7 +31,7 @@ def stores(tmp_path_factory):
 
 
 def noise_map_json(sweep_store, tmp_path):
-    """A (Bu, noise) map file in bench/noise_map.py's format from the sweep store's classes, its
+    """A (Bu, noise) map file in studies/noise_map.py's format from the sweep store's classes, its
     points taken as two noise variances."""
     from warp_filament.classify import CLASS_NAMES
     from warp_filament.stats import class_frequencies

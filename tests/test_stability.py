@@ -1,4 +1,4 @@
-"""Hard cases stay numerically stable (a fast subset of bench/stability.py -> docs/stability.md).
+"""Hard cases stay numerically stable (a fast subset of studies/stability.py -> docs/stability.md).
 
 For every case the run either
   * holds: status 0, no NaN/Inf anywhere in its records, both ends on the prescribed drive to

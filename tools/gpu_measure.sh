@@ -27,7 +27,7 @@ sweep() {  # NAME TOML: wall time from process start to the merged store, then i
   local s=$(date +%s.%N)
   timeout "$(left)" python3 -m warp_filament.cli sweep "$toml" --out "$dir/out" --device cuda > "$OUTD/$name.log" 2>&1
   echo "$name rc=$? wall $(python3 -c "print(round($(date +%s.%N) - $s, 2))") s" | tee "$OUTD/$name.txt"
-  [ -f "$dir/out/sweep.h5" ] && python3 bench/phase_summary.py "$dir/out/sweep.h5" --json "$OUTD/${name}_summary.json" > /dev/null 2>&1
+  [ -f "$dir/out/sweep.h5" ] && python3 studies/phase_summary.py "$dir/out/sweep.h5" --json "$OUTD/${name}_summary.json" > /dev/null 2>&1
   rm -rf "$dir"
 }
 nvidia-smi --query-gpu=name,memory.total,clocks.max.sm,driver_version --format=csv > "$OUTD/gpu.txt" 2>&1

@@ -97,7 +97,7 @@ def _main(argv=None) -> int:
     g = sub.add_parser("plot", help="draw a figure from a run or sweep store")
     from .plots import ALL_KINDS
     g.add_argument("kind", choices=ALL_KINDS)
-    g.add_argument("store", help="HDF5 store written by run or sweep (noisemap: the JSON of bench/noise_map.py)")
+    g.add_argument("store", help="HDF5 store written by run or sweep (noisemap: the JSON of studies/noise_map.py)")
     g.add_argument("--out", required=True, help="PNG file to write (movie: .gif through Pillow, .mp4 through ffmpeg)")
     g.add_argument("--point", type=int, default=None,
                    help="sweep store: draw the runs of this point (shapes: default one row per point)")

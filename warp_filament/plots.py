@@ -8,7 +8,7 @@ paper's a_k = |A_k| over linear and log time; ``modes(..., amplitude="sine")`` t
 fit T_k = T0 exp(-beta k^(1/4)); needs output.log_times).  Sweep stores (``warp-filament sweep``):
 ``classes`` (class fractions with Wilson intervals against the first axis), ``regions`` (the
 (Bu, a) region map: which classes coexist at each point) and ``forcemap`` (sgn(f)|f|^(1/2) over
-(t, Bu), run 0).  ``noisemap`` reads the JSON of ``bench/noise_map.py``: loop and knot fractions against Bu, one curve per initial noise variance.
+(t, Bu), run 0).  ``noisemap`` reads the JSON of ``studies/noise_map.py``: loop and knot fractions against Bu, one curve per initial noise variance.
 ``movie`` (``movie.py``): an animation of one run's shapes (GIF or MP4).
 
 ``plot`` checks the store first (``check_store``: one ValueError naming the path for a store of
@@ -361,7 +361,7 @@ def regions(path, png, p_min: float = REGION_P_MIN):
 
 def regions_map(bu, a, counts, png, p_min: float = REGION_P_MIN):
     """The region map of ``regions`` from per-point class counts: bu, a (P,); counts (P, classes)
-    in ``classify.CLASS_NAMES`` order (a store's, or a ``bench/phase_summary.py`` JSON's)."""
+    in ``classify.CLASS_NAMES`` order (a store's, or a ``studies/phase_summary.py`` JSON's)."""
     from .classify import CLASS_CODES, CLASS_NAMES
     from .stats import frequencies_from_counts
 
@@ -430,7 +430,7 @@ def forcemap(path, png, run=0):
 
 def noisemap(path, png):
     """Loop (solid) and knot (dashed) fractions with 95 % Wilson bands against Bu, one colour per
-    initial noise variance, from the (Bu, noise) map JSON of ``bench/noise_map.py``."""
+    initial noise variance, from the (Bu, noise) map JSON of ``studies/noise_map.py``."""
     with open(path) as f:
         rows = json.load(f)["rows"]
     plt = _plt()
