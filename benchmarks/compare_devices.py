@@ -1,15 +1,15 @@
 """CPU and CUDA kernels on the same batch: the largest differences in node positions and contact
 forces.
 
-    python benchmarks/compare_devices.py [--runs 16]       both devices in this process (a GPU machine with
-                                                      a CPU compiler)
-    python benchmarks/compare_devices.py --store F.h5      a run store written on the GPU (`warp-filament
-                                                      run`) against its scene run again on the CPU
-                                                      device here
+    python benchmarks/compare_devices.py [--runs 16]    both devices in this process (a GPU machine with
+                                                        a CPU compiler)
+    python benchmarks/compare_devices.py --store F.h5   a run store written on the GPU (`warp-filament
+                                                        run`) against its scene run again on the CPU
+                                                        device here
 
 Node differences: max over runs, nodes and records (and at the final record); force differences:
 max over runs and records of |f_cpu - f_cuda| / max |f_cpu| of each component, records after t = 0.
-A check of the CUDA kernels, not a docs table (README.md, "Benchmarks").
+A check of the CUDA kernels, not a docs table (benchmarks/README.md).
 """
 from __future__ import annotations
 
