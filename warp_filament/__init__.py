@@ -16,7 +16,10 @@ def _source_kernels():
     import os
     import sys
 
-    if "warp_filament.kernels" in sys.modules or importlib.util.find_spec(__name__ + ".kernels") is not None:
+    if "warp_filament.kernels" in sys.modules:
+        return
+    found = importlib.util.find_spec(__name__ + ".kernels")
+    if found is not None and found.origin is not None:     # installed (a stale __pycache__ folder is no package)
         return
     src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "kernels")
     spec = importlib.util.spec_from_file_location(__name__ + ".kernels", os.path.join(src, "__init__.py"),
@@ -26,6 +29,7 @@ def _source_kernels():
     mod = importlib.util.module_from_spec(spec)
     sys.modules[spec.name] = mod
     spec.loader.exec_module(mod)
+    globals()["kernels"] = mod
 
 
 _source_kernels()
