@@ -58,3 +58,21 @@ def test_merged_store_memory_is_bounded_while_the_sweep_grows_tenfold(tmp_path, 
                     np.testing.assert_array_equal(q[pi[-1], ri[-1]], hb["q"][-1])
                     np.testing.assert_array_equal(h["nodes"][pi[-1], ri[-1]], record_nodes(hb["q"][-1:])[0])
             assert h["nodes"].chunks is not None and h["nodes"].shape == (4, sw.runs_per_point, 3, 9, 2)
+
+
+def test_records_are_hashed_as_written_not_read_back(tmp_path, monkeypatch):
+    """The merged store's per-run datasets get their sha256 while they are written (batches arrive
+    in C order): the digests equal a read-back ``checksum`` of each dataset, and the merge reads back
+    only the small datasets."""
+    from warp_filament import store
+
+    sw = synthetic_sweep(tmp_path, 300, batch=250)          # 1200 runs, 5 batches straddling points
+    read_back = []
+    real = store.checksum
+    monkeypatch.setattr(store, "checksum", lambda data: read_back.append(getattr(data, "name", "?")) or real(data))
+    path = assemble(sw, tmp_path, 1e-18)
+    assert not {"/q", "/nodes", "/forces", "/status", "/newton_max", "/class"} & set(read_back), read_back
+    with h5py.File(path) as h:
+        for name in ("q", "nodes", "forces", "status", "newton_max", "class"):
+            assert h[name].attrs["sha256"] == real(h[name]), name
+    assert verify(path) is None

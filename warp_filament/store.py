@@ -95,11 +95,37 @@ def checksum(data) -> str:
     return h.hexdigest()
 
 
-def add_checksums(f) -> None:
-    """Attach a ``sha256`` attribute to every dataset of the open h5py file ``f``."""
+class StreamedChecksum:
+    """``checksum`` of an h5py dataset computed while it is written, for writes that cover it in C
+    order (consecutive ranges of the flattened leading axes, each exactly once): ``add(start, values)``
+    with ``start`` the flat index (over the leading axes of ``values``' first dimension) where they go.
+    ``digest()``: the checksum, or None when a write broke the order (then ``add_checksums`` reads it)."""
+
+    def __init__(self, dataset):
+        self.dtype, self.next, self.ok = dataset.dtype, 0, True
+        self.rows = int(np.prod(dataset.shape[:2])) if dataset.ndim >= 2 else int(dataset.shape[0])
+        self.h = hashlib.sha256(f"{dataset.dtype.str}{dataset.shape}".encode())
+
+    def add(self, start: int, values) -> None:
+        arr = np.ascontiguousarray(values, dtype=self.dtype)
+        if not self.ok or start != self.next:
+            self.ok = False
+            return
+        self.h.update(arr.tobytes())
+        self.next = start + arr.shape[0]
+
+    def digest(self) -> str | None:
+        return self.h.hexdigest() if self.ok and self.next == self.rows else None
+
+
+def add_checksums(f, known: dict | None = None) -> None:
+    """Attach a ``sha256`` attribute to every dataset of the open h5py file ``f``; known: {dataset
+    name: digest} already computed (``StreamedChecksum``), the others are read back and hashed."""
+    known = {k.lstrip("/"): v for k, v in (known or {}).items() if v is not None}
+
     def visit(name, obj):
         if isinstance(obj, h5py.Dataset):
-            obj.attrs["sha256"] = checksum(obj)
+            obj.attrs["sha256"] = known[name] if name in known else checksum(obj)
     f.visititems(visit)
     f.attrs["checksums"] = "sha256 of each dataset's content in its 'sha256' attribute"
 

@@ -390,7 +390,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
 
     from .classify import CLASS_CODES
     from .engine import STATUS_MESSAGES
-    from .store import add_checksums, class_datasets, describe, record_nodes
+    from .store import StreamedChecksum, add_checksums, class_datasets, describe, record_nodes
 
     pts = sweep.points
     P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
@@ -427,6 +427,7 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         ds = h.create_dataset("status", (P, R), dtype=np.int32, fillvalue=-1)
         dn = h.create_dataset("newton_max", (P, R), dtype=np.int32, fillvalue=0)
         per_run = {}                                                 # class and features, (P, R) each
+        sums = {name: StreamedChecksum(d) for name, d in {**dsets, "status": ds, "newton_max": dn}.items()}
         for b, _, _ in _batches(sweep):
             with h5py.File(batch_path(out, b), "r") as hb:
                 if hb[first].shape[1] != held:
@@ -446,14 +447,15 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
             for key, v in feats.items():
                 if key not in per_run:
                     per_run[key] = h.create_dataset(key, (P, R), dtype=np.asarray(v).dtype)
+                    sums[key] = StreamedChecksum(per_run[key])
             for p in np.unique(pi):                  # a batch is a contiguous range of (point, run)
                 sel = np.nonzero(pi == p)[0]
                 r0, r1 = int(ri[sel[0]]), int(ri[sel[-1]]) + 1
-                for name, d in dsets.items():
-                    d[p, r0:r1] = rec[name][sel]
-                ds[p, r0:r1], dn[p, r0:r1] = st[sel], nw[sel]
-                for key, v in feats.items():
-                    per_run[key][p, r0:r1] = np.asarray(v)[sel]
+                parts = {**{name: rec[name][sel] for name in dsets}, "status": st[sel], "newton_max": nw[sel],
+                         **{key: np.asarray(v)[sel] for key, v in feats.items()}}
+                for name, v in parts.items():       # written in C order: hashed as written (no read back)
+                    (dsets.get(name) or per_run.get(name) or {"status": ds, "newton_max": dn}[name])[p, r0:r1] = v
+                    sums[name].add(p * R + r0, v)
         if three:
             from .engine3d import STATUS_MESSAGES3D as STATUS_MESSAGES
         ds.attrs["codes"] = json.dumps(STATUS_MESSAGES)
@@ -464,5 +466,5 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                         "runs_per_point": R, "scene_json": json.dumps(sweep.scene.to_dict())})
         provenance.write(h, names)
         describe(h, ("point", "run"), n)
-        add_checksums(h)
+        add_checksums(h, {name: c.digest() for name, c in sums.items()})
     return final
