@@ -217,7 +217,9 @@ def store_digest(path) -> dict:
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset) and not name.startswith(("points", "axes")):
                 v = np.ascontiguousarray(obj[()])
-                out[name] = f"{v.dtype}{list(v.shape)}:" + hashlib.sha256(v.tobytes()).hexdigest()[:16]
+                data = v.tobytes() if v.dtype != object else b"\0".join(
+                    x if isinstance(x, bytes) else str(x).encode() for x in v.reshape(-1))   # strings, not pointers
+                out[name] = f"{v.dtype}{list(v.shape)}:" + hashlib.sha256(data).hexdigest()[:16]
         h.visititems(visit)
     return out
 
