@@ -1,4 +1,4 @@
-"""Mixed precision for statistics: float64 through the singular start, float32 after (issue #12).
+"""Mixed precision for statistics: float64 through the singular start, float32 after.
 
     python benchmarks/mixed_precision.py [--bu 1.07 250 3000] [--runs 500] [--steps 4000] [--switch 0.02 [...]]
         [--rtol32 R] [--fp64-steps 8000] [--device cpu] [--json docs/mixed_precision.json]

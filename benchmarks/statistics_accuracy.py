@@ -1,4 +1,4 @@
-"""Statistics accuracy: how class frequencies move with resolution and precision (issue #3, part 2).
+"""Statistics accuracy: how class frequencies move with resolution and precision.
 
     python benchmarks/statistics_accuracy.py [--bu 1.07 250 3000] [--runs 500] [--steps 2000 4000 8000 16000]
         [--fp32-steps 4000] [--device cpu] [--json out/statistics_accuracy.json]

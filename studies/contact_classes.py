@@ -1,4 +1,4 @@
-"""Steric contact vs none: final-shape class frequencies along Bu (issue #6, item 1).
+"""Steric contact vs none: final-shape class frequencies along Bu.
 
     python studies/contact_classes.py [--bu 0.5 1 1.5 2 3 10 30 100 300 1000 3000 10000] [--runs 24]
         [--steps 8000] [--device cpu] [--json out/contact_classes.json] [--png out/contact_classes.png]

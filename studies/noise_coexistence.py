@@ -1,4 +1,4 @@
-"""Thermal noise and the flip/loop coexistence zone (issue #6: effect of noise on the zone).
+"""Thermal noise and the flip/loop coexistence zone.
 
     python studies/noise_coexistence.py [--bu 0.9 1.07 1.25] [--kt 0 1e-8 1e-6 1e-4] [--runs 200]
         [--steps 16000] [--json out/noise_coexistence.json]

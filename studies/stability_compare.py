@@ -1,4 +1,4 @@
-"""CPU and GPU stability tables side by side (issue #5): the case tables written by studies/stability.py
+"""CPU and GPU stability tables side by side: the case tables written by studies/stability.py
 on each device, merged by case name.
 
     python studies/stability_compare.py docs/stability.md docs/gpu/fused/h100_stability.md

@@ -55,7 +55,7 @@ def test_cli_run_writes_a_3d_store(tmp_path):
     /frames_d1 (runs, n_times, N, 3), forces, status ok, end-to-end vector following the drive."""
     scene = tmp_path / "s.toml"
     scene.write_text('[filament]\nn_segments = 10\ndimension = 3\n[drive]\nbu = 20.0\n'
-                     '[ensemble]\nruns = 2\n[integrator]\nsteps = 200\n[output]\ntimes = 5\n')
+                     '[ensemble]\nruns = 2\n[integrator]\nuniform_steps = 200\n[output]\ntimes = 5\n')
     out = tmp_path / "s.h5"
     assert main(["run", str(scene), "--out", str(out), "--device", "cpu"]) == 0
     with h5py.File(out, "r") as f:
@@ -113,7 +113,7 @@ def test_a_3d_sweep_is_a_batch_of_3d_runs(tmp_path):
         return preflight_sweep(sw, out, device="cpu")["disk_bytes"]
     from warp_filament.topology import classify as classify_3d
 
-    d = {"filament": {"n_segments": 8, "dimension": 3}, "integrator": {"steps": 201},
+    d = {"filament": {"n_segments": 8, "dimension": 3}, "integrator": {"uniform_steps": 201},
          "output": {"times": 4},
          "sweep": {"runs_per_point": 2, "batch_runs": 3, "axes": {"bu": [5.0, 20.0]}}}
     sw = sweep_from_dict(d)

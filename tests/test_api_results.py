@@ -18,7 +18,7 @@ def made(tmp_path_factory):
     d = tmp_path_factory.mktemp("api")
     result = run(Scene(**SCENE), device="cpu")
     run_to_store(Scene(**SCENE), d / "run.h5", device="cpu")
-    sw = sweep_from_dict({"filament": {"n_segments": 12}, "integrator": {"steps": 200, "growth_m": 8},
+    sw = sweep_from_dict({"filament": {"n_segments": 12}, "integrator": {"uniform_steps": 200, "growth_m": 8},
                           "output": {"times": 5}, "sweep": {"runs_per_point": 3, "axes": {"bu": [5.0, 50.0]}}})
     return result, d / "run.h5", run_sweep(sw, d / "sw", device="cpu", stream=open("/dev/null", "w"))
 

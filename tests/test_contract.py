@@ -100,7 +100,7 @@ def scene_dict(draw, max_bad=3):
     """A scene table set: a small valid base (N = 6, 200 steps) with up to ``max_bad`` fields replaced
     by plausible or junk values, sometimes an unknown key or table."""
     d = {"filament": {"n_segments": 6}, "drive": {"bu": 50.0},
-         "integrator": {"steps": 200, "growth_m": 8}, "output": {"times": 5}, "ensemble": {"runs": 2}}
+         "integrator": {"uniform_steps": 200, "growth_m": 8}, "output": {"times": 5}, "ensemble": {"runs": 2}}
     fields = [(t, k) for t, keys in TOML_KEYS.items() for k in keys]
     if max_bad < 3 and draw(st.integers(0, 2)) > 0:
         return d
@@ -267,7 +267,7 @@ def test_map_files(d):
 def test_accepted_scenes_make_valid_stores(bu, a, gamma, runs, times, seed, junk_key):
     """Run for real (one kernel variant, N = 6): a valid store or a one-line refusal."""
     d = {"filament": {"n_segments": 6, "gamma": gamma}, "drive": {"bu": bu, "a": a}, "ensemble": {"runs": runs},
-         "initial": {"seed": seed}, "integrator": {"steps": 200, "growth_m": 8}, "output": {"times": times}}
+         "initial": {"seed": seed}, "integrator": {"uniform_steps": 200, "growth_m": 8}, "output": {"times": times}}
     if junk_key:
         d["output"]["every"] = 2
     def valid_store(tmp, out, rc):

@@ -18,7 +18,7 @@ def stores(tmp_path_factory):
     d = tmp_path_factory.mktemp("describe")
     run_to_store(Scene(runs=3, **BASE), d / "all.h5", device="cpu")
     run_to_store(Scene(runs=3, output_keep="final", **BASE), d / "final.h5", device="cpu")
-    spec = {"filament": {"n_segments": 10}, "integrator": {"steps": 200, "growth_m": 8}, "output": {"times": 5},
+    spec = {"filament": {"n_segments": 10}, "integrator": {"uniform_steps": 200, "growth_m": 8}, "output": {"times": 5},
             "sweep": {"runs_per_point": 2, "batch_runs": 3, "axes": {"bu": [5.0, 50.0], "a": [0.0, 0.5]}}}
     null = open("/dev/null", "w")
     sw = run_sweep(sweep_from_dict(spec), d / "sw", device="cpu", stream=null)

@@ -32,7 +32,7 @@ n_segments = 10
 [initial]
 seed = 2
 [integrator]
-steps = 1200
+uniform_steps = 1200
 growth_m = 8
 [output]
 times = 3
@@ -244,7 +244,7 @@ def test_map_on_two_workers_gives_the_serial_map(tmp_path):
     from warp_filament.mapping import load_map, run_map
 
     (tmp_path / "m.toml").write_text(
-        "[filament]\nn_segments = 10\n[integrator]\nsteps = 200\ngrowth_m = 8\n[output]\ntimes = 3\n"
+        "[filament]\nn_segments = 10\n[integrator]\nuniform_steps = 200\ngrowth_m = 8\n[output]\ntimes = 3\n"
         "[map]\nbu = [5.0, 500.0]\nstart_points = 3\nruns_per_point = 4\ntol_log10 = 0.5\nmax_points = 6\n"
         "batch_runs = 4\n")
     ref = run_map(load_map(tmp_path / "m.toml"), tmp_path / "serial", device="cpu", stream=open(os.devnull, "w"))

@@ -25,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RANDOM = int(os.environ.get("WARP_FILAMENT_FAULT_RANDOM", "3"))
 COUNTS = {}
 SCENE = ("[filament]\nn_segments = 6\n[drive]\nbu = 50.0\n[ensemble]\nruns = 6\n[initial]\nseed = 3\n"
-         "[integrator]\nsteps = 200\ngrowth_m = 8\n[output]\ntimes = 5\n")
+         "[integrator]\nuniform_steps = 200\ngrowth_m = 8\n[output]\ntimes = 5\n")
 SWEEP = SCENE.replace("[ensemble]\nruns = 6\n", "") + \
     "[sweep]\nruns_per_point = 3\nbatch_runs = 2\n[sweep.axes]\nbu = [40.0, 50.0, 60.0]\n"   # 5 batches
 

@@ -44,7 +44,7 @@ def test_present_ignores_unsettled():
 
 def test_map_cli_runs_the_engine(tmp_path):
     (tmp_path / "m.toml").write_text(
-        "[filament]\nn_segments = 10\n[integrator]\nsteps = 600\ngrowth_m = 8\n[output]\ntimes = 3\n"
+        "[filament]\nn_segments = 10\n[integrator]\nuniform_steps = 600\ngrowth_m = 8\n[output]\ntimes = 3\n"
         "[map]\nbu = [5.0, 50.0]\nstart_points = 3\nruns_per_point = 4\ntol_log10 = 0.5\nmax_points = 6\n")
     p = subprocess.run([sys.executable, "-m", "warp_filament.cli", "map", str(tmp_path / "m.toml"), "--out",
                         str(tmp_path / "o"), "--device", "cpu"], capture_output=True, text=True)
@@ -57,7 +57,7 @@ def test_map_exits_3_when_runs_were_flagged(tmp_path):
     """Too few steps for Bu = 500 at N = 10 flags runs (Newton fails): exit 3, map.json still written,
     the count in it equals the non-zero /status of the round stores; --allow-flagged gives 0."""
     (tmp_path / "m.toml").write_text(
-        "[filament]\nn_segments = 10\n[integrator]\nsteps = 20\ngrowth_m = 2\nmax_newton = 2\n[output]\ntimes = 3\n"
+        "[filament]\nn_segments = 10\n[integrator]\nuniform_steps = 20\ngrowth_m = 2\nmax_newton = 2\n[output]\ntimes = 3\n"
         "[map]\nbu = [5.0, 500.0]\nstart_points = 2\nruns_per_point = 3\ntol_log10 = 2.0\nmax_points = 2\n")
     cmd = [sys.executable, "-m", "warp_filament.cli", "map", str(tmp_path / "m.toml"), "--out", str(tmp_path / "o"),
            "--device", "cpu"]

@@ -71,7 +71,7 @@ def test_simulate_refuses_a_wrong_options_type_naming_it(call, name, cls):
 def test_a_scene_file_with_retired_integrator_keys_loads_with_a_warning(tmp_path):
     """integrator.onchip_layout and integrator.solve_precision (read by older versions) are ignored
     with a RetiredKeyWarning naming the key; the scene is the one without them."""
-    base = "[filament]\nn_segments = 6\n[drive]\nbu = 10.0\n[integrator]\nsteps = 40\ngrowth_m = 8\n"
+    base = "[filament]\nn_segments = 6\n[drive]\nbu = 10.0\n[integrator]\nuniform_steps = 40\ngrowth_m = 8\n"
     (tmp_path / "new.toml").write_text(base)
     (tmp_path / "old.toml").write_text(base + 'onchip_layout = "lean-global-t"\n')
     (tmp_path / "both.toml").write_text(base + 'onchip_layout = "full"\nsolve_precision = "float32"\n')
@@ -138,3 +138,32 @@ def test_simulate_reports_the_variant_that_ran():
     with pytest.raises(SceneError, match="kernel.variant"):
         simulate(th, x1, p, kernel=Kernel(variant="shared"), **kw)
     assert options.with_(Kernel(), variant="global") == Kernel(variant="global")
+
+
+def test_uniform_steps_is_the_key_and_old_files_still_read(tmp_path):
+    """integrator.uniform_steps names what the grid takes (uniform steps; the geometric start adds its
+    own); an older file's integrator.steps is read as it with a warning, both at once is refused, and
+    `run` prints the total the engine integrates."""
+    import subprocess
+    import sys
+    import warnings
+
+    from warp_filament.scene import RetiredKeyWarning, scene_from_dict
+
+    new = scene_from_dict({"drive": {"bu": 10.0}, "integrator": {"uniform_steps": 400}})
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        old = scene_from_dict({"drive": {"bu": 10.0}, "integrator": {"steps": 400}})
+    assert old == new and new.n_steps == 400
+    assert any(issubclass(x.category, RetiredKeyWarning) and "uniform_steps" in str(x.message) for x in w)
+    with pytest.raises(SceneError, match="same setting"):
+        scene_from_dict({"drive": {"bu": 10.0}, "integrator": {"steps": 400, "uniform_steps": 400}})
+    f = tmp_path / "s.toml"
+    f.write_text('[drive]\nbu = 10.0\n[ensemble]\nruns = 2\n[integrator]\nuniform_steps = 400\n[output]\ntimes = 5\n')
+    out = subprocess.run([sys.executable, "-m", "warp_filament.cli", "run", str(f), "--out", str(tmp_path / "s.h5"),
+                          "--device", "cpu"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    import h5py
+    with h5py.File(tmp_path / "s.h5") as h:
+        total = len(h["grid"]) - 1
+    assert f"2 runs x {total} steps (integrator.uniform_steps = 400" in out.stdout and total > 400

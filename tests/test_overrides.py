@@ -16,7 +16,7 @@ bu = 20.0
 [ensemble]
 runs = 2
 [integrator]
-steps = 200
+uniform_steps = 200
 growth_m = 8
 [output]
 times = 5

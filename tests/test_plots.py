@@ -18,10 +18,10 @@ def stores(tmp_path_factory):
     d = tmp_path_factory.mktemp("plots")
     run_to_store(Scene(bu=20.0, n_segments=10, runs=3, steps=200, growth_m=8, output_times=21,
                        output_log_times=40), d / "run.h5", device="cpu")
-    sw = sweep_from_dict({"filament": {"n_segments": 10}, "integrator": {"steps": 200, "growth_m": 8},
+    sw = sweep_from_dict({"filament": {"n_segments": 10}, "integrator": {"uniform_steps": 200, "growth_m": 8},
                           "output": {"times": 5},
                           "sweep": {"runs_per_point": 3, "axes": {"bu": {"log": [5.0, 500.0, 3]}}}})
-    sw2 = sweep_from_dict({"filament": {"n_segments": 10}, "integrator": {"steps": 200, "growth_m": 8},
+    sw2 = sweep_from_dict({"filament": {"n_segments": 10}, "integrator": {"uniform_steps": 200, "growth_m": 8},
                            "output": {"times": 5},
                            "sweep": {"runs_per_point": 3, "axes": {"bu": {"log": [5.0, 500.0, 3]},
                                                                    "a": {"lin": [0.0, 1.0, 2]}}}})

@@ -49,7 +49,7 @@ CLASSES = {   # test -> the row of docs/stability.md ("Bad input and faults") it
     "test_tiny_noise_or_first_step_is_refused_naming_the_field": "numbers at the edge",
 }
 SCENE = ("[filament]\nn_segments = 6\n[drive]\nbu = 50.0\n[ensemble]\nruns = 6\n[initial]\nseed = 3\n"
-         "[integrator]\nsteps = 200\ngrowth_m = 8\n[output]\ntimes = 5\n")
+         "[integrator]\nuniform_steps = 200\ngrowth_m = 8\n[output]\ntimes = 5\n")
 SWEEP = SCENE.replace("[ensemble]\nruns = 6\n", "") + \
     "[sweep]\nruns_per_point = 3\nbatch_runs = 2\n[sweep.axes]\nbu = [40.0, 50.0, 60.0]\n"   # 5 batches
 

@@ -22,7 +22,7 @@ from warp_filament.scene import Scene, SceneError, initial_states, load_scene, s
     ("drive", "t_final", 0.0, "drive.t_final"),
     ("clamp", "c", -1.0, "clamp.c"),
     ("integrator", "scheme", "rk4", "integrator.scheme"),
-    ("integrator", "steps", 0, "integrator.steps"),
+    ("integrator", "uniform_steps", 0, "integrator.uniform_steps"),
     ("integrator", "precision", "float16", "integrator.precision"),
     ("integrator", "newton_test", "residual", "integrator.newton_test"),
     ("ensemble", "runs", 0, "ensemble.runs"),
@@ -105,7 +105,7 @@ def test_integrator_newton_keys_reach_the_engine():
     from warp_filament.api import engine_call, run_params, simulate_kwargs
     from warp_filament.scene import RetiredKeyWarning
     d = {"filament": {"n_segments": 6}, "drive": {"bu": 10.0},
-         "integrator": {"steps": 40, "growth_m": 8, "newton_test": "rate"}, "output": {"times": 3}}
+         "integrator": {"uniform_steps": 40, "growth_m": 8, "newton_test": "rate"}, "output": {"times": 3}}
     sc = scene_from_dict(d)
     kw = simulate_kwargs(sc, first_step=None)
     assert kw["newton_test"] == "rate" and kw["times"] == 3

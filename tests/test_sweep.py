@@ -111,7 +111,7 @@ def test_sweep_point_equals_a_plain_run_of_its_scene_with_log_times(tmp_path):
     from warp_filament.api import run
 
     d = {"filament": {"n_segments": 10}, "drive": {"bu": 20.0}, "initial": {"seed": 4},
-         "integrator": {"steps": 400, "growth_m": 8}, "output": {"times": 3, "log_times": 4},
+         "integrator": {"uniform_steps": 400, "growth_m": 8}, "output": {"times": 3, "log_times": 4},
          "sweep": {"runs_per_point": 3, "batch_runs": 5, "axes": {"a": [0.0, 0.5]}}}
     sw = sweep_from_dict(d)
     with h5py.File(run_sweep(sw, tmp_path / "s", device="cpu", stream=open(os.devnull, "w"))) as f:

@@ -56,9 +56,9 @@ def th(runs=2, n=6, seed=0):
     (dict(clamp=-1.0), "clamp.c"),
     (dict(t_final=0.0), "drive.t_final"),
     (dict(t_final=0.2), "drive.t_final"),            # Bu t_final >= 1
-    (dict(steps=200.5), "integrator.steps"),
-    (dict(steps=10**9), "integrator.steps"),
-    (dict(steps=201), "integrator.steps"),            # not a multiple of times - 1
+    (dict(steps=200.5), "integrator.uniform_steps"),
+    (dict(steps=10**9), "integrator.uniform_steps"),
+    (dict(steps=201), "integrator.uniform_steps"),            # not a multiple of times - 1
     (dict(times=1), "output.times"),
     (dict(scheme="rk4"), "integrator.scheme"),
     (dict(solver="qr"), "integrator.solver"),

@@ -202,7 +202,7 @@ def _main(argv=None) -> int:
             est = preflight_run(scene, args.out, overwrite=args.overwrite, device=args.device)
             if scene.initial_file is not None:          # the noise is valid by construction
                 initial_states(scene)
-            print(f"ok: {scene.runs} runs x {scene.n_steps} steps, {est['records']} records, "
+            print(f"ok: {scene.runs} runs x {_steps_text(scene)}, {est['records']} records, "
                   f"~{est['store_bytes'] / 1e6:.3g} MB -> {args.out}")
             return EXIT_OK
         result, path = run_to_store(scene, args.out, device=args.device, overwrite=args.overwrite,
@@ -211,9 +211,29 @@ def _main(argv=None) -> int:
         return _fail(e)
     bad = int(np.count_nonzero(result.status))
     _print_summary(path)
-    print(f"{scene.runs} runs x {result.info['steps_total']} steps on {result.device} in {result.wall_s:.2f} s "
+    print(f"{scene.runs} runs x {_steps_text(scene, result.info['steps_total'])} on {result.device} in {result.wall_s:.2f} s "
           f"-> {path}" + (f"  ({bad} runs flagged: see /status_message)" if bad else ""))
     return EXIT_FLAGGED if bad and not args.allow_flagged else EXIT_OK
+
+
+def _steps_text(scene, total: int | None = None) -> str:
+    """"T steps (U uniform, the geometric start G)": what a run integrates; total None: from the
+    scene's grid (its first step from the noise; "U uniform steps + the geometric start" where the
+    first step comes from the initial states)."""
+    from .api import first_step
+    from .grid import make_grid
+    from .schemes import SCHEMES
+
+    uniform = scene.n_steps
+    if total is None:
+        fs = first_step(scene)
+        if fs is None:
+            return f"{uniform} uniform steps + the geometric start"
+        m = SCHEMES[scene.scheme].growth_m if scene.growth_m is None else scene.growth_m
+        total = len(make_grid(uniform, fs, m, scene.output_times)) - 1
+    m = SCHEMES[scene.scheme].growth_m if scene.growth_m is None else scene.growth_m
+    return (f"{total} steps (integrator.uniform_steps = {uniform}, of which the first {m + 1} "
+            f"are taken as a geometric start of {total - uniform + m + 1} steps)")
 
 
 def _set_option(parser) -> None:

@@ -13,6 +13,7 @@ import numpy as np
 import warp as wp
 
 from . import drive, effects, schemes, validate, variants
+from .engine_args import check_device_and_progress
 from .grid import make_grid
 from . import kernels as K
 from .options import Kernel, Numerics, Physics, RunParams, SaveAt
@@ -68,7 +69,7 @@ def record_steps(grid: np.ndarray, n_times: int, log_times: int = 0, log_from: f
     bad = np.abs(grid[idx] - want) > 1e-9
     if np.any(bad):
         raise ValueError(f"output.times = {n_times}: record times must lie on the grid; "
-                         f"choose integrator.steps as a multiple of output.times - 1")
+                         f"choose integrator.uniform_steps as a multiple of output.times - 1")
     if log_times > 0:
         steps = np.diff(grid)
         geo_end = int(np.argmax(steps >= steps.max() * (1 - 1e-9)))     # first full-size step
@@ -195,6 +196,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
     is allocated; a batch larger than the device's budget runs as sub-batches on the same grid (the
     same numbers).  progress(done, total) is called after each launch, in filament-steps of the
     batch.  Returns a BatchResult; ``info["variant"]`` names the kernel that ran (``variants``)."""
+    check_device_and_progress(device, progress, "simulate")
     b = validate.simulate_args(theta0, x1, params, numerics or Numerics(), physics or Physics(), save or SaveAt(),
                                kernel or Kernel())
     device = pick_device(device)

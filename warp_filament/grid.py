@@ -31,7 +31,7 @@ def make_grid(steps: int, first_step: float = 1e-16, growth_m: int = 4, n_times:
     n_times: record times j/(n_times-1) that fall inside the geometric part are made grid points
     by moving the nearest geometric point onto them (the neighbouring steps change by < 1.5x)."""
     if steps < growth_m + 2:
-        raise ValueError(f"integrator.steps must be at least growth_m + 2 = {growth_m + 2}, got {steps}")
+        raise ValueError(f"integrator.uniform_steps must be at least growth_m + 2 = {growth_m + 2}, got {steps}")
     dtau = 1.0 / steps
     if not 0.0 < first_step < dtau:
         raise ValueError(f"integrator.first_step must be in (0, 1/steps), got {first_step}")

@@ -17,7 +17,7 @@ TOML layout (every key optional except drive.bu; unknown tables or keys are erro
     [initial]    noise_variance = 1e-14, seed = 0, file = "q0.npy"   # file: (runs, N+2) states
                  noise_variance_z = (noise_variance)     # 3D: out-of-plane joint noise (0: planar start)
     [ensemble]   runs = 1
-    [integrator] scheme = "bdf3", steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
+    [integrator] scheme = "bdf3", uniform_steps = (2000, 4000 if Bu < 2), first_step = (auto), growth_m = 64,
                  max_newton = 20, precision = "float64", solver = "chain",
                  newton_test = (carried; update for dense)  # or "update" / "rate": Newton acceptance tests
                  predictor_extra = (engine default)       # Newton predictor through order + this many points
@@ -137,7 +137,7 @@ TOML_KEYS = {
     "initial": {"noise_variance": "noise_variance", "seed": "seed", "file": "initial_file",
                 "noise_variance_z": "noise_variance_z"},
     "ensemble": {"runs": "runs"},
-    "integrator": {"scheme": "scheme", "steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
+    "integrator": {"scheme": "scheme", "uniform_steps": "steps", "first_step": "first_step", "growth_m": "growth_m",
                    "max_newton": "max_newton", "precision": "precision",
                    "solver": "solver", "newton_test": "newton_test", "predictor_extra": "predictor_extra"},
     "output": {"times": "output_times", "log_times": "output_log_times", "keep": "output_keep"},
@@ -331,7 +331,12 @@ RETIRED_KEYS = {"integrator.onchip_layout": "the engine picks the kernel layout 
 
 
 class RetiredKeyWarning(UserWarning):
-    """A scene file names a key that older versions read and this one ignores."""
+    """A scene file names a key that older versions read and this one ignores (or reads under its new name)."""
+
+
+# keys of older scene files read under their new name, with a warning
+RENAMED_KEYS = {"integrator.steps": ("integrator.uniform_steps", "the uniform steps after the geometric start, "
+                                     "which adds its own steps (the run prints the total)")}
 
 
 def scene_from_dict(d: dict) -> Scene:
@@ -343,7 +348,13 @@ def scene_from_dict(d: dict) -> Scene:
             raise SceneError(f"unknown table [{table}]; allowed: {', '.join(TOML_KEYS)}")
         if not isinstance(content, dict):
             raise SceneError(f"[{table}] must be a table")
-        for key, value in content.items():
+        for key, value in list(content.items()):
+            if f"{table}.{key}" in RENAMED_KEYS:
+                new, what = RENAMED_KEYS[f"{table}.{key}"]
+                if new.split(".")[1] in content:
+                    raise SceneError(f"{table}.{key} and {new} name the same setting: keep {new}")
+                warnings.warn(f"{table}.{key} is read as {new}: {what}", RetiredKeyWarning, stacklevel=2)
+                key = new.split(".")[1]
             if f"{table}.{key}" in RETIRED_KEYS:
                 warnings.warn(f"{table}.{key} is ignored: {RETIRED_KEYS[f'{table}.{key}']}", RetiredKeyWarning,
                               stacklevel=2)

@@ -73,9 +73,10 @@ KEYS = {
     "ensemble.runs": ("-", f"integer in [1, {validate.MAX_INDEX}]", None, "runs of the scene (a sweep: sweep.runs_per_point)"),
     "integrator.scheme": ("-", _names(sorted(SCHEMES)), None,
                           "variable-step BDF of this order (bdf1 = implicit Euler, needed by [thermal])"),
-    "integrator.steps": ("-", f"integer in [growth_m + 2, {validate.MAX_STEPS}], a multiple of output.times - 1",
+    "integrator.uniform_steps": ("-", f"integer in [growth_m + 2, {validate.MAX_STEPS}], a multiple of output.times - 1",
                          "2000 (4000 if Bu < 2), rounded up to a multiple of output.times - 1",
-                         "uniform steps of the time grid"),
+                         "uniform steps of the time grid, after the geometric start (which adds its own; the "
+                         "run prints the total); older files' integrator.steps is read as this key"),
     "integrator.first_step": ("t_final", "(0, 1 / steps)",
                               "derived from the noise: 1e-5 of var (N+1) / (8 Bu t_final), at most 0.1 / steps",
                               "first step of the geometric start of the grid"),

@@ -108,7 +108,7 @@ def effect_rules(*, scheme: str, solver: str, on: dict, scene=None) -> None:
         raise SceneError(msg)
 
 
-def grid_rules(*, steps, growth_m, first_step, n_times, log_times, steps_key: str = "integrator.steps"):
+def grid_rules(*, steps, growth_m, first_step, n_times, log_times, steps_key: str = "integrator.uniform_steps"):
     """Grid and record counts (shared): steps in [growth_m + 2, MAX_STEPS], growth_m in [1, 4096],
     first_step in (0, 1/steps) or None, output.times >= 2 with steps a multiple of times - 1,
     0 <= log_times <= 100000.  Returns (steps, growth_m, first_step, n_times, log_times) converted."""
@@ -178,16 +178,41 @@ def record_count(n_times: int, log_times: int) -> int:
 def host_bytes(runs: int, n: int, n_records: int, steps: int, dimension: int = 2) -> int:
     """Host memory a batch needs (bytes, estimate): the records three times over (device copy,
     float64 conversion, concatenation): 2D q, forces and t, plus their nodes (2 (N+1) per record,
-    once); 3D every record of ``record_width`` and t; the initial states, the grid tables."""
+    once); 3D every record of ``record_width`` and t, plus the 3D classification's working memory
+    (``classify3d_bytes``); the initial states, the grid tables.  The 3D estimate is checked against
+    tracemalloc's peak of a run and its store in tests/test_3d_doors.py."""
     tables = 20 * (steps + 256) * 8
     if dimension == 3:
-        return 3 * runs * n_records * (record_width(n, 3) + 1) * 8 + 4 * runs * (4 * n + 8) * 8 + tables
+        return 3 * runs * n_records * (record_width(n, 3) + 1) * 8 + 4 * runs * (4 * n + 8) * 8 + tables \
+            + classify3d_bytes(runs, n)
     records = runs * n_records * (n + 2 + 4 + 1) * 8
     return 3 * records + runs * n_records * 2 * (n + 1) * 8 + 4 * runs * (n + 8) * 8 + tables
 
 
-def store_bytes(runs: int, n: int, n_records: int, steps: int = 0, forces: bool = True) -> int:
-    """Bytes of a run store on disk (estimate from the array sizes, uncompressed)."""
+def classify3d_bytes(runs: int, n: int) -> int:
+    """Host working memory of the 3D final-shape classes (``topology.classify``, bytes, estimate): the
+    link-pair values of the closed diagrams (N_CLOSURES closures of N+3 nodes per run, ~ M^2 / 2 pairs
+    each), at most ``topology.BLOCK`` at a time, about 128 bytes each (the pair arrays of one block),
+    plus the closed polygons and their rotated copies (eight (runs x closures, N+3, 3) float64 arrays).
+    Measured (tracemalloc peak of random-walk chains): 0.44-0.97 of this for 8-1024 runs at N = 16-100."""
+    if runs <= 0:
+        return 0
+    from .topology import BLOCK, N_CLOSURES
+
+    m = n + 3
+    pairs = min(runs * N_CLOSURES * (m * m // 2), BLOCK)
+    return 128 * pairs + 8 * runs * N_CLOSURES * m * 3 * 8
+
+
+def store_bytes(runs: int, n: int, n_records: int, steps: int = 0, forces: bool = True, dimension: int = 2) -> int:
+    """Bytes of a run store on disk (estimate from the array sizes, uncompressed): 2D q (N+2), nodes
+    (2 (N+1)) and forces (4) per record, the initial q; 3D quaternions (4N), nodes (3 (N+1)), frames_d1
+    (3N) and forces (6) per record (``record_width``), the initial quaternions (4N); per run status,
+    message, class and features (80 bytes), the grid, and 256 KiB of metadata (scene, checksums,
+    dimension scales).  Checked against written stores in tests/test_3d_doors.py."""
+    if dimension == 3:
+        rec = record_width(n, 3) - (0 if forces else 6)
+        return runs * n_records * rec * 8 + runs * 4 * n * 8 + runs * 80 + (steps + 256) * 8 + 256 * 1024
     return runs * n_records * (n + 2 + 2 * (n + 1) + (4 if forces else 0)) * 8 + runs * (n + 2 + 4) * 8 + runs * 80 \
         + (steps + 256) * 8 + 256 * 1024
 
@@ -224,32 +249,45 @@ def _gb(b) -> str:
 def check_memory(runs: int, n: int, n_records: int, steps: int, *, precision: str = "float64",
                  solver: str = "chain", contact: bool = False, device: str | None = "cpu",
                  device_budget: int | None = None, runs_key: str = "ensemble.runs",
-                 host_budget: int | None = None, dimension: int = 2) -> None:
+                 host_budget: int | None = None, dimension: int = 2, held: bool = False) -> None:
     """Refuse a batch whose records do not fit 80 % of the available host memory, or whose single
     run (plus the grid tables) does not fit the device budget (a larger batch is split into
-    sub-batches by the engine).  The message says how many runs would fit."""
+    sub-batches by the engine).  The message says how many runs would fit.  dimension 3: the host
+    estimate of ``host_bytes`` and the device bytes of ``engine3d.bytes_per_run3d`` (held: twist_bc
+    'held', which keeps per-link end moments)."""
     if host_budget is None:
         host_budget = int(0.8 * available_host_memory())
     need = host_bytes(runs, n, n_records, steps, dimension)
     tables = host_bytes(0, n, n_records, steps, dimension)
     if tables > host_budget:
-        raise SceneError(f"integrator.steps = {steps}: the grid tables need ~{_gb(tables)} of host memory, "
+        raise SceneError(f"integrator.uniform_steps = {steps}: the grid tables need ~{_gb(tables)} of host memory, "
                          f"{_gb(host_budget)} are usable here")
     if need > host_budget:
         per = max(1, host_bytes(1, n, n_records, 0, dimension) - host_bytes(0, n, n_records, 0, dimension))
         fits = max(0, (host_budget - host_bytes(0, n, n_records, steps, dimension)) // per)
+        if dimension == 3:            # not linear in runs (the classification works in blocks): bisect
+            lo, hi = 0, runs
+            while lo < hi:
+                mid = (lo + hi + 1) // 2
+                lo, hi = (mid, hi) if host_bytes(mid, n, n_records, steps, 3) <= host_budget else (lo, mid - 1)
+            fits = lo
         raise SceneError(f"{runs_key} = {runs}: the records of {runs} runs x {n_records} records x N = {n} need "
                          f"~{_gb(need)} of host memory, {_gb(host_budget)} are usable here: at most {fits} runs "
                          "fit (use fewer runs, fewer output.times or steps, or split the ensemble)")
     if device_budget is None:
         return
-    from .engine import bytes_per_run
-
     word = 4 if precision == "float32" else 8
     tables = 20 * (steps + 256) * word
-    one = bytes_per_run(n, n_records, precision, solver, contact)
+    if dimension == 3:
+        from .engine3d import bytes_per_run3d
+
+        one = bytes_per_run3d(n, n_records, precision, "dense" if solver == "dense" else "chain", held)
+    else:
+        from .engine import bytes_per_run
+
+        one = bytes_per_run(n, n_records, precision, solver, contact)
     if one + tables > device_budget:
-        raise SceneError(f"integrator.steps = {steps}: one run ({_gb(one)}) and the grid tables ({_gb(tables)}) "
+        raise SceneError(f"integrator.uniform_steps = {steps}: one run ({_gb(one)}) and the grid tables ({_gb(tables)}) "
                          f"need more than the {_gb(device_budget)} of memory usable on {device}: use fewer steps, "
                          "records or segments")
 
@@ -457,10 +495,12 @@ def input_store(path, what: str = "store", need=()) -> Path:
 
 def preflight_run(scene, out=None, *, overwrite: bool = False, device: str | None = None, states=None) -> dict:
     """Everything a run is checked for before it computes: ``scene`` is a Scene (validated when built);
-    ``states`` (theta0 (runs, N), x1 (runs, 2)) match it; the device name is valid; the records fit
-    the host memory and one run the device (``check_memory``); ``out`` (when given) is a writable
-    file path (``output_file``) on a disk with room for the store (``check_disk``).  Returns the
-    estimates (runs, steps, records, store_bytes, host_bytes, device)."""
+    ``states`` (theta0 (runs, N), x1 (runs, 2); 3D: p0 (runs, N, 4), x1 (runs, 3)) match it; the device
+    name is valid; the records fit the host memory and one run the device (``check_memory``, with the
+    3D estimates for filament.dimension = 3); ``out`` (when given) is a writable file path
+    (``output_file``) on a disk with room for the store (``check_disk`` of ``store_bytes``, the 3D
+    layout for a 3D scene).  Returns the estimates (runs, steps, records, store_bytes, host_bytes,
+    device)."""
     from .scene import Scene
 
     if not isinstance(scene, Scene):
@@ -473,21 +513,27 @@ def preflight_run(scene, out=None, *, overwrite: bool = False, device: str | Non
 
     dev = pick_device(device)
     n, runs = scene.n_segments, scene.runs
+    dim = getattr(scene, "dimension", 2)
     n_rec = record_count(scene.output_times, scene.output_log_times)
     check_memory(runs, n, n_rec, scene.n_steps, precision=scene.precision, solver=scene.solver,
-                 contact=scene.contact is not None, device=dev, device_budget=memory_budget(dev))
-    size = store_bytes(runs, n, n_rec, scene.n_steps, scene.output_forces)
+                 contact=scene.contact is not None, device=dev, device_budget=memory_budget(dev), dimension=dim,
+                 held=dim == 3 and scene.twist_bc == "held")
+    size = store_bytes(runs, n, n_rec, scene.n_steps, scene.output_forces, dimension=dim)
     if out is not None:
         check_disk(out, size)
     if states is not None:
         try:
-            theta0, x1 = states
+            start, x1 = states
         except (TypeError, ValueError):
-            raise SceneError("states must be (theta0, x1)") from None
-        array("states: theta0", theta0, (runs, n))
-        array("states: x1", x1, (runs, 2))
+            raise SceneError("states must be (p0, x1)" if dim == 3 else "states must be (theta0, x1)") from None
+        if dim == 3:
+            array("states: p0", start, (runs, n, 4))
+            array("states: x1", x1, (runs, 3))
+        else:
+            array("states: theta0", start, (runs, n))
+            array("states: x1", x1, (runs, 2))
     return dict(runs=runs, steps=scene.n_steps, records=n_rec, store_bytes=size,
-                host_bytes=host_bytes(runs, n, n_rec, scene.n_steps), device=dev)
+                host_bytes=host_bytes(runs, n, n_rec, scene.n_steps, dim), device=dev)
 
 
 # the engine's door (arrays and typed options), re-exported: validate.simulate_args is its name
