@@ -27,11 +27,16 @@ def params3d(scene: Scene, *, first_step: float | None = None, steps: int | None
 
 
 def run3d(scene: Scene, *, device: str | None = None, progress: bool = False, states=None) -> BatchResult3D:
-    """Integrate every run of a 3D scene in one batch; states: (p0, x1) from ``initial_states3d``."""
+    """Integrate every run of a 3D scene in one batch; states: (p0, x1) from ``initial_states3d``.
+    Checked first (``validate.preflight_run``, its 3D path): the states match the scene, the device
+    name, the records fit the host memory and one run the device (the 3D estimates)."""
     from .api import _progress_printer
+    from .guards import check_call
 
-    if scene.dimension != 3:
+    check_call(device, progress)
+    if not isinstance(scene, Scene) or scene.dimension != 3:
         raise validate.SceneError("run3d needs a scene with filament.dimension = 3")
+    validate.preflight_run(scene, device=device, states=states)
     p0, x1 = initial_states3d(scene) if states is None else states
     return simulate3d(p0, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end, **params3d(scene),
                       device=device, progress=_progress_printer(runs=scene.runs) if progress else None)
@@ -39,10 +44,17 @@ def run3d(scene: Scene, *, device: str | None = None, progress: bool = False, st
 
 def run3d_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,
                    progress: bool = False):
-    """run3d() and write the 3D store ``out`` (``store3d.write``); returns (result, path)."""
+    """run3d() and write the 3D store ``out`` (``store3d.write``); returns (result, path).  Before
+    computing, ``validate.preflight_run`` checks ``out`` (a writable file path, FileExistsError unless
+    overwrite) and the disk room for the 3D store (``validate.store_bytes``, dimension 3), on top of
+    what ``run3d`` checks: a run on a full disk is refused before it computes."""
     from . import store3d
+    from .guards import check_call
 
-    validate.output_file(out, overwrite=overwrite)
+    check_call(device, progress)
+    if not isinstance(scene, Scene) or scene.dimension != 3:
+        raise validate.SceneError("run3d_to_store needs a scene with filament.dimension = 3")
+    validate.preflight_run(scene, out, overwrite=overwrite, device=device)
     p0, x1 = initial_states3d(scene)
     result = run3d(scene, device=device, progress=progress, states=(p0, x1))
     return result, store3d.write(out, scene, result, p0, overwrite=overwrite)

@@ -19,7 +19,8 @@ from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, auto_first_step, compile_aot
                      record_steps, sub_progress)
 from .grid import make_grid
 from .kernels import rod3d as K3
-from .validate import SceneError
+from .engine_args import simulate3d_args
+from .validate import check_memory, first_step_floor_rule, record_count
 
 __all__ = ["BatchResult3D", "simulate3d", "start_quaternions", "STATUS_MESSAGES3D", "DEFAULT_SPIN_DRAG"]
 
@@ -93,16 +94,6 @@ def gaussian_start(n: int, seed: int = 1, var: float = 1e-14, var_z: float | Non
     return start_quaternions(alpha, beta), alpha
 
 
-def _per_run(name, value, runs):
-    arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (runs,)).copy() if np.ndim(value) == 0 else \
-        np.asarray(value, dtype=np.float64)
-    if arr.shape != (runs,):
-        raise SceneError(f"simulate3d: {name} must be a scalar or have shape ({runs},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise SceneError(f"simulate3d: {name} must be finite")
-    return arr
-
-
 def bytes_per_run3d(n: int, n_records: int, precision: str = "float64", solver: str = "chain",
                     held: bool = False) -> int:
     """Device memory one 3D run needs (bytes): state, history rings, per-link scratch, the chain's
@@ -140,51 +131,41 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
     CPU default: one thread walks its run's data contiguously); the numbers do not depend on it
     (tests run the CUDA order on the CPU).  max_bytes: device memory the batch may use (default 80 %
     of the free memory, ``engine.memory_budget``); a larger batch runs as consecutive sub-batches on
-    the same grid (the same numbers: runs are independent).  Returns a BatchResult3D."""
+    the same grid (the same numbers: runs are independent).  Every argument is checked first, with the
+    scene's keys in the messages (``engine_args.simulate3d_args``: SceneError naming the field), and
+    the batch's host and device memory (``validate.check_memory``, dimension 3) before anything is
+    allocated.  Returns a BatchResult3D."""
     given = dict(locals())                   # the call's arguments, for sub-batches (below)
-    p0 = np.asarray(p0, dtype=np.float64)
-    if p0.ndim != 3 or p0.shape[2] != 4 or p0.shape[1] < 3:
-        raise SceneError(f"simulate3d: p0 must have shape (runs, N >= 3, 4), got {p0.shape}")
-    if not np.all(np.isfinite(p0)):
-        raise SceneError("simulate3d: p0 contains NaN or Inf")
-    nrm = np.linalg.norm(p0, axis=2, keepdims=True)
-    if np.any(np.abs(nrm - 1.0) > 1e-6):
-        raise SceneError("simulate3d: p0 must hold unit quaternions")
-    p0 = p0 / nrm
+    b = simulate3d_args(p0, x1, dict(bu=bu, a=a, clamp=clamp, gamma=gamma, t_final=t_final, twist_ratio=twist_ratio,
+                                     spin_drag=spin_drag, end_moment=end_moment),
+                        twist_bc=twist_bc, solver=solver, precision=precision, scheme=scheme, steps=steps,
+                        first_step=first_step, growth_m=growth_m, n_times=n_times, log_times=log_times,
+                        max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep, clamp_on=clamp_on,
+                        forces=forces, reuse_jacobian=reuse_jacobian, chunk_steps=chunk_steps,
+                        run_fastest=run_fastest, max_bytes=max_bytes, device=device, progress=progress)
+    p0, x1, per = b.p0, b.x1, b.per_run
     runs, n, _ = p0.shape
-    x1 = np.asarray(x1, dtype=np.float64).reshape(runs, 3) if np.size(x1) == 3 * runs else None
-    if x1 is None:
-        raise SceneError(f"simulate3d: x1 must have shape ({runs}, 3)")
-    if twist_bc not in K3.TWIST_BCS:
-        raise SceneError(f"filament.twist_bc must be one of {K3.TWIST_BCS}, got {twist_bc!r}")
-    if solver not in K3.SOLVERS:
-        raise SceneError(f"simulate3d: solver must be one of {K3.SOLVERS}, got {solver!r}")
-    if precision not in ("float64", "float32"):
-        raise SceneError(f"integrator.precision for 3D must be float64 or float32, got {precision!r}")
-    if scheme not in schemes.SCHEMES:
-        raise SceneError(f"integrator.scheme: unknown scheme {scheme!r}; choose one of {sorted(schemes.SCHEMES)}")
-    per = {k: _per_run(k, v, runs) for k, v in dict(bu=bu, a=a, clamp=clamp, gamma=gamma, t_final=t_final,
-                                                     twist_ratio=twist_ratio, spin_drag=spin_drag,
-                                                     end_moment=end_moment).items()}
-    for k in ("bu", "gamma", "t_final", "twist_ratio", "spin_drag"):
-        if np.any(per[k] <= 0):
-            raise SceneError(f"simulate3d: {k} must be > 0")
-    if np.any(per["clamp"] < 0) or np.any((per["a"] < 0) | (per["a"] > 1)):
-        raise SceneError("simulate3d: clamp must be >= 0 and a in [0, 1]")
+    twist_bc, solver, precision, scheme = b.twist_bc, b.solver, b.precision, b.scheme
+    steps, first_step, n_times, log_times = b.steps, b.first_step, b.n_times, b.log_times
+    max_newton, newton_rtol, newton_keep, clamp_on = b.max_newton, b.newton_rtol, b.newton_keep, b.clamp_on
+    forces, reuse_jacobian, chunk_steps, run_fastest = b.forces, b.reuse_jacobian, b.chunk_steps, b.run_fastest
+    max_bytes = b.max_bytes
     moment = bool(np.any(per["end_moment"] != 0.0))
     held = twist_bc == "held"
-    if moment and held:
-        raise SceneError("filament.end_moment needs filament.twist_bc = 'free' (a held end takes the moment)")
     if clamp_on is None:
         clamp_on = bool(np.any(per["clamp"] != 0.0))
     device = pick_device(device)
+    check_memory(runs, n, record_count(n_times, log_times), steps, precision=precision, solver=solver,
+                 device=device, device_budget=memory_budget(device) if max_bytes is None else None, dimension=3,
+                 held=held)
     if newton_rtol is None:
         newton_rtol = 1e-10 if precision == "float64" else 1e-5
-    sch = schemes.SCHEMES[scheme]
     if first_step is None:
         eq = 2.0 * np.arcsin(np.sqrt(np.clip(p0[..., 2] ** 2 + p0[..., 3] ** 2, 0.0, 1.0)))   # same shortening
         first_step = auto_first_step(eq, per["bu"], per["t_final"])
-    m = growth_m if growth_m is not None else sch.growth_m
+        first_step_floor_rule(first_step, scheme=scheme, predictor_extra=0, key="simulate3d: p0",
+                              why=" (no first_step given: the automatic one from the start's shortening)")
+    m = b.growth_m
     grid = make_grid(steps, first_step, m, n_times)
     cder, cpred, order = schemes.tables(scheme, grid)
     rec = record_steps(grid, n_times, log_times)

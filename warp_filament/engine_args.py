@@ -1,7 +1,8 @@
-"""The checks of ``engine.simulate``'s arguments: the per-run arrays and the typed options
-(``options``), with the scene's rules and messages (``validate``: one home for each rule, this
-module applies them to an engine call).  ``simulate_args`` returns everything converted;
-SceneError (a ValueError) names the field otherwise.
+"""The checks of the engine's arguments: ``engine.simulate``'s per-run arrays and typed options
+(``options``) and ``engine3d.simulate3d``'s arrays and keywords, with the scene's rules and messages
+(``validate``: one home for each rule, this module applies them to an engine call), and the device
+and progress arguments of both (``check_device_and_progress``).  ``simulate_args`` and
+``simulate3d_args`` return everything converted; SceneError (a ValueError) names the field otherwise.
 """
 from __future__ import annotations
 
@@ -13,7 +14,7 @@ from .drive import PROTOCOLS
 from .effects import SOLVERS, switches
 from .schemes import PREDICTOR_EXTRA, SCHEMES, max_predictor_extra
 from .validate import (ENDS, MAX_SEGMENTS, NEWTON_TESTS, PRECISIONS, SCHEME_NAMES, SceneError, choice, effect_rules,
-                       flag, grid_rules, integer, number, reach_rule)
+                       first_step_floor_rule, flag, grid_rules, integer, number, reach_rule)
 
 
 def array(key: str, value, shape: tuple, *, dtype=np.float64) -> np.ndarray:
@@ -243,3 +244,80 @@ def _bad_seeds(value, runs):
         return arr.astype(np.int64)
     raise SceneError(f"simulate: params.seeds must be {runs} integers (one per run), got dtype {arr.dtype} "
                      f"shape {arr.shape}")
+
+
+def check_device_and_progress(device, progress, where: str = "simulate") -> None:
+    """The engine's ``device`` and ``progress`` arguments: device None, 'cpu', 'cuda', 'cuda:i' (or
+    'auto', ``engine.pick_device``'s word for None), progress None or a callable (done, total);
+    SceneError naming the argument otherwise (not a traceback from deep inside the call)."""
+    import re
+
+    if device is not None and not (isinstance(device, str) and re.fullmatch(r"cpu|auto|cuda(:\d+)?", device)):
+        raise SceneError(f"{where}: device must be None, 'cpu', 'cuda' or 'cuda:i', got {_short(device)}")
+    if progress is not None and not callable(progress):
+        raise SceneError(f"{where}: progress must be None or a callable progress(done, total), got {_short(progress)}")
+
+
+def simulate3d_args(p0, x1, per: dict, *, twist_bc, solver, precision, scheme, steps, first_step, growth_m,
+                    n_times, log_times, max_newton, newton_rtol, newton_keep, clamp_on, forces, reuse_jacobian,
+                    chunk_steps, run_fastest, max_bytes, device, progress):
+    """Check every argument of ``engine3d.simulate3d`` with the rules and messages of the scene's keys
+    (the 2D engine's door, ``simulate_args``) and return them converted, as a namespace: p0 (runs, N, 4)
+    unit quaternions (finite, |p| within 1e-6 of 1, normalised), N >= 3, x1 (runs, 3) finite; per
+    {bu > 0, a in [0, 1], clamp (C) >= 0, gamma in (0, 100], t_final > 0 with Bu t_final max D < 1,
+    twist_ratio > 0, spin_drag > 0, end_moment finite (free twist only)} as (runs,) float64; the names
+    (twist_bc, solver, precision float64/float32, scheme), the grid (``grid_rules``, a given first
+    step above ``table_floor``), max_newton in [1, 1000], newton_rtol in (0, 1], newton_keep in
+    [0, 1], the flags, chunk_steps >= 1, max_bytes, device and progress."""
+    from types import SimpleNamespace
+
+    from .kernels import rod3d as K3
+
+    check_device_and_progress(device, progress, "simulate3d")
+    p0 = array("simulate3d: p0 (link quaternions, runs x N x 4)", p0, (None, None, 4))
+    runs, n, _ = p0.shape
+    if runs < 1:
+        raise SceneError("ensemble.runs must be >= 1, got 0 (p0 has no rows)")
+    integer("ensemble.runs", runs, lo=1)
+    number("filament.n_segments", n, lo=3, hi=MAX_SEGMENTS, integer=True)
+    if not np.all(np.isfinite(p0)):
+        raise SceneError("simulate3d: p0 contains NaN or Inf")
+    nrm = np.linalg.norm(p0, axis=2, keepdims=True)
+    if np.any(np.abs(nrm - 1.0) > 1e-6):
+        raise SceneError("simulate3d: p0 must hold unit quaternions")
+    x1 = array("simulate3d: x1 (proximal end, runs x 3)", x1, (runs, 3))
+    if not np.all(np.isfinite(x1)):
+        raise SceneError("simulate3d: x1 must be finite")
+    twist_bc = choice("filament.twist_bc", twist_bc, K3.TWIST_BCS)
+    p = {"bu": per_run("drive.bu", per["bu"], runs, lo=0.0, lo_open=True),
+         "a": per_run("drive.a", per["a"], runs, lo=0.0, hi=1.0),
+         "clamp": per_run("clamp.c", per["clamp"], runs, lo=0.0),
+         "gamma": per_run("filament.gamma", per["gamma"], runs, lo=0.0, lo_open=True, hi=100.0),
+         "t_final": per_run("drive.t_final", per["t_final"], runs, lo=0.0, lo_open=True),
+         "twist_ratio": per_run("filament.twist_ratio", per["twist_ratio"], runs, lo=0.0, lo_open=True),
+         "spin_drag": per_run("filament.spin_drag", per["spin_drag"], runs, lo=0.0, lo_open=True),
+         "end_moment": per_run("filament.end_moment", per["end_moment"], runs)}
+    reach_rule(p["bu"], p["t_final"], "constant", None)
+    if twist_bc == "held" and np.any(p["end_moment"] != 0.0):
+        raise SceneError("filament.end_moment needs filament.twist_bc = 'free' (a held end takes the moment)")
+    solver = choice("integrator.solver", solver, K3.SOLVERS)
+    precision = choice("integrator.precision", precision, ("float64", "float32"))
+    scheme = choice("integrator.scheme", scheme, SCHEME_NAMES)
+    m = SCHEMES[scheme].growth_m if growth_m is None else growth_m
+    steps, m, first_step, n_times, log_times = grid_rules(steps=steps, growth_m=m, first_step=first_step,
+                                                          n_times=n_times, log_times=log_times)
+    if first_step is not None:                  # 3D extrapolates through the scheme's order points
+        first_step_floor_rule(first_step, scheme=scheme, predictor_extra=0)
+    if newton_rtol is not None:
+        newton_rtol = number("simulate3d: newton_rtol", newton_rtol, lo=0.0, lo_open=True, hi=1.0)
+    return SimpleNamespace(
+        p0=p0 / nrm, x1=x1, per_run=p, twist_bc=twist_bc, solver=solver, precision=precision, scheme=scheme,
+        steps=steps, first_step=first_step, growth_m=m, n_times=n_times, log_times=log_times,
+        max_newton=integer("integrator.max_newton", max_newton, lo=1, hi=1000), newton_rtol=newton_rtol,
+        newton_keep=number("simulate3d: newton_keep", newton_keep, lo=0.0, hi=1.0),
+        clamp_on=None if clamp_on is None else flag("simulate3d: clamp_on", clamp_on),
+        forces=flag("output.forces", forces), reuse_jacobian=flag("simulate3d: reuse_jacobian", reuse_jacobian),
+        chunk_steps=integer("simulate3d: chunk_steps", chunk_steps, lo=1),
+        run_fastest=None if run_fastest is None else flag("simulate3d: run_fastest", run_fastest),
+        max_bytes=None if max_bytes is None else number("simulate3d: max_bytes", max_bytes, lo=1, hi=2**62,
+                                                        integer=True))
