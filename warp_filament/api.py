@@ -95,13 +95,17 @@ def run(scene: Scene, *, device: str | None = None, progress: bool = False, stat
         from .api3d import run3d
         result = run3d(scene, device=device, progress=progress, states=states)
         return with_classes(result, scene) if classify else result
-    validate.preflight_run(scene, device=device, states=states)
+    est = validate.preflight_run(scene, device=device, states=states)
     theta0, x1 = initial_states(scene) if states is None else states
+    result = _simulate(scene, theta0, x1, est["device"], progress)
+    return with_classes(result, scene) if classify else result
+
+
+def _simulate(scene: Scene, theta0, x1, device: str, progress: bool) -> BatchResult:
+    """The engine call of a 2D scene that ``validate.preflight_run`` has checked (device resolved)."""
     call = engine_call(scene, run_params(scene), noise_seeds(scene, np.arange(scene.runs)),
                        first_step=first_step(scene))
-    result = simulate(theta0, x1, **call, device=device,
-                      progress=_progress_printer(runs=scene.runs) if progress else None)
-    return with_classes(result, scene) if classify else result
+    return simulate(theta0, x1, **call, device=device, progress=_progress_printer(runs=scene.runs) if progress else None)
 
 
 def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,
@@ -116,8 +120,8 @@ def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: boo
     if getattr(scene, "dimension", 2) == 3:          # 3D: its own store layout (store3d.py)
         from .api3d import run3d_to_store
         return run3d_to_store(scene, out, device=device, overwrite=overwrite, progress=progress)
-    validate.preflight_run(scene, out, overwrite=overwrite, device=device)
-    theta0, x1 = initial_states(scene)
+    est = validate.preflight_run(scene, out, overwrite=overwrite, device=device)     # once: run's checks and out's
+    theta0, x1 = initial_states(scene, checked=True)
     q0 = np.concatenate([x1, theta0[:, :1], np.diff(theta0, axis=1)], axis=1)
-    result = run(scene, device=device, progress=progress, states=(theta0, x1), classify=False)
+    result = _simulate(scene, theta0, x1, est["device"], progress)
     return result, store.write(out, scene, result, q0, overwrite=overwrite)

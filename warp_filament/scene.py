@@ -419,17 +419,19 @@ def initial_states3d(scene: Scene, runs=None) -> tuple[np.ndarray, np.ndarray]:
     return start_quaternions(alpha, beta), np.zeros((len(runs), 3))
 
 
-def initial_states(scene: Scene) -> tuple[np.ndarray, np.ndarray]:
+def initial_states(scene: Scene, *, checked: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(theta0 (runs, N) segment angles, x1 (runs, 2)) at t = 0.
 
     Noise: run i draws (theta_1, alpha_2..alpha_N) ~ Normal(0, noise_variance) from its own stream
     numpy.random.default_rng([seed, i]), so a run's start does not depend on the batch it is in.
     File: a .npy array (runs, N+2) of q = (x_1, y_1, theta_1, alpha_2..alpha_N); a folder, an
     unreadable or empty file, a pickle, a non-real dtype, the wrong shape or NaN/Inf is a SceneError
-    naming initial.file.  An exactly straight start (singular) is refused too."""
+    naming initial.file.  An exactly straight start (singular) is refused too.  The host memory of
+    the batch is checked first unless ``checked`` (``validate.preflight_run`` did)."""
     n = scene.n_segments
-    check_memory(scene.runs, n, record_count(scene.output_times, scene.output_log_times), 0,
-                 dimension=scene.dimension)
+    if not checked:                  # checked: validate.preflight_run has done it
+        check_memory(scene.runs, n, record_count(scene.output_times, scene.output_log_times), 0,
+                     dimension=scene.dimension)
     if scene.initial_file is not None:
         if Path(scene.initial_file).is_dir():
             raise SceneError(f"initial.file: {scene.initial_file!r} is a directory, not a .npy file")
