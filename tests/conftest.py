@@ -5,6 +5,20 @@ import warp as wp
 wp.config.quiet = True
 wp.init()
 
+# a small scene file (TOML text) for command-line tests: 2 runs, N = 10, 200 uniform steps, 5 records
+TOY_SCENE = """[filament]
+n_segments = 10
+[drive]
+bu = 20.0
+[ensemble]
+runs = 2
+[integrator]
+uniform_steps = 200
+growth_m = 8
+[output]
+times = 5
+"""
+
 DEVICES = ["cpu"] + (["cuda"] if wp.is_cuda_available() else [])
 
 

@@ -8,19 +8,9 @@ import pytest
 from warp_filament.cli import main
 from warp_filament.overrides import apply, parse_item
 from warp_filament.scene import SceneError
+from conftest import TOY_SCENE
 
-SCENE = """[filament]
-n_segments = 10
-[drive]
-bu = 20.0
-[ensemble]
-runs = 2
-[integrator]
-uniform_steps = 200
-growth_m = 8
-[output]
-times = 5
-"""
+SCENE = TOY_SCENE
 SWEEP = SCENE + "[sweep]\nruns_per_point = 2\n[sweep.axes]\nbu = [5.0, 50.0]\n"
 
 

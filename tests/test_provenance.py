@@ -15,20 +15,10 @@ import warp as wp
 import warp_filament
 from warp_filament import provenance
 from warp_filament.cli import main
+from conftest import TOY_SCENE
 
 ROOT = Path(warp_filament.__file__).resolve().parent.parent
-SCENE = """[filament]
-n_segments = 10
-[drive]
-bu = 20.0
-[ensemble]
-runs = 2
-[integrator]
-uniform_steps = 200
-growth_m = 8
-[output]
-times = 5
-"""
+SCENE = TOY_SCENE
 
 
 @pytest.fixture(scope="module")

@@ -9,20 +9,10 @@ import pytest
 import warp as wp
 
 import warp_filament
+from conftest import TOY_SCENE
 
 ROOT = Path(warp_filament.__file__).resolve().parent.parent
-SCENE = """[filament]
-n_segments = 10
-[drive]
-bu = 20.0
-[ensemble]
-runs = 2
-[integrator]
-uniform_steps = 200
-growth_m = 8
-[output]
-times = 5
-"""
+SCENE = TOY_SCENE
 
 
 def cli(*args, cwd):
