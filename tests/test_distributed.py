@@ -219,7 +219,7 @@ def test_a_batch_failing_in_a_worker_is_one_line_naming_the_batch(tmp_path):
         cluster.batch_task(sw.definition, sw.digest, 1, str(tmp_path / "bad"), "tpu")
     msg = str(err.value)
     assert msg.startswith("batch 1 (worker on ") and "\n" not in msg
-    assert msg.endswith("--device must be 'cpu' or 'cuda[:i]', got 'tpu'")
+    assert msg.endswith("device must be None, 'cpu', 'cuda' or 'cuda:i', got 'tpu'")
     assert not batch_files(tmp_path / "bad")
 
 

@@ -392,7 +392,7 @@ def cli_lines(err):
 
 def test_sigterm_mid_run_and_sighup_mid_write(files, tmp_path):
     long = tmp_path / "long.toml"
-    long.write_text(SCENE.replace("steps = 200", "steps = 40000"))
+    long.write_text(SCENE.replace("uniform_steps = 200", "uniform_steps = 40000"))
     rc, err = stop_after(("run", long, "--out", tmp_path / "x.h5"), "step ", signal.SIGTERM, tmp_path)
     assert rc == 143, err[-2000:]
     assert cli_lines(err) == ["warp-filament: terminated (SIGTERM) (a sweep or map resumes with the same command)"]
@@ -408,7 +408,7 @@ def test_sigterm_mid_run_and_sighup_mid_write(files, tmp_path):
 
 def test_sigterm_mid_sweep_then_resume_bit_for_bit(files, tmp_path):
     long = tmp_path / "long.toml"
-    long.write_text(SWEEP.replace("steps = 200", "steps = 100000"))
+    long.write_text(SWEEP.replace("uniform_steps = 200", "uniform_steps = 100000"))
     out = tmp_path / "a"
     rc, err = stop_after(("sweep", long, "--out", out), "2/9 runs", signal.SIGTERM, tmp_path)
     assert rc == 143 and len(cli_lines(err)) == 1 and "terminated (SIGTERM)" in err, err[-2000:]

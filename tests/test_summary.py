@@ -20,7 +20,7 @@ bu = 20.0
 [ensemble]
 runs = 4
 [integrator]
-steps = 200
+uniform_steps = 200
 growth_m = 8
 [output]
 times = 5

@@ -24,8 +24,8 @@ from warp_filament import validate
 
 ROOT = Path(__file__).resolve().parents[1]
 OK_SCENE = "[filament]\nn_segments = 6\n[drive]\nbu = 50.0\n[ensemble]\nruns = 3\n" \
-           "[integrator]\nsteps = 200\ngrowth_m = 8\n[output]\ntimes = 5\n"
-FLAGGED_SCENE = OK_SCENE.replace("steps = 200", "steps = 40").replace("growth_m = 8", "growth_m = 4") \
+           "[integrator]\nuniform_steps = 200\ngrowth_m = 8\n[output]\ntimes = 5\n"
+FLAGGED_SCENE = OK_SCENE.replace("uniform_steps = 200", "uniform_steps = 40").replace("growth_m = 8", "growth_m = 4") \
     .replace("bu = 50.0", "bu = 5.0")
 
 
@@ -98,7 +98,7 @@ def test_scene_and_engine_share_the_messages():
 
 def test_whole_floats_are_integers_everywhere():
     s = scene_from_dict({"filament": {"n_segments": 30.0}, "drive": {"bu": 10.0}, "ensemble": {"runs": 8.0},
-                         "initial": {"seed": 2.0}, "output": {"times": 11.0}, "integrator": {"steps": 2000.0}})
+                         "initial": {"seed": 2.0}, "output": {"times": 11.0}, "integrator": {"uniform_steps": 2000.0}})
     for name in ("n_segments", "runs", "seed", "output_times", "steps"):
         assert type(getattr(s, name)) is int, name
     assert s.n_steps == 2000
@@ -258,7 +258,7 @@ def test_run_exit_status_flags_and_rerun_names_every_differing_dataset(tmp_path)
 def test_damaged_batch_is_named_and_recomputed(tmp_path):
     import io
 
-    d = {"filament": {"n_segments": 6}, "integrator": {"steps": 200, "growth_m": 8}, "output": {"times": 5},
+    d = {"filament": {"n_segments": 6}, "integrator": {"uniform_steps": 200, "growth_m": 8}, "output": {"times": 5},
          "sweep": {"runs_per_point": 2, "batch_runs": 2, "axes": {"bu": [50.0, 60.0]}}}
     ref = run_sweep(sweep_from_dict(d), tmp_path / "a", device="cpu", stream=io.StringIO())
     want = store.datasets(ref)
@@ -276,8 +276,8 @@ def test_damaged_batch_is_named_and_recomputed(tmp_path):
 def test_ctrl_c_stops_with_one_line(tmp_path):
     """SIGINT once the integration is under way (its first progress line): one line, status 130, no
     store and no temporary file."""
-    (tmp_path / "s.toml").write_text(OK_SCENE.replace("runs = 3", "runs = 2000").replace("steps = 200",
-                                                                                          "steps = 100000"))
+    (tmp_path / "s.toml").write_text(OK_SCENE.replace("runs = 3", "runs = 2000").replace("uniform_steps = 200",
+                                                                                          "uniform_steps = 100000"))
     p = subprocess.Popen([sys.executable, "-m", "warp_filament.cli", "run", str(tmp_path / "s.toml"), "--out",
                           str(tmp_path / "x.h5"), "--device", "cpu"], env=env(), stdout=subprocess.DEVNULL,
                          stderr=subprocess.PIPE, text=True,

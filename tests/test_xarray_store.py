@@ -13,7 +13,7 @@ xr = pytest.importorskip("xarray")
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
-    sw = sweep_from_dict({"filament": {"n_segments": 10}, "integrator": {"steps": 200, "growth_m": 8},
+    sw = sweep_from_dict({"filament": {"n_segments": 10}, "integrator": {"uniform_steps": 200, "growth_m": 8},
                           "output": {"times": 5}, "sweep": {"runs_per_point": 3, "axes": {"bu": [5.0, 50.0]}}})
     return run_sweep(sw, tmp_path_factory.mktemp("xr") / "sw", device="cpu", stream=open("/dev/null", "w"))
 
