@@ -113,42 +113,118 @@ def _sweep_rows(path):
         return f["tau"][()], f["q"][:, 0], labels
 
 
-def shapes(path, png, runs=4, snapshots=6, point=None):
-    """Snapshots of the first ``runs`` runs (rows, labelled by run and final class); for a sweep store
-    without ``point``, run 0 of every point (rows labelled by the point, as the paper's Fig. 4).
-    Columns: records evenly spread in time (t, or t / t_final for a sweep)."""
-    labels = None
+def shape_rows(path) -> list:
+    """The default rows (point, run) of ``shapes`` for a sweep store: run 0 of every point and, where
+    a point has more runs, the first run of every other settled class found there (flip, loop,
+    knot order), so a point where loops and knots coexist shows both.  With one run per point:
+    run 0 of every point."""
+    from .classify import CLASS_CODES
+
+    with h5py.File(path, "r") as f:
+        cls = f["class"][()] if "class" in f else np.zeros(f["q"].shape[:2], dtype=np.int64)
+    rows = []
+    for p in range(cls.shape[0]):
+        rows.append((p, 0))
+        for c in ("flip", "loop", "knot"):
+            hit = np.flatnonzero(cls[p] == CLASS_CODES[c])
+            if hit.size and cls[p, 0] != CLASS_CODES[c]:
+                rows.append((p, int(hit[0])))
+    return rows
+
+
+def _shape_panels(path, point=None, runs=4, rows=None):
+    """(t / t_final (n_times,), q (R, n_times, N+2), labels (R,)) of the rows ``shapes`` draws."""
     with h5py.File(path, "r") as f:
         whole_sweep = "points" in f and point is None
     if whole_sweep:
-        t, q, labels = _sweep_rows(path)
-        runs = q.shape[0]
-        first = [_class_names(path, p)[:1] for p in range(runs)]
-        labels = [f"{lb}\nrun 0: {c[0]}" if c else lb for lb, c in zip(labels, first)]
-    else:
-        t, q, _ = _run_store(path, point)
-        names = _class_names(path, point)
-        labels = [f"run {r}: {names[r]}" if names else f"run {r}" for r in range(q.shape[0])]
+        rows = shape_rows(path) if rows is None else [tuple(map(int, r)) for r in rows]
+        with h5py.File(path, "r") as f:
+            axes = json.loads(f["points"].attrs["axes"])
+            pts, tau = f["points"][()], f["tau"][()]
+            npts, nruns = f["q"].shape[:2]
+            for p, r in rows:
+                if not (0 <= p < npts and 0 <= r < nruns):
+                    raise ValueError(f"row (point {p}, run {r}): the sweep has points 0..{npts - 1}, "
+                                     f"runs 0..{nruns - 1}")
+            q = np.stack([f["q"][p, r] for p, r in rows])
+        labels = []
+        for p, r in rows:
+            name = _class_names(path, p)
+            where = ", ".join(f"{'Bu' if a == 'bu' else a} = {v:.4g}" for a, v in zip(axes, pts[p]))
+            labels.append(f"{where}\nrun {r}" + (f": {name[r]}" if name else ""))
+        return tau / tau[-1], q, labels
+    if rows is not None:
+        raise ValueError("rows (point, run) apply to a whole sweep store; give runs for a run store or a point")
+    t, q, _ = _run_store(path, point)
+    names = _class_names(path, point)
+    head = _store_label(path, point)
+    n = min(runs, q.shape[0])
+    labels = [(f"{head}\n" if head else "") + (f"run {r}: {names[r]}" if names else f"run {r}") for r in range(n)]
+    return t / t[-1], q[:n], labels
+
+
+def shapes(path, png, runs=4, snapshots=6, point=None, rows=None, fourier_column=True):
+    """Snapshots as the paper's Fig. 4 draws them: one row per run, ``snapshots`` records evenly
+    spread over t / t_final, all shape panels on one common scale (the same x and y limits, equal
+    aspect, so sizes compare across rows and times), and a right column with the row's trajectory
+    in the Fourier plane (a_1, a_2) (``fourier.curvature_amplitudes``), coloured light blue to
+    pink over t / t_final; rows labelled by their point (sweep), run and final class.
+
+    Rows: the first ``runs`` runs of a run store or of sweep point ``point``; for a whole sweep
+    store, ``rows`` (a list of (point, run)) or by default ``shape_rows`` (run 0 of every point,
+    plus the first run of every other class found at the point).  Returns the Figure."""
+    from .fourier import curvature_amplitudes
+
+    tau, q, labels = _shape_panels(path, point, runs, rows)
     plt = _plt()
-    runs = min(runs, q.shape[0])
-    idx = np.linspace(0, len(t) - 1, snapshots).astype(int)
-    fig, axs = plt.subplots(runs, snapshots, figsize=(2 * snapshots, 2 * runs), squeeze=False)
-    for r in range(runs):
+    nrow = q.shape[0]
+    idx = np.linspace(0, len(tau) - 1, snapshots).astype(int)
+    ncol = snapshots + (1 if fourier_column else 0)
+    fig, axs = plt.subplots(nrow, ncol, figsize=(1.9 * snapshots + (2.6 if fourier_column else 0), 1.9 * nrow),
+                            squeeze=False,
+                            gridspec_kw={"width_ratios": [1] * snapshots + ([1.35] if fourier_column else [])})
+    xy = nodes(q[:, idx])                                    # (R, snapshots, N+1, 2)
+    fin = np.isfinite(xy)
+    lo = np.array([np.min(xy[..., k][fin[..., k]]) for k in (0, 1)])
+    hi = np.array([np.max(xy[..., k][fin[..., k]]) for k in (0, 1)])
+    pad = 0.04 * max(hi - lo)
+    cmap = plt.get_cmap("cool")
+    for r in range(nrow):
         for j, i in enumerate(idx):
-            x = nodes(q[r, i])
+            x = xy[r, j]
             ax = axs[r, j]
-            ax.plot(x[:, 0], x[:, 1], "-", lw=1.2)
+            ax.plot(x[:, 0], x[:, 1], "-", lw=1.3, color=cmap(tau[i]))
             ax.plot(x[[0, -1], 0], x[[0, -1], 1], "o", ms=2, color="k")
+            ax.set_xlim(lo[0] - pad, hi[0] + pad)
+            ax.set_ylim(lo[1] - pad, hi[1] + pad)
             ax.set_aspect("equal")
             ax.set_xticks([])
             ax.set_yticks([])
             if r == 0:
-                ax.set_title(f"t / t_final = {t[i] / t[-1]:.3g}", fontsize=8)
-            if labels and j == 0:
+                ax.set_title(f"t / t_final = {tau[i]:.2g}", fontsize=8)
+            if j == 0:
                 ax.set_ylabel(labels[r], fontsize=7)
+        if fourier_column:
+            a = curvature_amplitudes(q[r], 2)
+            ax = axs[r, -1]
+            ax.plot(a[:, 0], a[:, 1], "-", lw=0.4, color="0.6")
+            sc = ax.scatter(a[:, 0], a[:, 1], c=tau, cmap="cool", s=5, vmin=0.0, vmax=1.0)
+            ax.tick_params(labelsize=6)
+            ax.set_ylabel("$a_2$ (rad)", fontsize=7)
+            if r == nrow - 1:
+                ax.set_xlabel("$a_1$ (rad)", fontsize=7)
+            if r == 0:
+                ax.set_title("Fourier plane", fontsize=8)
+    # one scale bar for every shape panel: the filament length L
+    axs[-1, 0].plot([lo[0], lo[0] + 0.5], [lo[1] - 0.5 * pad] * 2, "-", color="k", lw=2)
+    axs[-1, 0].text(lo[0], lo[1] + 0.2 * pad, "0.5 L (every panel)", fontsize=6)
     fig.tight_layout()
+    if fourier_column:
+        fig.subplots_adjust(right=0.92)
+        cax = fig.add_axes([0.94, 0.2, 0.012, 0.6])
+        fig.colorbar(sc, cax=cax, label="t / t_final (snapshot and trajectory colour)")
     _save(fig, png, 110)
-    plt.close(fig)
+    return fig
 
 
 def fourier(path, png, runs=20, point=None):
