@@ -129,3 +129,33 @@ def fit_peak_law(k, T_k) -> PeakLawFit:
     t0 = float(np.exp(ln_t0))
     return PeakLawFit(beta=float(beta), beta_err=float(beta_err), T0=t0, T0_err=t0 * float(ln_t0_err),
                       resid_std=float(np.sqrt(s2)), n=int(k.size))
+
+
+def mean_peak_times(t: np.ndarray, q: np.ndarray, kmax: int = 20, *, mode: str = "dft",
+                    t_max: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(k, T_k): modes k = 1..kmax and the time of the maximum of each mode during t <= t_max,
+    averaged over the finite runs of q (runs, n_times, N+2) recorded at t (n_times,).
+
+    mode "dft": the paper's a_k = |A_k| (``curvature_amplitudes``); "sine": |b_k| of the sine series
+    (``sine_amplitudes``).  kmax is cut to N - 1 (the number of DFT amplitudes).  Runs with a
+    non-finite record are left out; none finite is a ValueError."""
+    q = np.asarray(q, dtype=np.float64)
+    if q.ndim != 3:
+        raise ValueError(f"q must be (runs, n_times, N+2), got {q.shape}")
+    ok = np.all(np.isfinite(q), axis=(1, 2))
+    if not np.any(ok):
+        raise ValueError("no finite run to take peak times from")
+    kmax = min(int(kmax), q.shape[-1] - 3)
+    if mode == "dft":
+        amp = curvature_amplitudes(q[ok], kmax)
+    elif mode == "sine":
+        amp = np.abs(sine_amplitudes(q[ok], kmax))
+    else:
+        raise ValueError(f"mode must be 'dft' or 'sine', got {mode!r}")
+    return np.arange(1, kmax + 1), np.mean(peak_times(t, amp, t_max=t_max), axis=0)
+
+
+def collapse_ordinate(T_k) -> np.ndarray:
+    """The paper's Fig. 6 (right) ordinate [ln(1/T_k)]^4: for T_k = T0 exp(-beta k^(1/4)) it is
+    (beta k^(1/4) - ln T0)^4, beta^4 k when T0 = 1 (T_k in the unit of t)."""
+    return np.log(1.0 / np.asarray(T_k, dtype=np.float64)) ** 4

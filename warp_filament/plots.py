@@ -261,23 +261,39 @@ def fourier3d(path, png, runs=20, point=None):
     plt.close(fig)
 
 
+PEAK_T_MAX = 0.01      # peak times are taken over t <= min(t_final / 2, PEAK_T_MAX) (the start)
+
+
+def store_peak_times(path, kmax=20, *, mode="dft", t_max=None, normalise=False):
+    """(k, T_k, t_final) of a run store: ``fourier.mean_peak_times`` over its runs, over
+    t <= t_max (default min(t_final / 2, PEAK_T_MAX)); normalise: T_k in units of t_final."""
+    from .fourier import mean_peak_times
+
+    t, q, _ = _run_store(path)
+    tf = float(t[-1])
+    t_max = min(0.5 * tf, PEAK_T_MAX) if t_max is None else t_max
+    k, tk = mean_peak_times(t, q, kmax, mode=mode, t_max=t_max)
+    return k, (tk / tf if normalise else tk), tf
+
+
+def store_peak_fit(path, k_fit=tuple(range(4, 13)), kmax=20, **kw):
+    """The fit T_k = T0 exp(-beta k^(1/4)) (``fourier.fit_peak_law``) over the modes k_fit of a run
+    store's mean peak times (``store_peak_times``, keywords passed on)."""
+    from .fourier import fit_peak_law
+
+    k, tk, _ = store_peak_times(path, kmax, **kw)
+    kf = np.asarray([j for j in k_fit if j <= k[-1]])
+    if kf.size < 3:
+        raise ValueError(f"{path}: the store carries too few modes for the peak-time fit over {list(k_fit)}")
+    return fit_peak_law(kf, tk[kf - 1])
+
+
 def peaks(path, png, k_fit=tuple(range(4, 13)), kmax=20):
     """Peak-time collapse: the time T_k of the maximum of a_k during the start (t <= min(t_final/2,
     0.01)), mean over the store's runs, against k^(1/4) on a log axis, with the fit over k_fit."""
-    from .fourier import fit_peak_law, peak_times
-
-    t, q, _ = _run_store(path)
-    ok = np.all(np.isfinite(q), axis=(1, 2))
-    if not np.any(ok):
-        raise ValueError(f"{path}: no finite run to take peak times from")
-    kmax = min(kmax, q.shape[-1] - 3)               # N - 1 amplitudes
-    k = np.arange(1, kmax + 1)
-    tk = np.mean([peak_times(t, dft_amplitudes(q[i])[:, k - 1], t_max=min(0.5 * t[-1], 0.01))
-                  for i in np.flatnonzero(ok)], axis=0)
-    kf = np.asarray([j for j in k_fit if j <= kmax])
-    if kf.size < 3:
-        raise ValueError(f"{path}: N = {q.shape[-1] - 2} carries too few modes for the peak-time fit")
-    fit = fit_peak_law(kf, tk[kf - 1])
+    k, tk, _ = store_peak_times(path, kmax)
+    fit = store_peak_fit(path, k_fit, kmax)
+    kf = np.asarray([j for j in k_fit if j <= k[-1]])
     plt = _plt()
     fig, ax = plt.subplots(figsize=(5, 3.6))
     ax.semilogy(k ** 0.25, tk, "o", ms=4, label="mean peak time $T_k$")
@@ -291,14 +307,46 @@ def peaks(path, png, k_fit=tuple(range(4, 13)), kmax=20):
     plt.close(fig)
 
 
+def peak_collapse(paths, png, k_fit=tuple(range(4, 13)), kmax=20, **kw):
+    """The paper's Fig. 6 (right): [ln(1/T_k)]^4 against k (``fourier.collapse_ordinate``) for several
+    run stores (one per Bu), T_k the mean peak time of a_k in the time unit eta_perp L^4 / E_b,
+    with each store's fit T_k = T0 exp(-beta k^(1/4)) over k_fit drawn as (beta k^(1/4) - ln T0)^4
+    and its beta in the legend; the fitted modes are filled markers.  Keywords go to
+    ``store_peak_times``.  Returns {path: PeakLawFit}."""
+    from .fourier import collapse_ordinate
+
+    plt = _plt()
+    fig, ax = plt.subplots(figsize=(6, 4.2))
+    fits = {}
+    for i, path in enumerate(paths):
+        k, tk, _ = store_peak_times(path, kmax, **kw)
+        fit = store_peak_fit(path, k_fit, kmax, **kw)
+        fits[str(path)] = fit
+        col = f"C{i}"
+        kf = np.asarray([j for j in k_fit if j <= k[-1]])
+        y = collapse_ordinate(tk)
+        ax.plot(k, y, "o", ms=3, mfc="none", color=col)
+        ax.plot(kf, y[kf - 1], "o", ms=4, color=col,
+                label=f"{_store_label(path) or path}: $\\beta$ = {fit.beta:.2f} $\\pm$ {fit.beta_err:.2f}")
+        kk = np.linspace(kf[0], kf[-1], 50)
+        ax.plot(kk, (fit.beta * kk ** 0.25 - np.log(fit.T0)) ** 4, "-", lw=0.8, color=col)
+    ax.set_xlabel("mode k")
+    ax.set_ylabel(r"$[\ln(1/T^k_{\max})]^4$  ($T$ in " + T_UNIT + ")")
+    ax.set_title(f"peak times of $a_k$, fit over k = {k_fit[0]}..{k_fit[-1]} (lines)", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    _save(fig, png, 130)
+    return fits
+
+
 def _store_label(path, point=None) -> str:
     """"Bu = ..." (and the other sweep axes) of a run store's scene or of a sweep store's point."""
     with h5py.File(path, "r") as f:
         if "points" in f and point is not None:
             axes = json.loads(f["points"].attrs["axes"])
-            return ", ".join(f"{a} = {v:.3g}" for a, v in zip(axes, f["points"][point]))
+            return ", ".join(f"{a} = {v:.4g}" for a, v in zip(axes, f["points"][point]))
         if "scene" in f and "bu" in f["scene"].attrs:
-            return f"Bu = {float(f['scene'].attrs['bu']):.3g}"
+            return f"Bu = {float(f['scene'].attrs['bu']):.4g}"
     return ""
 
 
