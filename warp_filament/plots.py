@@ -227,20 +227,69 @@ def shapes(path, png, runs=4, snapshots=6, point=None, rows=None, fourier_column
     return fig
 
 
-def fourier(path, png, runs=20, point=None):
+OVERLAY_TAUS = (0.25, 0.5, 0.75, 1.0)     # t / t_final of the shapes ``fourier`` overlays
+
+
+def fourier(path, png, runs=20, point=None, overlay=True):
+    """(a_1, a_2) trajectories (the paper's a_k = |A_k|) of the first ``runs`` runs, each a line
+    coloured light blue to magenta over t / t_final (colour bar), starting at the origin; the title
+    names the point (Bu) and the final classes.  overlay: for the first run of each final class
+    found, its shape at t / t_final in OVERLAY_TAUS drawn small (aspect kept, every overlay at one
+    scale) at its (a_1, a_2) point, framed in the class colour.  Returns the Figure."""
+    from matplotlib.collections import LineCollection
+
     t, q, _ = _run_store(path, point)
+    tau = t / t[-1]
     plt = _plt()
-    a = dft_amplitudes(q[:runs])                     # (runs, n_times, N-1); [..., 0] = paper a_1
-    fig, ax = plt.subplots(figsize=(4.5, 4))
+    q = q[:runs]
+    a = dft_amplitudes(q)                            # (runs, n_times, N-1); [..., 0] = paper a_1
+    names = _class_names(path, point)[: q.shape[0]]
+    fig, ax = plt.subplots(figsize=(6.2, 5))
+    cmap = plt.get_cmap("cool")
     for r in range(a.shape[0]):
-        sc = ax.scatter(a[r, :, 0], a[r, :, 1], c=t / t[-1], cmap="cool", s=4, vmin=0.0, vmax=1.0)
-        ax.plot(a[r, :, 0], a[r, :, 1], "-", lw=0.4, color="0.6")
+        pts = a[r, :, :2]
+        seg = np.stack([pts[:-1], pts[1:]], axis=1)
+        lc = LineCollection(seg, cmap=cmap, norm=None, linewidths=1.0)
+        lc.set_array(0.5 * (tau[:-1] + tau[1:]))
+        lc.set_clim(0.0, 1.0)
+        ax.add_collection(lc)
+        ax.plot(pts[-1, 0], pts[-1, 1], "o", ms=3, color=CLASS_COLOURS.get(names[r], "k") if names else "k")
+    fin = np.isfinite(a[..., :2])
+    x0, x1 = 0.0, max(float(np.max(a[..., 0][fin[..., 0]])), 1e-12)
+    y0, y1 = 0.0, max(float(np.max(a[..., 1][fin[..., 1]])), 1e-12)
+    ax.set_xlim(x0 - 0.05 * x1, 1.08 * x1)
+    ax.set_ylim(y0 - 0.05 * y1, 1.1 * y1)
+    if overlay and names:
+        w = 0.13 * x1                                 # overlay width in a_1 units, every shape
+        hx = w / (1.13 * x1) * 6.2 * 0.75             # inches per unit filament length (about)
+        sy = (1.15 * y1) / (5 * 0.8)                  # a_2 units per inch
+        firsts = {}
+        for r, c in enumerate(names):
+            firsts.setdefault(c, r)
+        for c, r in firsts.items():
+            for tv in OVERLAY_TAUS:
+                i = int(np.argmin(np.abs(tau - tv)))
+                xy = nodes(q[r, i])
+                if not np.all(np.isfinite(xy)):
+                    continue
+                xy = xy - xy.mean(axis=0)
+                ax.plot(a[r, i, 0] + w * xy[:, 0], a[r, i, 1] + hx * sy * xy[:, 1], "-", lw=0.9,
+                        color=CLASS_COLOURS.get(c, "k"))
+        from matplotlib.lines import Line2D
+        ax.legend(handles=[Line2D([], [], color=CLASS_COLOURS.get(c, "k"), label=f"{c} (run {r}): shapes at "
+                                  f"t / t_final = {', '.join(f'{v:g}' for v in OVERLAY_TAUS)}")
+                           for c, r in firsts.items()], fontsize=6, loc="upper left")
     ax.set_xlabel("$a_1$ (rad)")
     ax.set_ylabel("$a_2$ (rad)")
-    fig.colorbar(sc, ax=ax, label="t / t_final")
+    counts = ", ".join(f"{names.count(c)} {c}" for c in dict.fromkeys(names)) if names else ""
+    label = _store_label(path, point)
+    ax.set_title(", ".join(x for x in (label, f"{q.shape[0]} runs", counts) if x), fontsize=9)
+    sm = __import__("matplotlib.cm", fromlist=["ScalarMappable"]).ScalarMappable(cmap=cmap)
+    sm.set_clim(0.0, 1.0)
+    fig.colorbar(sm, ax=ax, label="t / t_final")
     fig.tight_layout()
-    _save(fig, png, 120)
-    plt.close(fig)
+    _save(fig, png, 130)
+    return fig
 
 
 def fourier3d(path, png, runs=20, point=None):
@@ -344,7 +393,7 @@ def _store_label(path, point=None) -> str:
     with h5py.File(path, "r") as f:
         if "points" in f and point is not None:
             axes = json.loads(f["points"].attrs["axes"])
-            return ", ".join(f"{a} = {v:.4g}" for a, v in zip(axes, f["points"][point]))
+            return ", ".join(f"{'Bu' if a == 'bu' else a} = {v:.4g}" for a, v in zip(axes, f["points"][point]))
         if "scene" in f and "bu" in f["scene"].attrs:
             return f"Bu = {float(f['scene'].attrs['bu']):.4g}"
     return ""
