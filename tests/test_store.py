@@ -48,9 +48,11 @@ def test_cli_writes_the_documented_store(tmp_path):
         assert f.attrs["device"] == "cpu" and f.attrs["scheme"] == "bdf3"
         q0 = f["initial_q"][()]
         np.testing.assert_array_equal(f["q"][:, 0, :], q0)
-        # classes and features, as in sweep stores: the classifier applied to the stored records
-        from warp_filament.classify import CLASS_CODES, classify
-        cls, feats = classify(f["tau"][()], f["q"][()], f["status"][()])
+        # classes and features, as in sweep stores: the classifier applied to the stored settle
+        # state and final record
+        from warp_filament.classify import CLASS_CODES, SETTLE_TAU, classify, settle_records
+        assert f["settle_q"].shape == (3, 12) and f["settle_q"].attrs["tau"] == SETTLE_TAU
+        cls, feats = classify(*settle_records(f["tau"][()], f["q"][()], f["settle_q"][()]), f["status"][()])
         np.testing.assert_array_equal(f["class"][()], cls)
         assert json.loads(f["class"].attrs["codes"]) == CLASS_CODES
         assert set(f["features"]) == set(feats)

@@ -39,6 +39,14 @@ u = |theta_N - theta_1| / sum_j |alpha_j| (net over total turning: 1 for one-sig
     11 records, S-shapes at Bu = 3e3..1e4 that untangled between tau = 0.9 and 1 are unsettled,
     with 101 records they are knots.
 
+    The settle state.  So that a class is a property of the run and not of how often it is saved,
+    the engine records, besides the user's ``[output] times``, the state at the fixed settle time
+    tau_s = SETTLE_TAU = 0.98 (a grid point of every run: ``grid.make_grid``'s ``points``), returned as
+    ``BatchResult.settle_q`` and stored as /settle_q; every store classifies from (settle state,
+    final state) (``settle_records``), which is the previous rule "the last two records" for the
+    paper's 51-record files (tau = 0.98 and 1), whatever ``output.times`` is.  ``classify`` itself
+    takes the last two records of what it is given.
+
 Contact-aware class (``classify(..., contact_range=r)``, for runs with steric contact, whose loops
 cannot close by a crossing): a crossing-free, one-signed shape whose tangent has turned by at least
 WRAP_TURNING = 3 pi / 2 and that touches itself (at least one steric pair, interior node against
@@ -66,6 +74,7 @@ def store_class_names(f) -> tuple:
     /quaternions), else the planar ones; their codes are CLASS_CODES[name]."""
     return CLASS_NAMES_3D if "quaternions" in f else CLASS_NAMES
 
+SETTLE_TAU = 0.98     # tau of the settle state the engine records in every run (module docstring)
 SETTLE_TOL = 3.0      # node speed relative to x_1, in units of the imposed end speed (module docstring)
 U_RATIO = 0.5         # |net turning| / total |turning| above which a crossing-free shape is a U (flip)
 WRAP_TURNING = 1.5 * np.pi   # |theta_N - theta_1| from which a touching shape is wrapped round (contact loop)
@@ -167,6 +176,21 @@ def features(q: np.ndarray, xy: np.ndarray | None = None) -> dict:
         "sine_b3": b[..., 2],
         "end_gap": xy[..., -1, 0] - xy[..., 0, 0],
     }
+
+
+def settle_records(tau, q, settle_q, settle_tau: float = SETTLE_TAU):
+    """(t, q2) to give ``classify``: the settle state and the final state as two records.
+
+    tau: (n_times,) record times (tau units; tau[-1] = 1, the final state q[:, -1]); q (runs,
+    n_times, N+2) the records (at least the final one); settle_q (runs, N+2) the state at
+    ``settle_tau`` (``BatchResult.settle_q``, a store's /settle_q).  Returns t = (settle_tau,
+    tau[-1]) (2,) and q2 (runs, 2, N+2)."""
+    q = np.asarray(q, dtype=np.float64)
+    settle_q = np.asarray(settle_q, dtype=np.float64)
+    if settle_q.shape != (q.shape[0], q.shape[-1]):
+        raise ValueError(f"settle_q must be (runs, N+2) = {(q.shape[0], q.shape[-1])}, got {settle_q.shape}")
+    t = np.array([float(settle_tau), float(np.asarray(tau).reshape(-1)[-1])])
+    return t, np.stack([settle_q, q[:, -1]], axis=1)
 
 
 def _node_moves(x: np.ndarray) -> np.ndarray:

@@ -221,6 +221,7 @@ def _steps_text(scene, total: int | None = None) -> str:
     scene's grid (its first step from the noise; "U uniform steps + the geometric start" where the
     first step comes from the initial states)."""
     from .api import first_step
+    from .classify import SETTLE_TAU
     from .grid import make_grid
     from .schemes import SCHEMES
 
@@ -230,10 +231,12 @@ def _steps_text(scene, total: int | None = None) -> str:
         if fs is None:
             return f"{uniform} uniform steps + the geometric start"
         m = SCHEMES[scene.scheme].growth_m if scene.growth_m is None else scene.growth_m
-        total = len(make_grid(uniform, fs, m, scene.output_times)) - 1
+        total = len(make_grid(uniform, fs, m, scene.output_times, points=(SETTLE_TAU,))) - 1
     m = SCHEMES[scene.scheme].growth_m if scene.growth_m is None else scene.growth_m
+    split = abs(SETTLE_TAU * uniform - round(SETTLE_TAU * uniform)) > 1e-9     # the settle time splits a step
     return (f"{total} steps (integrator.uniform_steps = {uniform}, of which the first {m + 1} "
-            f"are taken as a geometric start of {total - uniform + m + 1} steps)")
+            f"are taken as a geometric start of {total - uniform + m + 1 - split} steps"
+            + (f", and one split at the settle time tau = {SETTLE_TAU}" if split else "") + ")")
 
 
 def _set_option(parser) -> None:

@@ -14,6 +14,7 @@ import warp as wp
 
 from . import drive, effects, schemes, validate, variants
 from .engine_args import check_device_and_progress
+from .classify import SETTLE_TAU
 from .grid import make_grid
 from . import kernels as K
 from .options import Kernel, Numerics, Physics, RunParams, SaveAt
@@ -35,7 +36,10 @@ STATUS_MESSAGES = {
 class BatchResult:
     """Records of one batch.  Shapes: t (n_times,) in tau units times t_final per run,
     q (runs, n_times, N+2) = (x_1, y_1, theta_1, alpha_2..alpha_N), forces (runs, n_times, 4) =
-    (f_0x, f_0y, f_Nx, f_Ny), status (runs,) codes, newton_max (runs,) worst Newton count."""
+    (f_0x, f_0y, f_Nx, f_Ny), status (runs,) codes, newton_max (runs,) worst Newton count;
+    settle_q (runs, N+2): the state at the settle time settle_tau (``classify.SETTLE_TAU``, a grid
+    point of every run), which the engine records whatever records the user keeps and from which,
+    with the final record, every store classifies (``classify.settle_records``)."""
     tau: np.ndarray
     t: np.ndarray          # (runs, n_times) physical times
     q: np.ndarray
@@ -46,6 +50,8 @@ class BatchResult:
     wall_s: float
     device: str
     info: dict = field(default_factory=dict)
+    settle_q: np.ndarray | None = None
+    settle_tau: float | None = None
 
 
 def pick_device(device: str | None = None) -> str:
@@ -202,7 +208,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
     device = pick_device(device)
     runs, n = b.theta0.shape
     nm, ph, sv, kn = b.numerics, b.physics, b.save, b.kernel
-    validate.check_memory(runs, n, validate.record_count(sv.times, sv.log_times), nm.steps, precision=nm.precision,
+    validate.check_memory(runs, n, validate.record_count(sv.times, sv.log_times) + 1, nm.steps, precision=nm.precision,
                           solver=nm.solver, contact=ph.contact is not None, device=device,
                           device_budget=memory_budget(device) if kn.max_bytes is None else None)
     mixed = nm.precision == "mixed"              # float64 through the singular start, float32 after
@@ -213,10 +219,11 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
     if first_step is None:
         first_step = auto_first_step(b.theta0, b.per_run["bu"], b.per_run["t_final"])
     m = nm.growth_m if nm.growth_m is not None else schemes.SCHEMES[nm.scheme].growth_m
-    grid = make_grid(nm.steps, first_step, m, sv.times)
+    grid = make_grid(nm.steps, first_step, m, sv.times, points=(SETTLE_TAU,))
     cder, cpred, order = schemes.tables(nm.scheme, grid)
     cpx, npred = schemes.predictor(nm.scheme, grid, nm.predictor_extra)
-    rec = record_steps(grid, sv.times, sv.log_times)
+    user = record_steps(grid, sv.times, sv.log_times)
+    rec, settle_slot, user_slots = with_settle_step(grid, user)
 
     def kernels(prec, solve32=False):
         """The kernels of this batch in precision ``prec`` (``variants.choose``) and their name."""
@@ -276,9 +283,25 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
     q, f, st, nmax = (np.concatenate([p[i] for p in parts]) for i in range(4))
-    tau = grid[rec]
+    settle_q = q[:, settle_slot].copy()
+    q, f = q[:, user_slots], f[:, user_slots]
+    tau = grid[user]
+    info["settle_tau"] = float(grid[rec[settle_slot]])
     return BatchResult(tau=tau, t=b.per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
-                       newton_max=nmax, grid=grid, wall_s=sum(p[4] for p in parts), device=device, info=info)
+                       newton_max=nmax, grid=grid, wall_s=sum(p[4] for p in parts), device=device, info=info,
+                       settle_q=settle_q, settle_tau=float(grid[rec[settle_slot]]))
+
+
+def with_settle_step(grid: np.ndarray, user: np.ndarray, settle_tau: float = SETTLE_TAU):
+    """(every recorded grid index (sorted), the slot of the settle state in it, the slots of the
+    user's records ``user``): the engine records the settle time ``settle_tau`` (a grid point:
+    ``make_grid(points=(SETTLE_TAU,))``) besides the user's records, in the same pass; where it is
+    one of the user's records it is recorded once."""
+    i = int(np.argmin(np.abs(grid - settle_tau)))
+    if abs(grid[i] - settle_tau) > 1e-12:
+        raise ValueError(f"settle time {settle_tau} is not a grid point (make_grid(points=...))")
+    rec = np.union1d(user, [i])
+    return rec, int(np.searchsorted(rec, i)), np.searchsorted(rec, user)
 
 
 def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seeds, progress, chunk_steps,

@@ -16,12 +16,14 @@ import numpy as np
 
 def class_arrays(result, scene) -> dict:
     """{'class': codes, 'features/<name>': values} of a batch result of ``scene``, as its store has
-    them (2D: from /q with the scene's contact range; 3D: from the nodes and frames)."""
+    them (2D: from the settle state and the final record with the scene's contact range; 3D: from the
+    nodes and frames)."""
     from .store import class_datasets
 
     if getattr(scene, "dimension", 2) == 3:
         return class_datasets(result.tau, None, result.status, nodes=result.nodes, d1=result.d1)
-    return class_datasets(result.tau, result.q, result.status, scene.contact)
+    return class_datasets(result.tau, result.q, result.status, scene.contact,
+                          settle_q=getattr(result, "settle_q", None), settle_tau=getattr(result, "settle_tau", None))
 
 
 def code_names(codes) -> np.ndarray:

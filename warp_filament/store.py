@@ -4,8 +4,10 @@ Layout: /t (n_times) physical times, /tau (n_times) = t / t_final, /q (runs, n_t
 order (x_1, y_1, theta_1, alpha_2..alpha_N), /nodes (runs, n_times, N+1, dim) the node positions
 x_1..x_{N+1} (float64, ``record_nodes``; dim 2 here, 3 for 3D records), /forces (runs, n_times, 4) = (f_0x, f_0y, f_Nx, f_Ny),
 /status (runs,) int codes (attribute 'codes' maps them), /status_message (runs,) strings,
-/newton_max (runs,), /initial_q (runs, N+2), /class (runs,) final-shape codes and /features/*
-(runs,) as in sweep stores (``class_datasets``), /scene attributes (every Scene field, None as "")
+/newton_max (runs,), /initial_q (runs, N+2), /settle_q (runs, N+2) the state at the settle time
+(attribute 'tau': ``classify.SETTLE_TAU``, recorded whatever ``output.times`` is), /class (runs,)
+final-shape codes and /features/* (runs,) as in sweep stores (``class_datasets``: from the settle
+state and the final state), /scene attributes (every Scene field, None as "")
 and root attributes: device, scheme, wall time and the provenance of ``provenance.write`` (package
 version, git commit, UTC time, command line, host, device model, Warp and CUDA versions).
 
@@ -201,10 +203,21 @@ def _write(tmp, scene, result, initial_q, STATUS_MESSAGES):
         if scene.output_forces:
             f["forces"] = result.forces[:, keep]
         f["initial_q"] = initial_q
+        write_settle(f, result)
         write_run_info(f, scene, result, STATUS_MESSAGES)
-        write_classes(f, result.tau, result.q, result.status, scene.contact, x)
+        write_classes(f, result.tau, result.q, result.status, scene.contact, x, settle_q=result.settle_q,
+                      settle_tau=result.settle_tau)
         describe(f, ("run",), scene.n_segments)
         add_checksums(f)
+
+
+def write_settle(f, result) -> None:
+    """/settle_q (runs, N+2) of a 2D batch result (``BatchResult.settle_q``), with its time in the
+    attribute 'tau' (``classify.SETTLE_TAU``); nothing for a result without it (3D)."""
+    if getattr(result, "settle_q", None) is None:
+        return
+    f["settle_q"] = result.settle_q
+    f["settle_q"].attrs["tau"] = float(result.settle_tau)
 
 
 def record_nodes(q) -> np.ndarray:
@@ -217,7 +230,8 @@ def record_nodes(q) -> np.ndarray:
 
 
 UNITS = {"t": "eta_perp L^4 / E_b", "nodes": "L", "tau": "t / t_final", "q": "L (x_1, y_1), rad (theta_1, alpha_j)",
-         "forces": "E_b / L^2", "initial_q": "L (x_1, y_1), rad (theta_1, alpha_j)", "grid": "t / t_final",
+         "forces": "E_b / L^2", "initial_q": "L (x_1, y_1), rad (theta_1, alpha_j)",
+         "settle_q": "L (x_1, y_1), rad (theta_1, alpha_j)", "grid": "t / t_final",
          "status": "code (attribute codes)", "class": "code (attribute codes)", "newton_max": "iterations",
          "quaternions": "unit quaternion (w, x, y, z)", "initial_quaternions": "unit quaternion (w, x, y, z)",
          "frames_d1": "unit vector", "features/twist": "turns"}
@@ -281,8 +295,9 @@ def describe(f, lead: tuple, n: int) -> None:
     for key in ("status", "newton_max", "class", "status_message"):
         if key in f:
             attach(f[key], lead)
-    if "initial_q" in f:
-        attach(f["initial_q"], lead + ("component",))
+    for key in ("initial_q", "settle_q"):
+        if key in f:
+            attach(f[key], lead + ("component",))
     for ds in (f["features"].values() if "features" in f else ()):
         attach(ds, lead)
     for key, unit in UNITS.items():
@@ -297,14 +312,17 @@ def open_xarray(path, *, lazy: bool | None = None):
     return open_ds(path, lazy=lazy)
 
 
-def class_datasets(tau, q, status, contact=None, nodes=None, d1=None) -> dict:
+def class_datasets(tau, q, status, contact=None, nodes=None, d1=None, settle_q=None, settle_tau=None) -> dict:
     """{'class': codes, 'features/<name>': values} of the records q (runs, n_times, N+2) with
     status (runs,) (``classify.classify``; contact: the scene's (range, strength) for the
     contact-aware class, or None): what a store holds per run, for ``write_classes`` and the
     batch-by-batch merge of ``sweep.assemble``.  nodes: the records' /nodes (runs, n_times, N+1,
     dim); with dim 3 the classes and features are the 3D ones (``topology.classify``: writhe,
     knot_determinant, n_crossings_projected, ...), q is then not used; d1 (runs, n_times, N, 3), the
-    frame vectors of 3D records, adds 'features/twist' (turns) of the final shape."""
+    frame vectors of 3D records, adds 'features/twist' (turns) of the final shape.  settle_q (runs,
+    N+2): the state at ``settle_tau`` (default ``classify.SETTLE_TAU``; /settle_q): the 2D class is
+    then that of (settle state, final record) (``classify.settle_records``), whatever records q
+    holds; None: of q's last two records (stores of older versions)."""
     from .classify import classify
     from .topology import classify as classify_3d
 
@@ -317,16 +335,19 @@ def class_datasets(tau, q, status, contact=None, nodes=None, d1=None) -> dict:
             with np.errstate(invalid="ignore", divide="ignore"):
                 feats["twist"] = np.where(ok, twist(last, dl, closed=False), np.nan)
     else:
+        if settle_q is not None:
+            from .classify import SETTLE_TAU, settle_records
+            tau, q = settle_records(tau, q, settle_q, SETTLE_TAU if settle_tau is None else settle_tau)
         cls, feats = classify(tau, q, status, contact_range=None if contact is None else contact[0])
     return {"class": cls, **{f"features/{k}": v for k, v in feats.items()}}
 
 
-def write_classes(h, tau, q, status, contact=None, nodes=None, d1=None) -> None:
+def write_classes(h, tau, q, status, contact=None, nodes=None, d1=None, settle_q=None, settle_tau=None) -> None:
     """/class (runs,) final-shape codes (attribute 'codes': ``classify.CLASS_CODES``) and
     /features/* (``class_datasets``) of a run store, into the open HDF5 file ``h``."""
     from .classify import CLASS_CODES
 
-    for key, v in class_datasets(tau, q, status, contact, nodes, d1).items():
+    for key, v in class_datasets(tau, q, status, contact, nodes, d1, settle_q, settle_tau).items():
         h[key] = np.asarray(v)
     h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
 
