@@ -20,7 +20,7 @@ def synthetic_sweep(out, runs_per_point, batch=500, n=8, times=3, points=4):
         r = SimpleNamespace(tau=np.linspace(0.0, 1.0, times), q=rng.normal(0.0, 0.3, (m, times, n + 2)),
                             forces=rng.normal(size=(m, times, 4)), status=np.zeros(m, dtype=np.int32),
                             newton_max=np.full(m, 3, dtype=np.int32), device="cpu", wall_s=0.0,
-                            info={"steps_total": 1})
+                            info={"steps_total": 1}, settle_q=rng.normal(0.0, 0.3, (m, n + 2)), settle_tau=0.98)
         _write_batch(batch_path(out, b), pi, ri, r, sw.digest)
     return sw
 
