@@ -94,7 +94,7 @@ def test_nodes_follow_the_angle_records_and_the_drive(stores):
 def test_nodes_in_batch_and_merged_stores_are_the_run_stores_bits(stores):
     """The merged store carries /nodes, checksummed; point p, run j of the sweep holds the nodes a run
     store computes from the same records (keep = "final": the last record; the batch files then hold
-    the last two records, and no nodes: the merge computes them)."""
+    the last record and the settle state /settle_q, and no nodes: the merge computes them)."""
     from warp_filament.store import record_nodes, verify
 
     for merged, n_t in ((stores[2], 5), (stores[3], 1)):
@@ -106,7 +106,7 @@ def test_nodes_in_batch_and_merged_stores_are_the_run_stores_bits(stores):
         np.testing.assert_array_equal(x, record_nodes(q))
         for b in sorted((merged.parent / "batches").glob("batch_*.h5")):
             with h5py.File(b) as h:
-                assert "nodes" not in h and h["q"].shape[1] == (5 if n_t == 5 else 2)
+                assert "nodes" not in h and h["q"].shape[1] == (5 if n_t == 5 else 1) and "settle_q" in h
                 np.testing.assert_array_equal(record_nodes(h["q"][()])[:, -n_t:], x[h["point"][()], h["run"][()]])
     with h5py.File(stores[2]) as a, h5py.File(stores[3]) as f:
         np.testing.assert_array_equal(f["nodes"][:, :, 0], a["nodes"][:, :, -1])
