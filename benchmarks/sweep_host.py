@@ -153,6 +153,7 @@ def cmd_host(a) -> dict:
 
     import warp_filament.sweep as S
     from warp_filament import schemes
+    from warp_filament.classify import SETTLE_TAU
     from warp_filament.engine import BatchResult, record_steps
     from warp_filament.grid import make_grid
 
@@ -172,7 +173,8 @@ def cmd_host(a) -> dict:
         t_final = np.broadcast_to(np.asarray(params.t_final, dtype=float), (runs,))
         return BatchResult(tau=tau, t=t_final[:, None] * tau, q=q, forces=np.zeros(q.shape[:2] + (4,)),
                            status=np.zeros(runs, dtype=np.int32), newton_max=np.full(runs, 3, dtype=np.int32),
-                           grid=grid, wall_s=0.0, device="stub", info={"steps_total": len(grid) - 1})
+                           grid=grid, wall_s=0.0, device="stub", info={"steps_total": len(grid) - 1},
+                           settle_q=q[:, -2].copy(), settle_tau=SETTLE_TAU)   # the settle state the engine records
 
     S.simulate = stub_simulate
     with tempfile.TemporaryDirectory(dir=a.tmp) as tmp:
