@@ -318,9 +318,9 @@ def test_a_batch_larger_than_the_memory_budget_runs_as_sub_batches():
     bu = [5.0, 8.0, 10.0, 12.0, 20.0]
     kw = dict(steps=60, growth_m=8, n_times=3, device="cpu")
     whole = simulate3d(p0, np.zeros((runs, 3)), bu, 0.2, 0.0, 0.5, 0.02, **kw)
-    per = bytes_per_run3d(n, len(whole.tau))
+    per = bytes_per_run3d(n, len(whole.tau) + 1)          # the records and the settle state
     split = simulate3d(p0, np.zeros((runs, 3)), bu, 0.2, 0.0, 0.5, 0.02, max_bytes=2 * per + 1, **kw)
     assert split.info["sub_batches"] == 3 and "sub_batches" not in whole.info
     assert np.all(whole.status == 0)
-    for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max"):
+    for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max", "settle_nodes"):
         np.testing.assert_array_equal(getattr(split, key), getattr(whole, key))

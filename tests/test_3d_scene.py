@@ -71,9 +71,13 @@ def test_cli_run_writes_a_3d_store(tmp_path):
         tg = np.diff(x, axis=2) * 10
         assert np.abs(np.einsum("rtic,rtic->rti", d1, tg)).max() < 1e-13
         # 3D classes and features of the final shapes, the same as topology.classify of the nodes
+        # at the settle time (/settle_nodes, tau = classify.SETTLE_TAU) and at the end
+        from warp_filament.classify import SETTLE_TAU
         from warp_filament.topology import classify as classify_3d
         from warp_filament.topology import twist
-        cls, feat = classify_3d(f["tau"][()], x, f["status"][()])
+        xs = f["settle_nodes"][()]
+        assert xs.shape == (2, 11, 3) and f["settle_nodes"].attrs["tau"] == SETTLE_TAU
+        cls, feat = classify_3d(np.array([SETTLE_TAU, 1.0]), np.stack([xs, x[:, -1]], axis=1), f["status"][()])
         np.testing.assert_array_equal(f["class"][()], cls)
         np.testing.assert_array_equal(f["features/knot_determinant"][()], feat["knot_determinant"])
         np.testing.assert_allclose(f["features/twist"][()], twist(x[:, -1], d1[:, -1], closed=False))
@@ -124,6 +128,8 @@ def test_a_3d_sweep_is_a_batch_of_3d_runs(tmp_path):
         assert f["frames_d1"].shape == (2, 2, 4, 8, 3) and f["forces"].shape == (2, 2, 4, 6)
         assert [x.label for x in f["quaternions"].dims] == ["point", "run", "tau", "link", "quaternion_component"]
         x, cls, tw, st = f["nodes"][()], f["class"][()], f["features/twist"][()], f["status"][()]
+        xs = f["settle_nodes"][()]
+        assert xs.shape == (2, 2, 9, 3) and [x.label for x in f["settle_nodes"].dims][:2] == ["point", "run"]
     assert np.all(st == 0)
     for j, bu in enumerate((5.0, 20.0)):
         sc = sw.point_scenes[j]
@@ -131,7 +137,9 @@ def test_a_3d_sweep_is_a_batch_of_3d_runs(tmp_path):
         kw = api.simulate_kwargs(sc, first_step=_sweep_plan(sw)[0], steps=201)   # the sweep's one grid
         ref = simulate3d(*initial_states3d(sc), *api.run_params(sc), **kw, device="cpu")
         np.testing.assert_array_equal(x[j], ref.nodes)
-        np.testing.assert_array_equal(cls[j], classify_3d(ref.tau, ref.nodes, ref.status)[0])
+        np.testing.assert_array_equal(xs[j], ref.settle_nodes)        # the classes from the settle state
+        two = np.stack([ref.settle_nodes, ref.nodes[:, -1]], axis=1)
+        np.testing.assert_array_equal(cls[j], classify_3d(np.array([ref.settle_tau, 1.0]), two, ref.status)[0])
         assert np.all(np.isfinite(tw[j]))
     from warp_filament import validate
     est = sweep_preflight(sw, tmp_path / "sw2")

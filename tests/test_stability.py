@@ -283,7 +283,7 @@ def test_batch_larger_than_the_memory_budget_runs_in_sub_batches():
     p = RunParams(50.0, 0.2, 0.0, 0.5, 0.018)
     kw = dict(numerics=Numerics(steps=200, growth_m=8), save=SaveAt(times=5), device="cpu")
     whole = simulate(th, x1, p, **kw)
-    parts = simulate(th, x1, p, kernel=Kernel(max_bytes=3 * bytes_per_run(30, 5)), **kw)
+    parts = simulate(th, x1, p, kernel=Kernel(max_bytes=3 * bytes_per_run(30, 5 + 1)), **kw)   # 5 records + the settle state
     assert parts.info["sub_batches"] == 3 and "sub_batches" not in whole.info
-    for name in ("q", "forces", "status", "newton_max", "grid"):
+    for name in ("q", "forces", "status", "newton_max", "grid", "settle_q"):
         assert np.array_equal(getattr(whole, name), getattr(parts, name), equal_nan=True), name

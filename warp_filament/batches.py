@@ -8,7 +8,7 @@ Every batch file records (root attributes, ``proof``): the sweep definition's di
 sweep and the file's name: a batch file of another sweep definition is refused (``SceneError``:
 use another --out), one that does not prove what it holds (damaged, a dataset without checksum,
 another batch's file copied under this name, a file of an earlier version without the proof or,
-2D, without the settle state /settle_q that the classes need) is
+without the settle state that the classes need, /settle_q (2D) or /settle_nodes (3D)) is
 reported and computed again.  ``foreign`` scans a folder for batch files of another definition, so
 that ``--check`` refuses what the real command refuses.
 """
@@ -78,7 +78,7 @@ def problem(f, sweep, b: int) -> str | None:
     from .sweep import _batch_pairs
 
     want = proof(sweep, b)
-    rec = ("q", "settle_q") if sweep.scene.dimension == 2 else ("quaternions", "nodes", "frames_d1")
+    rec = ("q", "settle_q") if sweep.scene.dimension == 2 else ("quaternions", "nodes", "frames_d1", "settle_nodes")
     with h5py.File(f, "r") as h:
         missing = [k for k in ("point", "run", *rec, "forces", "status", "newton_max") if k not in h]
         if missing:

@@ -15,8 +15,9 @@ import numpy as np
 import warp as wp
 
 from . import schemes
+from .classify import SETTLE_TAU
 from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, auto_first_step, compile_aot, memory_budget, pick_device,
-                     record_steps, sub_progress)
+                     record_steps, sub_progress, with_settle_step)
 from .grid import make_grid
 from .kernels import rod3d as K3
 from .engine_args import simulate3d_args
@@ -37,7 +38,9 @@ class BatchResult3D:
     (t_final tau); p (runs, n_times, N, 4) link quaternions (w, x, y, z) of P_i = R_i R_0^T;
     nodes (runs, n_times, N+1, 3); d1 (runs, n_times, N, 3) the frame vector d1 = P e_y of each link;
     forces (runs, n_times, 6) = (f_0, f_N); status (runs,) codes (engine.STATUS_MESSAGES);
-    newton_max (runs,) worst Newton count; grid (steps+1,) tau grid."""
+    newton_max (runs,) worst Newton count; grid (steps+1,) tau grid; settle_nodes (runs, N+1, 3) the
+    nodes at the settle time settle_tau (``classify.SETTLE_TAU``, a grid point), recorded whatever
+    records are kept: the 3D classes are those of (settle state, final record), as in 2D."""
     tau: np.ndarray
     t: np.ndarray
     p: np.ndarray
@@ -50,6 +53,8 @@ class BatchResult3D:
     wall_s: float
     device: str
     info: dict = field(default_factory=dict)
+    settle_nodes: np.ndarray | None = None
+    settle_tau: float | None = None
 
 
 def start_quaternions(alpha: np.ndarray, beta: np.ndarray | None = None) -> np.ndarray:
@@ -155,7 +160,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
     if clamp_on is None:
         clamp_on = bool(np.any(per["clamp"] != 0.0))
     device = pick_device(device)
-    check_memory(runs, n, record_count(n_times, log_times), steps, precision=precision, solver=solver,
+    check_memory(runs, n, record_count(n_times, log_times) + 1, steps, precision=precision, solver=solver,
                  device=device, device_budget=memory_budget(device) if max_bytes is None else None, dimension=3,
                  held=held)
     if newton_rtol is None:
@@ -166,9 +171,10 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
         first_step_floor_rule(first_step, scheme=scheme, predictor_extra=0, key="simulate3d: p0",
                               why=" (no first_step given: the automatic one from the start's shortening)")
     m = b.growth_m
-    grid = make_grid(steps, first_step, m, n_times)
+    grid = make_grid(steps, first_step, m, n_times, points=(SETTLE_TAU,))
     cder, cpred, order = schemes.tables(scheme, grid)
-    rec = record_steps(grid, n_times, log_times)
+    user = record_steps(grid, n_times, log_times)
+    rec, settle_slot, user_slots = with_settle_step(grid, user)      # the settle state besides the records
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)
     fit = max(1, budget // bytes_per_run3d(n, len(rec), precision, solver, held))
     if runs > fit:                           # consecutive sub-batches on the batch's grid
@@ -180,10 +186,10 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
                 "x1": x1[sl], "first_step": first_step, "clamp_on": clamp_on, "device": device,
                 "progress": sub_progress(progress, sl, runs), "max_bytes": 1 << 62}))
         cat = {key: np.concatenate([getattr(r, key) for r in parts])
-               for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max")}
+               for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max", "settle_nodes")}
         info = {**parts[0].info, "sub_batches": len(parts), "runs_per_sub_batch": fit}
         return BatchResult3D(tau=parts[0].tau, grid=grid, wall_s=sum(r.wall_s for r in parts), device=device,
-                             info=info, **cat)
+                             info=info, settle_tau=parts[0].settle_tau, **cat)
     k = K3.build(n, precision, clamp=bool(clamp_on), held=held, moment=moment, forces=bool(forces),
                  reuse_jacobian=bool(reuse_jacobian), solver=solver)
     precompile3d(k)
@@ -266,9 +272,12 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
                    d1=d1_out.numpy().astype(np.float64),
                    forces=f_out.numpy().astype(np.float64).reshape(runs, nrec, 6),
                    status=status.numpy(), newton_max=iters.numpy())
-    tau = grid[rec]
+    out["settle_nodes"] = out["nodes"][:, settle_slot].copy()
+    for key in ("p", "nodes", "d1", "forces"):
+        out[key] = out[key][:, user_slots]
+    tau = grid[user]
     info = {"dimension": 3, "steps_total": len(grid) - 1, "scheme": scheme, "precision": precision,
             "solver": solver, "twist_bc": twist_bc, "first_step": first_step, "growth_m": m,
-            "newton_rtol": newton_rtol, "unknowns": M}
+            "newton_rtol": newton_rtol, "unknowns": M, "settle_tau": float(grid[rec[settle_slot]])}
     return BatchResult3D(tau=tau, t=per["t_final"][:, None] * tau[None, :], grid=grid, wall_s=wall,
-                         device=device, info=info, **out)
+                         device=device, info=info, settle_tau=float(grid[rec[settle_slot]]), **out)

@@ -21,7 +21,9 @@ def class_arrays(result, scene) -> dict:
     from .store import class_datasets
 
     if getattr(scene, "dimension", 2) == 3:
-        return class_datasets(result.tau, None, result.status, nodes=result.nodes, d1=result.d1)
+        return class_datasets(result.tau, None, result.status, nodes=result.nodes, d1=result.d1,
+                              settle_nodes=getattr(result, "settle_nodes", None),
+                              settle_tau=getattr(result, "settle_tau", None))
     return class_datasets(result.tau, result.q, result.status, scene.contact,
                           settle_q=getattr(result, "settle_q", None), settle_tau=getattr(result, "settle_tau", None))
 

@@ -211,13 +211,18 @@ def _write(tmp, scene, result, initial_q, STATUS_MESSAGES):
         add_checksums(f)
 
 
+SETTLE_DATASETS = ("settle_q", "settle_nodes")     # 2D: the state (N+2); 3D: the nodes (N+1, 3)
+
+
 def write_settle(f, result) -> None:
-    """/settle_q (runs, N+2) of a 2D batch result (``BatchResult.settle_q``), with its time in the
-    attribute 'tau' (``classify.SETTLE_TAU``); nothing for a result without it (3D)."""
-    if getattr(result, "settle_q", None) is None:
-        return
-    f["settle_q"] = result.settle_q
-    f["settle_q"].attrs["tau"] = float(result.settle_tau)
+    """The settle state of a batch result, with its time in the attribute 'tau'
+    (``classify.SETTLE_TAU``): /settle_q (runs, N+2) of a 2D one (``BatchResult.settle_q``),
+    /settle_nodes (runs, N+1, 3) of a 3D one (``BatchResult3D.settle_nodes``); nothing for a result
+    without it."""
+    for name in SETTLE_DATASETS:
+        if getattr(result, name, None) is not None:
+            f[name] = getattr(result, name)
+            f[name].attrs["tau"] = float(result.settle_tau)
 
 
 def record_nodes(q) -> np.ndarray:
@@ -231,7 +236,7 @@ def record_nodes(q) -> np.ndarray:
 
 UNITS = {"t": "eta_perp L^4 / E_b", "nodes": "L", "tau": "t / t_final", "q": "L (x_1, y_1), rad (theta_1, alpha_j)",
          "forces": "E_b / L^2", "initial_q": "L (x_1, y_1), rad (theta_1, alpha_j)",
-         "settle_q": "L (x_1, y_1), rad (theta_1, alpha_j)", "grid": "t / t_final",
+         "settle_q": "L (x_1, y_1), rad (theta_1, alpha_j)", "settle_nodes": "L", "grid": "t / t_final",
          "status": "code (attribute codes)", "class": "code (attribute codes)", "newton_max": "iterations",
          "quaternions": "unit quaternion (w, x, y, z)", "initial_quaternions": "unit quaternion (w, x, y, z)",
          "frames_d1": "unit vector", "features/twist": "turns"}
@@ -290,6 +295,8 @@ def describe(f, lead: tuple, n: int) -> None:
         attach(f["forces"], lead + ("tau", "force_component"))
     if "nodes" in f:
         attach(f["nodes"], lead + ("tau", "node", "node_component"))
+    if "settle_nodes" in f:
+        attach(f["settle_nodes"], lead + ("node", "node_component"))
     if "t" in f and f["t"].ndim == 1:
         attach(f["t"], ("tau",))
     for key in ("status", "newton_max", "class", "status_message"):
@@ -312,7 +319,8 @@ def open_xarray(path, *, lazy: bool | None = None):
     return open_ds(path, lazy=lazy)
 
 
-def class_datasets(tau, q, status, contact=None, nodes=None, d1=None, settle_q=None, settle_tau=None) -> dict:
+def class_datasets(tau, q, status, contact=None, nodes=None, d1=None, settle_q=None, settle_tau=None,
+                   settle_nodes=None) -> dict:
     """{'class': codes, 'features/<name>': values} of the records q (runs, n_times, N+2) with
     status (runs,) (``classify.classify``; contact: the scene's (range, strength) for the
     contact-aware class, or None): what a store holds per run, for ``write_classes`` and the
@@ -322,12 +330,20 @@ def class_datasets(tau, q, status, contact=None, nodes=None, d1=None, settle_q=N
     frame vectors of 3D records, adds 'features/twist' (turns) of the final shape.  settle_q (runs,
     N+2): the state at ``settle_tau`` (default ``classify.SETTLE_TAU``; /settle_q): the 2D class is
     then that of (settle state, final record) (``classify.settle_records``), whatever records q
-    holds; None: of q's last two records (stores of older versions)."""
+    holds; None: of q's last two records (stores of older versions).  settle_nodes (runs, N+1, 3):
+    the same for the 3D classes (the nodes at ``settle_tau``, /settle_nodes)."""
     from .classify import classify
     from .topology import classify as classify_3d
 
     if nodes is not None and np.shape(nodes)[-1] == 3:
-        cls, feats = classify_3d(tau, nodes, status)
+        if settle_nodes is not None:            # (settle state, final record), as in 2D
+            from .classify import SETTLE_TAU
+            x = np.asarray(nodes, dtype=np.float64)
+            tau = np.array([SETTLE_TAU if settle_tau is None else float(settle_tau), float(np.asarray(tau)[-1])])
+            cls, feats = classify_3d(tau, np.stack([np.asarray(settle_nodes, dtype=np.float64), x[:, -1]], axis=1),
+                                     status)
+        else:
+            cls, feats = classify_3d(tau, nodes, status)
         if d1 is not None:                      # twist Tw (turns) of the final open ribbon (nodes, d1)
             from .topology import twist
             last, dl = np.asarray(nodes)[:, -1], np.asarray(d1)[:, -1]
@@ -342,12 +358,13 @@ def class_datasets(tau, q, status, contact=None, nodes=None, d1=None, settle_q=N
     return {"class": cls, **{f"features/{k}": v for k, v in feats.items()}}
 
 
-def write_classes(h, tau, q, status, contact=None, nodes=None, d1=None, settle_q=None, settle_tau=None) -> None:
+def write_classes(h, tau, q, status, contact=None, nodes=None, d1=None, settle_q=None, settle_tau=None,
+                  settle_nodes=None) -> None:
     """/class (runs,) final-shape codes (attribute 'codes': ``classify.CLASS_CODES``) and
     /features/* (``class_datasets``) of a run store, into the open HDF5 file ``h``."""
     from .classify import CLASS_CODES
 
-    for key, v in class_datasets(tau, q, status, contact, nodes, d1, settle_q, settle_tau).items():
+    for key, v in class_datasets(tau, q, status, contact, nodes, d1, settle_q, settle_tau, settle_nodes).items():
         h[key] = np.asarray(v)
     h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
 

@@ -5,8 +5,9 @@ Layout: /t (n_times), /tau (n_times), /grid, /nodes (runs, n_times, N+1, 3) node
 /frames_d1 (runs, n_times, N, 3) the material frame vector d1 of each link (twist follows from d1
 and the tangents), /quaternions (runs, n_times, N, 4) (w, x, y, z) of P_i = R_i R_0^T,
 /forces (runs, n_times, 6) = (f_0, f_N) when output.forces, /status, /status_message, /newton_max,
-/initial_quaternions (runs, N, 4), /class (runs,) and /features/* of the 3D final-shape classes
-(``store.write_classes`` with the nodes: ``topology.classify``) plus /features/twist (the final
+/initial_quaternions (runs, N, 4), /settle_nodes (runs, N+1, 3) the nodes at the settle time
+(attribute 'tau': ``classify.SETTLE_TAU``), /class (runs,) and /features/* of the 3D final-shape
+classes (``store.write_classes`` with the settle and final nodes: ``topology.classify``) plus /features/twist (the final
 shape's twist Tw of the open ribbon (nodes, d1), turns), /scene attributes, root attributes
 (dimension = 3, versions, device, scheme, wall time: ``store.write_run_info``).  Dimension scales
 and units as in 2D stores (``store.describe``).
@@ -16,7 +17,7 @@ from __future__ import annotations
 import h5py
 
 from .atomic import writing
-from .store import add_checksums, describe, write_classes, write_run_info
+from .store import add_checksums, describe, write_classes, write_run_info, write_settle
 
 
 def write(path, scene, result, initial_p, *, overwrite: bool = False):
@@ -38,9 +39,11 @@ def write(path, scene, result, initial_p, *, overwrite: bool = False):
             f["forces"] = result.forces[:, keep]
             f["forces"].attrs["components"] = "f_0x f_0y f_0z f_Nx f_Ny f_Nz"
         f["initial_quaternions"] = initial_p
+        write_settle(f, result)
         write_run_info(f, scene, result, STATUS_MESSAGES)
         f.attrs.update({"dimension": 3, "solver": result.info["solver"], "twist_bc": result.info["twist_bc"]})
-        write_classes(f, result.tau, None, result.status, nodes=result.nodes, d1=result.d1)
+        write_classes(f, result.tau, None, result.status, nodes=result.nodes, d1=result.d1,
+                      settle_nodes=getattr(result, "settle_nodes", None), settle_tau=getattr(result, "settle_tau", None))
         describe(f, ("run",), scene.n_segments)          # dimension scales and units, as 2D stores
         add_checksums(f)
     return path

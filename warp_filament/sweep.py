@@ -267,15 +267,16 @@ def record_arrays(r) -> dict:
 
 def batch_records(sweep: Sweep) -> int | None:
     """Records a batch file keeps: all (None) with output.keep = "all"; with "final" the last one
-    (the merged store keeps it; the classes need the settle state too, which a 2D batch file holds
-    apart as /settle_q)."""
+    (the merged store keeps it; the classes need the settle state too, which a batch file holds
+    apart: /settle_q, 3D /settle_nodes)."""
     return None if sweep.scene.output_keep == "all" else 1
 
 
 def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None, proof: dict | None = None) -> Path:
     """One batch file: /point, /run (n,), /tau (every record's grid time), /q (n, times, N+2),
-    /forces (n, times, 4) of the last ``records`` records (None: all), 2D /settle_q (n, N+2) the
-    state at the settle time (attribute 'tau', ``classify.SETTLE_TAU``), /status, /newton_max (n,),
+    /forces (n, times, 4) of the last ``records`` records (None: all), /settle_q (n, N+2) (3D:
+    /settle_nodes (n, N+1, 3)) the state at the settle time (attribute 'tau', ``classify.SETTLE_TAU``),
+    /status, /newton_max (n,),
     each with its checksum, written to a temporary name unique to this process (two processes that
     compute the same batch, a rerun after a presumed-dead worker, cannot mix their bytes), fsynced
     and renamed to f (``atomic.writing``).  Node positions are not kept here: the merge
@@ -384,7 +385,8 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     (/q (P, R, n_times, N+2), /nodes (P, R, n_times, N+1, 2), /forces (P, R, n_times, 4), /status, /newton_max, /class and
     /features/* (P, R)), each batch classified on its own (``store.class_datasets``: 2D from the
     batch's /settle_q and final record), so that the client holds one batch at a time whatever the
-    sweep's size; 2D /settle_q (P, R, N+2) the settle states (attribute 'tau').  output.keep =
+    sweep's size; /settle_q (P, R, N+2) (3D: /settle_nodes (P, R, N+1, 3)) the settle states
+    (attribute 'tau').  output.keep =
     "final" keeps the last record only (the classes need no other).  Self-describing (``store.describe``): dimension
     scales point (with the sweep axes as /coords/<axis>), run, tau, component, node,
     node_component; units; the scene as
@@ -427,11 +429,11 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         widths = ({"quaternions": (n, 4), "nodes": (n + 1, 3), "frames_d1": (n, 3), "forces": (6,)} if three
                   else {"q": (n + 2,), "forces": (4,), "nodes": (n + 1, 2)})
         dsets = {name: records(name, *w) for name, w in widths.items()}
-        settle = None
-        if not three:                                                # (P, R, N+2) settle states
-            settle = h.create_dataset("settle_q", (P, R, n + 2), dtype=np.float64, fillvalue=np.nan,
-                                      chunks=(1, int(min(R, max(1, CHUNK_BYTES // ((n + 2) * 8)))), n + 2))
-            dsets["settle_q"] = settle
+        settle_name, settle_width = ("settle_nodes", (n + 1, 3)) if three else ("settle_q", (n + 2,))
+        settle = h.create_dataset(settle_name, (P, R, *settle_width), dtype=np.float64, fillvalue=np.nan,
+                                  chunks=(1, int(min(R, max(1, CHUNK_BYTES // (math.prod(settle_width) * 8)))),
+                                          *settle_width))               # the settle states (P, R, ...)
+        dsets[settle_name] = settle
         first = "quaternions" if three else "q"
         ds = h.create_dataset("status", (P, R), dtype=np.int32, fillvalue=-1)
         dn = h.create_dataset("newton_max", (P, R), dtype=np.int32, fillvalue=0)
@@ -444,23 +446,22 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
                                      "batch files of different versions; use another --out")
                 pi, ri = hb["point"][()], hb["run"][()]
                 rec = {name: hb[name][()] for name in widths if name in hb}
-                if not three:
-                    if "settle_q" not in hb:
-                        raise SceneError(f"batch {b} has no /settle_q: a batch file of an older version; "
-                                         "run the sweep again (its resume computes such batches anew)")
-                    sq, settle_tau = hb["settle_q"][()], float(hb["settle_q"].attrs["tau"])
+                if settle_name not in hb:
+                    raise SceneError(f"batch {b} has no /{settle_name}: a batch file of an older version; "
+                                     "run the sweep again (its resume computes such batches anew)")
+                sq, settle_tau = hb[settle_name][()], float(hb[settle_name].attrs["tau"])
                 st, nw = hb["status"][()], hb["newton_max"][()]
                 devices.add(str(hb.attrs["device"]))
                 names[str(hb.attrs["device"])] = str(hb.attrs.get("device_name", hb.attrs["device"]))
             if three:                                                # 3D batches carry their nodes
-                feats = class_datasets(tau_b, None, st, None, rec["nodes"], d1=rec["frames_d1"])
+                feats = class_datasets(tau_b, None, st, None, rec["nodes"], d1=rec["frames_d1"], settle_tau=settle_tau,
+                                       settle_nodes=sq)
             else:
                 feats = class_datasets(tau_b, rec["q"], st, contact, None, settle_q=sq, settle_tau=settle_tau)
                 rec["nodes"] = record_nodes(rec["q"][:, keep])          # 2D batches: from the kept /q (keep twice is a no-op)
             rec = {name: v[:, keep] for name, v in rec.items()}
-            if not three:
-                rec["settle_q"] = sq
-                settle.attrs["tau"] = settle_tau
+            rec[settle_name] = sq
+            settle.attrs["tau"] = settle_tau
             for key, v in feats.items():
                 if key not in per_run:
                     per_run[key] = h.create_dataset(key, (P, R), dtype=np.asarray(v).dtype)
