@@ -186,3 +186,28 @@ def test_cli_run_stores_the_settle_state(tmp_path):
     np.testing.assert_array_equal(s["class"], ref.classes)
     with h5py.File(out, "r") as f:
         assert f["settle_q"].dims[1].label == "component" and "units" in f["settle_q"].attrs
+
+
+def test_3d_classes_do_not_depend_on_output_times(tmp_path):
+    """3D runs (N = 10, Bu = 20: flips, and 3000: unsettled, 4 runs) classify from /settle_nodes and
+    the final nodes: the same classes and settle nodes for every cadence, the previous rule's with 51
+    records."""
+    from warp_filament.topology import classify as classify_3d
+
+    got = {}
+    for times in TIMES:
+        for bu in (20.0, 3000.0):
+            sc = Scene(bu=bu, n_segments=10, dimension=3, steps=2000, growth_m=8, runs=4, seed=1, output_times=times)
+            _, path = run_to_store(sc, tmp_path / f"3d_{bu}_{times}.h5", device="cpu")
+            with h5py.File(path, "r") as f:
+                got[bu, times] = {k: f[k][()] for k in ("class", "settle_nodes", "nodes", "tau", "status")}
+                assert f["settle_nodes"].attrs["tau"] == SETTLE_TAU
+    for bu in (20.0, 3000.0):
+        ref = got[bu, 51]
+        np.testing.assert_array_equal(ref["settle_nodes"], ref["nodes"][:, -2])
+        np.testing.assert_array_equal(ref["class"], classify_3d(ref["tau"], ref["nodes"], ref["status"])[0])
+        for times in TIMES:
+            np.testing.assert_array_equal(got[bu, times]["class"], ref["class"], err_msg=f"Bu {bu}, times {times}")
+            np.testing.assert_allclose(got[bu, times]["settle_nodes"], ref["settle_nodes"], rtol=0, atol=1e-8)
+    assert set(got[20.0, 51]["class"].tolist()) == {CLASS_CODES["flip"]}
+    assert set(got[3000.0, 51]["class"].tolist()) == {CLASS_CODES["unsettled"]}
