@@ -34,7 +34,9 @@ rays from the ends along that line run through the tangle.
 true_knot (majority determinant != 1), else by the median n_c over the K projections of the open
 filament's proper self-crossings: flip (n_c = 0), loop (n_c = 1), pseudo_knot (n_c >= 2: several
 crossings seen in projection but no knot on closure); unsettled when the run failed, has a non-finite
-record, or its class differs between the last two records.
+record, or its class differs between the last two records it is given -- the stores give it the
+nodes at the settle time ``classify.SETTLE_TAU`` (/settle_nodes) and the final ones, so that the
+class does not depend on ``output.times`` (``store.class_datasets``).
 """
 from __future__ import annotations
 
