@@ -7,8 +7,9 @@ coexistence zone: flips, loops and two Newton failures, unsettled) and at Bu = 3
 two late S-shapes, knots, which the previous rule -- the last two records -- called unsettled with
 11 records and knots with 51).  With growth_m = 8 the geometric start ends at tau = 9 / 2000, before
 the first record of 201 (1/200), so every cadence has the same grid: the runs differ only at the
-Newton tolerance (rtol 1e-10; the kernel launches end at the records), measured up to 6e-12 in
-the settle state at Bu = 3000;
+Newton tolerance (rtol 1e-10: the kernel launches end at the records, and the carried Newton rate
+test restarts at each launch, kernels/newton.py), measured up to 6e-12 in the settle state at
+Bu = 3000;
 hence the settle state equal to 1e-8, the settle features to 1e-6 relative, the classes exactly.
 """
 import subprocess
