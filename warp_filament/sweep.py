@@ -383,11 +383,11 @@ CHUNK_BYTES = 4 << 20      # target size of one HDF5 chunk of the merged store's
 def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
     """Merge the batch files into DIR/sweep.h5, streamed: batch by batch into chunked datasets
     (/q (P, R, n_times, N+2), /nodes (P, R, n_times, N+1, 2), /forces (P, R, n_times, 4), /status, /newton_max, /class and
-    /features/* (P, R)), each batch classified on its own (``store.class_datasets``: 2D from the
-    batch's /settle_q and final record), so that the client holds one batch at a time whatever the
+    /features/* (P, R)), each batch classified on its own (``store.class_datasets``: from the
+    batch's settle state and final record), so that the client holds one batch at a time whatever the
     sweep's size; /settle_q (P, R, N+2) (3D: /settle_nodes (P, R, N+1, 3)) the settle states
-    (attribute 'tau').  output.keep =
-    "final" keeps the last record only (the classes need no other).  Self-describing (``store.describe``): dimension
+    (attribute 'tau').  output.keep = "final" keeps the last record only (the classes need no
+    other).  Self-describing (``store.describe``): dimension
     scales point (with the sweep axes as /coords/<axis>), run, tau, component, node,
     node_component; units; the scene as
     JSON in the 'scene_json' attribute.  Written to a temporary name,
