@@ -22,7 +22,7 @@ from warp_filament.sweep import run_sweep, sweep_from_dict
 
 FULL = {"filament": {"n_segments": 30}, "output": {"times": 51},
         "sweep": {"runs_per_point": 24, "batch_runs": 96, "axes": {"bu": {"log": [1.0, 1000.0, 6]}}}}
-TOY = {"filament": {"n_segments": 10}, "integrator": {"steps": 200, "growth_m": 8}, "output": {"times": 5},
+TOY = {"filament": {"n_segments": 10}, "integrator": {"uniform_steps": 200, "growth_m": 8}, "output": {"times": 5},
        "sweep": {"runs_per_point": 3, "axes": {"bu": [5.0, 50.0]}}}
 
 
