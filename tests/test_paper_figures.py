@@ -123,3 +123,20 @@ def test_fourier_plot_overlays_and_titles(sweep_store, tmp_path):
     assert len(ax.collections) >= 3                      # one time-coloured line per run
     leg = ax.get_legend()
     assert leg is not None and all("t / t_final" in t.get_text() for t in leg.get_texts())
+
+
+def test_fig6_modes_has_the_early_snapshot_row(sweep_store, tmp_path):
+    from warp_filament import Scene
+    from warp_filament.api import run_to_store
+
+    p = tmp_path / "run.h5"
+    run_to_store(Scene(bu=20.0, n_segments=10, runs=1, steps=200, growth_m=8, output_times=11,
+                       output_log_times=40), p, device="cpu")
+    fig = plots.modes(p, tmp_path / "m.png", snapshots=6)
+    assert len(fig.axes) == 2 + 2 + 6                  # two heatmaps, their colour bars, six shapes
+    assert [ax.get_title().startswith("t = ") for ax in fig.axes[4:]] == [True] * 6
+    times = [float(ax.get_title()[4:]) for ax in fig.axes[4:]]
+    assert times == sorted(times) and times[0] > 0
+    assert len(plots.modes(p, tmp_path / "m0.png", snapshots=0).axes) == 4
+    fig = plots.modes(sweep_store, tmp_path / "mp.png", point=1)
+    assert fig.axes[0].get_xlabel() == "t / t_final"

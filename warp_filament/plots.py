@@ -399,11 +399,15 @@ def _store_label(path, point=None) -> str:
     return ""
 
 
-def modes(path, png, run=0, kmax=20, point=None, amplitude="dft"):
+def modes(path, png, run=0, kmax=20, point=None, amplitude="dft", snapshots=6):
     """Fig. 6 heatmaps of one run: the paper's curvature amplitudes a_k = |A_k| (amplitude "dft",
     ``fourier.curvature_amplitudes``, k = 1..kmax) or the sine-mode |b_k| (amplitude "sine",
     ``fourier.sine_amplitudes``) against linear and log time, white low to dark red high, with a
-    colour bar (radians) and the run's Bu in the title.  Sweep points plot against t / t_final."""
+    colour bar (radians) and the run's Bu in the title.  Sweep points plot against t / t_final.
+    snapshots: a bottom row of that many early shapes of the run (the paper's), at times spaced in
+    log t over the start (t <= min(t_final / 2, PEAK_T_MAX); t / t_final <= 0.5 for a sweep point),
+    from the first record whose lateral extent reaches 1e-3 of the largest in that window, each
+    with its own y scale (exaggerated, ticks give it); 0: the heatmaps alone."""
     from .fourier import curvature_amplitudes
 
     if amplitude not in ("dft", "sine"):
@@ -415,7 +419,10 @@ def modes(path, png, run=0, kmax=20, point=None, amplitude="dft"):
     name = "$a_k = |A_k|$" if amplitude == "dft" else "$|b_k|$ (sine modes)"
     tname = TIME_LABELS["tau" if point is not None else "t"]
     plt = _plt()
-    fig, axs = plt.subplots(1, 2, figsize=(11, 3.8))
+    fig = plt.figure(figsize=(11, 5.8) if snapshots else (11, 3.8))
+    gs = fig.add_gridspec(2 if snapshots else 1, 2 * max(snapshots, 1),
+                          height_ratios=[3.8, 1.5] if snapshots else [1])
+    axs = [fig.add_subplot(gs[0, :max(snapshots, 1)]), fig.add_subplot(gs[0, max(snapshots, 1):])]
     k = np.arange(1, kmax + 1)
     for ax, sl, log in ((axs[0], slice(None), False), (axs[1], slice(1, None), True)):
         m = ax.pcolormesh(t[sl], k, amp[sl].T, cmap="Reds", shading="nearest")
@@ -424,8 +431,31 @@ def modes(path, png, run=0, kmax=20, point=None, amplitude="dft"):
         ax.set_xlabel(tname + (" (log)" if log else ""))
         ax.set_ylabel("mode k")
         fig.colorbar(m, ax=ax, label=name + " (rad)")
+    if snapshots:                      # the paper's bottom row: early shapes, y exaggerated
+        t_hi = min(0.5 * t[-1], PEAK_T_MAX) if point is None else 0.5
+        keep = np.flatnonzero((t > 0) & (t <= t_hi))
+        if keep.size == 0:
+            keep = np.arange(1, len(t))
+        dy = np.nanmax(np.abs(nodes(q[run, keep])[..., 1]), axis=-1)          # lateral extent
+        seen = keep[dy >= 1e-3 * np.nanmax(dy)] if np.nanmax(dy) > 0 else keep
+        when = np.geomspace(t[seen[0]], t[seen[-1]], snapshots)
+        idx = [int(seen[np.argmin(np.abs(np.log(t[seen] / w)))]) for w in when]
+        xy = nodes(q[run, idx])
+        for j, i in enumerate(idx):
+            ax = fig.add_subplot(gs[1, 2 * j:2 * j + 2])
+            y = xy[j, :, 1] - xy[j, 0, 1]
+            ymax = max(float(np.nanmax(np.abs(y))), 1e-300)
+            ax.plot(xy[j, :, 0], y, "-", lw=1.2, color="tab:red")
+            ax.set_ylim(-1.15 * ymax, 1.15 * ymax)
+            ax.set_xticks([])
+            ax.set_yticks([-ymax, 0, ymax], [f"{-ymax:.1g}", "0", f"{ymax:.1g}"])
+            ax.tick_params(labelsize=6)
+            ax.set_title(f"t = {t[i]:.2g}", fontsize=7)
+            if j == 0:
+                ax.set_ylabel("y (L), own scale", fontsize=7)
     label = _store_label(path, point)
-    fig.suptitle(f"{name} of run {run}" + (f", {label}" if label else ""), fontsize=10)
+    fig.suptitle(f"{name} of run {run}" + (f", {label}" if label else "")
+                 + (", early shapes below (y axis exaggerated)" if snapshots else ""), fontsize=10)
     fig.tight_layout()
     _save(fig, png, 120)
     return fig
