@@ -140,3 +140,45 @@ def test_fig6_modes_has_the_early_snapshot_row(sweep_store, tmp_path):
     assert len(plots.modes(p, tmp_path / "m0.png", snapshots=0).axes) == 4
     fig = plots.modes(sweep_store, tmp_path / "mp.png", point=1)
     assert fig.axes[0].get_xlabel() == "t / t_final"
+
+
+def _knot_onset():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "studies" / "knot_onset.py"
+    spec = importlib.util.spec_from_file_location("knot_onset", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_knot_onset_reclassifies_with_thresholds_as_keywords():
+    """The study's variants come from the classify functions' keywords: the defaults reproduce
+    classify(), the module constants are left as they were."""
+    from warp_filament import Scene, run
+    from warp_filament import classify as cl
+
+    ko = _knot_onset()
+    before = (cl.SETTLE_TOL, cl.U_RATIO, cl.FOURIER_KNOT_A1)
+    r = run(Scene(bu=20.0, n_segments=10, runs=3, steps=300, growth_m=8, output_times=31), device="cpu")
+    tau, q, st = np.asarray(r.tau), np.asarray(r.q), np.asarray(r.status)
+    v = ko.variants(tau, q, st)
+    assert (cl.SETTLE_TOL, cl.U_RATIO, cl.FOURIER_KNOT_A1) == before
+    np.testing.assert_array_equal(v["u_ratio=0.5"], cl.classify(tau, q, st)[0])
+    np.testing.assert_array_equal(v["settle_tol=3"], v["u_ratio=0.5"])
+    np.testing.assert_array_equal(v[f"fourier knot_a1={np.pi / 4:.3g}"], cl.fourier_class(q[:, -1]))
+    assert {f"window={tau[-1] - tau[-1 - w]:.2g}" for w in ko.WINDOWS} <= set(v)
+
+
+def test_knot_onset_summary_and_tables_of_constructed_rows():
+    ko = _knot_onset()
+    rows = []
+    for bu, (fl, lo, kn) in {1.0: (90, 10, 0), 2.0: (0, 100, 0), 100.0: (0, 99, 1), 1000.0: (0, 80, 20)}.items():
+        cls = np.array([0] * fl + [1] * lo + [2] * kn)
+        rows.append(ko.row_of(0.5, bu, "u_ratio=0.5", cls))
+    s = ko.summary(rows)[0.5]
+    assert s["loops_appear"] == 1.0 and s["flips_disappear"] == 1.0
+    assert s["knots_appear"] == 1000.0 and s["knots_frequent"] == 1000.0      # 1 % at 100 is below 2 %
+    text = ko.tables(rows)
+    assert "| 1000 | 20 [" in text and "| 0.5 | 90/10 | 0/100 |" in text
