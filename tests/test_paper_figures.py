@@ -182,3 +182,10 @@ def test_knot_onset_summary_and_tables_of_constructed_rows():
     assert s["knots_appear"] == 1000.0 and s["knots_frequent"] == 1000.0      # 1 % at 100 is below 2 %
     text = ko.tables(rows)
     assert "| 1000 | 20 [" in text and "| 0.5 | 90/10 | 0/100 |" in text
+
+
+def test_fourier3d_has_time_colour_bar_and_class_title(sweep_store, tmp_path):
+    fig = plots.fourier3d(sweep_store, tmp_path / "f3.png", point=0)
+    assert (tmp_path / "f3.png").read_bytes()[:8] == PNG
+    assert len(fig.axes) == 2 and fig.axes[1].get_ylabel() == "t / t_final"
+    assert fig.axes[0].get_title().startswith("Bu = 2, 3 runs")

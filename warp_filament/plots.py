@@ -293,21 +293,33 @@ def fourier(path, png, runs=20, point=None, overlay=True):
 
 
 def fourier3d(path, png, runs=20, point=None):
-    """(a_1, a_2, a_3) paper amplitudes along each run, coloured by t / t_final."""
+    """(a_1, a_2, a_3) paper amplitudes along each run, coloured light blue to magenta over
+    t / t_final (colour bar), final states marked in their class colour; the title names the point
+    and the class counts.  Returns the Figure."""
     t, q, _ = _run_store(path, point)
+    tau = t / t[-1]
     plt = _plt()
     a = dft_amplitudes(q[:runs])
-    fig = plt.figure(figsize=(5, 4.5))
+    names = _class_names(path, point)[: a.shape[0]]
+    fig = plt.figure(figsize=(6, 5))
     ax = fig.add_subplot(projection="3d")
+    sc = None
     for r in range(a.shape[0]):
-        ax.plot(a[r, :, 0], a[r, :, 1], a[r, :, 2], "-", lw=0.5, color="0.6")
-        ax.scatter(a[r, :, 0], a[r, :, 1], a[r, :, 2], c=t / t[-1], cmap="cool", s=3)
+        ax.plot(a[r, :, 0], a[r, :, 1], a[r, :, 2], "-", lw=0.4, color="0.7")
+        sc = ax.scatter(a[r, :, 0], a[r, :, 1], a[r, :, 2], c=tau, cmap="cool", s=2, vmin=0.0, vmax=1.0)
+        if names:
+            ax.scatter(*a[r, -1, :3], color=CLASS_COLOURS.get(names[r], "k"), s=12)
     ax.set_xlabel("$a_1$ (rad)")
     ax.set_ylabel("$a_2$ (rad)")
     ax.set_zlabel("$a_3$ (rad)")
+    counts = ", ".join(f"{names.count(c)} {c}" for c in dict.fromkeys(names)) if names else ""
+    label = _store_label(path, point)
+    ax.set_title(", ".join(x for x in (label, f"{a.shape[0]} runs", counts) if x), fontsize=9)
+    if sc is not None:
+        fig.colorbar(sc, ax=ax, label="t / t_final", shrink=0.7, pad=0.1)
     fig.tight_layout()
     _save(fig, png, 120)
-    plt.close(fig)
+    return fig
 
 
 PEAK_T_MAX = 0.01      # peak times are taken over t <= min(t_final / 2, PEAK_T_MAX) (the start)
