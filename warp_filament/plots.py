@@ -1,11 +1,16 @@
 """Figures from stores (matplotlib ``Figure`` objects, saved as PNG; pyplot and the backend are left
 alone): the paper's panels.
 
-Run stores (``warp-filament run``): ``shapes`` (snapshots), ``fourier`` (the (a_1, a_2) paper
-amplitudes along each run), ``fourier3d`` (a_1, a_2, a_3), ``modes`` (Fig. 6 heatmaps of the
-paper's a_k = |A_k| over linear and log time; ``modes(..., amplitude="sine")`` the sine |b_k|),
-``forces`` (f_0x, f_0y against t), ``peaks`` (peak-time collapse: T_k against k^(1/4) with the
-fit T_k = T0 exp(-beta k^(1/4)); needs output.log_times).  Sweep stores (``warp-filament sweep``):
+Run stores (``warp-filament run``): ``shapes`` (Fig. 4: snapshots on one common scale with a
+Fourier-plane (a_1, a_2) column; for a sweep store one row per point and per other class found
+there, ``shape_rows``, or the rows (point, run) given), ``fourier`` (Fig. 7: the (a_1, a_2) paper
+amplitudes along each run, time-coloured, with shapes overlaid), ``fourier3d`` (a_1, a_2, a_3),
+``modes`` (Fig. 6 heatmaps of the paper's a_k = |A_k| over linear and log time, with the early
+shapes below; ``modes(..., amplitude="sine")`` the sine |b_k|), ``forces`` (f_0x, f_0y against
+t), ``peaks`` (T_k against k^(1/4) with the fit T_k = T0 exp(-beta k^(1/4)); needs
+output.log_times).  ``peak_collapse`` (Python only: several run stores) draws Fig. 6 right,
+[ln(1/T_k)]^4 against k across Bu; ``store_peak_fit`` the fit with its variants (fit range, sine
+modes, t / t_final, window).  Sweep stores (``warp-filament sweep``):
 ``classes`` (class fractions with Wilson intervals against the first axis), ``regions`` (the
 (Bu, a) region map: which classes coexist at each point) and ``forcemap`` (sgn(f)|f|^(1/2) over
 (t, Bu), run 0).  ``noisemap`` reads the JSON of ``studies/noise_map.py``: loop and knot fractions against Bu, one curve per initial noise variance.
