@@ -35,8 +35,9 @@ def factor_shape(n: int, solver: str) -> tuple:
     return SOLVERS[solver].factor_shape(n)
 
 
-def variant_module(**variant):
-    """The Warp module of one kernel variant (keywords of ``build``), named by its switches.
+def variant_module(family: str = __name__, options: dict | None = None, **variant):
+    """The Warp module of one kernel variant (keywords of ``build``, or of ``rod3d.build`` with
+    ``family`` its module name), named by its switches; ``options``: more Warp module options.
 
     Every variant gets a module of its own: kernels built in closures otherwise all join one module,
     which then recompiles every variant built so far in the process at each new one (its generated
@@ -45,8 +46,8 @@ def variant_module(**variant):
     precision and a digest of all the switches."""
     tag = "_".join(f"{k}{int(v) if isinstance(v, bool) else v}" for k, v in sorted(variant.items()))
     digest = hashlib.sha1(tag.encode()).hexdigest()[:12]           # the same in every process
-    mod = wp.get_module(f"{__name__}.n{variant['n']}_{variant['precision']}_{digest}")
-    wp.set_module_options({"enable_backward": False}, module=mod)      # no adjoints, as above
+    mod = wp.get_module(f"{family}.n{variant['n']}_{variant['precision']}_{digest}")
+    wp.set_module_options({"enable_backward": False, **(options or {})}, module=mod)   # no adjoints, as above
     return mod
 
 

@@ -18,10 +18,11 @@ the 2D kernels (the host picks the memory order: run fastest on CUDA).  No host 
 nothing CPU-only (the kernels compile for CUDA as well).
 """
 import functools
-import hashlib
 import math
 
 import warp as wp
+
+from .builder import variant_module as builder_variant_module
 
 from .newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally
 from .params import HISTORY
@@ -40,15 +41,10 @@ def unknowns(n: int, held: bool) -> int:
 
 
 def variant_module(**variant):
-    """The Warp module of one 3D variant, named by N, the precision and a digest of its switches
-    (one module per variant, as kernels.builder.variant_module and for the same reason)."""
-    tag = "_".join(f"{k}{int(v) if isinstance(v, bool) else v}" for k, v in sorted(variant.items()))
-    digest = hashlib.sha1(tag.encode()).hexdigest()[:12]
-    mod = wp.get_module(f"{__name__}.n{variant['n']}_{variant['precision']}_{digest}")
-    # no unrolling of the fixed loops over links and components: measured 40 s -> see docs/performance.md
-    # for the CPU compile of one variant at N = 10 with Warp's default (loops up to 16 unrolled)
-    wp.set_module_options({"enable_backward": False, "max_unroll": 1}, module=mod)
-    return mod
+    """The Warp module of one 3D variant (``builder.variant_module`` in this family), with no unrolling
+    of the fixed loops over links and components (Warp's default unrolls loops up to 16: the CPU
+    compile of one variant at N = 10 took 40 s that way)."""
+    return builder_variant_module(family=__name__, options={"max_unroll": 1}, **variant)
 
 
 @functools.lru_cache(maxsize=None)
