@@ -44,11 +44,11 @@ def run3d(scene: Scene, *, device: str | None = None, progress: bool = False, st
 
 def run3d_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,
                    progress: bool = False):
-    """run3d() and write the 3D store ``out`` (``store3d.write``); returns (result, path).  Before
+    """run3d() and write the 3D store ``out`` (``store.write``); returns (result, path).  Before
     computing, ``validate.preflight_run`` checks ``out`` (a writable file path, FileExistsError unless
     overwrite) and the disk room for the 3D store (``validate.store_bytes``, dimension 3), on top of
     what ``run3d`` checks: a run on a full disk is refused before it computes."""
-    from . import store3d
+    from . import store
     from .guards import check_call
 
     check_call(device, progress)
@@ -57,7 +57,7 @@ def run3d_to_store(scene: Scene, out, *, device: str | None = None, overwrite: b
     validate.preflight_run(scene, out, overwrite=overwrite, device=device)
     p0, x1 = initial_states3d(scene)
     result = run3d(scene, device=device, progress=progress, states=(p0, x1))
-    return result, store3d.write(out, scene, result, p0, overwrite=overwrite)
+    return result, store.write(out, scene, result, p0, overwrite=overwrite)
 
 
 __all__ = ["run3d", "run3d_to_store", "params3d"]

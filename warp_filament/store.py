@@ -159,14 +159,15 @@ def write(path, scene, result, initial_q, *, overwrite: bool = False) -> Path:
     a folder, or a missing parent folder (``validate.output_file``); without overwrite a store that
     another process put under ``path`` meanwhile is kept (FileExistsError).  A failed write leaves no
     temporary file of this process; stale ones of dead processes are removed."""
-    from .engine import STATUS_MESSAGES
-    from .validate import output_file
-
     from .atomic import writing
+    from .validate import output_file
 
     path = output_file(path, overwrite=overwrite)
     with writing(path, no_clobber=not overwrite, fault="store") as tmp:    # unique to this process
-        _write(tmp, scene, result, initial_q, STATUS_MESSAGES)
+        if getattr(scene, "dimension", 2) == 3:
+            _write3d(tmp, scene, result, initial_q)
+        else:
+            _write(tmp, scene, result, initial_q)
     return path
 
 
@@ -192,7 +193,10 @@ def write_run_info(f, scene, result, status_messages: dict) -> None:
     f.attrs["scene_json"] = json.dumps(scene.to_dict())
 
 
-def _write(tmp, scene, result, initial_q, STATUS_MESSAGES):
+def _write(tmp, scene, result, initial_q):
+    """The 2D run store (the layout of docs/outputs.md) into the file ``tmp``; initial_q (runs, N+2)."""
+    from .engine import STATUS_MESSAGES
+
     keep = slice(None) if scene.output_keep == "all" else slice(-1, None)     # output.keep = "final"
     with h5py.File(tmp, "w") as f:
         f["t"] = result.t[0][keep]
@@ -208,6 +212,34 @@ def _write(tmp, scene, result, initial_q, STATUS_MESSAGES):
         write_classes(f, result.tau, result.q, result.status, scene.contact, x, settle_q=result.settle_q,
                       settle_tau=result.settle_tau)
         describe(f, ("run",), scene.n_segments)
+        add_checksums(f)
+
+
+def _write3d(tmp, scene, result, initial_p):
+    """The 3D run store into the file ``tmp``: /nodes (runs, n_times, N+1, 3), /frames_d1 (runs,
+    n_times, N, 3) the material frame vector d1 of each link, /quaternions (runs, n_times, N, 4)
+    (w, x, y, z) of P_i = R_i R_0^T, /forces (runs, n_times, 6) = (f_0, f_N), /initial_quaternions
+    (runs, N, 4), /settle_nodes, the 3D classes and features (``topology.classify``) plus
+    /features/twist (turns); the rest as the 2D store (docs/outputs.md)."""
+    from .engine3d import STATUS_MESSAGES3D
+
+    keep = slice(None) if scene.output_keep == "all" else slice(-1, None)
+    with h5py.File(tmp, "w") as f:
+        f["t"] = result.t[0][keep]
+        f["tau"] = result.tau[keep]
+        f["nodes"] = result.nodes[:, keep]
+        f["frames_d1"] = result.d1[:, keep]
+        f["quaternions"] = result.p[:, keep]
+        if scene.output_forces:
+            f["forces"] = result.forces[:, keep]
+            f["forces"].attrs["components"] = "f_0x f_0y f_0z f_Nx f_Ny f_Nz"
+        f["initial_quaternions"] = initial_p
+        write_settle(f, result)
+        write_run_info(f, scene, result, STATUS_MESSAGES3D)
+        f.attrs.update({"dimension": 3, "solver": result.info["solver"], "twist_bc": result.info["twist_bc"]})
+        write_classes(f, result.tau, None, result.status, nodes=result.nodes, d1=result.d1,
+                      settle_nodes=getattr(result, "settle_nodes", None), settle_tau=getattr(result, "settle_tau", None))
+        describe(f, ("run",), scene.n_segments)          # dimension scales and units, as 2D stores
         add_checksums(f)
 
 
