@@ -56,20 +56,20 @@ def _effect_terms(ctx, on):
 
 
 def _term(ctx, name):
-    """The namespace of the term module terms/<name>.py (its factory make_<name>)."""
-    mod = importlib.import_module(f"{__package__}.terms.{name}")
-    return getattr(mod, f"make_{name}")(ctx)
+    """The namespace of the term module terms/<name>.py (its factory make_<name>); a dotted name is
+    a module path of its own (an effect defined outside the package), factory make_<last part>."""
+    mod = importlib.import_module(name if "." in name else f"{__package__}.terms.{name}")
+    return getattr(mod, f"make_{name.rsplit('.', 1)[-1]}")(ctx)
 
 
 @functools.lru_cache(maxsize=None)
-def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobian: bool = True,
-          closed_jacobian: bool = True, solver: str = "chain", protocol: bool = False,
-          forces: bool = True, free: bool = False, flow: bool = False, thermal: bool = False,
-          contact: bool = False, body: bool = False, fused: bool = False, storage: str = "global", block: int = 0,
-          solve_precision: str | None = None):
-    """Kernels specialised for ``n`` segments, a precision and the effect switches (the ``switch``
-    names of ``warp_filament.effects.EFFECTS``: clamp, protocol, forces, free, flow, thermal,
-    contact, body; each False compiles its effect out).  Returns a namespace with ``init``,
+def build(n: int, precision: str = "float64", reuse_jacobian: bool = True, closed_jacobian: bool = True,
+          solver: str = "chain", fused: bool = False, storage: str = "global", block: int = 0,
+          solve_precision: str | None = None, **switches):
+    """Kernels specialised for ``n`` segments, a precision and the effect switches (keywords: the
+    ``switch`` names of ``warp_filament.effects.EFFECTS``, e.g. clamp, protocol, forces, free, flow,
+    thermal, contact, body, each defaulting to its entry's ``switch_default``; each False compiles its
+    effect out; an unknown one is a TypeError: ``effects.build_switches``).  Returns a namespace with ``init``,
     ``advance`` and ``record`` kernels (arguments: the structs of ``params.packs``), ``scalar``,
     ``n``, ``contact``, ``storage``, ``block``.
 
@@ -91,8 +91,7 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     ``solve_precision`` (on-chip, float64 state): "float32" runs the Newton step's linear algebra in
     float32, the residual and theta in float64 (``onchip.make_onchip``); None: the state precision.
     """
-    on = dict(clamp=clamp, protocol=protocol, forces=forces, free=free, flow=flow, thermal=thermal,
-              contact=contact, body=body)
+    on = registry.build_switches(**switches)
     if storage not in ("global", "shared"):
         raise ValueError(f"storage must be 'global' or 'shared', got {storage!r}")
     if solve_precision not in (None, "float64", "float32"):
@@ -103,26 +102,30 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
         fits = onchip_solver.onchip_block(n, precision) if block == 0 else (
             block if block * onchip_solver.onchip_bytes(n, precision) <= onchip_solver.ONCHIP_SMEM_MAX else 0)
         fusable = registry.fusable(solver, on)
-        same = dict(n=n, precision=precision, clamp=clamp, reuse_jacobian=reuse_jacobian,
-                    closed_jacobian=closed_jacobian, solver=solver, protocol=protocol, forces=forces, free=free,
-                    flow=flow, thermal=thermal, contact=contact, body=body)
+        same = dict(n=n, precision=precision, clamp=on["clamp"], reuse_jacobian=reuse_jacobian,
+                    closed_jacobian=closed_jacobian, solver=solver, **{k: v for k, v in on.items() if k != "clamp"})
         if not fusable or fits == 0:         # fallback: the global-memory (fused) kernel
             return build(**same, fused=fusable or fused)
         if (fits, fused) != (block, True):
             return build(**same, fused=True, storage="shared", block=fits, solve_precision=solve_precision)
+        named = dict(fits=fits, fusable=fusable, same=same)     # in the module name, as they always were
     else:
         block = 0
+        named = {}
     fused = bool(fused) and registry.fusable(solver, on)        # the fused sweep takes only fusable effects
-    variant = dict(locals())
-    del variant["on"]
+    variant = dict(n=n, precision=precision, reuse_jacobian=reuse_jacobian, closed_jacobian=closed_jacobian,
+                   solver=solver, **on, fused=fused, storage=storage, block=block, **named,
+                   solve_precision=solve_precision)
     if not solve_precision:
         del variant["solve_precision"]       # module names (and kernel caches) as before the option
-    if not body:
-        del variant["body"]
+    for e in registry.EFFECTS:               # an effect added later names its module only when on
+        if not e.always_named and not on[e.switch]:
+            del variant[e.switch]
     registry.kernel_rules(solver, on)
     if solver not in SOLVERS:
         raise ValueError(f"integrator.solver: unknown solver {solver!r}; choose one of {tuple(SOLVERS)}")
-    ctx = Ctx(n, precision, variant_module(**variant), **{k: v for k, v in variant.items() if k not in ("n", "precision")})
+    ctx = Ctx(n, precision, variant_module(**variant), **{k: v for k, v in {**variant, **on}.items()
+                                                           if k not in ("n", "precision")})
     flow_t = make_flow(ctx)          # always: without the effect, the plain velocity
     drag = make_drag(ctx, flow_t)
     drive = make_drive(ctx)
@@ -132,13 +135,13 @@ def build(n: int, precision: str = "float64", clamp: bool = False, reuse_jacobia
     sol = SOLVERS[solver].make_solver(ctx, drag=drag, flow=flow_t, torques=torques, forces=forces_t)
     by_term = {t.name: t for _, t in effect_terms.values()}
     kn = make_newton(ctx, drag=drag, drive=drive, torques=torques, forces=forces_t, solver=sol,
-                     thermal=by_term.get("thermal"), contact=by_term.get("contact"), body=by_term.get("body"))
+                     thermal=by_term.get("thermal"), contact=by_term.get("contact"))
 
     class Kernels:
         pass
 
     k = Kernels()
-    k.init, k.advance, k.record, k.scalar, k.n, k.contact = kn.init, kn.advance, kn.record, ctx.S, n, contact
+    k.init, k.advance, k.record, k.scalar, k.n, k.contact = kn.init, kn.advance, kn.record, ctx.S, n, on["contact"]
     k.storage, k.block = storage, block
     # the global kernels' Newton predictor takes grid.cpx / npred (with a retry from cpred); the
     # on-chip step loop takes the scheme's cpred only (docs/performance.md)

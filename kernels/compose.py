@@ -99,3 +99,21 @@ def fold_jacobian(ctx, fns, name):
             return g_
         prev = _named(level(), f"{name}_{i}", ctx.module)
     return prev
+
+
+def fold_total(ctx, fns, name):
+    """cpar -> f_1(cpar) + ... + f_m(cpar): the effects' total forces on the filament (V2), for the
+    force balance of free ends and the end forces of the rate solve; one term is its own total (no
+    addition)."""
+    S, prev = ctx.S, None
+    for i, f in enumerate(fns):
+        def level(f=f, prev=prev):
+            if prev is None:
+                def g_(cpar: wp.array(dtype=S)):
+                    return f(cpar)
+            else:
+                def g_(cpar: wp.array(dtype=S)):
+                    return prev(cpar) + f(cpar)
+            return g_
+        prev = _named(level(), f"{name}_{i}", ctx.module)
+    return prev

@@ -150,7 +150,7 @@ def _passes(sc, trig):
     S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, \
         CROSSED, PROT, FORCES, FREE, FLOW, THERMAL, CONTACT, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, \
         Scratch, Effects, Newton, drag_f, torque, constraint, targets, proximal_x, at_record, factor_rates, \
-        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, BODY, interior_crossing, PREP, RATE_RES, \
+        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, TOTAL, interior_crossing, PREP, RATE_RES, \
         STEP_RES, ctx = unpack(sc)
 
     @wp.func(module=MOD)
@@ -183,9 +183,10 @@ def _passes(sc, trig):
         if wp.static(FREE):
             x[n, r] = -(fsum[0] + srx)    # total force on the filament vanishes
             x[n + 1, r] = -(fsum[1] + sry)
-            if wp.static(BODY):           # the body force's total, f L (body.py)
-                x[n, r] = x[n, r] - cpar[2]
-                x[n + 1, r] = x[n + 1, r] - cpar[3]
+            if wp.static(TOTAL is not None):      # the effects' total force (e.g. body.py's f L)
+                ft = TOTAL(cpar)
+                x[n, r] = x[n, r] - ft[0]
+                x[n + 1, r] = x[n + 1, r] - ft[1]
         else:
             gv = constraint(cs, sn, th, r)
             x[n, r] = gv[0] - tx          # x_{N+1} - x_1 = 1 - shortening: residual sign as G
@@ -218,7 +219,7 @@ def _advance(sc, rt, newton_passes):
     S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, \
         CROSSED, PROT, FORCES, FREE, FLOW, THERMAL, CONTACT, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, \
         Scratch, Effects, Newton, drag_f, torque, constraint, targets, proximal_x, at_record, factor_rates, \
-        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, BODY, interior_crossing, PREP, RATE_RES, \
+        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, TOTAL, interior_crossing, PREP, RATE_RES, \
         STEP_RES, ctx = unpack(sc)
     trig = rt.trig
 
@@ -406,13 +407,13 @@ def _advance(sc, rt, newton_passes):
     return advance
 
 
-def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, contact=None, body=None):
+def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, contact=None):
     """The kernels of a variant (``init``, ``advance``, ``record``; arguments: the structs of
     ``params.packs``).  The arguments as ``scope.step_scope``'s."""
     from .records import make_rates, make_record_kernels
 
     sc = step_scope(ctx, drag=drag, drive=drive, torques=torques, forces=forces, solver=solver, thermal=thermal,
-                    contact=contact, body=body)
+                    contact=contact)
     rt = make_rates(sc)
     newton_passes = _passes(sc, rt.trig)
     advance = _advance(sc, rt, newton_passes)

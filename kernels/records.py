@@ -17,7 +17,7 @@ def make_rates(sc):
     S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, \
         CROSSED, PROT, FORCES, FREE, FLOW, THERMAL, CONTACT, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, \
         Scratch, Effects, Newton, drag_f, torque, constraint, targets, proximal_x, at_record, factor_rates, \
-        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, BODY, interior_crossing, PREP, RATE_RES, \
+        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, TOTAL, interior_crossing, PREP, RATE_RES, \
         STEP_RES, ctx = unpack(sc)
 
     @wp.func(module=MOD)
@@ -60,9 +60,10 @@ def make_rates(sc):
             if wp.static(FREE):
                 x[n, r] = -fsum[0]
                 x[n + 1, r] = -fsum[1]
-                if wp.static(BODY):               # the body force's total, f L (body.py)
-                    x[n, r] = x[n, r] - cpar[2]
-                    x[n + 1, r] = x[n + 1, r] - cpar[3]
+                if wp.static(TOTAL is not None):  # the effects' total force (e.g. body.py's f L)
+                    ft = TOTAL(cpar)
+                    x[n, r] = x[n, r] - ft[0]
+                    x[n + 1, r] = x[n + 1, r] - ft[1]
             else:
                 gxo = S(0.0)
                 gyo = S(0.0)
@@ -82,8 +83,9 @@ def make_rates(sc):
                 lx = lx + x[n, r]
                 ly = ly + x[n + 1, r]
         fs = drag_f(om, u1x, u1y, gam, cs, sn, fx, fy, tq, res, px, py, gf, r)
-        if wp.static(BODY):                  # f_0 + f_N + drag + f L = 0
-            return V4(-fs[0] - lx - cpar[2], -fs[1] - ly - cpar[3], lx, ly), ok
+        if wp.static(TOTAL is not None):     # f_0 + f_N + drag + the effects' total = 0
+            ft = TOTAL(cpar)
+            return V4(-fs[0] - lx - ft[0], -fs[1] - ly - ft[1], lx, ly), ok
         return V4(-fs[0] - lx, -fs[1] - ly, lx, ly), ok
 
     @wp.func(module=MOD)
@@ -110,7 +112,7 @@ def make_record_kernels(sc, rt):
     S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, \
         CROSSED, PROT, FORCES, FREE, FLOW, THERMAL, CONTACT, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, \
         Scratch, Effects, Newton, drag_f, torque, constraint, targets, proximal_x, at_record, factor_rates, \
-        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, BODY, interior_crossing, PREP, RATE_RES, \
+        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, TOTAL, interior_crossing, PREP, RATE_RES, \
         STEP_RES, ctx = unpack(sc)
     trig, end_forces = rt.trig, rt.end_forces
 

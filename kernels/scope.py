@@ -6,18 +6,19 @@ variables.
 """
 from types import SimpleNamespace
 
-from .compose import fold_prepare, fold_residual
+from .compose import fold_prepare, fold_residual, fold_total
 from .params import HISTORY, packs
 from .status import STATUS_CROSSED, STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR
 
-NAMES = ('S', 'V2', 'V4', 'n', 'h', 'half', 'third', 'zero', 'one', 'two', 'MOD', 'sw', 'tiny', 'M', 'H', 'OK', 'NEWTON', 'NONFINITE', 'SINGULAR', 'CROSSED', 'PROT', 'FORCES', 'FREE', 'FLOW', 'THERMAL', 'CONTACT', 'REUSE', 'FUSED', 'UNIQUE', 'pk', 'Grid', 'Runs', 'State', 'Scratch', 'Effects', 'Newton', 'drag_f', 'torque', 'constraint', 'targets', 'proximal_x', 'at_record', 'factor_rates', 'factor_step', 'solve', 'newton_sweep', 'RATE_SWEEP', 'brownian', 'BODY', 'interior_crossing', 'PREP', 'RATE_RES', 'STEP_RES', 'ctx')
+NAMES = ('S', 'V2', 'V4', 'n', 'h', 'half', 'third', 'zero', 'one', 'two', 'MOD', 'sw', 'tiny', 'M', 'H', 'OK', 'NEWTON', 'NONFINITE', 'SINGULAR', 'CROSSED', 'PROT', 'FORCES', 'FREE', 'FLOW', 'THERMAL', 'CONTACT', 'REUSE', 'FUSED', 'UNIQUE', 'pk', 'Grid', 'Runs', 'State', 'Scratch', 'Effects', 'Newton', 'drag_f', 'torque', 'constraint', 'targets', 'proximal_x', 'at_record', 'factor_rates', 'factor_step', 'solve', 'newton_sweep', 'RATE_SWEEP', 'brownian', 'TOTAL', 'interior_crossing', 'PREP', 'RATE_RES', 'STEP_RES', 'ctx')
 
 
-def step_scope(ctx, *, drag, drive, torques, forces, solver, thermal=None, contact=None, body=None):
-    """The scope of a variant.  drag, drive, thermal, contact, body: term namespaces (None: off);
+def step_scope(ctx, *, drag, drive, torques, forces, solver, thermal=None, contact=None):
+    """The scope of a variant.  drag, drive, thermal, contact: term namespaces (None: off);
     torques: ``newton.make_torques``; forces: the effect terms with a residual, in registry order
     (each ``residual(x_k, k, cs, sn, dtq, ctc, cpar, r)``, optional ``prepare(cs, sn, ctc, cpar, r)``,
-    ``in_rates``: also in the rate solve); solver: a solver namespace (``solvers``)."""
+    ``in_rates``: also in the rate solve; optional ``total(cpar)``: its total force on the filament,
+    summed into ``TOTAL``, which the free-end rows and the rate solve's end forces subtract); solver: a solver namespace (``solvers``)."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
     MOD, sw, tiny = ctx.module, ctx.sw, ctx.tiny
     M = n + 2
@@ -37,11 +38,11 @@ def step_scope(ctx, *, drag, drive, torques, forces, solver, thermal=None, conta
     # the fused variants' rate solve (init's lam, the records' forces): four passes (chain.rate_sweep)
     RATE_SWEEP = getattr(solver, "rate_sweep", None) if FUSED else None
     brownian = thermal.draw if THERMAL else None
-    BODY = body is not None
     interior_crossing = contact.interior_crossing if CONTACT else None
     PREP = fold_prepare(ctx, [t.prepare for t in forces if hasattr(t, "prepare")], "effects_prepare")
     RATE_RES = fold_residual(ctx, [t.residual for t in forces if t.in_rates], "effects_rate_residual")
     STEP_RES = fold_residual(ctx, [t.residual for t in forces], "effects_step_residual")
+    TOTAL = fold_total(ctx, [t.total for t in forces if hasattr(t, "total")], "effects_total")
 
     return SimpleNamespace(**{k: v for k, v in locals().items() if k in NAMES})
 

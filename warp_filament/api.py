@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from . import options, validate
-from .effects import kernel_switches
+from .effects import kernel_switches, scene_params
 from .engine import BatchResult, simulate
 from .options import RunParams
 from .guards import check_call
@@ -67,9 +67,8 @@ def simulate_kwargs(scene: Scene, *, first_step: float | None, steps: int | None
                 growth_m=scene.growth_m, times=scene.output_times, log_times=scene.output_log_times,
                 precision=scene.precision, solver=scene.solver,
                 protocol=scene.protocol, protocol_time=scene.protocol_time,
-                forces=on["forces"], ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt or 0.0,
-                contact=scene.contact, body_force=scene.body_force, max_newton=scene.max_newton, clamp_on=on["clamp"],
-                newton_test=scene.newton_test, predictor_extra=scene.predictor_extra)
+                forces=on["forces"], ends=scene.ends, **scene_params(scene), max_newton=scene.max_newton,
+                clamp_on=on["clamp"], newton_test=scene.newton_test, predictor_extra=scene.predictor_extra)
 
 
 def engine_call(scene: Scene, params: tuple, seeds, *, first_step: float | None, steps: int | None = None) -> dict:

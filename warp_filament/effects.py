@@ -34,6 +34,41 @@ class Need:
 
 
 @dataclass(frozen=True)
+class SceneField:
+    """A ``Scene`` field an effect owns: its name, TOML key ("table.key"), default, type (as the
+    dataclass annotation), the scene-side check (``validate.number`` bounds on a given value: lo, hi
+    (a number or a function of N), lo_open) and its line of docs/scenes.md (``scene_doc.KEYS``:
+    unit, allowed values, default text, meaning)."""
+    name: str
+    toml: str
+    default: object = None
+    type: str = "float | None"
+    lo: float | None = None
+    hi: object = None
+    lo_open: bool = False
+    doc: tuple = ("-", "", None, "")
+
+    def check_bounds(self, n: int) -> dict:
+        """The ``validate.number`` keywords of this field for N = n."""
+        return dict(lo=self.lo, hi=self.hi(n) if callable(self.hi) else self.hi, lo_open=self.lo_open)
+
+
+@dataclass(frozen=True)
+class Param:
+    """The ``options.Physics`` field an effect owns (one value for the batch): its name (also the
+    ``engine.simulate`` keyword and the key ``switches`` / ``pack`` read), default, type, its line of
+    the Physics docstring, how a Scene maps to it (``from_scene``: ``api.simulate_kwargs``,
+    ``kernel_switches``) and its engine-side check (``check(value, n)`` -> the converted value or
+    SceneError: ``engine_args._physics_args``)."""
+    name: str
+    default: object = None
+    type: str = "object"
+    doc: str = ""
+    from_scene: Callable = lambda scene: None
+    check: Callable = lambda value, n: value
+
+
+@dataclass(frozen=True)
 class Effect:
     name: str
     scene_keys: str          # where a scene turns it on
@@ -49,10 +84,29 @@ class Effect:
     needs: tuple = ()        # Need rules
     fusable: bool = True     # compiled in the fused chain sweep and the on-chip kernel
     pack: Callable | None = None                   # engine keywords -> {Effects struct field: value}
+    fields: tuple = ()       # SceneField: the Scene fields it owns (their TOML keys join ``toml``)
+    on_table: dict = field(default_factory=dict)   # Scene field -> value set when its TOML table is present
+    props: dict = field(default_factory=dict)      # Scene property name -> function of the scene
+    param: Param | None = None                     # its options.Physics field
+    three_d: str | None = None                     # the 3D refusal ("[table] is not available ... (why)")
+    switch_default: bool = False                   # the switch's default in kernels.builder.build
+    always_named: bool = False                     # module names hold the switch even when off
+
+    def __post_init__(self):
+        toml = {table: dict(keys) for table, keys in self.toml.items()}
+        for f in self.fields:
+            table, key = f.toml.split(".")
+            toml.setdefault(table, {})[key] = f.name
+        object.__setattr__(self, "toml", toml)
 
     @property
     def solvers(self) -> tuple:
         return next((n.values for n in self.needs if n.what == "solver"), SOLVERS)
+
+    @property
+    def table(self) -> str:
+        """The TOML table of its own fields (the first one's)."""
+        return self.fields[0].toml.split(".")[0] if self.fields else next(iter(self.toml), "")
 
 
 def _flow_on(kw) -> bool:
@@ -62,39 +116,120 @@ def _flow_on(kw) -> bool:
 
 _CHAIN = "{key} needs integrator.solver = 'chain'"
 
+
+def _check_flow(flow, n):
+    from .engine_args import array
+    from .validate import SceneError
+
+    if flow is not None:
+        flow = array("flow (velocity gradient ((gxx, gxy), (gyx, gyy)))", flow, (2, 2))
+        if not np.all(np.isfinite(flow)):
+            raise SceneError(f"flow must be finite, got {flow.tolist()}")
+    return flow
+
+
+def _check_kt(kt, n):
+    from .validate import number
+
+    return 0.0 if kt is None else number("thermal.kt", kt, lo=0.0)
+
+
+def _check_contact(contact, n):
+    from .engine_args import _short
+    from .validate import SceneError, number
+
+    if contact is not None:
+        try:
+            c_range, c_strength = contact
+        except (TypeError, ValueError):
+            raise SceneError(f"contact must be (range, strength), got {_short(contact)}") from None
+        contact = (number("contact.range", c_range, lo=0.0, lo_open=True, hi=1.0 / n),
+                   number("contact.strength", c_strength, lo=0.0, lo_open=True))
+    return contact
+
+
+def _check_body(body, n):
+    from .engine_args import array
+    from .validate import SceneError
+
+    if body is not None:
+        body = array("body_force (fx, fy)", body, (2,))
+        if not np.all(np.isfinite(body)):
+            raise SceneError(f"body_force must be finite, got {body.tolist()}")
+        body = tuple(float(v) for v in body)
+    return body
+
+
+def _flow_gradient(s):
+    """((gxx, gxy), (gyx, gyy)) of the background flow u = G x, or None when there is none."""
+    if s.shear is None and s.extension is None:
+        return None
+    e, g = s.extension or 0.0, s.shear or 0.0
+    return ((e, g), (0.0, -e))
+
+
+def _contact(s):
+    """(range, strength) of the steric repulsion (defaults 0.5 / N and 1), or None when off."""
+    if s.contact_range is None and s.contact_strength is None:
+        return None
+    return (0.5 / s.n_segments if s.contact_range is None else s.contact_range,
+            1.0 if s.contact_strength is None else s.contact_strength)
+
+
+def _body_force(s):
+    """(fx, fy) of the uniform body force per unit length (E_b / L^3), or None when there is none."""
+    if s.body_fx is None and s.body_fy is None:
+        return None
+    return (s.body_fx or 0.0, s.body_fy or 0.0)
+
 EFFECTS = (
     Effect("clamp", "[clamp] c", "clamp", "torque -C theta_1 at the proximal end",
            "tests/test_physics.py::test_compressive_force_approaches_euler_load_at_low_bu",
            on=lambda kw: bool(kw["clamp_on"]), scene_on=lambda s: s.clamp is not None,
-           toml={"clamp": {"c": "clamp"}}, term="clamp", role="torque"),
+           toml={"clamp": {"c": "clamp"}}, term="clamp", role="torque", always_named=True),
     Effect("drive protocol", "drive.protocol, drive.protocol_time", "protocol",
            "end speeds (1 -+ a) Bu p(tau): ramp, hold, oscillate (drive.py)", "tests/test_drive.py",
            on=lambda kw: kw.get("protocol", "constant") != "constant", scene_on=lambda s: s.protocol != "constant",
-           toml={"drive": {"protocol": "protocol", "protocol_time": "protocol_time"}}),
+           toml={"drive": {"protocol": "protocol", "protocol_time": "protocol_time"}}, always_named=True),
     Effect("contact forces", "output.forces", "forces",
            "record kernel solves the rate system for (f_0, f_N) at every record",
            "tests/test_physics.py::test_energy_balance_and_contact_forces",
            on=lambda kw: bool(kw.get("forces", True)), scene_on=lambda s: bool(s.output_forces),
-           toml={"output": {"forces": "output_forces"}}),
+           toml={"output": {"forces": "output_forces"}}, switch_default=True, always_named=True),
     Effect("free ends", "drive.ends = 'free'", "free",
            "no end constraint and no drive: x_1 integrated, total force zero", "tests/test_flow_thermal.py",
            on=lambda kw: kw.get("ends", "driven") == "free", scene_on=lambda s: s.ends == "free",
            key=lambda scene=None: "drive.ends = 'free'", toml={"drive": {"ends": "ends"}},
-           needs=(Need("solver", ("chain",), _CHAIN),), fusable=False),
+           needs=(Need("solver", ("chain",), _CHAIN),), fusable=False, always_named=True),
     Effect("background flow", "[flow] shear, extension", "flow",
            "drag on the velocity relative to u = G x", "tests/test_flow_thermal.py::test_rigid_rod",
            on=_flow_on, scene_on=lambda s: s.shear is not None or s.extension is not None,
            key=lambda scene=None: "flow" if scene is None else (
                "flow.shear" if scene.shear is not None else "flow.extension"),
-           toml={"flow": {"shear": "shear", "extension": "extension"}},
-           needs=(Need("solver", ("chain",), _CHAIN),), fusable=False,
+           fields=(SceneField("shear", "flow.shear", doc=(
+                       "1 / tau", "finite; chain solver", "off (0 when only extension is given)",
+                       "background flow u = (extension x + shear y, -extension y)")),
+                   SceneField("extension", "flow.extension", doc=(
+                       "1 / tau", "finite; chain solver", "off (0 when only shear is given)",
+                       "extension rate of the background flow"))),
+           props={"flow_gradient": _flow_gradient},
+           param=Param("flow", doc="``flow`` ((gxx, gxy), (gyx, gyy)) of u = G x (1/tau)",
+                       from_scene=lambda s: s.flow_gradient, check=_check_flow),
+           three_d="no background flow in 3D",
+           needs=(Need("solver", ("chain",), _CHAIN),), fusable=False, always_named=True,
            pack=lambda kw: {"flw": np.zeros(4) if kw.get("flow") is None
                             else np.asarray(kw["flow"], dtype=np.float64).reshape(4)}),
     Effect("thermal noise", "[thermal] kt", "thermal",
            "Brownian forces with the RFT drag's covariance (implicit Euler)",
            "tests/test_flow_thermal.py::test_equipartition",
            on=lambda kw: bool(kw.get("kt")) and kw["kt"] > 0.0, scene_on=lambda s: s.kt is not None,
-           key=lambda scene=None: "thermal.kt", toml={"thermal": {"kt": "kt"}}, term="thermal", role="force",
+           key=lambda scene=None: "thermal.kt", term="thermal", role="force",
+           fields=(SceneField("kt", "thermal.kt", lo=0.0, lo_open=True, doc=(
+               "kT L / E_b", "> 0; needs scheme bdf1 and the chain solver", "off",
+               "temperature of the Brownian forces")),),
+           param=Param("kt", 0.0, "float", "``kt`` (kT L / E_b; bdf1)", from_scene=lambda s: s.kt or 0.0,
+                       check=_check_kt),
+           three_d="no thermal noise in 3D", always_named=True,
            needs=(Need("scheme", ("bdf1",), "{key}: [thermal] needs integrator.scheme = 'bdf1' (Brownian "
                        "increments of implicit Euler)"), Need("solver", ("chain",), _CHAIN)), fusable=False,
            pack=lambda kw: {"kt": float(kw.get("kt") or 0.0)}),
@@ -104,8 +239,16 @@ EFFECTS = (
            scene_on=lambda s: s.contact_range is not None or s.contact_strength is not None,
            key=lambda scene=None: "contact.range" if scene is None or scene.contact_range is not None
            else "contact.strength",
-           toml={"contact": {"range": "contact_range", "strength": "contact_strength"}}, term="contact",
-           role="force", fusable=False,
+           fields=(SceneField("contact_range", "contact.range", lo=0.0, lo_open=True, hi=lambda n: 1.0 / n, doc=(
+                       "L", "(0, 1 / N]; dense solver", "0.5 / N when [contact] is present",
+                       "range delta of the steric repulsion between distant links")),
+                   SceneField("contact_strength", "contact.strength", lo=0.0, lo_open=True, doc=(
+                       "E_b / L", "> 0; dense solver", "1.0 when [contact] is present",
+                       "strength eps: U = eps (delta / d - 1)^2"))),
+           on_table={"contact_strength": 1.0}, props={"contact": _contact},
+           param=Param("contact", doc="``contact`` (range L, strength E_b / L; dense solver)",
+                       from_scene=lambda s: s.contact, check=_check_contact),
+           three_d="no steric contact in 3D", term="contact", role="force", fusable=False, always_named=True,
            needs=(Need("solver", ("dense",), "{key}: [contact] needs integrator.solver = 'dense' (the steric "
                        "forces couple distant links, which the chain elimination cannot take)"),),
            pack=lambda kw: {"cpar": np.zeros(4) if kw.get("contact") is None
@@ -114,8 +257,16 @@ EFFECTS = (
            "uniform force per unit length on every link (gravity, an electric field), E_b / L^3",
            "tests/test_body_force.py", on=lambda kw: kw.get("body_force") is not None,
            scene_on=lambda s: s.body_fx is not None or s.body_fy is not None,
-           key=lambda scene=None: "body_force", toml={"body_force": {"fx": "body_fx", "fy": "body_fy"}},
-           term="body", role="force", fusable=False,
+           key=lambda scene=None: "body_force",
+           fields=(SceneField("body_fx", "body_force.fx", doc=(
+                       "E_b / L^3", "finite", "off (0 when only fy is given)",
+                       "uniform force per unit length along x (gravity, an electric field)")),
+                   SceneField("body_fy", "body_force.fy", doc=(
+                       "E_b / L^3", "finite", "off (0 when only fx is given)", "the same along y"))),
+           props={"body_force": _body_force},
+           param=Param("body_force", doc="``body_force`` (fx, fy) per unit length (E_b / L^3)",
+                       from_scene=lambda s: s.body_force, check=_check_body),
+           three_d="no body force in 3D", term="body", role="force", fusable=False,
            pack=lambda kw: {"cpar": np.zeros(4) if kw.get("body_force") is None
                             else np.r_[0.0, 0.0, np.asarray(kw["body_force"], dtype=np.float64)]}),
 )
@@ -139,11 +290,36 @@ def pack(**kw) -> dict:
     return out
 
 
+def build_switches(**kw) -> dict:
+    """The switches of ``kernels.builder.build`` (switch -> value, in registry order): those given,
+    the others their entry's ``switch_default``; an unknown switch is a TypeError naming it."""
+    known = {e.switch: e.switch_default for e in EFFECTS}
+    unknown = [k for k in kw if k not in known]
+    if unknown:
+        raise TypeError(f"build: unknown effect switch(es) {', '.join(map(repr, unknown))}; known: "
+                        f"{', '.join(known)}")
+    return {k: kw.get(k, default) for k, default in known.items()}
+
+
+def params() -> tuple:
+    """The ``Param`` (options.Physics field) of every effect that has one, in registry order."""
+    return tuple(e.param for e in EFFECTS if e.param is not None)
+
+
+def scene_fields() -> tuple:
+    """The ``SceneField`` of every effect, in registry order."""
+    return tuple(f for e in EFFECTS for f in e.fields)
+
+
+def scene_params(scene) -> dict:
+    """The Physics fields of the effects that own one, as a scene sets them (``Param.from_scene``)."""
+    return {p.name: p.from_scene(scene) for p in params()}
+
+
 def kernel_switches(scene) -> dict:
     """``switches`` for a scene (switch -> bool): what its batches compile in."""
     return switches(clamp_on=scene.clamp is not None, protocol=scene.protocol, forces=scene.output_forces,
-                    ends=scene.ends, flow=scene.flow_gradient, kt=scene.kt, contact=scene.contact,
-                    body_force=scene.body_force)
+                    ends=scene.ends, **scene_params(scene))
 
 
 def enabled(scene) -> list[str]:

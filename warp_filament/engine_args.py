@@ -12,6 +12,7 @@ import numpy as np
 
 from .drive import PROTOCOLS
 from .effects import SOLVERS, switches
+from .effects import params as effect_params
 from .schemes import PREDICTOR_EXTRA, SCHEMES, max_predictor_extra
 from .validate import (ENDS, MAX_SEGMENTS, NEWTON_TESTS, PRECISIONS, SCHEME_NAMES, SceneError, choice, effect_rules,
                        first_step_floor_rule, flag, grid_rules, integer, number, reach_rule)
@@ -149,7 +150,8 @@ def _per_run_args(params, runs: int, ph) -> dict:
 
 
 def _physics_args(ph, n: int):
-    """``options.Physics`` checked and converted (names, protocol_time, flow, kt, contact, body force)."""
+    """``options.Physics`` checked and converted: names, protocol_time, and each effect's own field by its
+    registry check (``effects.Param.check``: flow, kt, contact, body force, ...)."""
     ends = choice("drive.ends", ph.ends, ENDS)
     protocol = choice("drive.protocol", ph.protocol, PROTOCOLS)
     protocol_time = ph.protocol_time
@@ -158,29 +160,9 @@ def _physics_args(ph, n: int):
                          "(a fraction of t_final in (0, 1])")
     if protocol_time is not None:
         protocol_time = number("drive.protocol_time", protocol_time, lo=0.0, lo_open=True, hi=1.0)
-    flow = ph.flow
-    if flow is not None:
-        flow = array("flow (velocity gradient ((gxx, gxy), (gyx, gyy)))", flow, (2, 2))
-        if not np.all(np.isfinite(flow)):
-            raise SceneError(f"flow must be finite, got {flow.tolist()}")
-    kt = 0.0 if ph.kt is None else number("thermal.kt", ph.kt, lo=0.0)
-    contact = ph.contact
-    if contact is not None:
-        try:
-            c_range, c_strength = contact
-        except (TypeError, ValueError):
-            raise SceneError(f"contact must be (range, strength), got {_short(contact)}") from None
-        contact = (number("contact.range", c_range, lo=0.0, lo_open=True, hi=1.0 / n),
-                   number("contact.strength", c_strength, lo=0.0, lo_open=True))
-    body = ph.body_force
-    if body is not None:
-        body = array("body_force (fx, fy)", body, (2,))
-        if not np.all(np.isfinite(body)):
-            raise SceneError(f"body_force must be finite, got {body.tolist()}")
-        body = tuple(float(v) for v in body)
+    own = {p.name: p.check(getattr(ph, p.name), n) for p in effect_params()}
     clamp_on = None if ph.clamp_on is None else flag("simulate: physics.clamp_on", ph.clamp_on)
-    return ph.__class__(clamp_on=clamp_on, protocol=protocol, protocol_time=protocol_time, ends=ends, flow=flow,
-                        kt=kt, contact=contact, body_force=body)
+    return ph.__class__(clamp_on=clamp_on, protocol=protocol, protocol_time=protocol_time, ends=ends, **own)
 
 
 def _numerics_args(nm, save, ph, *, kt: float) -> dict:

@@ -11,7 +11,10 @@ Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (docs/model.md).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+import textwrap
+from dataclasses import dataclass, field, fields, make_dataclass, replace
+
+from .effects import params as effect_params
 
 
 @dataclass(frozen=True)
@@ -53,21 +56,23 @@ class Numerics:
     mixed_newton_rtol: float | None = None
 
 
-@dataclass(frozen=True)
-class Physics:
-    """Which effects a batch compiles in, and their parameters (one value for the batch):
-    ``clamp_on`` (None: on where any C != 0), the drive ``protocol`` and ``protocol_time``
-    (fraction of t_final; drive.py), ``ends`` driven | free, ``flow`` ((gxx, gxy), (gyx, gyy)) of
-    u = G x (1/tau), ``kt`` (kT L / E_b; bdf1), ``contact`` (range L, strength E_b / L; dense solver),
-    ``body_force`` (fx, fy) per unit length (E_b / L^3)."""
-    clamp_on: bool | None = None
-    protocol: str = "constant"
-    protocol_time: float | None = None
-    ends: str = "driven"
-    flow: object = None
-    kt: float = 0.0
-    contact: object = None
-    body_force: object = None
+def _make_physics():
+    """The Physics dataclass (frozen): the drive's and the clamp's fields, then each effect's own
+    (``effects.Param``, registry order)."""
+    params = effect_params()
+    specs = [("clamp_on", "bool | None", field(default=None)), ("protocol", "str", field(default="constant")),
+             ("protocol_time", "float | None", field(default=None)), ("ends", "str", field(default="driven"))] \
+        + [(p.name, p.type, field(default=p.default)) for p in params]
+    cls = make_dataclass("Physics", specs, frozen=True)
+    cls.__module__ = __name__
+    text = ("Which effects a batch compiles in, and their parameters (one value for the batch): ``clamp_on`` "
+            "(None: on where any C != 0), the drive ``protocol`` and ``protocol_time`` (fraction of t_final; "
+            "drive.py), ``ends`` driven | free" + "".join(f", {p.doc}" for p in params) + ".")
+    cls.__doc__ = textwrap.fill(text, 100, subsequent_indent="    ", break_on_hyphens=False)
+    return cls
+
+
+Physics = _make_physics()
 
 
 @dataclass(frozen=True)

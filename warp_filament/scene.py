@@ -29,13 +29,14 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, field, fields, make_dataclass
 from pathlib import Path
 
 import numpy as np
 
 from .drive import PROTOCOLS
 from .effects import EFFECTS
+from .effects import scene_fields as effect_fields
 from .schemes import SCHEMES, max_predictor_extra
 
 
@@ -43,49 +44,51 @@ from .validate import (ENDS, KEEP, MAX_INDEX, MAX_SEGMENTS, MAX_STEPS, NEWTON_TE
                        choice, effect_rules, flag, grid_rules, number, reach_rule, read_toml, record_count)
 
 
-@dataclass(frozen=True)
-class Scene:
+# The Scene's fields, in order: the base model's, then the effects' own (``effects.SceneField``, registry
+# order), then the rest of the base model's.  (name, annotation[, default])
+_HEAD = (
+    ("bu", "float"),
+    ("n_segments", "int", 30),
+    ("gamma", "float", 0.5),
+    ("a", "float", 0.0),
+    ("t_final", "float | None", None),
+    ("clamp", "float | None", None),            # None: clamp off (not compiled); a number: C >= 0
+    ("protocol", "str", "constant"),            # drive speed profile (drive.py); "constant" compiles no tables
+    ("protocol_time", "float | None", None),    # fraction of t_final: ramp time, hold start or period
+    ("ends", "str", "driven"),                  # "free": no end constraint and no drive (bu = 0)
+)
+# here the effects' fields: [flow] shear, extension (1/tau); [thermal] kt (kT L / E_b; None: off);
+# [contact] contact_range (L, <= 1/N), contact_strength (E_b / L); [body_force] body_fx, body_fy (E_b / L^3)
+_TAIL = (
+    ("noise_variance", "float", 1e-14),
+    ("seed", "int", 0),
+    ("initial_file", "str | None", None),
+    ("runs", "int", 1),
+    ("scheme", "str", "bdf3"),
+    ("steps", "int | None", None),              # None: default_steps(bu, output_times)
+    ("first_step", "float | None", None),       # None: 1e-3 of the fastest start time scale of the batch
+    ("growth_m", "int | None", None),           # None: the scheme's default (64: ratio 1 + 1/64)
+    ("max_newton", "int", 20),
+    ("precision", "str", "float64"),
+    ("solver", "str", "chain"),                 # "chain": O(N) elimination; "dense": LU with pivoting
+    ("newton_test", "str | None", None),        # Newton acceptance (None: validate.default_newton_test)
+    ("predictor_extra", "int | None", None),    # None: schemes.PREDICTOR_EXTRA (engine.simulate)
+    ("output_times", "int", 11),
+    ("output_log_times", "int", 0),             # extra records spaced in log time over the start
+    ("output_forces", "bool", True),
+    ("output_keep", "str", "all"),              # "all" records, or "final": the last record (classes from all)
+    ("dimension", "int", 2),                    # 3: docs/model3d.md (engine3d); a 2D scene compiles nothing of 3D
+    ("twist_ratio", "float | None", None),      # 3D: twist / bending stiffness (default 1)
+    ("spin_drag", "float | None", None),        # 3D: rotational drag about the tangent, eta_perp L^2 (default 5e-4)
+    ("twist_bc", "str | None", None),           # 3D: "free" (default) or "held" at both ends
+    ("end_moment", "float | None", None),       # 3D: dead axial end couples +-M e_x (E_b / L), free twist only
+    ("noise_variance_z", "float | None", None),  # 3D: out-of-plane joint-angle variance (default noise_variance)
+)
+
+
+class _SceneBase:
     """What to simulate; validated when built (``validate``: SceneError naming the first bad field),
     integers given as whole floats converted to int."""
-    bu: float
-    n_segments: int = 30
-    gamma: float = 0.5
-    a: float = 0.0
-    t_final: float | None = None
-    clamp: float | None = None            # None: clamp off (not compiled); a number: C >= 0
-    protocol: str = "constant"            # drive speed profile (drive.py); "constant" compiles no tables
-    protocol_time: float | None = None    # fraction of t_final: ramp time, hold start or period
-    ends: str = "driven"                  # "free": no end constraint and no drive (bu = 0)
-    shear: float | None = None            # [flow] shear rate (1/tau): u_x += shear * y
-    extension: float | None = None        # [flow] extension rate: u += extension * (x, -y)
-    kt: float | None = None               # [thermal] temperature kT L / E_b; None: off (not compiled)
-    contact_range: float | None = None    # [contact] range delta (L) of the steric repulsion, <= 1/N
-    contact_strength: float | None = None  # [contact] strength eps (E_b / L): U = eps (delta / d - 1)^2
-    body_fx: float | None = None          # [body_force] fx: force per unit length along x (E_b / L^3)
-    body_fy: float | None = None          # [body_force] fy
-    noise_variance: float = 1e-14
-    seed: int = 0
-    initial_file: str | None = None
-    runs: int = 1
-    scheme: str = "bdf3"
-    steps: int | None = None               # None: default_steps(bu, output_times)
-    first_step: float | None = None       # None: 1e-3 of the fastest start time scale of the batch
-    growth_m: int | None = None           # None: the scheme's default (64: ratio 1 + 1/64)
-    max_newton: int = 20
-    precision: str = "float64"
-    solver: str = "chain"                 # "chain": O(N) elimination; "dense": LU with pivoting
-    newton_test: str | None = None        # Newton acceptance (None: validate.default_newton_test)
-    predictor_extra: int | None = None    # None: schemes.PREDICTOR_EXTRA (engine.simulate)
-    output_times: int = 11
-    output_log_times: int = 0             # extra records spaced in log time over the start
-    output_forces: bool = True
-    output_keep: str = "all"              # "all" records, or "final": the last record (classes from all)
-    dimension: int = 2                    # 3: docs/model3d.md (engine3d); a 2D scene compiles nothing of 3D
-    twist_ratio: float | None = None      # 3D: twist / bending stiffness (default 1)
-    spin_drag: float | None = None        # 3D: rotational drag about the tangent, eta_perp L^2 (default 5e-4)
-    twist_bc: str | None = None           # 3D: "free" (default) or "held" at both ends
-    end_moment: float | None = None       # 3D: dead axial end couples +-M e_x (E_b / L), free twist only
-    noise_variance_z: float | None = None  # 3D: out-of-plane joint-angle variance (default noise_variance)
 
     def __post_init__(self):
         for name, value in validate(self).items():      # whole floats -> int, numpy scalars -> Python
@@ -101,31 +104,27 @@ class Scene:
         """Final time in units of tau (t_final, default 0.9 / Bu)."""
         return self.t_final if self.t_final is not None else 0.9 / self.bu
 
-    @property
-    def flow_gradient(self):
-        """((gxx, gxy), (gyx, gyy)) of the background flow u = G x, or None when there is none."""
-        if self.shear is None and self.extension is None:
-            return None
-        e, g = self.extension or 0.0, self.shear or 0.0
-        return ((e, g), (0.0, -e))
-
-    @property
-    def body_force(self):
-        """(fx, fy) of the uniform body force per unit length (E_b / L^3), or None when there is none."""
-        if self.body_fx is None and self.body_fy is None:
-            return None
-        return (self.body_fx or 0.0, self.body_fy or 0.0)
-
-    @property
-    def contact(self):
-        """(range, strength) of the steric repulsion (defaults 0.5 / N and 1), or None when off."""
-        if self.contact_range is None and self.contact_strength is None:
-            return None
-        return (0.5 / self.n_segments if self.contact_range is None else self.contact_range,
-                1.0 if self.contact_strength is None else self.contact_strength)
-
     def to_dict(self) -> dict:
         return asdict(self)
+
+
+def _field(spec):
+    return (spec[0], spec[1]) if len(spec) == 2 else (spec[0], spec[1], field(default=spec[2]))
+
+
+def _make_scene():
+    """The Scene dataclass (frozen): the base fields and the effects' (``effects.SceneField``), with
+    the effects' properties (``Effect.props``: flow_gradient, contact, body_force, ...)."""
+    specs = [_field(f) for f in _HEAD] + [(f.name, f.type, field(default=f.default)) for f in effect_fields()] \
+        + [_field(f) for f in _TAIL]
+    props = {name: property(fn, doc=fn.__doc__) for e in EFFECTS for name, fn in e.props.items()}
+    cls = make_dataclass("Scene", specs, bases=(_SceneBase,), namespace=props, frozen=True)
+    cls.__module__ = __name__
+    cls.__doc__ = _SceneBase.__doc__
+    return cls
+
+
+Scene = _make_scene()
 
 
 # TOML table.key -> Scene field: the base model's, then the keys and tables of the effects (registry)
@@ -201,18 +200,9 @@ def validate(s: Scene) -> dict:
             raise SceneError("drive.ends = 'free' takes no drive.a, drive.protocol or [clamp]")
     else:
         bu = put("bu", _num("bu", s.bu, lo=0.0, lo_open=True))
-    for name in ("shear", "extension"):
-        if getattr(s, name) is not None:
-            put(name, _num(name, getattr(s, name)))
-    if s.kt is not None:
-        put("kt", _num("kt", s.kt, lo=0.0, lo_open=True))
-    if s.contact_range is not None:
-        put("contact_range", _num("contact_range", s.contact_range, lo=0.0, lo_open=True, hi=1.0 / n))
-    if s.contact_strength is not None:
-        put("contact_strength", _num("contact_strength", s.contact_strength, lo=0.0, lo_open=True))
-    for name in ("body_fx", "body_fy"):
-        if getattr(s, name) is not None:
-            put(name, _num(name, getattr(s, name)))
+    for f in effect_fields():            # the effects' fields (registry: effects.SceneField)
+        if getattr(s, f.name) is not None:
+            put(f.name, _num(f.name, getattr(s, f.name), **f.check_bounds(n)))
     choice("integrator.solver", s.solver, SOLVERS)
     out.update(_validate_3d(s))          # before the 2D effect rules: a 3D scene is told what 3D lacks
     effect_rules(scheme=s.scheme, solver=s.solver, on={e.switch: e.scene_on(s) for e in EFFECTS}, scene=s)
@@ -310,10 +300,7 @@ def _validate_3d(s: Scene) -> dict:
     rules = [("integrator.solver", s.solver != "chain", "the 3D engine has its own (dense) solver"),
              ("drive.protocol", s.protocol != "constant", "3D drives at constant speed"),
              ("drive.ends", s.ends != "driven", "3D ends are driven"),
-             ("[flow]", s.shear is not None or s.extension is not None, "no background flow in 3D"),
-             ("[thermal]", s.kt is not None, "no thermal noise in 3D"),
-             ("[contact]", s.contact_range is not None or s.contact_strength is not None, "no steric contact in 3D"),
-             ("[body_force]", s.body_fx is not None or s.body_fy is not None, "no body force in 3D"),
+             *((f"[{e.table}]", e.scene_on(s), e.three_d) for e in EFFECTS if e.three_d),
              ("initial.file", s.initial_file is not None, "3D starts from noise"),
              ("integrator.precision", s.precision == "mixed", "3D runs in float64 or float32"),
              ("integrator.newton_test", s.newton_test not in (None, "update"), "3D accepts on the last correction"),
@@ -364,8 +351,10 @@ def scene_from_dict(d: dict) -> Scene:
             kw[TOML_KEYS[table][key]] = value
     if "clamp" in d and "clamp" not in kw:
         raise SceneError("clamp.c is required when the [clamp] table is present")
-    if "contact" in d and "contact_strength" not in kw:
-        kw["contact_strength"] = 1.0           # the table's presence turns the contact on
+    for e in EFFECTS:                          # the table's presence turns the effect on (e.g. [contact])
+        if e.on_table and e.table in d:
+            for name, value in e.on_table.items():
+                kw.setdefault(name, value)
     if "bu" not in kw:
         if kw.get("ends") == "free":
             kw["bu"] = 0.0

@@ -4,7 +4,8 @@
 (every key with its type, default, unit, allowed range and meaning), then the keys of the ``[sweep]``
 and ``[map]`` tables.  Types and defaults are read from the ``Scene`` dataclass and the name lists
 from ``validate`` / ``schemes`` / ``drive`` where they live; units, ranges and meanings are written
-here, one entry per key (``KEYS``), and a key of the schema without an entry is an error.
+here, one entry per key (``KEYS``; an effect's own keys come with its registry entry,
+``effects.SceneField.doc``), and a key of the schema without an entry is an error.
 
     python -m warp_filament.scene_doc > docs/scenes.md
 
@@ -16,6 +17,7 @@ from dataclasses import MISSING, fields
 
 from . import mapping, sweep, validate
 from .drive import PROTOCOLS
+from .effects import scene_fields as effect_fields
 from .scene import TOML_KEYS, Scene
 from .schemes import PREDICTOR_EXTRA, SCHEMES
 
@@ -50,19 +52,6 @@ KEYS = {
                    '"free": no end constraint and no drive (drive.bu = 0, t_final required); chain solver'),
     "clamp.c": ("E_b / L", ">= 0; required when [clamp] is present", "off",
                 "clamp torque -C theta_1 at the proximal end; the table's presence compiles it in"),
-    "flow.shear": ("1 / tau", "finite; chain solver", "off (0 when only extension is given)",
-                   "background flow u = (extension x + shear y, -extension y)"),
-    "flow.extension": ("1 / tau", "finite; chain solver", "off (0 when only shear is given)",
-                       "extension rate of the background flow"),
-    "thermal.kt": ("kT L / E_b", "> 0; needs scheme bdf1 and the chain solver", "off",
-                   "temperature of the Brownian forces"),
-    "contact.range": ("L", "(0, 1 / N]; dense solver", "0.5 / N when [contact] is present",
-                      "range delta of the steric repulsion between distant links"),
-    "contact.strength": ("E_b / L", "> 0; dense solver", "1.0 when [contact] is present",
-                         "strength eps: U = eps (delta / d - 1)^2"),
-    "body_force.fx": ("E_b / L^3", "finite", "off (0 when only fy is given)",
-                      "uniform force per unit length along x (gravity, an electric field)"),
-    "body_force.fy": ("E_b / L^3", "finite", "off (0 when only fx is given)", "the same along y"),
     "initial.noise_variance": ("rad^2", ">= 0 (> 0 unless initial.file or free ends)", None,
                                "variance of the Gaussian noise on theta_1, alpha_2..alpha_N"),
     "initial.seed": ("-", "integer >= 0", None, "run i draws its noise from numpy default_rng([seed, i])"),
@@ -102,6 +91,8 @@ KEYS = {
     "output.keep": ("-", _names(validate.KEEP), None,
                     '"final": only the last record in /q, /nodes, /forces (classes still from all records)'),
 }
+
+KEYS.update({f.toml: f.doc for f in effect_fields()})     # the effects' own keys: their registry entries
 
 SWEEP_KEYS = {
     "sweep.runs_per_point": ("integer", "ensemble.runs", ">= 1", "runs at every point of the grid"),
