@@ -7,7 +7,22 @@ is off is not in the kernel at all), the kernel term module that implements it (
 composed by the builder according to its role), which solvers and schemes it needs (the rules
 checked by ``validate.effect_rules`` for scenes and engine calls, and by the builder), whether the
 fused chain sweep takes it, and how its parameters are packed for the kernels (``pack``: the
-``Effects`` struct of ``kernels.params``).  Adding an effect: one term module and one entry here.
+``Effects`` struct of ``kernels.params``).  An effect with parameters of its own also owns:
+
+- ``fields`` (``SceneField``): its ``Scene`` fields (name, TOML key, default, the scene-side bounds
+  that ``scene.validate`` checks, its docs/scenes.md line), ``on_table`` (defaults set by its table's
+  presence), ``props`` (Scene properties, e.g. ``Scene.body_force``), ``three_d`` (the refusal of
+  ``scene._validate_3d``);
+- ``param`` (``Param``): its ``options.Physics`` field (the engine keyword), how a Scene maps to it
+  (``api.simulate_kwargs``, ``kernel_switches``) and its engine-side check (``engine_args``);
+- kernel hooks in its term module: ``residual``, ``jacobian`` (dense), ``prepare``, and ``total(cpar)``,
+  its total force, which ``kernels/newton.py`` and ``records.py`` subtract wherever a total force
+  enters (free-end rows, the rate solve's end forces), compiled in only where a term has one.
+
+``scene.Scene`` and ``options.Physics`` are frozen dataclasses built from this registry when the
+package is imported.  Adding an effect: one term module and one entry here (``tests/test_registry.py``
+adds a toy one that no other file names).  The clamp, the drive protocol, the force output and free
+ends keep their fields in the base model (per-run C, the drive and output rules they share).
 
 Not effects (always part of the base model, per-run numbers): Bu, the end asymmetry a, gamma,
 t_final, the record cadence (output.times: kernel launches, not kernel code).  Fourier

@@ -12,4 +12,5 @@ compose them with ``wp.static`` loops over the terms the builder chose (``builde
     flow        background linear flow u = G x: drag on the relative velocity (effect "background flow")
     thermal     Brownian forces with the drag's covariance (effect "thermal noise")
     contact     steric repulsion between distant links (effect "steric contact")
+    body        uniform body force per unit length (effect "body force"; a `total` force hook)
 """
