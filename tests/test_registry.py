@@ -8,6 +8,7 @@ temporary folder gets a scene key, a Physics field, scene- and engine-side valid
 docs/scenes.md line and a kernel term with a total force (the free-end rows); and an entry removed takes
 its fields, keys, Physics field and build switch with it.
 """
+import os
 import subprocess
 import sys
 import textwrap
@@ -68,7 +69,7 @@ def test_3d_refusals_come_from_the_registry():
 
 
 # the toy term: a downward weight g per unit length, Q_k = -h^2 (N - k - 1/2) cos(theta_k) g (the body
-# force's y part); g sits in Effects.cpar[3] as -g
+# force's y part); g sits in Effects.cpar[4] as -g, a slot past the others' (effects.pack pads them)
 TOY_TERM = '''
 from types import SimpleNamespace
 
@@ -83,18 +84,18 @@ def make_toy_weight(ctx):
     def toy_residual(xi: S, k: int, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), dtq: wp.array2d(dtype=S),
                      ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S), r: int):
         arm = h * h * (S(n - k) - half)
-        return xi + arm * (cs[k, r] * cpar[3])
+        return xi + arm * (cs[k, r] * cpar[4])
 
     @wp.func(module=MOD)
     def toy_jacobian(cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), ctc: wp.array3d(dtype=S),
                      cpar: wp.array(dtype=S), jac: wp.array3d(dtype=S), r: int):
         for k in range(n):
             arm = h * h * (S(n - k) - half)
-            jac[k, k, r] = jac[k, k, r] + arm * (sn[k, r] * cpar[3])
+            jac[k, k, r] = jac[k, k, r] + arm * (sn[k, r] * cpar[4])
 
     @wp.func(module=MOD, inline=True)
     def toy_total(cpar: wp.array(dtype=S)):
-        return V2(zero, cpar[3])
+        return V2(zero, cpar[4])
 
     return SimpleNamespace(name="toy_weight", residual=toy_residual, jacobian=toy_jacobian, total=toy_total,
                            in_rates=True)
@@ -125,7 +126,7 @@ TOY = fx.Effect(
     param=fx.Param("weight", doc="``weight`` g (E_b / L^3)", from_scene=lambda s: s.weight_g,
                    check=check_weight),
     three_d="no weight in 3D",
-    pack=lambda kw: {"cpar": np.zeros(4) if kw.get("weight") is None else np.array([0.0, 0.0, 0.0, -kw["weight"]])})
+    pack=lambda kw: {"cpar": np.zeros(5) if kw.get("weight") is None else np.array([0.0, 0.0, 0.0, 0.0, -kw["weight"]])})
 fx.EFFECTS = fx.EFFECTS + (TOY,)
 
 import warnings
@@ -194,11 +195,9 @@ print("OK")
 
 
 def _run(script: str, tmp_path: Path) -> str:
-    env_path = [str(tmp_path), str(ROOT)]
-    import os
-
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(env_path + [p for p in os.environ.get("PYTHONPATH", "").split(
-        os.pathsep) if p]))
+    """Run a script with tmp_path (the toy term's package) and this checkout first on the path."""
+    rest = [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)] + rest))
     code = script.replace("{effects_py!r}", repr(str(Path(effects.__file__).resolve())))
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path,
                        timeout=600)
@@ -222,3 +221,11 @@ def test_a_toy_effect_is_one_entry_and_one_term_module(tmp_path):
 
 def test_removing_an_entry_removes_its_fields_keys_and_switch(tmp_path):
     _run(REMOVED, tmp_path)
+
+
+def test_pack_fills_each_effects_slots():
+    import numpy as np
+
+    out = effects.pack(contact=(0.01, 2.0), body_force=(1.0, -3.0), kt=0.5)
+    np.testing.assert_array_equal(out["cpar"], [0.01, 2.0, 1.0, -3.0])
+    assert out["kt"] == 0.5 and np.all(out["flw"] == 0.0)

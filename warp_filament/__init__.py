@@ -11,17 +11,23 @@ __version__ = "0.2.0"
 
 def _source_kernels():
     """In a source checkout used without installing (PYTHONPATH), load ../kernels as
-    warp_filament.kernels, which an install maps there (pyproject's package-dir)."""
+    warp_filament.kernels, which an install maps there (pyproject's package-dir); also where an
+    editable install of another checkout would map it to that checkout's kernels."""
     import importlib.util
     import os
     import sys
 
     if "warp_filament.kernels" in sys.modules:
         return
+    src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "kernels")
     found = importlib.util.find_spec(__name__ + ".kernels")
     if found is not None and found.origin is not None:     # installed (a stale __pycache__ folder is no package)
-        return
-    src = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "kernels")
+        here = os.path.dirname(os.path.dirname(os.path.abspath(found.origin)))
+        mine = here in (os.path.dirname(os.path.abspath(__file__)), os.path.dirname(src))
+        if mine or not os.path.isfile(os.path.join(src, "__init__.py")):
+            return
+        # an editable install of another checkout maps warp_filament.kernels there: this checkout's
+        # package (on PYTHONPATH) takes its own ../kernels
     spec = importlib.util.spec_from_file_location(__name__ + ".kernels", os.path.join(src, "__init__.py"),
                                                   submodule_search_locations=[src])
     if spec is None:

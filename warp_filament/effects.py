@@ -296,12 +296,20 @@ def switches(**kw) -> dict:
 
 def pack(**kw) -> dict:
     """The ``Effects`` struct fields of a batch (numpy arrays / floats, float64) from the same
-    keywords: every effect's parameters, zeros when it is off."""
+    keywords: every effect's parameters, zeros when it is off.  Effects sharing an array (``cpar``:
+    contact 0:2, body force 2:4) add theirs; a new effect may take slots past the others' (a longer
+    array: the shorter ones are padded with zeros)."""
     out = {}
     for e in EFFECTS:
         if e.pack is not None:
             for key, value in e.pack(kw).items():     # effects sharing an array fill their own slots
-                out[key] = value if key not in out else out[key] + value
+                if key in out and np.ndim(value):           # a longer array: an effect's slots past the others'
+                    a, b = np.asarray(out[key], dtype=np.float64), np.asarray(value, dtype=np.float64)
+                    if a.shape != b.shape:
+                        a, b = (np.pad(x, (0, max(a.size, b.size) - x.size)) for x in (a, b))
+                    out[key] = a + b
+                else:
+                    out[key] = value if key not in out else out[key] + value
     return out
 
 
