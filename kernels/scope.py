@@ -18,7 +18,8 @@ def step_scope(ctx, *, drag, drive, torques, forces, solver, thermal=None, conta
     torques: ``newton.make_torques``; forces: the effect terms with a residual, in registry order
     (each ``residual(x_k, k, cs, sn, dtq, ctc, cpar, r)``, optional ``prepare(cs, sn, ctc, cpar, r)``,
     ``in_rates``: also in the rate solve; optional ``total(cpar)``: its total force on the filament,
-    summed into ``TOTAL``, which the free-end rows and the rate solve's end forces subtract); solver: a solver namespace (``solvers``)."""
+    summed into ``TOTAL``, which the free-end rows and the rate solve's end forces subtract); solver:
+    a solver namespace (``solvers``)."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
     MOD, sw, tiny = ctx.module, ctx.sw, ctx.tiny
     M = n + 2
