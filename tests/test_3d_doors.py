@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import warp as wp
 
-from warp_filament import api, api3d, validate
+from warp_filament import api, validate
 from warp_filament.cli import main
 from warp_filament.engine import bytes_per_run, simulate
 from warp_filament.engine3d import bytes_per_run3d, simulate3d, start_quaternions
@@ -105,18 +105,18 @@ def _scene(**kw):
 
 
 def test_run3d_doors(monkeypatch):
-    """run3d / run3d_to_store called directly: device, progress and states checked, the scene must be 3D."""
+    """api.run with a 3D scene: device, progress and states checked (the 3D shapes), the scene a Scene."""
     sc = _scene(runs=2)
     with pytest.raises(SceneError, match="device"):
-        api3d.run3d(sc, device=3)
+        api.run(sc, device=3)
     with pytest.raises(SceneError, match="progress must be True or False"):
-        api3d.run3d(sc, progress=3)
+        api.run(sc, progress=3)
     with pytest.raises(SceneError, match=r"states: p0 must have shape \(2, 16, 4\)"):
-        api3d.run3d(sc, device="cpu", states=(np.zeros((2, 16)), np.zeros((2, 3))))
+        api.run(sc, device="cpu", states=(np.zeros((2, 16)), np.zeros((2, 3))))
     with pytest.raises(SceneError, match=r"states: x1 must have shape \(2, 3\)"):
-        api3d.run3d(sc, device="cpu", states=(initial_states3d(sc)[0], np.zeros((2, 2))))
-    with pytest.raises(SceneError, match="filament.dimension = 3"):
-        api3d.run3d(Scene(bu=20.0))
+        api.run(sc, device="cpu", states=(initial_states3d(sc)[0], np.zeros((2, 2))))
+    with pytest.raises(SceneError, match="scene must be a warp_filament.Scene"):
+        api.run({"bu": 20.0, "dimension": 3})
 
 
 def test_3d_memory_guard_uses_the_3d_estimates(monkeypatch):
@@ -162,8 +162,10 @@ def test_3d_preflight_uses_the_3d_store_estimate_and_refuses_a_full_disk(tmp_pat
     def boom(*a, **k):
         raise AssertionError("computed before the disk was checked")
 
-    monkeypatch.setattr(api3d, "simulate3d", boom)
-    for run in (api3d.run3d_to_store, api.run_to_store):
+    from warp_filament import engine3d
+
+    monkeypatch.setattr(engine3d, "simulate3d", boom)
+    for run in (api.run_to_store,):
         with pytest.raises(SceneError, match="the store needs ~.* and the disk has"):
             run(sc, tmp_path / "a.h5", device="cpu")
     toml = tmp_path / "s.toml"
@@ -203,7 +205,7 @@ def test_3d_estimates_against_measured_sizes(tmp_path, monkeypatch):
     assert peak <= est["host_bytes"] <= 3 * peak, (peak, est["host_bytes"])
 
     p0, x1 = initial_states3d(sc)
-    kw = dict(api3d.params3d(sc), device="cpu")
+    kw = dict(api.simulate_kwargs(sc, first_step=None), device="cpu")
     tracemalloc.start()
     try:
         simulate3d(p0, x1, sc.bu, sc.a, 0.0, sc.gamma, sc.t_end, **kw)

@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import sys
-import time
 
 import numpy as np
 
@@ -39,6 +38,9 @@ def first_step(scene: Scene) -> float | None:
     return float(min(1e-5 * onset, 0.1 / scene.n_steps))
 
 
+_scene_first_step = first_step      # for functions whose first_step argument shadows it
+
+
 def noise_seeds(scene: Scene, runs: np.ndarray) -> np.ndarray:
     """(len(runs),) seeds of the Brownian-force streams: run i draws from its own seed, a function of
     (initial.seed, i) only, so a run's noise does not depend on its batch."""
@@ -60,8 +62,7 @@ def simulate_kwargs(scene: Scene, *, first_step: float | None, steps: int | None
     t_final (``first_step(scene)``, or the sweep's shared one); steps: uniform steps (default the
     scene's ``n_steps``).  A 3D scene: the keywords of ``engine3d.simulate3d``."""
     if getattr(scene, "dimension", 2) == 3:            # the keywords of engine3d.simulate3d
-        from .api3d import params3d
-        return params3d(scene, first_step=first_step, steps=steps)
+        return _params3d(scene, first_step=first_step, steps=steps)
     on = kernel_switches(scene)
     return dict(scheme=scene.scheme, steps=scene.n_steps if steps is None else steps, first_step=first_step,
                 growth_m=scene.growth_m, times=scene.output_times, log_times=scene.output_log_times,
@@ -78,49 +79,72 @@ def engine_call(scene: Scene, params: tuple, seeds, *, first_step: float | None,
                 **options.split(**simulate_kwargs(scene, first_step=first_step, steps=steps)))
 
 
+def _params3d(scene: Scene, *, first_step: float | None = None, steps: int | None = None) -> dict:
+    """Keyword arguments of ``engine3d.simulate3d`` that a 3D scene decides (defaults filled in);
+    first_step (units of t_final) and steps: the sweep's shared grid (default: the scene's)."""
+    from .engine3d import DEFAULT_SPIN_DRAG
+
+    fs = _scene_first_step(scene) if first_step is None else first_step
+    return dict(twist_ratio=1.0 if scene.twist_ratio is None else scene.twist_ratio,
+                spin_drag=DEFAULT_SPIN_DRAG if scene.spin_drag is None else scene.spin_drag,
+                end_moment=0.0 if scene.end_moment is None else scene.end_moment,
+                twist_bc=scene.twist_bc or "free", scheme=scene.scheme,
+                steps=scene.n_steps if steps is None else steps, first_step=fs, growth_m=scene.growth_m,
+                n_times=scene.output_times, log_times=scene.output_log_times, precision=scene.precision,
+                max_newton=scene.max_newton, clamp_on=scene.clamp is not None, forces=scene.output_forces)
+
+
 def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None,
         classify: bool = True) -> BatchResult:
-    """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU).
-    The result holds the records and, with classify, what a store holds per run:
-    ``classes`` (runs,) codes, ``class_names`` and ``features`` (``results.with_classes``).
-    states: (theta0, x1) from ``initial_states(scene)`` if already computed.  Checked first
+    """Integrate every run of ``scene`` in one batch on ``device`` (default: CUDA if present, else CPU),
+    2D or 3D (filament.dimension).  The result holds the records and, with classify, what a store
+    holds per run: ``classes`` (runs,) codes, ``class_names`` and ``features``
+    (``results.with_classes``).  states: (theta0 (runs, N), x1 (runs, 2)) from ``initial_states``, 3D
+    (p0 (runs, N, 4), x1 (runs, 3)) from ``initial_states3d``, if already computed.  Checked first
     (``validate.preflight_run``): scene is a Scene, states match it, the device name, the records fit
-    the host memory and one run the device; SceneError (a ValueError) naming the field otherwise.
-    A 3D scene (filament.dimension = 3) goes to ``api3d.run3d`` (states: (p0, x1) there)."""
+    the host memory and one run the device; SceneError (a ValueError) naming the field otherwise."""
     check_call(device, progress)
     from .results import with_classes
 
-    if getattr(scene, "dimension", 2) == 3:
-        from .api3d import run3d
-        result = run3d(scene, device=device, progress=progress, states=states)
-        return with_classes(result, scene) if classify else result
     est = validate.preflight_run(scene, device=device, states=states)
-    theta0, x1 = initial_states(scene) if states is None else states
-    result = _simulate(scene, theta0, x1, est["device"], progress)
+    start, x1 = _initial_states(scene) if states is None else states
+    result = _simulate(scene, start, x1, est["device"], progress)
     return with_classes(result, scene) if classify else result
 
 
-def _simulate(scene: Scene, theta0, x1, device: str, progress: bool) -> BatchResult:
-    """The engine call of a 2D scene that ``validate.preflight_run`` has checked (device resolved)."""
+def _initial_states(scene: Scene, checked: bool = False):
+    """(theta0, x1) of a 2D scene, (p0, x1) of a 3D one (``scene.initial_states`` / ``initial_states3d``)."""
+    if scene.dimension == 3:
+        from .scene import initial_states3d
+        return initial_states3d(scene)
+    return initial_states(scene, checked=checked)
+
+
+def _simulate(scene: Scene, start, x1, device: str, progress: bool):
+    """The engine call of a scene that ``validate.preflight_run`` has checked (device resolved):
+    ``engine.simulate`` (2D) or ``engine3d.simulate3d`` (3D)."""
+    show = _progress_printer(runs=scene.runs) if progress else None
+    if scene.dimension == 3:
+        from .engine3d import simulate3d
+        return simulate3d(start, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end,
+                          **_params3d(scene), device=device, progress=show)
     call = engine_call(scene, run_params(scene), noise_seeds(scene, np.arange(scene.runs)),
                        first_step=first_step(scene))
-    return simulate(theta0, x1, **call, device=device, progress=_progress_printer(runs=scene.runs) if progress else None)
+    return simulate(start, x1, **call, device=device, progress=show)
 
 
 def run_to_store(scene: Scene, out, *, device: str | None = None, overwrite: bool = False,
                  progress: bool = False):
-    """run() and write the HDF5 store ``out``; returns (result, path).  Before computing,
-    ``validate.preflight_run`` checks ``out`` (a writable file path, not a folder, its folder exists,
-    not an existing file unless overwrite: FileExistsError) and the disk room for the store, on top of
-    what ``run`` checks."""
+    """run() and write the HDF5 store ``out`` (``store.write``: the 2D or the 3D layout); returns
+    (result, path).  Before computing, ``validate.preflight_run`` checks ``out`` (a writable file
+    path, not a folder, its folder exists, not an existing file unless overwrite: FileExistsError)
+    and the disk room for the store, on top of what ``run`` checks: a run on a full disk is refused
+    before it computes."""
     from . import store
 
     check_call(device, progress)
-    if getattr(scene, "dimension", 2) == 3:          # 3D: its own store layout (store3d.py)
-        from .api3d import run3d_to_store
-        return run3d_to_store(scene, out, device=device, overwrite=overwrite, progress=progress)
     est = validate.preflight_run(scene, out, overwrite=overwrite, device=device)     # once: run's checks and out's
-    theta0, x1 = initial_states(scene, checked=True)
-    q0 = np.concatenate([x1, theta0[:, :1], np.diff(theta0, axis=1)], axis=1)
-    result = _simulate(scene, theta0, x1, est["device"], progress)
-    return result, store.write(out, scene, result, q0, overwrite=overwrite)
+    start, x1 = _initial_states(scene, checked=True)
+    initial = start if scene.dimension == 3 else np.concatenate([x1, start[:, :1], np.diff(start, axis=1)], axis=1)
+    result = _simulate(scene, start, x1, est["device"], progress)
+    return result, store.write(out, scene, result, initial, overwrite=overwrite)
