@@ -95,7 +95,8 @@ def scenes():
 
 
 def scenes3d():
-    """name -> (start quaternions p0 (runs, N, 4), simulate3d keywords)."""
+    """name -> (start quaternions p0 (runs, N, 4), simulate3d's options as flat keywords, n_times for
+    SaveAt.times, and device)."""
     from warp_filament.engine3d import start_quaternions
 
     rng = np.random.default_rng(3)
@@ -139,7 +140,11 @@ def run(only=None) -> dict:
             r = simulate(th, x1, RunParams(*args), **options.split(**kw), device="cpu")
         else:
             p0, kw = spec
-            r = simulate3d(p0, np.zeros((p0.shape[0], 3)), BU, A, C, 0.5, 0.9 / BU, **kw)
+            kw = dict(kw)
+            device = kw.pop("device")
+            kw["times"] = kw.pop("n_times")          # the scene's keywords, sorted into the options
+            r = simulate3d(p0, np.zeros((p0.shape[0], 3)), RunParams(BU, A, C, 0.5, 0.9 / BU), **options.split(**kw),
+                           device=device)
         for key, value in _arrays(r).items():
             res[f"{name}/{key}"] = np.asarray(value)
         print(f"{name:24s} status {r.status.tolist()} newton {r.newton_max.tolist()} "

@@ -80,9 +80,10 @@ def engine_call(scene: Scene, params: tuple, seeds, *, first_step: float | None,
 
 
 def _params3d(scene: Scene, *, first_step: float | None = None, steps: int | None = None) -> dict:
-    """Keyword arguments of ``engine3d.simulate3d`` that a 3D scene decides (defaults filled in);
-    first_step (units of t_final) and steps: the sweep's shared grid (default: the scene's)."""
-    from .engine3d import DEFAULT_SPIN_DRAG
+    """The options of ``engine3d.simulate3d`` that a 3D scene decides, as flat keywords of ``options``
+    (defaults filled in; ``options.split`` sorts them, Rod's fields included); first_step (units of
+    t_final) and steps: the sweep's shared grid (default: the scene's)."""
+    from .options import DEFAULT_SPIN_DRAG
 
     fs = _scene_first_step(scene) if first_step is None else first_step
     return dict(twist_ratio=1.0 if scene.twist_ratio is None else scene.twist_ratio,
@@ -90,7 +91,7 @@ def _params3d(scene: Scene, *, first_step: float | None = None, steps: int | Non
                 end_moment=0.0 if scene.end_moment is None else scene.end_moment,
                 twist_bc=scene.twist_bc or "free", scheme=scene.scheme,
                 steps=scene.n_steps if steps is None else steps, first_step=fs, growth_m=scene.growth_m,
-                n_times=scene.output_times, log_times=scene.output_log_times, precision=scene.precision,
+                times=scene.output_times, log_times=scene.output_log_times, precision=scene.precision,
                 max_newton=scene.max_newton, clamp_on=scene.clamp is not None, forces=scene.output_forces)
 
 
@@ -126,8 +127,8 @@ def _simulate(scene: Scene, start, x1, device: str, progress: bool):
     show = _progress_printer(runs=scene.runs) if progress else None
     if scene.dimension == 3:
         from .engine3d import simulate3d
-        return simulate3d(start, x1, scene.bu, scene.a, scene.clamp or 0.0, scene.gamma, scene.t_end,
-                          **_params3d(scene), device=device, progress=show)
+        return simulate3d(start, x1, RunParams(*run_params(scene)), **options.split(**_params3d(scene)),
+                          device=device, progress=show)
     call = engine_call(scene, run_params(scene), noise_seeds(scene, np.arange(scene.runs)),
                        first_step=first_step(scene))
     return simulate(start, x1, **call, device=device, progress=show)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 import warp as wp
@@ -21,6 +21,7 @@ from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, auto_first_step, compile_aot
 from .grid import make_grid
 from .kernels import rod3d as K3
 from .engine_args import simulate3d_args
+from .options import DEFAULT_SPIN_DRAG, Kernel, Numerics, Physics, Rod, RunParams, SaveAt
 from .validate import check_memory, first_step_floor_rule, record_count
 
 __all__ = ["BatchResult3D", "simulate3d", "start_quaternions", "STATUS_MESSAGES3D", "DEFAULT_SPIN_DRAG"]
@@ -28,8 +29,6 @@ __all__ = ["BatchResult3D", "simulate3d", "start_quaternions", "STATUS_MESSAGES3
 STATUS_MESSAGES3D = {**STATUS_MESSAGES, K3.STATUS_FOLDED: (
     "Newton did not converge with a joint folded past 1.8 pi (two links wound back on each other: the "
     "joint rotation's continued branch ends at 2 pi; use more links)")}
-
-DEFAULT_SPIN_DRAG = 5e-4      # zeta / eta_perp L^2 at aspect ratio 1/100 (slender-body; docs/model3d.md)
 
 
 @dataclass
@@ -118,36 +117,36 @@ def precompile3d(k) -> None:
         compile_aot(list(dict.fromkeys(m.module for m in (k.init, k.advance, k.record))), arch)
 
 
-def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, twist_ratio=1.0,
-               spin_drag=DEFAULT_SPIN_DRAG, end_moment=0.0, twist_bc: str = "free", scheme: str = "bdf3",
-               steps: int = 2000, first_step: float | None = None, growth_m: int | None = None, n_times: int = 11,
-               log_times: int = 0, precision: str = "float64", device: str | None = None, max_newton: int = 20,
-               newton_rtol: float | None = None, newton_keep: float = 0.05, clamp_on: bool | None = None,
-               forces: bool = True, reuse_jacobian: bool = True, solver: str = "chain", chunk_steps: int = 250,
-               progress=None, run_fastest: bool | None = None, max_bytes: int | None = None) -> BatchResult3D:
-    """Integrate a batch of 3D filaments.  p0: (runs, N, 4) link quaternions at t = 0
-    (``start_quaternions``); x1: (runs, 3) proximal end; bu, a, clamp (C), gamma, t_final, twist_ratio,
-    spin_drag (zeta), end_moment (M, free twist only): scalars or (runs,) arrays; twist_bc "free" or
-    "held" (the batch's).  The grid (steps, first_step, growth_m, n_times, log_times), scheme and
-    Newton settings mean what they mean in ``engine.simulate``; first_step None: the 2D rule on the
-    shortening the start holds.  solver: "chain" (O(N) 3x3-block elimination, full Newton) or "dense"
-    (LU with pivoting, O(N^3), simplified Newton with reuse_jacobian).  run_fastest: memory order of
-    the per-run scratch, run index fastest (None: on CUDA, coalesced across threads) or slowest (the
-    CPU default: one thread walks its run's data contiguously); the numbers do not depend on it
-    (tests run the CUDA order on the CPU).  max_bytes: device memory the batch may use (default 80 %
-    of the free memory, ``engine.memory_budget``); a larger batch runs as consecutive sub-batches on
-    the same grid (the same numbers: runs are independent).  Every argument is checked first, with the
-    scene's keys in the messages (``engine_args.simulate3d_args``: SceneError naming the field), and
-    the batch's host and device memory (``validate.check_memory``, dimension 3) before anything is
-    allocated.  Returns a BatchResult3D."""
-    given = dict(locals())                   # the call's arguments, for sub-batches (below)
-    b = simulate3d_args(p0, x1, dict(bu=bu, a=a, clamp=clamp, gamma=gamma, t_final=t_final, twist_ratio=twist_ratio,
-                                     spin_drag=spin_drag, end_moment=end_moment),
-                        twist_bc=twist_bc, solver=solver, precision=precision, scheme=scheme, steps=steps,
-                        first_step=first_step, growth_m=growth_m, n_times=n_times, log_times=log_times,
-                        max_newton=max_newton, newton_rtol=newton_rtol, newton_keep=newton_keep, clamp_on=clamp_on,
-                        forces=forces, reuse_jacobian=reuse_jacobian, chunk_steps=chunk_steps,
-                        run_fastest=run_fastest, max_bytes=max_bytes, device=device, progress=progress)
+def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: Numerics | None = None,
+               physics: Physics | None = None, save: SaveAt | None = None, kernel: Kernel | None = None,
+               rod: Rod | None = None, device: str | None = None, progress=None) -> BatchResult3D:
+    """Integrate a batch of 3D filaments, with the typed options of ``engine.simulate`` (``options``;
+    None: the defaults).  p0: (runs, N, 4) link quaternions at t = 0 (``start_quaternions``); x1:
+    (runs, 3) proximal end; params (``RunParams``): bu, a, clamp (C), gamma, t_final (default 0.9 / Bu),
+    scalars or (runs,) arrays, no seeds; rod (``Rod``): twist_ratio, spin_drag (zeta), end_moment (M,
+    free twist only), scalars or (runs,) arrays, and twist_bc "free" or "held" (the batch's).
+    numerics: the grid (steps, first_step, growth_m), scheme, precision (float64 | float32) and Newton
+    settings (max_newton, newton_rtol, newton_keep, reuse_jacobian) mean what they mean in
+    ``engine.simulate``; first_step None: the 2D rule on the shortening the start holds; solver
+    "chain" (O(N) 3x3-block elimination, full Newton) or "dense" (LU with pivoting, O(N^3), simplified
+    Newton with reuse_jacobian).  save: times, log_times, forces.  physics: clamp_on (None: on where
+    any C != 0).  kernel: chunk_steps; run_fastest, the memory order of the per-run scratch, run index
+    fastest (None: on CUDA, coalesced across threads) or slowest (the CPU default: one thread walks its
+    run's data contiguously); the numbers do not depend on it (tests run the CUDA order on the CPU);
+    max_bytes: device memory the batch may use (default 80 % of the free memory,
+    ``engine.memory_budget``); a larger batch runs as consecutive sub-batches on the same grid (the
+    same numbers: runs are independent).  The 2D-only fields (effects, Newton tests, kernel variants)
+    must keep their defaults.  Every argument is checked first, with the scene's keys in the messages
+    (``engine_args.simulate3d_args``: SceneError naming the field), and the batch's host and device
+    memory (``validate.check_memory``, dimension 3) before anything is allocated.  Returns a
+    BatchResult3D."""
+    numerics = Numerics() if numerics is None else numerics
+    physics = Physics() if physics is None else physics
+    save = SaveAt() if save is None else save
+    kernel = Kernel() if kernel is None else kernel
+    rod = Rod() if rod is None else rod
+    given_p0 = p0                            # for sub-batches (below)
+    b = simulate3d_args(p0, x1, params, numerics, physics, save, kernel, rod, device, progress)
     p0, x1, per = b.p0, b.x1, b.per_run
     runs, n, _ = p0.shape
     twist_bc, solver, precision, scheme = b.twist_bc, b.solver, b.precision, b.scheme
@@ -181,10 +180,13 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, bu, a, clamp, gamma, t_final, *, 
         parts = []
         for lo in range(0, runs, fit):
             sl = slice(lo, min(lo + fit, runs))
-            parts.append(simulate3d(**{
-                **given, **{key: v[sl] for key, v in per.items()}, "p0": np.asarray(given["p0"], np.float64)[sl],
-                "x1": x1[sl], "first_step": first_step, "clamp_on": clamp_on, "device": device,
-                "progress": sub_progress(progress, sl, runs), "max_bytes": 1 << 62}))
+            parts.append(simulate3d(
+                np.asarray(given_p0, np.float64)[sl], x1[sl],
+                RunParams(**{key: per[key][sl] for key in ("bu", "a", "clamp", "gamma", "t_final")}),
+                numerics=replace(numerics, first_step=first_step), physics=replace(physics, clamp_on=clamp_on),
+                save=save, kernel=replace(kernel, max_bytes=1 << 62),
+                rod=replace(rod, **{key: per[key][sl] for key in ("twist_ratio", "spin_drag", "end_moment")}),
+                device=device, progress=sub_progress(progress, sl, runs)))
         cat = {key: np.concatenate([getattr(r, key) for r in parts])
                for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max", "settle_nodes")}
         info = {**parts[0].info, "sub_batches": len(parts), "runs_per_sub_batch": fit}

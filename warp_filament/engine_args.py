@@ -207,6 +207,9 @@ def _kernel_args(kn):
     """``options.Kernel`` checked and converted."""
     from .variants import VARIANTS
 
+    if kn.run_fastest is not None:
+        raise SceneError("simulate: kernel.run_fastest is an option of the 3D engine (engine3d.simulate3d); "
+                         "the 2D kernels' memory order is the variant's (kernel.variant)")
     if kn.solve32 and kn.variant in ("global", "unfused"):
         raise SceneError(f"simulate: kernel.solve32 = True needs the on-chip kernel; kernel.variant = "
                          f"{kn.variant!r} has none (use variant 'auto' or 'onchip')")
@@ -240,22 +243,38 @@ def check_device_and_progress(device, progress, where: str = "simulate") -> None
         raise SceneError(f"{where}: progress must be None or a callable progress(done, total), got {_short(progress)}")
 
 
-def simulate3d_args(p0, x1, per: dict, *, twist_bc, solver, precision, scheme, steps, first_step, growth_m,
-                    n_times, log_times, max_newton, newton_rtol, newton_keep, clamp_on, forces, reuse_jacobian,
-                    chunk_steps, run_fastest, max_bytes, device, progress):
+def simulate3d_args(p0, x1, params, numerics, physics, save, kernel, rod, device, progress):
     """Check every argument of ``engine3d.simulate3d`` with the rules and messages of the scene's keys
     (the 2D engine's door, ``simulate_args``) and return them converted, as a namespace: p0 (runs, N, 4)
     unit quaternions (finite, |p| within 1e-6 of 1, normalised), N >= 3, x1 (runs, 3) finite; per
-    {bu > 0, a in [0, 1], clamp (C) >= 0, gamma in (0, 100], t_final > 0 with Bu t_final max D < 1,
-    twist_ratio > 0, spin_drag > 0, end_moment finite (free twist only)} as (runs,) float64; the names
-    (twist_bc, solver, precision float64/float32, scheme), the grid (``grid_rules``, a given first
-    step above ``table_floor``), max_newton in [1, 1000], newton_rtol in (0, 1], newton_keep in
-    [0, 1], the flags, chunk_steps >= 1, max_bytes, device and progress."""
+    {bu > 0, a in [0, 1], clamp (C) >= 0, gamma in (0, 100], t_final > 0 (default 0.9 / Bu) with
+    Bu t_final max D < 1 (``RunParams``), twist_ratio > 0, spin_drag > 0, end_moment finite (free
+    twist only) (``Rod``)} as (runs,) float64; the names (twist_bc, solver, precision
+    float64/float32, scheme), the grid (``grid_rules``, a given first step above ``table_floor``),
+    max_newton in [1, 1000], newton_rtol in (0, 1], newton_keep in [0, 1], the flags, chunk_steps
+    >= 1, max_bytes, device and progress.  The option objects' fields that the 3D engine has no use
+    for (2D effects, Newton tests, kernel variants, noise seeds) must keep their defaults."""
     from types import SimpleNamespace
 
     from .kernels import rod3d as K3
+    from .options import Kernel, Numerics, Physics, Rod, RunParams, SaveAt
 
     check_device_and_progress(device, progress, "simulate3d")
+    for key, obj, cls in (("params", params, RunParams), ("numerics", numerics, Numerics),
+                          ("physics", physics, Physics), ("save", save, SaveAt), ("kernel", kernel, Kernel),
+                          ("rod", rod, Rod)):
+        if not isinstance(obj, cls):
+            raise SceneError(f"simulate3d: {key} must be an options.{cls.__name__}, got {_short(obj)}")
+    for key, obj, names in (("numerics", numerics, _NOT3D_NUMERICS), ("physics", physics, _NOT3D_PHYSICS),
+                            ("kernel", kernel, _NOT3D_KERNEL)):
+        default = obj.__class__()
+        for name in names:
+            if not _same(getattr(obj, name), getattr(default, name)):
+                raise SceneError(f"simulate3d: {key}.{name} is not an option of the 3D engine (a 2D one); "
+                                 f"leave it at its default {getattr(default, name)!r}")
+    if params.seeds is not None:
+        raise SceneError("simulate3d: params.seeds is not an option of the 3D engine (no thermal noise); "
+                         "leave it None")
     p0 = array("simulate3d: p0 (link quaternions, runs x N x 4)", p0, (None, None, 4))
     runs, n, _ = p0.shape
     if runs < 1:
@@ -270,36 +289,57 @@ def simulate3d_args(p0, x1, per: dict, *, twist_bc, solver, precision, scheme, s
     x1 = array("simulate3d: x1 (proximal end, runs x 3)", x1, (runs, 3))
     if not np.all(np.isfinite(x1)):
         raise SceneError("simulate3d: x1 must be finite")
-    twist_bc = choice("filament.twist_bc", twist_bc, K3.TWIST_BCS)
-    p = {"bu": per_run("drive.bu", per["bu"], runs, lo=0.0, lo_open=True),
-         "a": per_run("drive.a", per["a"], runs, lo=0.0, hi=1.0),
-         "clamp": per_run("clamp.c", per["clamp"], runs, lo=0.0),
-         "gamma": per_run("filament.gamma", per["gamma"], runs, lo=0.0, lo_open=True, hi=100.0),
-         "t_final": per_run("drive.t_final", per["t_final"], runs, lo=0.0, lo_open=True),
-         "twist_ratio": per_run("filament.twist_ratio", per["twist_ratio"], runs, lo=0.0, lo_open=True),
-         "spin_drag": per_run("filament.spin_drag", per["spin_drag"], runs, lo=0.0, lo_open=True),
-         "end_moment": per_run("filament.end_moment", per["end_moment"], runs)}
+    twist_bc = choice("filament.twist_bc", rod.twist_bc, K3.TWIST_BCS)
+    p = {"bu": per_run("drive.bu", params.bu, runs, lo=0.0, lo_open=True),
+         "a": per_run("drive.a", 0.0 if params.a is None else params.a, runs, lo=0.0, hi=1.0),
+         "clamp": per_run("clamp.c", 0.0 if params.clamp is None else params.clamp, runs, lo=0.0),
+         "gamma": per_run("filament.gamma", params.gamma, runs, lo=0.0, lo_open=True, hi=100.0)}
+    p["t_final"] = (0.9 / p["bu"] if params.t_final is None else
+                    per_run("drive.t_final", params.t_final, runs, lo=0.0, lo_open=True))
+    p.update({"twist_ratio": per_run("filament.twist_ratio", rod.twist_ratio, runs, lo=0.0, lo_open=True),
+              "spin_drag": per_run("filament.spin_drag", rod.spin_drag, runs, lo=0.0, lo_open=True),
+              "end_moment": per_run("filament.end_moment", rod.end_moment, runs)})
     reach_rule(p["bu"], p["t_final"], "constant", None)
     if twist_bc == "held" and np.any(p["end_moment"] != 0.0):
         raise SceneError("filament.end_moment needs filament.twist_bc = 'free' (a held end takes the moment)")
-    solver = choice("integrator.solver", solver, K3.SOLVERS)
-    precision = choice("integrator.precision", precision, ("float64", "float32"))
-    scheme = choice("integrator.scheme", scheme, SCHEME_NAMES)
-    m = SCHEMES[scheme].growth_m if growth_m is None else growth_m
-    steps, m, first_step, n_times, log_times = grid_rules(steps=steps, growth_m=m, first_step=first_step,
-                                                          n_times=n_times, log_times=log_times)
+    nm = numerics
+    solver = choice("integrator.solver", nm.solver, K3.SOLVERS)
+    precision = choice("integrator.precision", nm.precision, ("float64", "float32"))
+    scheme = choice("integrator.scheme", nm.scheme, SCHEME_NAMES)
+    m = SCHEMES[scheme].growth_m if nm.growth_m is None else nm.growth_m
+    steps, m, first_step, n_times, log_times = grid_rules(steps=nm.steps, growth_m=m, first_step=nm.first_step,
+                                                          n_times=save.times, log_times=save.log_times)
     if first_step is not None:                  # 3D extrapolates through the scheme's order points
         first_step_floor_rule(first_step, scheme=scheme, predictor_extra=0)
+    newton_rtol = nm.newton_rtol
     if newton_rtol is not None:
         newton_rtol = number("simulate3d: newton_rtol", newton_rtol, lo=0.0, lo_open=True, hi=1.0)
+    kn, clamp_on = kernel, physics.clamp_on
     return SimpleNamespace(
         p0=p0 / nrm, x1=x1, per_run=p, twist_bc=twist_bc, solver=solver, precision=precision, scheme=scheme,
         steps=steps, first_step=first_step, growth_m=m, n_times=n_times, log_times=log_times,
-        max_newton=integer("integrator.max_newton", max_newton, lo=1, hi=1000), newton_rtol=newton_rtol,
-        newton_keep=number("simulate3d: newton_keep", newton_keep, lo=0.0, hi=1.0),
+        max_newton=integer("integrator.max_newton", nm.max_newton, lo=1, hi=1000), newton_rtol=newton_rtol,
+        newton_keep=number("simulate3d: newton_keep", nm.newton_keep, lo=0.0, hi=1.0),
         clamp_on=None if clamp_on is None else flag("simulate3d: clamp_on", clamp_on),
-        forces=flag("output.forces", forces), reuse_jacobian=flag("simulate3d: reuse_jacobian", reuse_jacobian),
-        chunk_steps=integer("simulate3d: chunk_steps", chunk_steps, lo=1),
-        run_fastest=None if run_fastest is None else flag("simulate3d: run_fastest", run_fastest),
-        max_bytes=None if max_bytes is None else number("simulate3d: max_bytes", max_bytes, lo=1, hi=2**62,
-                                                        integer=True))
+        forces=flag("output.forces", save.forces),
+        reuse_jacobian=flag("simulate3d: reuse_jacobian", nm.reuse_jacobian),
+        chunk_steps=integer("simulate3d: chunk_steps", kn.chunk_steps, lo=1),
+        run_fastest=None if kn.run_fastest is None else flag("simulate3d: run_fastest", kn.run_fastest),
+        max_bytes=None if kn.max_bytes is None else number("simulate3d: max_bytes", kn.max_bytes, lo=1, hi=2**62,
+                                                           integer=True))
+
+
+# the fields of the option objects that the 3D engine does not read (they must keep their defaults)
+_NOT3D_NUMERICS = ("newton_test", "predictor_extra", "mixed_switch", "mixed_newton_rtol")
+_NOT3D_PHYSICS = ("protocol", "protocol_time", "ends") + tuple(p.name for p in effect_params())
+_NOT3D_KERNEL = ("variant", "solve32", "block_dim", "closed_jacobian")
+
+
+def _same(value, default) -> bool:
+    """value is the field's default (scalars and None compared by value, anything else by identity)."""
+    if value is default:
+        return True
+    try:
+        return bool(np.ndim(value) == 0 and np.ndim(default) == 0 and value == default)
+    except Exception:
+        return False

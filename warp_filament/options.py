@@ -1,4 +1,4 @@
-"""The typed options of ``engine.simulate``: what each run is, how to integrate, which effects, what to
+"""The typed options of ``engine.simulate`` and ``engine3d.simulate3d`` (plus ``Rod``): what each run is, how to integrate, which effects, what to
 record and how to launch.
 
     simulate(theta0, x1, RunParams(bu=10.0, t_final=0.09),
@@ -91,29 +91,49 @@ class Kernel:
     ``solve32`` the on-chip kernel's Newton linear algebra in float32 under a float64 residual
     (None: the table's), ``block_dim`` CUDA threads per block (None: the kernel's), ``chunk_steps``
     steps per launch, ``max_bytes`` device memory a batch may use (None: 80 % of the free memory;
-    larger batches run as sub-batches), ``closed_jacobian`` (dense: the drag Jacobian in closed form)."""
+    larger batches run as sub-batches), ``closed_jacobian`` (dense: the drag Jacobian in closed form),
+    ``run_fastest`` (3D only, ``engine3d.simulate3d``): memory order of the per-run scratch, run index
+    fastest (None: on CUDA, coalesced across threads) or slowest (the CPU's); the numbers do not
+    depend on it."""
     variant: str = "auto"
     solve32: bool | None = None
     block_dim: int | None = None
     chunk_steps: int = 250
     max_bytes: int | None = None
     closed_jacobian: bool = True
+    run_fastest: bool | None = None
 
 
-OPTIONS = {"numerics": Numerics, "physics": Physics, "save": SaveAt, "kernel": Kernel}
+DEFAULT_SPIN_DRAG = 5e-4      # zeta / eta_perp L^2 at aspect ratio 1/100 (slender-body; docs/model3d.md)
+
+
+@dataclass(frozen=True)
+class Rod:
+    """The 3D rod's own options (``engine3d.simulate3d``): ``twist_ratio`` (twist / bend stiffness),
+    ``spin_drag`` (zeta / eta_perp L^2) and ``end_moment`` (M, free twist only), each a scalar or a
+    (runs,) array, and ``twist_bc`` free | held (the batch's)."""
+    twist_ratio: object = 1.0
+    spin_drag: object = DEFAULT_SPIN_DRAG
+    end_moment: object = 0.0
+    twist_bc: str = "free"
+
+
+OPTIONS = {"numerics": Numerics, "physics": Physics, "save": SaveAt, "kernel": Kernel, "rod": Rod}
 _OWNER = {f.name: name for name, cls in OPTIONS.items() for f in fields(cls)}
 assert len(_OWNER) == sum(len(fields(c)) for c in OPTIONS.values()), "option names must be unique"
+_ALWAYS = ("numerics", "physics", "save", "kernel")      # engine.simulate's; "rod" where named (3D)
 
 
 def split(**kw) -> dict:
-    """Flat keywords -> {"numerics": Numerics, "physics": Physics, "save": SaveAt, "kernel": Kernel}
+    """Flat keywords -> {"numerics": Numerics, "physics": Physics, "save": SaveAt, "kernel": Kernel},
+    and "rod": Rod where a Rod field is named (the 3D engine's; ``engine.simulate`` takes no rod)
     (unnamed fields keep their defaults).  An unknown keyword is a TypeError naming it."""
     parts = {name: {} for name in OPTIONS}
     for key, value in kw.items():
         if key not in _OWNER:
             raise TypeError(f"unknown simulate option {key!r}; known: {', '.join(sorted(_OWNER))}")
         parts[_OWNER[key]][key] = value
-    return {name: OPTIONS[name](**vals) for name, vals in parts.items()}
+    return {name: OPTIONS[name](**vals) for name, vals in parts.items() if name in _ALWAYS or vals}
 
 
 def with_(obj, **kw):

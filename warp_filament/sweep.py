@@ -250,7 +250,9 @@ def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
         from .scene import initial_states3d
 
         p0, _ = initial_states3d(base, runs)
-        return pi, ri, simulate3d(p0[inv], np.zeros((len(pi), 3)), *params[pi].T, **kwargs, device=device)
+        r = simulate3d(p0[inv], np.zeros((len(pi), 3)), RunParams(*params[pi].T), **options.split(**kwargs),
+                       device=device)
+        return pi, ri, r
     theta0 = np.cumsum(noise(base, runs), axis=1)[inv]
     r = simulate(theta0, np.zeros((len(pi), 2)), params=RunParams(*params[pi].T, seeds=noise_seeds(base, runs)[inv]),
                  **options.split(**kwargs), device=device)
