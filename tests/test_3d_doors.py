@@ -13,7 +13,7 @@ from warp_filament import api, validate
 from warp_filament.cli import main
 from warp_filament.engine import bytes_per_run, simulate
 from warp_filament.engine3d import bytes_per_run3d, simulate3d, start_quaternions
-from warp_filament.options import RunParams
+from warp_filament.options import Kernel, Numerics, RunParams, SaveAt, split
 from warp_filament.scene import Scene, initial_states3d
 from warp_filament.validate import SceneError
 
@@ -28,9 +28,11 @@ def _p0(runs=2, n=N, var=1e-6):
 def _call(**kw):
     """simulate3d of two runs with ``kw`` replacing the valid defaults (a refusal comes before compiling)."""
     args = dict(p0=_p0(), x1=np.zeros((2, 3)), bu=10.0, a=0.2, clamp=0.0, gamma=0.5, t_final=0.09, steps=40,
-                growth_m=8, n_times=3, device="cpu")
-    args.update(kw)
-    return simulate3d(**args)
+                growth_m=8, times=3, device="cpu")
+    args.update({"times" if k == "n_times" else k: v for k, v in kw.items()})
+    p0, x1, device, progress = (args.pop(k, None) for k in ("p0", "x1", "device", "progress"))
+    params = RunParams(*(args.pop(k) for k in ("bu", "a", "clamp", "gamma", "t_final")))
+    return simulate3d(p0, x1, params, **split(**args), device=device, progress=progress)
 
 
 BAD = [
@@ -82,6 +84,13 @@ BAD = [
     (dict(progress=3), "simulate3d: progress must be None or a callable"),
     # a start so nearly straight that the automatic first step would overflow the scheme tables
     (dict(p0=_p0(var=1e-180)), "simulate3d: p0 .*automatic one.*below"),
+    # the fields of the typed options that only the 2D engine reads
+    (dict(newton_test="update"), "simulate3d: numerics.newton_test is not an option of the 3D engine"),
+    (dict(predictor_extra=1), "simulate3d: numerics.predictor_extra is not an option of the 3D engine"),
+    (dict(kt=1e-3), "simulate3d: physics.kt is not an option of the 3D engine"),
+    (dict(protocol="ramp", protocol_time=0.5), "simulate3d: physics.protocol is not an option"),
+    (dict(variant="global"), "simulate3d: kernel.variant is not an option of the 3D engine"),
+    (dict(run_fastest="yes"), "simulate3d: run_fastest must be true or false"),
 ]
 
 
@@ -89,6 +98,30 @@ BAD = [
 def test_simulate3d_refuses_what_2d_refuses(kw, match):
     with pytest.raises(SceneError, match=match):
         _call(**kw)
+
+
+@pytest.mark.parametrize("call, name, cls", [
+    (dict(params=(10.0, 0.2, 0.0, 0.5, 0.09)), "params", "RunParams"),
+    (dict(numerics={"steps": 40}), "numerics", "Numerics"),
+    (dict(physics=Kernel()), "physics", "Physics"),
+    (dict(save=3), "save", "SaveAt"),
+    (dict(kernel="onchip"), "kernel", "Kernel"),
+    (dict(rod={"twist_bc": "held"}), "rod", "Rod"),
+])
+def test_simulate3d_refuses_a_wrong_options_type_naming_it(call, name, cls):
+    """simulate3d takes the option objects of engine.simulate and options.Rod: a wrong type is a
+    one-line SceneError naming the argument and its class; noise seeds are refused (no noise in 3D);
+    a 2D call refuses the 3D kernel field run_fastest."""
+    kw = {"params": RunParams(10.0, 0.2, 0.0, 0.5, 0.09), "numerics": Numerics(steps=40, growth_m=8),
+          "save": SaveAt(times=3), **call}
+    with pytest.raises(SceneError, match=rf"^simulate3d: {name} must be an options\.{cls}, got") as e:
+        simulate3d(_p0(), np.zeros((2, 3)), kw.pop("params"), **kw, device="cpu")
+    assert "\n" not in str(e.value)
+    with pytest.raises(SceneError, match="simulate3d: params.seeds is not an option of the 3D engine"):
+        simulate3d(_p0(), np.zeros((2, 3)), RunParams(10.0, seeds=[1, 2]), device="cpu")
+    with pytest.raises(SceneError, match="simulate: kernel.run_fastest is an option of the 3D engine"):
+        simulate(np.full((1, N), 1e-3), np.zeros((1, 2)), RunParams(bu=10.0), kernel=Kernel(run_fastest=True),
+                 device="cpu")
 
 
 @pytest.mark.parametrize("kw, match", [(dict(device=3), "simulate: device must be None"),
@@ -205,10 +238,10 @@ def test_3d_estimates_against_measured_sizes(tmp_path, monkeypatch):
     assert peak <= est["host_bytes"] <= 3 * peak, (peak, est["host_bytes"])
 
     p0, x1 = initial_states3d(sc)
-    kw = dict(api.simulate_kwargs(sc, first_step=None), device="cpu")
+    kw = api.simulate_kwargs(sc, first_step=None)
     tracemalloc.start()
     try:
-        simulate3d(p0, x1, sc.bu, sc.a, 0.0, sc.gamma, sc.t_end, **kw)
+        simulate3d(p0, x1, RunParams(sc.bu, sc.a, 0.0, sc.gamma, sc.t_end), **split(**kw), device="cpu")
         peak_engine = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
@@ -235,7 +268,7 @@ def test_3d_estimates_against_measured_sizes(tmp_path, monkeypatch):
     used = {}
     for runs in (8, 24):
         total[0] = 0
-        simulate3d(p0[:runs], x1[:runs], sc.bu, sc.a, 0.0, sc.gamma, sc.t_end, **kw)
+        simulate3d(p0[:runs], x1[:runs], RunParams(sc.bu, sc.a, 0.0, sc.gamma, sc.t_end), **split(**kw), device="cpu")
         used[runs] = total[0]
     per = (used[24] - used[8]) / 16
     assert abs(per / bytes_per_run3d(16, 21) - 1) < 0.05, (per, bytes_per_run3d(16, 21))

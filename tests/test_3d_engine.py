@@ -16,6 +16,15 @@ from warp_filament.reference import euler_load
 N = 30
 
 
+def sim3d(p0, x1, bu, a, clamp, gamma, t_final, *, device=None, progress=None, **kw):
+    """simulate3d with flat keywords (n_times: SaveAt.times) sorted into its options by ``split``."""
+    kw = dict(kw)
+    if "n_times" in kw:
+        kw["times"] = kw.pop("n_times")
+    return simulate3d(p0, x1, RunParams(bu, a, clamp, gamma, t_final), **split(**kw), device=device,
+                      progress=progress)
+
+
 def two_d(kw):
     """engine.simulate's options from the keywords of a simulate3d call (n_times: SaveAt.times)."""
     kw = dict(kw)
@@ -87,7 +96,7 @@ def test_planar_start_reproduces_the_2d_engine(bu, a, clamp):
     through buckling; nothing leaves the plane."""
     p0, al = gaussian_start(N, seed=3, var_z=0.0)
     kw = dict(steps=500, growth_m=16, n_times=11, device="cpu", newton_rtol=1e-13, clamp_on=True)
-    r3 = simulate3d(p0, np.zeros((1, 3)), bu, a, clamp, 0.5, 0.9 / bu, **kw)
+    r3 = sim3d(p0, np.zeros((1, 3)), bu, a, clamp, 0.5, 0.9 / bu, **kw)
     r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), RunParams(bu, a, clamp, 0.5, 0.9 / bu), **two_d(kw))
     assert r3.status[0] == 0 and r2.status[0] == 0
     th2 = np.cumsum(r2.q[0, :, 2:], axis=1)
@@ -105,7 +114,7 @@ def test_end_positions_follow_the_drive_and_links_stay_rigid():
     frames (d1 . t = 0)."""
     bu = 10.0
     p0, _ = gaussian_start(N, seed=4)
-    r = simulate3d(p0, np.zeros((1, 3)), bu, 0.3, 1.0, 0.5, 0.9 / bu, steps=500, growth_m=16, n_times=51,
+    r = sim3d(p0, np.zeros((1, 3)), bu, 0.3, 1.0, 0.5, 0.9 / bu, steps=500, growth_m=16, n_times=51,
                    device="cpu", twist_ratio=0.7)
     assert r.status[0] == 0
     x = r.nodes[0]
@@ -139,7 +148,7 @@ def test_converges_at_its_order_against_reference3d(smooth_case, scheme, order):
     p0, prm, T, ref = smooth_case
     errs = []
     for steps, m in [(50, 4), (100, 8), (200, 16), (400, 32)]:
-        r = simulate3d(p0, np.zeros((1, 3)), prm.bu, prm.a, prm.clamp, prm.gamma, T, twist_ratio=prm.twist_ratio,
+        r = sim3d(p0, np.zeros((1, 3)), prm.bu, prm.a, prm.clamp, prm.gamma, T, twist_ratio=prm.twist_ratio,
                        spin_drag=prm.spin_drag, scheme=scheme, steps=steps, growth_m=m, n_times=2, device="cpu",
                        newton_rtol=1e-13)
         assert r.status[0] == 0
@@ -160,7 +169,7 @@ def test_energy_balance_on_the_records(moment, bc):
     p0 = start_quaternions(rng.normal(0, 1e-2, n)[None], rng.normal(0, 1e-2, n)[None])
     prm = R3.Params(bu=5.0, a=0.3, clamp=0.0 if moment else 1.0, gamma=0.5, twist_ratio=0.7, spin_drag=1e-2,
                     end_moment=moment, twist_bc=bc)
-    r = simulate3d(p0, np.zeros((1, 3)), prm.bu, prm.a, prm.clamp, prm.gamma, 0.1, twist_ratio=prm.twist_ratio,
+    r = sim3d(p0, np.zeros((1, 3)), prm.bu, prm.a, prm.clamp, prm.gamma, 0.1, twist_ratio=prm.twist_ratio,
                    spin_drag=prm.spin_drag, end_moment=moment, twist_bc=bc, steps=2000, growth_m=32, n_times=401,
                    device="cpu")
     assert r.status[0] == 0
@@ -189,7 +198,7 @@ def test_compressive_force_approaches_euler_load_at_low_bu(clamp):
     p0, _ = gaussian_start(N)
     excess = []
     for bu, t_final in [(1e-3, 1.0), (1e-4, 10.0)]:
-        r = simulate3d(p0, np.zeros((1, 3)), bu, 0.0, clamp, 0.5, t_final, steps=400, growth_m=16, n_times=11,
+        r = sim3d(p0, np.zeros((1, 3)), bu, 0.0, clamp, 0.5, t_final, steps=400, growth_m=16, n_times=11,
                        device="cpu", clamp_on=True)
         assert r.status[0] == 0
         excess.append(r.forces[0, -1, 0] / pc - 1.0)
@@ -205,7 +214,7 @@ def test_greenhill_twist_buckling_load():
     p0, _ = gaussian_start(N)
     loads = {}
     for m in (0.0, 4.0, 5.5):
-        r = simulate3d(p0, np.zeros((1, 3)), 1e-4, 0.0, 0.0, 0.5, 10.0, end_moment=m, steps=400, growth_m=16,
+        r = sim3d(p0, np.zeros((1, 3)), 1e-4, 0.0, 0.0, 0.5, 10.0, end_moment=m, steps=400, growth_m=16,
                        n_times=11, device="cpu")
         assert r.status[0] == 0
         loads[m] = r.forces[0, -1, 0]
@@ -225,7 +234,7 @@ def test_held_twist_matches_reference3d():
     p0 = start_quaternions(rng.normal(0, 0.05, n)[None], rng.normal(0, 0.05, n)[None])
     prm = R3.Params(bu=5.0, a=0.2, gamma=0.5, twist_ratio=0.8, spin_drag=1e-2, twist_bc="held")
     T = 1e-3
-    r = simulate3d(p0, np.zeros((1, 3)), prm.bu, prm.a, 0.0, prm.gamma, T, twist_ratio=prm.twist_ratio,
+    r = sim3d(p0, np.zeros((1, 3)), prm.bu, prm.a, 0.0, prm.gamma, T, twist_ratio=prm.twist_ratio,
                    spin_drag=prm.spin_drag, twist_bc="held", steps=400, growth_m=16, n_times=3, device="cpu",
                    newton_rtol=1e-13)
     assert r.status[0] == 0
@@ -235,7 +244,7 @@ def test_held_twist_matches_reference3d():
                                    atol=1e-9 * np.abs(fN).max())
     ref = R3.solve_reference(p0[0], np.zeros(3), prm, np.array([0.0, T]), rtol=1e-11, atol=1e-14)
     assert np.abs(r.nodes[0, -1] - ref["nodes"][-1]).max() < 1e-6
-    free = simulate3d(p0, np.zeros((1, 3)), prm.bu, prm.a, 0.0, prm.gamma, T, twist_ratio=prm.twist_ratio,
+    free = sim3d(p0, np.zeros((1, 3)), prm.bu, prm.a, 0.0, prm.gamma, T, twist_ratio=prm.twist_ratio,
                       spin_drag=prm.spin_drag, steps=400, growth_m=16, n_times=3, device="cpu")
     assert np.abs(free.nodes[0, -1] - r.nodes[0, -1]).max() > 1e-5        # the BC matters here
 
@@ -249,8 +258,8 @@ def test_chain_solver_matches_dense_lu(twist_bc, var):
     p0, _ = gaussian_start(n=n, seed=3, var=var)
     kw = dict(steps=300, growth_m=16, n_times=5, device="cpu", newton_rtol=1e-12, clamp_on=True, twist_ratio=0.7,
               spin_drag=1e-2, twist_bc=twist_bc, reuse_jacobian=False)
-    d = simulate3d(p0, np.zeros((1, 3)), 50.0, 0.3, 1.0, 0.6, 0.018, solver="dense", **kw)
-    c = simulate3d(p0, np.zeros((1, 3)), 50.0, 0.3, 1.0, 0.6, 0.018, solver="chain", **kw)
+    d = sim3d(p0, np.zeros((1, 3)), 50.0, 0.3, 1.0, 0.6, 0.018, solver="dense", **kw)
+    c = sim3d(p0, np.zeros((1, 3)), 50.0, 0.3, 1.0, 0.6, 0.018, solver="chain", **kw)
     assert d.status[0] == 0 and c.status[0] == 0
     np.testing.assert_array_equal(d.newton_max, c.newton_max)
     np.testing.assert_allclose(c.nodes, d.nodes, rtol=0, atol=1e-11)
@@ -276,7 +285,7 @@ def test_a_joint_folds_through_pi_as_in_2d():
     follows the 2D engine to round-off through the crossing (measured 7e-13)."""
     p0, al = gaussian_start(n=10, seed=1, var=1e-14, var_z=0.0)
     kw = dict(steps=200, growth_m=16, n_times=201, device="cpu", newton_rtol=1e-13)
-    r = simulate3d(p0, np.zeros((1, 3)), 10.0, 0.0, 0.0, 0.5, 0.09, **kw)
+    r = sim3d(p0, np.zeros((1, 3)), 10.0, 0.0, 0.0, 0.5, 0.09, **kw)
     r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), RunParams(10.0, 0.0, 0.0, 0.5, 0.09), **two_d(kw))
     assert r.status[0] == 0 and r2.status[0] == 0
     alpha = np.abs(r2.q[0, :, 3:]).max(axis=1)
@@ -298,13 +307,13 @@ def test_cuda_memory_order_gives_the_same_bits(solver, twist_bc):
     x1 = rng.normal(0, 0.1, (runs, 3))
     kw = dict(twist_ratio=[0.7, 1.0, 1.3], spin_drag=1e-2, twist_bc=twist_bc, solver=solver, steps=100, growth_m=8, first_step=1e-6,
               n_times=3, device="cpu", clamp_on=True)
-    a = simulate3d(p0, x1, [5.0, 10.0, 20.0], [0.0, 0.3, 1.0], [0.0, 1.0, 5.0], 0.5, 0.02, run_fastest=False, **kw)
-    b = simulate3d(p0, x1, [5.0, 10.0, 20.0], [0.0, 0.3, 1.0], [0.0, 1.0, 5.0], 0.5, 0.02, run_fastest=True, **kw)
+    a = sim3d(p0, x1, [5.0, 10.0, 20.0], [0.0, 0.3, 1.0], [0.0, 1.0, 5.0], 0.5, 0.02, run_fastest=False, **kw)
+    b = sim3d(p0, x1, [5.0, 10.0, 20.0], [0.0, 0.3, 1.0], [0.0, 1.0, 5.0], 0.5, 0.02, run_fastest=True, **kw)
     assert np.all(a.status == 0)
     for key in ("p", "nodes", "d1", "forces", "newton_max"):
         np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
     # and the runs are independent: run 1 alone (same grid) gives the same bits as in the batch
-    c = simulate3d(p0[1:2], x1[1:2], 10.0, 0.3, 1.0, 0.5, 0.02, run_fastest=True,
+    c = sim3d(p0[1:2], x1[1:2], 10.0, 0.3, 1.0, 0.5, 0.02, run_fastest=True,
                    **{**kw, "twist_ratio": 1.0})
     np.testing.assert_array_equal(c.nodes[0], a.nodes[1])
 
@@ -317,10 +326,28 @@ def test_a_batch_larger_than_the_memory_budget_runs_as_sub_batches():
     p0 = start_quaternions(rng.normal(0, 1e-3, (runs, n)), rng.normal(0, 1e-3, (runs, n)))
     bu = [5.0, 8.0, 10.0, 12.0, 20.0]
     kw = dict(steps=60, growth_m=8, n_times=3, device="cpu")
-    whole = simulate3d(p0, np.zeros((runs, 3)), bu, 0.2, 0.0, 0.5, 0.02, **kw)
+    whole = sim3d(p0, np.zeros((runs, 3)), bu, 0.2, 0.0, 0.5, 0.02, **kw)
     per = bytes_per_run3d(n, len(whole.tau) + 1)          # the records and the settle state
-    split = simulate3d(p0, np.zeros((runs, 3)), bu, 0.2, 0.0, 0.5, 0.02, max_bytes=2 * per + 1, **kw)
+    split = sim3d(p0, np.zeros((runs, 3)), bu, 0.2, 0.0, 0.5, 0.02, max_bytes=2 * per + 1, **kw)
     assert split.info["sub_batches"] == 3 and "sub_batches" not in whole.info
     assert np.all(whole.status == 0)
     for key in ("t", "p", "nodes", "d1", "forces", "status", "newton_max", "settle_nodes"):
         np.testing.assert_array_equal(getattr(split, key), getattr(whole, key))
+
+
+def test_simulate3d_takes_the_typed_options_of_2d():
+    """simulate3d(p0, x1, RunParams, numerics=, save=, physics=, kernel=, rod=): the objects give the
+    numbers of the same options given flat (``split``), None is each object's defaults, t_final
+    defaults to 0.9 / Bu as in 2D, and the Rod defaults are the 3D model's."""
+    from warp_filament.options import DEFAULT_SPIN_DRAG, Kernel, Numerics, Physics, Rod, SaveAt
+
+    assert Rod() == Rod(twist_ratio=1.0, spin_drag=DEFAULT_SPIN_DRAG, end_moment=0.0, twist_bc="free")
+    p0, _ = gaussian_start(8, seed=4, var=1e-6)
+    typed = simulate3d(p0, np.zeros((1, 3)), RunParams(10.0, 0.3, 1.0, 0.5), numerics=Numerics(steps=200, growth_m=16),
+                       physics=Physics(clamp_on=True), save=SaveAt(times=5), kernel=Kernel(chunk_steps=7),
+                       rod=Rod(twist_ratio=0.7), device="cpu")
+    flat = sim3d(p0, np.zeros((1, 3)), 10.0, 0.3, 1.0, 0.5, 0.09, steps=200, growth_m=16, n_times=5, twist_ratio=0.7,
+                 device="cpu")
+    assert typed.status[0] == 0
+    for key in ("t", "p", "nodes", "forces", "newton_max", "settle_nodes"):
+        np.testing.assert_array_equal(getattr(typed, key), getattr(flat, key))

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from warp_filament import api
+from warp_filament.options import RunParams, split
 from warp_filament.cli import main
 from warp_filament.scene import Scene, SceneError, initial_states, initial_states3d, scene_from_dict
 
@@ -135,7 +136,7 @@ def test_a_3d_sweep_is_a_batch_of_3d_runs(tmp_path):
         sc = sw.point_scenes[j]
         assert sc.bu == bu and sc.runs == 2
         kw = api.simulate_kwargs(sc, first_step=_sweep_plan(sw)[0], steps=201)   # the sweep's one grid
-        ref = simulate3d(*initial_states3d(sc), *api.run_params(sc), **kw, device="cpu")
+        ref = simulate3d(*initial_states3d(sc), RunParams(*api.run_params(sc)), **split(**kw), device="cpu")
         np.testing.assert_array_equal(x[j], ref.nodes)
         np.testing.assert_array_equal(xs[j], ref.settle_nodes)        # the classes from the settle state
         two = np.stack([ref.settle_nodes, ref.nodes[:, -1]], axis=1)

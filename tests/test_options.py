@@ -9,31 +9,35 @@ import pytest
 from warp_filament import options, variants
 from warp_filament.effects import switches
 from warp_filament.engine import simulate
-from warp_filament.options import Kernel, Numerics, Physics, RunParams, SaveAt, split
+from warp_filament.options import Kernel, Numerics, Physics, Rod, RunParams, SaveAt, split
 from warp_filament.scene import RetiredKeyWarning, SceneError, load_scene
 
 
 def test_split_routes_each_field_to_its_object():
-    """Every field of Numerics, Physics, SaveAt and Kernel, given flat, lands in its own object and
-    nowhere else; the others keep their defaults."""
+    """Every field of Numerics, Physics, SaveAt, Kernel and Rod (3D), given flat, lands in its own
+    object and nowhere else; the others keep their defaults.  "rod" is there only where a Rod field
+    is named (engine.simulate takes none)."""
     owners = {"numerics": Numerics, "physics": Physics, "save": SaveAt, "kernel": Kernel}
     assert split() == {name: cls() for name, cls in owners.items()}
     seen = set()
-    for name, cls in owners.items():
+    for name, cls in {**owners, "rod": Rod}.items():
         for f in fields(cls):
             marker = object()
             parts = split(**{f.name: marker})
-            assert set(parts) == set(owners)
+            assert set(parts) == set(owners) | ({"rod"} if name == "rod" else set())
+            owners_here = {**owners, "rod": Rod}
             assert getattr(parts[name], f.name) is marker, (name, f.name)
             for other, obj in parts.items():
-                assert isinstance(obj, owners[other])
+                assert isinstance(obj, owners_here[other])
                 if other != name:
-                    assert obj == owners[other](), (f.name, other)
+                    assert obj == owners_here[other](), (f.name, other)
             assert f.name not in seen            # one owner per name
             seen.add(f.name)
     parts = split(steps=200, times=3, clamp_on=True, variant="global", solve32=False)
     assert parts["numerics"] == Numerics(steps=200) and parts["save"] == SaveAt(times=3)
     assert parts["physics"] == Physics(clamp_on=True) and parts["kernel"] == Kernel(variant="global", solve32=False)
+    parts = split(steps=200, twist_bc="held", spin_drag=1e-2, run_fastest=True)
+    assert parts["rod"] == Rod(twist_bc="held", spin_drag=1e-2) and parts["kernel"] == Kernel(run_fastest=True)
 
 
 @pytest.mark.parametrize("key", ["n_times", "noise_seeds", "storage", "fused", "onchip_layout", "reuse_first",
