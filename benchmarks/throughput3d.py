@@ -19,7 +19,7 @@ import numpy as np
 from warp_filament import options
 from warp_filament.engine import simulate
 from warp_filament.engine3d import simulate3d, start_quaternions
-from warp_filament.options import RunParams
+from warp_filament.options import Numerics, RunParams, SaveAt
 
 
 def case(n, runs, seed=0, var=1e-14, var_z=1e-14):
@@ -49,7 +49,10 @@ def main(argv=None):
                                steps=a.steps, note="wall of simulate() after a warm-up call (compile excluded), best "
                                "of repeats; kernel_: the stepping launches only (result.wall_s, no allocation or "
                                "copies)", rows=rows), f, indent=1)
-    kw = dict(steps=a.steps, growth_m=16, n_times=11, device=a.device)
+    def three_d(p0, solver="chain"):                 # 3D: the same grid and records
+        return simulate3d(p0, np.zeros((len(p0), 3)), RunParams(a.bu, 0.0, 0.0, 0.5, 0.9 / a.bu),
+                          numerics=Numerics(steps=a.steps, growth_m=16, solver=solver), save=SaveAt(times=11),
+                          device=a.device)
 
     def planar(al, solver):                          # 2D: the update test (docs/performance.md's rows)
         return simulate(np.cumsum(al, 1), np.zeros((len(al), 2)), RunParams(a.bu, 0.0, 0.0, 0.5, 0.9 / a.bu),
@@ -59,12 +62,9 @@ def main(argv=None):
         for label, fn in [
             ("2d chain", lambda al, be: planar(al, "chain")),
             ("2d dense", lambda al, be: planar(al, "dense")),
-            ("3d chain, planar start", lambda al, be: simulate3d(start_quaternions(al), np.zeros((len(al), 3)), a.bu,
-                                                                 0.0, 0.0, 0.5, 0.9 / a.bu, **kw)),
-            ("3d chain, 3d noise", lambda al, be: simulate3d(start_quaternions(al, be), np.zeros((len(al), 3)), a.bu,
-                                                             0.0, 0.0, 0.5, 0.9 / a.bu, **kw)),
-            ("3d dense, 3d noise", lambda al, be: simulate3d(start_quaternions(al, be), np.zeros((len(al), 3)), a.bu,
-                                                             0.0, 0.0, 0.5, 0.9 / a.bu, solver="dense", **kw))]:
+            ("3d chain, planar start", lambda al, be: three_d(start_quaternions(al))),
+            ("3d chain, 3d noise", lambda al, be: three_d(start_quaternions(al, be))),
+            ("3d dense, 3d noise", lambda al, be: three_d(start_quaternions(al, be), "dense"))]:
             if a.engines and label not in a.engines:
                 continue
             al, be = case(n, 1)

@@ -16,7 +16,7 @@ from warp_filament import options
 from warp_filament import reference3d as R3
 from warp_filament.engine import simulate
 from warp_filament.engine3d import gaussian_start, simulate3d, start_quaternions
-from warp_filament.options import RunParams
+from warp_filament.options import Numerics, Physics, Rod, RunParams, SaveAt
 from warp_filament.reference import euler_load
 
 N = 30
@@ -31,8 +31,9 @@ def main(argv=None):
     rows = []
     for bu, aa, c in [(10.0, 0.3, 1.0), (300.0, 0.0, 100.0)]:
         p0, al = gaussian_start(N, seed=3, var_z=0.0)
-        kw = dict(steps=500, growth_m=16, n_times=11, device="cpu", newton_rtol=1e-13, clamp_on=True)
-        r3 = simulate3d(p0, np.zeros((1, 3)), bu, aa, c, 0.5, 0.9 / bu, **kw)
+        r3 = simulate3d(p0, np.zeros((1, 3)), RunParams(bu, aa, c, 0.5, 0.9 / bu),
+                        numerics=Numerics(steps=500, growth_m=16, newton_rtol=1e-13), save=SaveAt(times=11),
+                        physics=Physics(clamp_on=True), device="cpu")
         r2 = simulate(np.cumsum(al, axis=1), np.zeros((1, 2)), RunParams(bu, aa, c, 0.5, 0.9 / bu),
                       **options.split(steps=500, growth_m=16, times=11, newton_rtol=1e-13, clamp_on=True,
                                       newton_test="update"), device="cpu")        # update: as the 3D engine accepts
@@ -47,8 +48,8 @@ def main(argv=None):
     # constraint
     bu = 10.0
     p0, _ = gaussian_start(N, seed=4)
-    r = simulate3d(p0, np.zeros((1, 3)), bu, 0.3, 1.0, 0.5, 0.9 / bu, steps=500, growth_m=16, n_times=51,
-                   device="cpu", twist_ratio=0.7)
+    r = simulate3d(p0, np.zeros((1, 3)), RunParams(bu, 0.3, 1.0, 0.5, 0.9 / bu), numerics=Numerics(steps=500, growth_m=16),
+                   save=SaveAt(times=51), rod=Rod(twist_ratio=0.7), device="cpu")
     x = r.nodes[0]
     e2e = x[:, -1] - x[:, 0]
     out["constraints"] = dict(end_to_end_error=float(np.abs(e2e - (e2e[0] + np.outer(r.t[0], [-2 * bu, 0, 0]))).max()),
@@ -60,8 +61,8 @@ def main(argv=None):
         pc = euler_load(N, c)
         p0, _ = gaussian_start(N)
         for bu_, tf in [(1e-3, 1.0), (1e-4, 10.0)]:
-            r = simulate3d(p0, np.zeros((1, 3)), bu_, 0.0, c, 0.5, tf, steps=400, growth_m=16, n_times=11, device="cpu",
-                           clamp_on=True)
+            r = simulate3d(p0, np.zeros((1, 3)), RunParams(bu_, 0.0, c, 0.5, tf), numerics=Numerics(steps=400, growth_m=16),
+                           save=SaveAt(times=11), physics=Physics(clamp_on=True), device="cpu")
             eu.append(dict(clamp=c, bu=bu_, force=float(r.forces[0, -1, 0]), discrete_euler_load=pc,
                            excess=float(r.forces[0, -1, 0] / pc - 1)))
     out["euler"] = eu
@@ -69,8 +70,8 @@ def main(argv=None):
     p0, _ = gaussian_start(N)
     for m in (0.0, 2.0, 4.0, 5.5):
         for bu_, tf in [(1e-3, 1.0), (1e-4, 10.0)]:
-            r = simulate3d(p0, np.zeros((1, 3)), bu_, 0.0, 0.0, 0.5, tf, end_moment=m, steps=400, growth_m=16,
-                           n_times=11, device="cpu")
+            r = simulate3d(p0, np.zeros((1, 3)), RunParams(bu_, 0.0, 0.0, 0.5, tf), numerics=Numerics(steps=400, growth_m=16),
+                           save=SaveAt(times=11), rod=Rod(end_moment=m), device="cpu")
             th = np.pi ** 2 - m * m / 4
             gh.append(dict(moment=m, bu=bu_, force=float(r.forces[0, -1, 0]), greenhill=th,
                            excess=float(r.forces[0, -1, 0] / th - 1)))
@@ -83,8 +84,9 @@ def main(argv=None):
         p0 = start_quaternions(rng.normal(0, 1e-2, n)[None], rng.normal(0, 1e-2, n)[None])
         prm = R3.Params(bu=5.0, a=0.3, clamp=0.0 if moment else 1.0, gamma=0.5, twist_ratio=0.7, spin_drag=1e-2,
                         end_moment=moment)
-        r = simulate3d(p0, np.zeros((1, 3)), prm.bu, prm.a, prm.clamp, prm.gamma, 0.1, twist_ratio=0.7, spin_drag=1e-2,
-                       end_moment=moment, steps=2000, growth_m=32, n_times=401, device="cpu")
+        r = simulate3d(p0, np.zeros((1, 3)), RunParams(prm.bu, prm.a, prm.clamp, prm.gamma, 0.1),
+                       numerics=Numerics(steps=2000, growth_m=32), save=SaveAt(times=401),
+                       rod=Rod(twist_ratio=0.7, spin_drag=1e-2, end_moment=moment), device="cpu")
         t = r.t[0]
         e, pw, d = [], [], []
         for j in range(len(t)):
@@ -111,8 +113,9 @@ def main(argv=None):
     for sch in ("bdf2", "bdf3"):
         errs = []
         for steps, m in [(50, 4), (100, 8), (200, 16), (400, 32)]:
-            r = simulate3d(p0, np.zeros((1, 3)), prm.bu, prm.a, prm.clamp, prm.gamma, T, twist_ratio=0.7, spin_drag=1e-2,
-                           scheme=sch, steps=steps, growth_m=m, n_times=2, device="cpu", newton_rtol=1e-13)
+            r = simulate3d(p0, np.zeros((1, 3)), RunParams(prm.bu, prm.a, prm.clamp, prm.gamma, T),
+                           numerics=Numerics(scheme=sch, steps=steps, growth_m=m, newton_rtol=1e-13),
+                           save=SaveAt(times=2), rod=Rod(twist_ratio=0.7, spin_drag=1e-2), device="cpu")
             errs.append(float(np.abs(r.nodes[0, -1] - ref["nodes"][-1]).max()))
         conv[sch] = dict(steps=[50, 100, 200, 400], errors=errs,
                          orders=np.log2(np.array(errs[:-1]) / np.array(errs[1:])).tolist())
