@@ -1,5 +1,5 @@
 """The kernel choice (``warp_filament.variants``) against the measurement it comes from: the side-by-side
-bench of the candidates on one H100 (docs/gpu/h100_s18/final_n_*.json: N = 10, 30, 100, 200, batch 1e5,
+bench of the candidates on one H100 (docs/gpu/h100_candidates/final_n_*.json: N = 10, 30, 100, 200, batch 1e5,
 the carried test).  Where the measured on-chip kernel (mid-global-t: float32 solve in fp64) beats the
 fused chain in global memory, ``auto`` must pick "onchip" on CUDA, elsewhere "global"; the CPU takes
 the unfused chain, and effects the fused sweep cannot take, the dense solver, their own."""
@@ -10,7 +10,7 @@ import pytest
 
 from warp_filament import effects, variants
 
-DOCS = Path(__file__).resolve().parent.parent / "docs" / "gpu" / "h100_s18"
+DOCS = Path(__file__).resolve().parent.parent / "docs" / "gpu" / "h100_candidates"
 ONCHIP = {"float64": "chain-onchip-midgt-s32", "float32": "chain-onchip-midgt"}   # the kept on-chip kernel
 
 

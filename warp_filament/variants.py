@@ -12,7 +12,7 @@ The variants (``Kernel.variant``):
 ``auto`` picks, on CUDA, ``onchip`` where a block of at least ONCHIP_MIN_BLOCK runs fits the shared
 memory (N <= 100 at float64 and float32) and ``global`` elsewhere; on the CPU ``unfused``.  The
 table comes from the side-by-side measurement of the candidates on one H100 (N = 10, 30, 100, 200,
-batch 1e5: docs/gpu/h100_s18/final_n_*.json; docs/performance.md, "Kernel variants and the
+batch 1e5: docs/gpu/h100_candidates/final_n_*.json; docs/performance.md, "Kernel variants and the
 default"); ``tests/test_variants.py`` checks it against that JSON.
 """
 from __future__ import annotations
