@@ -6,7 +6,7 @@ from dataclasses import fields
 import numpy as np
 import pytest
 
-from warp_filament import options, variants
+from warp_filament import variants
 from warp_filament.effects import switches
 from warp_filament.engine import simulate
 from warp_filament.options import Kernel, Numerics, Physics, Rod, RunParams, SaveAt, split
@@ -141,7 +141,6 @@ def test_simulate_reports_the_variant_that_ran():
         assert simulate(th, x1, p, kernel=Kernel(variant=v), **kw).info["variant"] == v
     with pytest.raises(SceneError, match="kernel.variant"):
         simulate(th, x1, p, kernel=Kernel(variant="shared"), **kw)
-    assert options.with_(Kernel(), variant="global") == Kernel(variant="global")
 
 
 def test_uniform_steps_is_the_key_and_old_files_still_read(tmp_path):

@@ -12,7 +12,7 @@ Units: length L, time tau = eta_perp L^4 / E_b, force E_b / L^2 (docs/model.md).
 from __future__ import annotations
 
 import textwrap
-from dataclasses import dataclass, field, fields, make_dataclass, replace
+from dataclasses import dataclass, field, fields, make_dataclass
 
 from .effects import params as effect_params
 
@@ -134,8 +134,3 @@ def split(**kw) -> dict:
             raise TypeError(f"unknown simulate option {key!r}; known: {', '.join(sorted(_OWNER))}")
         parts[_OWNER[key]][key] = value
     return {name: OPTIONS[name](**vals) for name, vals in parts.items() if name in _ALWAYS or vals}
-
-
-def with_(obj, **kw):
-    """A copy of an options object with some fields replaced (dataclasses.replace)."""
-    return replace(obj, **kw)

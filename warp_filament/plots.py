@@ -110,14 +110,6 @@ def _class_names(path, point=None) -> list:
     return [by_code.get(int(c), "?") for c in np.atleast_1d(cls)]
 
 
-def _sweep_rows(path):
-    """(tau, q of run 0 of every point (P, n_times, N+2), row labels) of a sweep store."""
-    with h5py.File(path, "r") as f:
-        axes = json.loads(f["points"].attrs["axes"])
-        labels = [", ".join(f"{a} = {v:.3g}" for a, v in zip(axes, p)) for p in f["points"][()]]
-        return f["tau"][()], f["q"][:, 0], labels
-
-
 def shape_rows(path) -> list:
     """The default rows (point, run) of ``shapes`` for a sweep store: run 0 of every point and, where
     a point has more runs, the first run of every other settled class found there (flip, loop,

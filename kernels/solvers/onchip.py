@@ -36,30 +36,22 @@ _CPU_WORDS = 1 << 16                  # CPU buffer per accessor (elements): N up
 _ACC_SNIPPET = """
 #if defined(__CUDA_ARCH__)
     extern __shared__ __align__(16) char wpf_onchip_smem[];
-    T* p = reinterpret_cast<T*>(wpf_onchip_smem + boff) + (unsigned)slot * (unsigned)bd + threadIdx.x;
+    float* p = reinterpret_cast<float*>(wpf_onchip_smem) + (unsigned)slot * (unsigned)bd + threadIdx.x;
 #else
-    static T wpf_onchip_buf[%d];
-    T* p = wpf_onchip_buf + coff + slot;
+    static float wpf_onchip_buf[%d];
+    float* p = wpf_onchip_buf + slot;
 #endif
     if (write) { *p = v; return v; }
     return *p;
 """ % _CPU_WORDS
 
 
-@wp.func_native(_ACC_SNIPPET.replace("T*", "double*").replace("static T ", "static double ")
-                .replace("<T*>", "<double*>"))
-def onchip_f64(slot: int, boff: int, coff: int, v: wp.float64, write: int, bd: int) -> wp.float64:
-    """Per-thread scratch element ``slot`` (float64): CUDA, shared memory at byte offset boff,
-    element (slot, threadIdx.x) of a [slot, lane] array with bd = blockDim.x lanes (the block size as
-    a compile-time constant, so that a link's components are immediate offsets of one address); CPU,
-    element coff + slot of a static buffer.  write = 1 stores v (and returns it), 0 loads."""
-    ...
-
-
-@wp.func_native(_ACC_SNIPPET.replace("T*", "float*").replace("static T ", "static float ")
-                .replace("<T*>", "<float*>"))
-def onchip_f32(slot: int, boff: int, coff: int, v: wp.float32, write: int, bd: int) -> wp.float32:
-    """``onchip_f64`` for float32 elements."""
+@wp.func_native(_ACC_SNIPPET)
+def onchip_f32(slot: int, v: wp.float32, write: int, bd: int) -> wp.float32:
+    """Per-thread scratch element ``slot`` (float32): CUDA, element (slot, threadIdx.x) of a
+    [slot, lane] array in the kernel's dynamic shared memory with bd = blockDim.x lanes (the block
+    size as a compile-time constant, so that a link's components are immediate offsets of one
+    address); CPU, element slot of a static buffer.  write = 1 stores v (and returns it), 0 loads."""
     ...
 
 
@@ -161,11 +153,11 @@ def _iteration(ctx, chain, torques, block: int, solve):
 
     @wp.func(module=MOD)
     def fget(c: int, k: int):
-        return L(onchip_f32(c * n + k, 0, 0, F(0.0), 0, B))
+        return L(onchip_f32(c * n + k, F(0.0), 0, B))
 
     @wp.func(module=MOD)
     def fset(c: int, k: int, v: L):
-        onchip_f32(c * n + k, 0, 0, F(v), 1, B)
+        onchip_f32(c * n + k, F(v), 1, B)
 
     turn_half = make_turn(S, MOD)
 
