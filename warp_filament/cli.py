@@ -222,17 +222,16 @@ def _steps_text(scene, total: int | None = None) -> str:
     first step comes from the initial states)."""
     from .api import first_step
     from .classify import SETTLE_TAU
-    from .grid import make_grid
+    from .grid import run_grid
     from .schemes import SCHEMES
 
     uniform = scene.n_steps
+    m = SCHEMES[scene.scheme].growth_m if scene.growth_m is None else scene.growth_m
     if total is None:
         fs = first_step(scene)
         if fs is None:
             return f"{uniform} uniform steps + the geometric start"
-        m = SCHEMES[scene.scheme].growth_m if scene.growth_m is None else scene.growth_m
-        total = len(make_grid(uniform, fs, m, scene.output_times, points=(SETTLE_TAU,))) - 1
-    m = SCHEMES[scene.scheme].growth_m if scene.growth_m is None else scene.growth_m
+        total = len(run_grid(uniform, fs, m, scene.output_times)) - 1
     split = abs(SETTLE_TAU * uniform - round(SETTLE_TAU * uniform)) > 1e-9     # the settle time splits a step
     return (f"{total} steps (integrator.uniform_steps = {uniform}, of which the first {m + 1} "
             f"are taken as a geometric start of {total - uniform + m + 1 - split} steps"

@@ -15,7 +15,7 @@ import warp as wp
 from . import drive, effects, schemes, validate, variants
 from .engine_args import check_device_and_progress
 from .classify import SETTLE_TAU
-from .grid import make_grid
+from .grid import run_grid
 from . import kernels as K
 from .options import Kernel, Numerics, Physics, RunParams, SaveAt
 
@@ -219,7 +219,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
     if first_step is None:
         first_step = auto_first_step(b.theta0, b.per_run["bu"], b.per_run["t_final"])
     m = nm.growth_m if nm.growth_m is not None else schemes.SCHEMES[nm.scheme].growth_m
-    grid = make_grid(nm.steps, first_step, m, sv.times, points=(SETTLE_TAU,))
+    grid = run_grid(nm.steps, first_step, m, sv.times)
     cder, cpred, order = schemes.tables(nm.scheme, grid)
     cpx, npred = schemes.predictor(nm.scheme, grid, nm.predictor_extra)
     user = record_steps(grid, sv.times, sv.log_times)
@@ -295,7 +295,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
 def with_settle_step(grid: np.ndarray, user: np.ndarray, settle_tau: float = SETTLE_TAU):
     """(every recorded grid index (sorted), the slot of the settle state in it, the slots of the
     user's records ``user``): the engine records the settle time ``settle_tau`` (a grid point:
-    ``make_grid(points=(SETTLE_TAU,))``) besides the user's records, in the same pass; where it is
+    ``grid.run_grid``) besides the user's records, in the same pass; where it is
     one of the user's records it is recorded once."""
     i = int(np.argmin(np.abs(grid - settle_tau)))
     if abs(grid[i] - settle_tau) > 1e-12:

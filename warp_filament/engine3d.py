@@ -15,10 +15,9 @@ import numpy as np
 import warp as wp
 
 from . import schemes
-from .classify import SETTLE_TAU
 from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, auto_first_step, compile_aot, memory_budget, pick_device,
                      record_steps, sub_progress, with_settle_step)
-from .grid import make_grid
+from .grid import run_grid
 from .kernels import rod3d as K3
 from .engine_args import simulate3d_args
 from .options import DEFAULT_SPIN_DRAG, Kernel, Numerics, Physics, Rod, RunParams, SaveAt
@@ -170,7 +169,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
         first_step_floor_rule(first_step, scheme=scheme, predictor_extra=0, key="simulate3d: p0",
                               why=" (no first_step given: the automatic one from the start's shortening)")
     m = b.growth_m
-    grid = make_grid(steps, first_step, m, n_times, points=(SETTLE_TAU,))
+    grid = run_grid(steps, first_step, m, n_times)
     cder, cpred, order = schemes.tables(scheme, grid)
     user = record_steps(grid, n_times, log_times)
     rec, settle_slot, user_slots = with_settle_step(grid, user)      # the settle state besides the records

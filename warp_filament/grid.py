@@ -70,3 +70,11 @@ def make_grid(steps: int, first_step: float = 1e-16, growth_m: int = 4, n_times:
         else:
             grid = np.insert(grid, int(np.searchsorted(grid, want)), want)   # split a uniform step
     return grid
+
+
+def run_grid(steps: int, first_step: float, growth_m: int, n_times: int) -> np.ndarray:
+    """The grid a run integrates (2D and 3D): ``make_grid`` with the record times and the
+    classifier's settle time (``classify.SETTLE_TAU``) as grid points."""
+    from .classify import SETTLE_TAU
+
+    return make_grid(steps, first_step, growth_m, n_times, points=(SETTLE_TAU,))

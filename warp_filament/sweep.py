@@ -439,8 +439,8 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
         first = "quaternions" if three else "q"
         ds = h.create_dataset("status", (P, R), dtype=np.int32, fillvalue=-1)
         dn = h.create_dataset("newton_max", (P, R), dtype=np.int32, fillvalue=0)
-        per_run = {}                                                 # class and features, (P, R) each
-        sums = {name: StreamedChecksum(d) for name, d in {**dsets, "status": ds, "newton_max": dn}.items()}
+        targets = {**dsets, "status": ds, "newton_max": dn}                 # name -> dataset; features join below
+        sums = {name: StreamedChecksum(d) for name, d in targets.items()}
         for b, _, _ in _batches(sweep):
             with h5py.File(batch_path(out, b), "r") as hb:
                 if hb[first].shape[1] != held:
@@ -465,16 +465,16 @@ def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
             rec[settle_name] = sq
             settle.attrs["tau"] = settle_tau
             for key, v in feats.items():
-                if key not in per_run:
-                    per_run[key] = h.create_dataset(key, (P, R), dtype=np.asarray(v).dtype)
-                    sums[key] = StreamedChecksum(per_run[key])
+                if key not in targets:                       # class and features, (P, R) each
+                    targets[key] = h.create_dataset(key, (P, R), dtype=np.asarray(v).dtype)
+                    sums[key] = StreamedChecksum(targets[key])
             for p in np.unique(pi):                  # a batch is a contiguous range of (point, run)
                 sel = np.nonzero(pi == p)[0]
                 r0, r1 = int(ri[sel[0]]), int(ri[sel[-1]]) + 1
                 parts = {**{name: rec[name][sel] for name in dsets}, "status": st[sel], "newton_max": nw[sel],
                          **{key: np.asarray(v)[sel] for key, v in feats.items()}}
                 for name, v in parts.items():       # written in C order: hashed as written (no read back)
-                    (dsets.get(name) or per_run.get(name) or {"status": ds, "newton_max": dn}[name])[p, r0:r1] = v
+                    targets[name][p, r0:r1] = v
                     sums[name].add(p * R + r0, v)
         if three:
             from .engine3d import STATUS_MESSAGES3D as STATUS_MESSAGES
