@@ -141,18 +141,23 @@ _precompiled: set = set()     # variants compiled ahead of time by this process
 _compiled_modules: set = set()   # (arch, module name) compiled ahead of time by this process
 
 
-def precompile(variant: dict, cuda_variant: dict) -> None:
+def precompile(base: dict, variant: dict) -> None:
     """With the environment variable WARP_FILAMENT_AOT_ARCH set to a CUDA architecture (90 for
     H100/H200), compile the kernels of ``variant`` (keywords of ``kernels.build``, as this device
-    runs them) and of ``cuda_variant`` (as a CUDA device would run the batch) ahead of time for that
-    GPU, as cubin and PTX, into a kernel-cache tree under WARP_FILAMENT_AOT_DIR (default .aotcache),
-    which a GPU machine that should not compile (a cluster node, a container) then loads instead
-    of compiling (25-35 s per module).  Does nothing when the variable is unset."""
+    runs them) and of the variant a CUDA device would run for the same ``base`` (n, precision,
+    solver and switches: ``variants.choose("auto")``) ahead of time for that GPU, as cubin and PTX,
+    into a kernel-cache tree under WARP_FILAMENT_AOT_DIR (default .aotcache), which a GPU machine
+    that should not compile (a cluster node, a container) then loads instead of compiling (25-35 s
+    per module).  Does nothing when the variable is unset."""
     arch = os.environ.get(AOT_ARCH_ENV)
-    key = (arch, tuple(sorted(variant.items())), tuple(sorted(cuda_variant.items())))
+    key = (arch, tuple(sorted(variant.items())))
     if not arch or key in _precompiled:
         return
     _precompiled.add(key)
+    on = {k: v for k, v in base.items() if k not in ("n", "precision", "solver", "reuse_jacobian", "closed_jacobian")}
+    cuda = variants.choose("auto", device="cuda", n=base["n"], precision=base["precision"], solver=base["solver"],
+                           on=on)
+    cuda_variant = {**base, **variants.build_keywords(cuda, base["precision"] == "float64"), "block": 0}
     modules = []
     for v in (variant, cuda_variant):
         k = K.build(**v)
@@ -161,7 +166,6 @@ def precompile(variant: dict, cuda_variant: dict) -> None:
             k = K.build(**{key: val for key, val in v.items() if key != "solve_precision"})
             modules += [m for m in (k.advance.module,) if m not in modules]
     compile_aot(modules, arch)
-
 
 
 def compile_aot(modules, arch) -> None:
@@ -227,14 +231,12 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
 
     def kernels(prec, solve32=False):
         """The kernels of this batch in precision ``prec`` (``variants.choose``) and their name."""
-        on = dict(switches)
-        name = variants.choose(kn.variant, device=device, n=n, precision=prec, solver=nm.solver, on=on)
+        name = variants.choose(kn.variant, device=device, n=n, precision=prec, solver=nm.solver, on=switches)
         base = dict(n=n, precision=prec, reuse_jacobian=bool(nm.reuse_jacobian),
                     closed_jacobian=bool(kn.closed_jacobian), solver=nm.solver, **switches)
         variant = {**base, **variants.build_keywords(name, solve32), "block": int(kn.block_dim or 0)
                    if name == "onchip" else 0}
-        cuda = variants.choose("auto", device="cuda", n=n, precision=prec, solver=nm.solver, on=on)
-        precompile(variant, {**base, **variants.build_keywords(cuda, prec == "float64"), "block": 0})
+        precompile(base, variant)
         kk = K.build(**variant)
         if name == "onchip" and kk.storage != "shared":     # no block fits: the builder's global fused kernel
             name = "global"
