@@ -38,9 +38,6 @@ def first_step(scene: Scene) -> float | None:
     return float(min(1e-5 * onset, 0.1 / scene.n_steps))
 
 
-_scene_first_step = first_step      # for functions whose first_step argument shadows it
-
-
 def noise_seeds(scene: Scene, runs: np.ndarray) -> np.ndarray:
     """(len(runs),) seeds of the Brownian-force streams: run i draws from its own seed, a function of
     (initial.seed, i) only, so a run's noise does not depend on its batch."""
@@ -62,7 +59,7 @@ def simulate_kwargs(scene: Scene, *, first_step: float | None, steps: int | None
     t_final (``first_step(scene)``, or the sweep's shared one); steps: uniform steps (default the
     scene's ``n_steps``).  A 3D scene: the keywords of ``engine3d.simulate3d``."""
     if getattr(scene, "dimension", 2) == 3:            # the keywords of engine3d.simulate3d
-        return _params3d(scene, first_step=first_step, steps=steps)
+        return _params3d(scene, first_step, steps)
     on = kernel_switches(scene)
     return dict(scheme=scene.scheme, steps=scene.n_steps if steps is None else steps, first_step=first_step,
                 growth_m=scene.growth_m, times=scene.output_times, log_times=scene.output_log_times,
@@ -79,18 +76,15 @@ def engine_call(scene: Scene, params: tuple, seeds, *, first_step: float | None,
                 **options.split(**simulate_kwargs(scene, first_step=first_step, steps=steps)))
 
 
-def _params3d(scene: Scene, *, first_step: float | None = None, steps: int | None = None) -> dict:
+def _params3d(scene: Scene, fs: float | None = None, steps: int | None = None) -> dict:
     """The options of ``engine3d.simulate3d`` that a 3D scene decides, as flat keywords of ``options``
-    (defaults filled in; ``options.split`` sorts them, Rod's fields included); first_step (units of
-    t_final) and steps: the sweep's shared grid (default: the scene's)."""
-    from .options import DEFAULT_SPIN_DRAG
-
-    fs = _scene_first_step(scene) if first_step is None else first_step
-    return dict(twist_ratio=1.0 if scene.twist_ratio is None else scene.twist_ratio,
-                spin_drag=DEFAULT_SPIN_DRAG if scene.spin_drag is None else scene.spin_drag,
-                end_moment=0.0 if scene.end_moment is None else scene.end_moment,
-                twist_bc=scene.twist_bc or "free", scheme=scene.scheme,
-                steps=scene.n_steps if steps is None else steps, first_step=fs, growth_m=scene.growth_m,
+    (``options.split`` sorts them; the 3D keys the scene leaves unset take ``options.Rod``'s
+    defaults); fs (first step, units of t_final) and steps: the sweep's shared grid (default: the
+    scene's)."""
+    rod = {key: getattr(scene, key) for key in ("twist_ratio", "spin_drag", "end_moment", "twist_bc")
+           if getattr(scene, key) is not None}
+    return dict(**rod, scheme=scene.scheme, steps=scene.n_steps if steps is None else steps,
+                first_step=first_step(scene) if fs is None else fs, growth_m=scene.growth_m,
                 times=scene.output_times, log_times=scene.output_log_times, precision=scene.precision,
                 max_newton=scene.max_newton, clamp_on=scene.clamp is not None, forces=scene.output_forces)
 
