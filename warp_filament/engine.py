@@ -384,9 +384,15 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
         def packs(d):
             return [d["grid_s"], d["runs_s"], d["state_s"], d["scratch_s"], d["effects_s"]]
 
+        def newton_pack(d, rtol):
+            """The Newton controls of the launches of the arrays d (one per precision phase)."""
+            return K.fill(d["pk"].Newton, max_newton=int(tb["max_newton"]), rtol=float(rtol),
+                          rate_test=validate.NEWTON_TESTS.index(tb["newton_test"]), keep=float(tb["newton_keep"]))
+
         cur = alloc(k)
         cur["th"].assign(cur["arr"](theta0.T))
         kk, rtol, bdim = k, tb["newton_rtol"], tb["block_dim"]
+        nw = newton_pack(cur, rtol)
         t_start = time.perf_counter()
         wp.launch(kk.init, dim=runs, inputs=packs(cur))
         phases = [(cur, [])]             # (arrays of a precision phase, the record slots it filled)
@@ -410,16 +416,13 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
                         del cur[key]                # only the records of the float64 phase stay on the device
                     kk, rtol, bdim = after["k"], after["newton_rtol"], after["block_dim"]
                     cur = alloc(kk, state)
+                    nw = newton_pack(cur, rtol)
                     phases.append((cur, []))
                     switch = None
                 end = min(int(rec[j]), begin + chunk_steps)
                 if switch is not None and begin < switch < end:
                     end = switch
-                d = cur
-                nw = K.fill(d["pk"].Newton, max_newton=int(tb["max_newton"]), rtol=float(rtol),
-                            rate_test=validate.NEWTON_TESTS.index(tb["newton_test"]),
-                            keep=float(tb["newton_keep"]))
-                wp.launch(kk.advance, dim=runs, block_dim=bdim, inputs=[begin, end] + packs(d) + [nw])
+                wp.launch(kk.advance, dim=runs, block_dim=bdim, inputs=[begin, end] + packs(cur) + [nw])
                 begin = end
                 if progress is not None:
                     wp.synchronize_device(device)
