@@ -36,18 +36,24 @@ def two_d(kw):
 def probe(k, chart, c0, p, pref, bv, lam, mu, prm, tgt):
     """Residual (M,) and matrix (M, M) of the kernel's Newton step (chart = 1) at one state."""
     n, M = len(p), k.unknowns
-    V3, V4 = k.vec3, k.vec4
+    V3, V4, pk = k.vec3, k.vec4, k.packs
 
     def A(x, dt):
         return wp.array(np.ascontiguousarray(x), dtype=dt)
 
-    z = [wp.zeros((m, 1), dtype=V3) for m in (n, n, n + 1, n, n, n, n)]
-    res = wp.zeros((M, 1), dtype=wp.float64)
+    z = {key: wp.zeros((m, 1), dtype=V3) for key, m in (("om", n), ("tg", n), ("vel", n + 1), ("sfn", n),
+                                                          ("lev", n), ("phw", n), ("psp", n))}
+    res, x = wp.zeros((M, 1), dtype=wp.float64), wp.zeros((M, 1), dtype=wp.float64)
     jac = wp.zeros((M, M, 1), dtype=wp.float64)
+    one = {key: wp.zeros((1, 1), dtype=(pk.M33 if key in ("kv", "km", "kl") else V3) if len(key) == 2 else
+                         (wp.mat33f if key[:2] in ("kv", "km", "kl") else wp.vec3f))
+           for key in ("kv", "km", "kl", "kc", "k0", "kn", "kv32", "km32", "kl32", "kc32", "k032", "kn32")}
+    sc = K3.fill(pk.Scratch3, bv=A(bv[:, None, :], V3), res=res, x=x, jac=jac, piv=wp.zeros((M, 1), dtype=int),
+                 **z, **one)
     wp.launch(k.probe, dim=1, device="cpu",
               inputs=[chart, c0, prm.bu, V3(*lam), mu[0], mu[1], prm.clamp, prm.end_moment, prm.gamma,
                       prm.spin_drag, prm.twist_ratio, V3(*tgt), A(p[:, None, :], V4), A(pref[None, :, None, :], V4),
-                      A(bv[:, None, :], V3)] + z + [res, jac])
+                      sc])
     return res.numpy()[:, 0], jac.numpy()[:, :, 0]
 
 

@@ -17,6 +17,13 @@ Solver names: ``chain`` (the default: the engine's choice, ``warp_filament.varia
 on-chip kernel where it wins, else the fused chain in global memory; separate passes on the CPU),
 ``chain-global`` (the fused chain in global memory, forced), ``chain-unfused`` (separate passes,
 forced), ``dense`` (LU with partial pivoting, the reference).
+
+``--dimension 2 3`` adds 3D rows (``engine3d.simulate3d``, chain or dense) from the same buckled
+state, lifted to quaternions with out-of-plane noise 1e-6 per joint, on the same grid: 3D beside 2D
+in one process.  ``--solve32 auto on off`` (each a row): the chain's Newton linear algebra in float32
+under the float64 residual (``Kernel.solve32``; auto: the engine's choice).  ``--check-cpu K`` runs
+the first K runs of each CUDA batch again on the CPU device and adds the largest difference of the
+recorded states (2D: q, 3D: nodes, in L and rad) as ``max_diff_vs_cpu``.
 """
 from __future__ import annotations
 
@@ -37,6 +44,9 @@ SOLVERS = {"chain": ("chain", "auto"), "chain-global": ("chain", "global"), "cha
            "dense": ("dense", "auto")}
 
 
+SOLVE32 = {"auto": None, "on": True, "off": False}
+
+
 def state(runs, n, seed=0):
     q = np.random.default_rng(seed).normal(0.0, 1e-7, (runs, n))
     return np.cumsum(q, axis=1), np.zeros((runs, 2))
@@ -49,6 +59,63 @@ def buckled(runs, n, dev, precision, solver):
     theta = np.cumsum(r.q[0, -1, 2:])
     pert = np.random.default_rng(1).normal(0.0, 1e-6, (runs, n))
     return theta[None, :] + pert, np.repeat(r.q[0, -1, None, :2], runs, axis=0)
+
+
+SOLVERS3 = ("chain", "dense")            # the bench names a 3D row takes (3D has one chain kernel)
+
+
+def _lift(dim, start, runs):
+    """The bench batch from the buckled state ``start`` (theta (1, n), x1 (1, 2)): 2D (theta0, x1)
+    perturbed by 1e-6 per run, or 3D (p0, x1) with out-of-plane noise 1e-6 per joint as well."""
+    th0, x10 = start
+    rng = np.random.default_rng(1)
+    th = th0 + rng.normal(0.0, 1e-6, (runs, th0.shape[1]))
+    if dim == 2:
+        return th, np.repeat(x10, runs, axis=0)
+    from .engine3d import start_quaternions
+    al = np.diff(th, axis=1, prepend=0.0)
+    x1 = np.zeros((runs, 3))
+    x1[:, :2] = x10
+    return start_quaternions(al, rng.normal(0.0, 1e-6, al.shape)), x1
+
+
+def _start(dim, n, runs):
+    """A small straight start for the compile call."""
+    th, x1 = state(runs, n)
+    return _lift(dim, (th[:1], x1[:1]), runs)
+
+
+def _run(dim, solver, n, x0, x1, *, steps, precision, test, pex, bd, s32, dev, warm=False):
+    """One timed batch: uniform steps over 0.02 tau after the buckled state (warm: the compile call)."""
+    kind, variant = SOLVERS[solver]
+    tf = 0.09 if warm else 0.02
+    fs = 1e-3 if warm else 0.5 / steps
+    nm = Numerics(steps=steps, growth_m=2, first_step=fs, precision=precision, solver=kind,
+                  **({} if dim == 3 else dict(newton_test=test, predictor_extra=pex)))
+    sv = SaveAt(times=2 if warm else max(2, steps // 100 + 1))
+    if dim == 3:
+        from .engine3d import simulate3d
+        return simulate3d(x0, x1, RunParams(10.0, t_final=tf), numerics=nm, save=sv,
+                          kernel=Kernel(solve32=SOLVE32[s32], block_dim=bd or None), device=dev)
+    return simulate(x0, x1, RunParams(10.0, t_final=tf), numerics=nm, save=sv,
+                    kernel=Kernel(variant=variant, block_dim=bd or None, solve32=SOLVE32[s32]), device=dev)
+
+
+def _row(r, dim, name, solver, runs, n, precision, s32):
+    """The JSON row of one timed batch."""
+    steps = r.info["steps_total"]
+    row = dict(device=name, dimension=dim, solver=solver, runs=runs, n=n, precision=precision, steps=steps,
+               solve32=s32, kernel_s=r.wall_s, filament_steps_per_s=runs * steps / r.wall_s,
+               newton_max=int(r.newton_max.max()), failed=int(np.count_nonzero(r.status)))
+    if dim == 2:
+        row.update(variant=r.info["variant"], storage=r.info["storage"],
+                   solve_precision=r.info.get("solve_precision_after", r.info["solve_precision"]),
+                   block_dim=r.info["block_dim"], newton_test=r.info["newton_test"],
+                   predictor_extra=r.info["predictor_extra"])
+    else:
+        row.update(variant="3d", solve32_used=r.info["solve32"], block_dim=r.info["block_dim"],
+                   newton_test=None, predictor_extra=None)
+    return row
 
 
 def scratch_gib(runs, n, solver, precision):
@@ -73,6 +140,10 @@ def main(argv=None):
     p.add_argument("--predictor-extra", type=int, nargs="+", default=[None],
                    help="Newton predictor points beyond the scheme order, each a row (simulate's predictor_extra; "
                         "default: the engine's)")
+    p.add_argument("--dimension", type=int, nargs="+", default=[2], choices=[2, 3])
+    p.add_argument("--solve32", nargs="+", default=["auto"], choices=list(SOLVE32),
+                   help="float32 Newton linear algebra under the float64 residual, each a row (default: the engine's)")
+    p.add_argument("--check-cpu", type=int, default=0, help="rerun the first K runs of a CUDA batch on the CPU")
     p.add_argument("--max-gib", type=float, default=24.0)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
@@ -84,47 +155,41 @@ def main(argv=None):
     dev = args.device or ("cuda" if wp.is_cuda_available() else "cpu")
     name = wp.get_device(dev).name
     rows = []
-    for solver in args.solver:
-        kind, variant = SOLVERS[solver]
+    for dim, solver in itertools.product(args.dimension, args.solver):
+        if dim == 3 and solver not in SOLVERS3:
+            continue
         for n in args.n:
-            th, x1 = state(8, n)
-            for bd in args.block_dim:          # compile / load the modules
-                simulate(th, x1, RunParams(10.0, t_final=0.09), numerics=Numerics(steps=20, growth_m=2, first_step=1e-3,
-                         precision=args.precision, solver=kind), save=SaveAt(times=2),
-                         kernel=Kernel(variant=variant, block_dim=bd or None), device=dev)
+            for bd, s32 in itertools.product(args.block_dim, args.solve32):     # compile / load the modules
+                _run(dim, solver, n, *_start(dim, n, 8),
+                     steps=20, precision=args.precision, test=None, pex=None, bd=bd, s32=s32, dev=dev, warm=True)
             start = None
-            for runs, bd, test, pex in itertools.product(args.runs, args.block_dim, args.newton_test,
-                                                         args.predictor_extra):
-                if scratch_gib(runs, n, solver, args.precision) > args.max_gib:
+            for runs, bd, test, pex, s32 in itertools.product(args.runs, args.block_dim, args.newton_test,
+                                                              args.predictor_extra, args.solve32):
+                if scratch_gib(runs, n, solver, args.precision) * (3 if dim == 3 else 1) > args.max_gib:
                     print(json.dumps(dict(solver=solver, n=n, runs=runs, skipped="scratch > --max-gib")))
                     continue
                 if start is None:
                     start = buckled(1, n, dev, args.precision, solver)
-                th = start[0] + np.random.default_rng(1).normal(0.0, 1e-6, (runs, n))
-                x1 = np.repeat(start[1], runs, axis=0)
-                # first_step large: the grid is (almost) uniform, all steps post-onset
+                x0, x1 = _lift(dim, start, runs)
                 t0 = time.perf_counter()
-                r = simulate(th, x1, RunParams(10.0, t_final=0.02),
-                             numerics=Numerics(steps=args.steps, growth_m=2, first_step=0.5 / args.steps,
-                                               precision=args.precision, solver=kind, newton_test=test,
-                                               predictor_extra=pex),
-                             save=SaveAt(times=max(2, args.steps // 100 + 1)),
-                             kernel=Kernel(variant=variant, block_dim=bd or None), device=dev)
-                wall = time.perf_counter() - t0
-                steps = r.info["steps_total"]
-                row = dict(device=name, solver=solver, variant=r.info["variant"], storage=r.info["storage"],
-                           solve_precision=r.info.get("solve_precision_after", r.info["solve_precision"]),
-                           block_dim=r.info["block_dim"], runs=runs, n=n,
-                           precision=args.precision, steps=steps, newton_test=r.info["newton_test"],
-                           predictor_extra=r.info["predictor_extra"],
-                           wall_s=wall, kernel_s=r.wall_s, filament_steps_per_s=runs * steps / r.wall_s,
-                           newton_max=int(r.newton_max.max()), failed=int(np.count_nonzero(r.status)))
+                r = _run(dim, solver, n, x0, x1, steps=args.steps, precision=args.precision, test=test, pex=pex,
+                         bd=bd, s32=s32, dev=dev)
+                row = _row(r, dim, name, solver, runs, n, args.precision, s32)
+                row["wall_s"] = time.perf_counter() - t0
+                if args.check_cpu and wp.get_device(dev).is_cuda:
+                    kk = min(args.check_cpu, runs)
+                    c = _run(dim, solver, n, x0[:kk], x1[:kk], steps=args.steps, precision=args.precision, test=test,
+                             pex=pex, bd=0, s32=s32, dev="cpu")
+                    a, b = (r.nodes, c.nodes) if dim == 3 else (r.q, c.q)
+                    row.update(check_cpu_runs=kk, max_diff_vs_cpu=float(np.nanmax(np.abs(a[:kk] - b))),
+                               failed_cpu=int(np.count_nonzero(c.status)))
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     for solver in args.solver:
         big = max(args.runs)
         pts = [(r["n"], 1.0 / r["filament_steps_per_s"]) for r in rows
-               if r["solver"] == solver and r["runs"] == big and r["newton_test"] == rows[0]["newton_test"]
+               if r["solver"] == solver and r["runs"] == big and r["dimension"] == rows[0]["dimension"]
+               and r["solve32"] == rows[0]["solve32"] and r["newton_test"] == rows[0]["newton_test"]
                and r["predictor_extra"] == rows[0]["predictor_extra"]]
         if len(pts) >= 2:
             slope = np.polyfit(np.log([p[0] for p in pts]), np.log([p[1] for p in pts]), 1)[0]

@@ -25,6 +25,8 @@ from .validate import check_memory, first_step_floor_rule, record_count
 
 __all__ = ["BatchResult3D", "simulate3d", "start_quaternions", "STATUS_MESSAGES3D", "DEFAULT_SPIN_DRAG"]
 
+SOLVE32_DEFAULT = False      # Kernel.solve32 None: the chain's elimination in the state's precision
+
 STATUS_MESSAGES3D = {**STATUS_MESSAGES, K3.STATUS_FOLDED: (
     "Newton did not converge with a joint folded past 1.8 pi (two links wound back on each other: the "
     "joint rotation's continued branch ends at 2 pi; use more links)")}
@@ -98,14 +100,17 @@ def gaussian_start(n: int, seed: int = 1, var: float = 1e-14, var_z: float | Non
 
 
 def bytes_per_run3d(n: int, n_records: int, precision: str = "float64", solver: str = "chain",
-                    held: bool = False) -> int:
+                    held: bool = False, solve32: bool = False) -> int:
     """Device memory one 3D run needs (bytes): state, history rings, per-link scratch, the chain's
-    3x3 factors (or the dense matrix and pivots) and the records, as ``simulate3d`` allocates them."""
+    3x3 factors (or the dense matrix and pivots; with solve32 also their float32 copies) and the
+    records, as ``simulate3d`` allocates them."""
     m = K3.unknowns(n, held)
+    factors = 30 * n + (6 * n if held else 6)
     words = 4 * n * (1 + K3.HISTORY) + 6 * K3.HISTORY + 3 + 21 * n + 3 * (n + 1) + 2 * m + 11
-    words += m * m if solver == "dense" else 39 * n + (6 * n if held else 6)
+    words += m * m if solver == "dense" else factors
     words += n_records * (4 * n + 3 * (n + 1) + 3 * n + 6)
-    return words * (8 if precision == "float64" else 4) + 4 * (2 + (m if solver == "dense" else 0))
+    f32 = factors if solve32 else 0
+    return words * (8 if precision == "float64" else 4) + 4 * (2 + (m if solver == "dense" else 0) + f32)
 
 
 def precompile3d(k) -> None:
@@ -113,7 +118,7 @@ def precompile3d(k) -> None:
     time for that GPU (``engine.precompile`` for 2D)."""
     arch = os.environ.get(AOT_ARCH_ENV)
     if arch:
-        compile_aot(list(dict.fromkeys(m.module for m in (k.init, k.advance, k.record))), arch)
+        compile_aot(k.modules, arch)
 
 
 def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: Numerics | None = None,
@@ -152,6 +157,9 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
     steps, first_step, n_times, log_times = b.steps, b.first_step, b.n_times, b.log_times
     max_newton, newton_rtol, newton_keep, clamp_on = b.max_newton, b.newton_rtol, b.newton_keep, b.clamp_on
     forces, reuse_jacobian, chunk_steps, run_fastest = b.forces, b.reuse_jacobian, b.chunk_steps, b.run_fastest
+    solve32 = SOLVE32_DEFAULT if b.solve32 is None else b.solve32
+    solve32 = solve32 and solver == "chain" and precision == "float64"
+    block_dim = 256 if b.block_dim is None else b.block_dim
     max_bytes = b.max_bytes
     moment = bool(np.any(per["end_moment"] != 0.0))
     held = twist_bc == "held"
@@ -173,8 +181,10 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
     cder, cpred, order = schemes.tables(scheme, grid)
     user = record_steps(grid, n_times, log_times)
     rec, settle_slot, user_slots = with_settle_step(grid, user)      # the settle state besides the records
+    # solve32: the float64 elimination through the singular start, float32 from tau = mixed_switch on
+    switch = int(np.searchsorted(grid, b.mixed_switch, side="left")) if solve32 else len(grid)
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)
-    fit = max(1, budget // bytes_per_run3d(n, len(rec), precision, solver, held))
+    fit = max(1, budget // bytes_per_run3d(n, len(rec), precision, solver, held, solve32))
     if runs > fit:                           # consecutive sub-batches on the batch's grid
         parts = []
         for lo in range(0, runs, fit):
@@ -192,8 +202,9 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
         return BatchResult3D(tau=parts[0].tau, grid=grid, wall_s=sum(r.wall_s for r in parts), device=device,
                              info=info, settle_tau=parts[0].settle_tau, **cat)
     k = K3.build(n, precision, clamp=bool(clamp_on), held=held, moment=moment, forces=bool(forces),
-                 reuse_jacobian=bool(reuse_jacobian), solver=solver)
+                 reuse_jacobian=bool(reuse_jacobian), solver=solver, solve32=bool(solve32))
     precompile3d(k)
+    pk = k.packs
     M = k.unknowns
     S = k.scalar
     npdt = np.float64 if precision == "float64" else np.float32
@@ -211,45 +222,41 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
             return z.transpose(tuple(range(1, len(shape))) + (0,))
 
         V3, V4 = k.vec3, k.vec4
-        pq = scratch(n, runs, dtype=V4)
-        pq.assign(arr(p0.transpose(1, 0, 2), dtype=V4))
-        hist = scratch(K3.HISTORY, n, runs, dtype=V4)
-        lamh, muh = scratch(K3.HISTORY, runs, dtype=V3), scratch(K3.HISTORY, runs, dtype=V3)
-        g0 = wp.zeros(runs, dtype=V3)
-        status = wp.zeros(runs, dtype=int)
-        iters = wp.zeros(runs, dtype=int)
-        bv, om, tg = (scratch(n, runs, dtype=V3) for _ in range(3))
-        vel, sfn, lev = scratch(n + 1, runs, dtype=V3), scratch(n, runs, dtype=V3), scratch(n, runs, dtype=V3)
-        phw, psp = scratch(n, runs, dtype=V3), scratch(n, runs, dtype=V3)
-        res, x = scratch(M, runs), scratch(M, runs)
+        st = dict(pq=scratch(n, runs, dtype=V4), hist=scratch(K3.HISTORY, n, runs, dtype=V4),
+                  lamh=scratch(K3.HISTORY, runs, dtype=V3), muh=scratch(K3.HISTORY, runs, dtype=V3),
+                  g0=wp.zeros(runs, dtype=V3), status=wp.zeros(runs, dtype=int), iters=wp.zeros(runs, dtype=int))
+        st["pq"].assign(arr(p0.transpose(1, 0, 2), dtype=V4))
         dense = solver == "dense"
-        jac = scratch(M, M, runs) if dense else scratch(1, 1, 1)
-        piv = scratch(M, runs, dtype=int) if dense else scratch(1, 1, dtype=int)
-        M33 = k.mat33
-        nc = n if not dense else 1
-        rc = runs if not dense else 1
-        kv, km, kl, bm = (scratch(nc, rc, dtype=M33) for _ in range(4))
-        kc = scratch(nc, rc, dtype=V3)
-        k0, kn = (scratch(nc if held else 1, rc if held else 1, dtype=V3) for _ in range(2))
+        nc, rc = (1, 1) if dense else (n, runs)          # the chain's factors
+        hc, hr = (nc, rc) if held else (1, 1)
+        sc = dict(bv=scratch(n, runs, dtype=V3), om=scratch(n, runs, dtype=V3), tg=scratch(n, runs, dtype=V3),
+                  vel=scratch(n + 1, runs, dtype=V3), sfn=scratch(n, runs, dtype=V3), lev=scratch(n, runs, dtype=V3),
+                  phw=scratch(n, runs, dtype=V3), psp=scratch(n, runs, dtype=V3), res=scratch(M, runs),
+                  x=scratch(M, runs), jac=scratch(M, M, runs) if dense else scratch(1, 1, 1),
+                  piv=scratch(M, runs, dtype=int) if dense else scratch(1, 1, dtype=int),
+                  kv=scratch(nc, rc, dtype=k.mat33), km=scratch(nc, rc, dtype=k.mat33), kl=scratch(nc, rc, dtype=k.mat33),
+                  kc=scratch(nc, rc, dtype=V3), k0=scratch(hc, hr, dtype=V3), kn=scratch(hc, hr, dtype=V3))
+        n32, r32 = (nc, rc) if solve32 else (1, 1)            # the float32 factors of advance32
+        h32, s32 = (n32, r32) if held else (1, 1)
+        sc.update(kv32=scratch(n32, r32, dtype=wp.mat33f), km32=scratch(n32, r32, dtype=wp.mat33f),
+                  kl32=scratch(n32, r32, dtype=wp.mat33f), kc32=scratch(n32, r32, dtype=wp.vec3f),
+                  k032=scratch(h32, s32, dtype=wp.vec3f), kn32=scratch(h32, s32, dtype=wp.vec3f))
         par = {key: arr(v) for key, v in per.items()}
-        x1d = arr(x1, dtype=V3)
         nrec = len(rec)
-        p_out = wp.zeros((runs, nrec, n), dtype=V4)
-        x_out = wp.zeros((runs, nrec, n + 1), dtype=V3)
-        d1_out = wp.zeros((runs, nrec, n), dtype=V3)
-        f_out = wp.zeros((runs, 6 * nrec), dtype=S)
-        tau_d, cder_d, cpred_d = arr(grid), arr(cder), arr(cpred)
-        order_d = wp.array(order, dtype=int)
-        scr = [bv, om, tg, vel, sfn, lev, phw, psp, res, x, jac, piv, kv, km, kl, kc, k0, kn, bm]
+        out = dict(p_out=wp.zeros((runs, nrec, n), dtype=V4), x_out=wp.zeros((runs, nrec, n + 1), dtype=V3),
+                   d1_out=wp.zeros((runs, nrec, n), dtype=V3), f_out=wp.zeros((runs, 6 * nrec), dtype=S))
+        grid_s = K3.fill(pk.Grid3, tau=arr(grid), cder=arr(cder), cpred=arr(cpred), order=wp.array(order, dtype=int))
+        runs_s = K3.fill(pk.Runs3, bu=par["bu"], a=par["a"], cc=par["clamp"], gam=par["gamma"],
+                         zeta=par["spin_drag"], tr=par["twist_ratio"], em=par["end_moment"], tfin=par["t_final"],
+                         x1=arr(x1, dtype=V3))
+        state_s, scratch_s, out_s = K3.fill(pk.State3, **st), K3.fill(pk.Scratch3, **sc), K3.fill(pk.Records3, **out)
+        newton_s = K3.fill(pk.Newton, max_newton=int(max_newton), rtol=float(newton_rtol), keep=float(newton_keep),
+                           rate_test=0)
         t0 = time.perf_counter()
-        wp.launch(k.init, dim=runs, inputs=[pq, par["bu"], par["a"], par["clamp"], par["gamma"], par["spin_drag"],
-                                            par["twist_ratio"], par["end_moment"], hist, lamh, muh, g0, status] + scr)
+        wp.launch(k.init, dim=runs, inputs=[runs_s, state_s, scratch_s])
 
         def do_record(j, step):
-            wp.launch(k.record, dim=runs, inputs=[int(step), int(j), tau_d, par["bu"], par["a"], par["clamp"],
-                                                  par["gamma"], par["spin_drag"], par["twist_ratio"],
-                                                  par["end_moment"], par["t_final"], x1d, hist, status, p_out, x_out,
-                                                  d1_out, f_out, pq] + scr)
+            wp.launch(k.record, dim=runs, inputs=[int(step), int(j), grid_s, runs_s, state_s, scratch_s, out_s])
 
         do_record(0, 0)
         total = int(rec[-1])
@@ -257,11 +264,11 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
             begin = int(rec[j - 1])
             while begin < rec[j]:
                 end = min(int(rec[j]), begin + chunk_steps)
-                wp.launch(k.advance, dim=runs,
-                          inputs=[begin, end, tau_d, cder_d, cpred_d, order_d, par["bu"], par["a"], par["clamp"],
-                                  par["gamma"], par["spin_drag"], par["twist_ratio"], par["end_moment"],
-                                  par["t_final"], g0, int(max_newton), S(newton_rtol), S(newton_keep), pq, hist, lamh,
-                                  muh, status, iters] + scr)
+                if begin < switch < end:
+                    end = switch
+                adv = k.advance32 if solve32 and begin >= switch else k.advance
+                wp.launch(adv, dim=runs, block_dim=block_dim,
+                          inputs=[begin, end, grid_s, runs_s, state_s, scratch_s, newton_s])
                 begin = end
                 if progress is not None:
                     wp.synchronize_device(device)
@@ -269,16 +276,17 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
             do_record(j, rec[j])
         wp.synchronize_device(device)
         wall = time.perf_counter() - t0
-        out = dict(p=p_out.numpy().astype(np.float64), nodes=x_out.numpy().astype(np.float64),
-                   d1=d1_out.numpy().astype(np.float64),
-                   forces=f_out.numpy().astype(np.float64).reshape(runs, nrec, 6),
-                   status=status.numpy(), newton_max=iters.numpy())
+        out = dict(p=out["p_out"].numpy().astype(np.float64), nodes=out["x_out"].numpy().astype(np.float64),
+                   d1=out["d1_out"].numpy().astype(np.float64),
+                   forces=out["f_out"].numpy().astype(np.float64).reshape(runs, nrec, 6),
+                   status=st["status"].numpy(), newton_max=st["iters"].numpy())
     out["settle_nodes"] = out["nodes"][:, settle_slot].copy()
     for key in ("p", "nodes", "d1", "forces"):
         out[key] = out[key][:, user_slots]
     tau = grid[user]
     info = {"dimension": 3, "steps_total": len(grid) - 1, "scheme": scheme, "precision": precision,
             "solver": solver, "twist_bc": twist_bc, "first_step": first_step, "growth_m": m,
-            "newton_rtol": newton_rtol, "unknowns": M, "settle_tau": float(grid[rec[settle_slot]])}
+            "newton_rtol": newton_rtol, "unknowns": M, "settle_tau": float(grid[rec[settle_slot]]),
+            "solve32": bool(solve32), "block_dim": int(block_dim)}
     return BatchResult3D(tau=tau, t=per["t_final"][:, None] * tau[None, :], grid=grid, wall_s=wall,
                          device=device, info=info, settle_tau=float(grid[rec[settle_slot]]), **out)

@@ -324,15 +324,30 @@ def simulate3d_args(p0, x1, params, numerics, physics, save, kernel, rod, device
         forces=flag("output.forces", save.forces),
         reuse_jacobian=flag("simulate3d: reuse_jacobian", nm.reuse_jacobian),
         chunk_steps=integer("simulate3d: chunk_steps", kn.chunk_steps, lo=1),
+        solve32=_solve32_3d(kn.solve32, solver, precision),
+        mixed_switch=number("integrator.mixed_switch", nm.mixed_switch, lo=0.0, hi=1.0),
+        block_dim=None if kn.block_dim is None else integer("simulate3d: block_dim", kn.block_dim, lo=1, hi=1024),
         run_fastest=None if kn.run_fastest is None else flag("simulate3d: run_fastest", kn.run_fastest),
         max_bytes=None if kn.max_bytes is None else number("simulate3d: max_bytes", kn.max_bytes, lo=1, hi=2**62,
                                                            integer=True))
 
 
+def _solve32_3d(value, solver: str, precision: str):
+    """Kernel.solve32 of a 3D batch: None (the engine's choice) or a flag; the chain solver on a
+    float64 state only."""
+    if value is None:
+        return None
+    value = flag("simulate3d: solve32", value)
+    if value and (solver != "chain" or precision != "float64"):
+        raise SceneError("simulate3d: solve32 (float32 factors under a float64 residual) needs "
+                         "integrator.solver = 'chain' and integrator.precision = 'float64'")
+    return value
+
+
 # the fields of the option objects that the 3D engine does not read (they must keep their defaults)
-_NOT3D_NUMERICS = ("newton_test", "predictor_extra", "mixed_switch", "mixed_newton_rtol")
+_NOT3D_NUMERICS = ("newton_test", "predictor_extra", "mixed_newton_rtol")
 _NOT3D_PHYSICS = ("protocol", "protocol_time", "ends") + tuple(p.name for p in effect_params())
-_NOT3D_KERNEL = ("variant", "solve32", "block_dim", "closed_jacobian")
+_NOT3D_KERNEL = ("variant", "closed_jacobian")
 
 
 def _same(value, default) -> bool:
