@@ -3,31 +3,36 @@ by eliminating the filament link by link from the distal end (``chain_factor``: 
 run), solved in two sweeps (``chain_solve``); and the fused Newton iteration of the chain
 (``newton_sweep``: three passes over the links, the same matrix and residual summed in another
 order).  No pivoting: the pivots are those of the (SPD at small steps) drag + elastic part.  Local
-terms only: an effect coupling distant links (steric contact) needs the dense solver.
+terms only: an effect coupling distant links (steric contact) needs the dense solver.  The factors
+are stored as ``layout.GlobalFactors`` says; both sweeps are ``sweeps.py``'s.
 
 ``make_solver(ctx, drag=, flow=, torques=, forces=)`` returns the solver interface (``factor_rates``,
 ``factor_step``, ``solve``: the same as ``dense_lu``'s) plus the fused iteration and the elimination
 pieces the on-chip kernel reuses (``Chain``, ``chain_start``, ``eliminate``, ``link_weights``,
-``fused_link``).
+``fused_link``, ``tip_link``, the sweeps).
 """
 from types import SimpleNamespace
 
 import warp as wp
 
+from .layout import GlobalFactors as F
 from .rate_sweep import make_rate_sweep
+from .sweeps import make_sweeps
 
 
 def factor_shape(n: int) -> tuple:
-    """Per-run factor storage (without the run axis): 15 numbers per link and the complement."""
-    return (16, max(n, 8))
+    """Per-run factor storage (without the run axis): 15 numbers per link and the complement
+    (``layout.GlobalFactors``)."""
+    return (F.ROWS, max(n, 8))
 
-def _elimination(ctx, *, drag, flow, torques):
+def _elimination(ctx, *, flow, torques):
     """The distal-end elimination of one link (``eliminate``, its ``Chain`` state, ``chain_start``,
-    ``link_weights``, ``eliminate_link``, ``chain_finish``): shared by every chain variant."""
+    ``link_weights``, ``eliminate_link``, ``chain_finish``) and the sweeps (``sweeps.make_sweeps``: of
+    the step matrix, ``sweeps``, and of the rate system, ``rate_sweeps``): shared by every chain
+    variant."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
-    MOD, FREE, FLOW, tiny = ctx.module, ctx.sw.free, ctx.sw.flow, ctx.tiny
-    rel_tn, link_flow, fused_segment = flow.rel_tn, flow.link_jacobian, drag.fused_segment
-    stiffness, coupling, torque_fused = torques.stiffness, torques.coupling, torques.torque_fused
+    MOD, FREE, FLOW = ctx.module, ctx.sw.free, ctx.sw.flow
+    link_flow, stiffness, coupling = flow.link_jacobian, torques.stiffness, torques.coupling
 
 
     @wp.struct(None, module=MOD)
@@ -178,30 +183,30 @@ def _elimination(ctx, *, drag, flow, torques):
     @wp.func(module=MOD)
     def eliminate_link(st: Chain, k: int, tx: S, ty: S, w: S, vtk: S, vnk: S, qx: S, qy: S,
                        c0: S, dcoef: S, kh: S, kcc: S, gam: S, gf: V4, cf: wp.array3d(dtype=S), r: int):
-        """``eliminate`` with link k's factor numbers stored into cf[:, k]."""
+        """``eliminate`` with link k's factor numbers stored into cf[:, k] (``layout.GlobalFactors``)."""
         out = eliminate(st, k, tx, ty, w, vtk, vnk, qx, qy, c0, dcoef, kh, kcc, gam, gf)
         kl, ku = coupling(k, kh)
-        cf[0, k, r] = out.idd
-        cf[1, k, r] = out.s0
-        cf[2, k, r] = out.s1
-        cf[3, k, r] = out.s2
-        cf[4, k, r] = out.ux
-        cf[5, k, r] = out.uy
-        cf[6, k, r] = out.gvx
-        cf[7, k, r] = out.gvy
-        cf[8, k, r] = out.q0
-        cf[9, k, r] = out.q1
-        cf[10, k, r] = out.wx
-        cf[11, k, r] = out.wy
-        cf[12, k, r] = -h * ty
-        cf[13, k, r] = h * tx
-        cf[14, k, r] = ku
+        cf[F.IDD, k, r] = out.idd
+        cf[F.S0, k, r] = out.s0
+        cf[F.S1, k, r] = out.s1
+        cf[F.S2, k, r] = out.s2
+        cf[F.UX, k, r] = out.ux
+        cf[F.UY, k, r] = out.uy
+        cf[F.GVX, k, r] = out.gvx
+        cf[F.GVY, k, r] = out.gvy
+        cf[F.Q0, k, r] = out.q0
+        cf[F.Q1, k, r] = out.q1
+        cf[F.WX, k, r] = out.wx
+        cf[F.WY, k, r] = out.wy
+        cf[F.TX, k, r] = tx
+        cf[F.TY, k, r] = ty
+        cf[F.KU, k, r] = ku
         return out
 
     @wp.func(module=MOD)
     def chain_finish(st: Chain, c0: S, dcoef: S, gf: V4, cf: wp.array3d(dtype=S), r: int):
-        """Stores the 2x2 complement of the eliminated chain (free ends: of dQ_0 = (Phi_0 B) dx_1,
-        B in cf[15, 4:8]); returns False on a zero pivot or a singular complement."""
+        """Stores the 2x2 complement of the eliminated chain in cf[CPL, 0:4] (free ends: of dQ_0 =
+        (Phi_0 B) dx_1, B in cf[CPL, 4:8]); returns False on a zero pivot or a singular complement."""
         c00 = st.c00
         c01 = st.c01
         c10 = st.c10
@@ -215,29 +220,28 @@ def _elimination(ctx, *, drag, flow, torques):
             c01 = st.p00 * b01 + st.p01 * b11
             c10 = st.p10 * b00 + st.p11 * b10
             c11 = st.p10 * b01 + st.p11 * b11
-            cf[15, 4, r] = b00
-            cf[15, 5, r] = b01
-            cf[15, 6, r] = b10
-            cf[15, 7, r] = b11
-        cf[15, 0, r] = c00
-        cf[15, 1, r] = c01
-        cf[15, 2, r] = c10
-        cf[15, 3, r] = c11
+            cf[F.CPL, 4, r] = b00
+            cf[F.CPL, 5, r] = b01
+            cf[F.CPL, 6, r] = b10
+            cf[F.CPL, 7, r] = b11
+        cf[F.CPL, 0, r] = c00
+        cf[F.CPL, 1, r] = c01
+        cf[F.CPL, 2, r] = c10
+        cf[F.CPL, 3, r] = c11
         return st.ok == 1 and c00 * c11 - c01 * c10 != zero
 
     return SimpleNamespace(Chain=Chain, chain_start=chain_start, link_weights=link_weights, eliminate=eliminate,
-                           eliminate_link=eliminate_link, chain_finish=chain_finish)
+                           eliminate_link=eliminate_link, chain_finish=chain_finish, sweeps=make_sweeps(ctx),
+                           rate_sweeps=make_sweeps(ctx, coupled=False))
 
 
-def _separate(ctx, el, *, drag, flow, torques):
+def _separate(ctx, el, *, flow):
     """The chain's separate passes: ``chain_factor`` (the factors into the global array cf) and
     ``chain_solve`` (the two sweeps with them), every effect the chain takes."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
-    MOD, FREE, FLOW, tiny = ctx.module, ctx.sw.free, ctx.sw.flow, ctx.tiny
-    rel_tn, link_flow, fused_segment = flow.rel_tn, flow.link_jacobian, drag.fused_segment
-    stiffness, coupling, torque_fused = torques.stiffness, torques.coupling, torques.torque_fused
-
-    Chain, chain_start, eliminate_link, chain_finish = el.Chain, el.chain_start, el.eliminate_link, el.chain_finish
+    MOD, FREE, FLOW, rel_tn = ctx.module, ctx.sw.free, ctx.sw.flow, flow.rel_tn
+    chain_start, eliminate_link, chain_finish = el.chain_start, el.eliminate_link, el.chain_finish
+    back_link, forward_link, end_solve = el.sweeps.back_link, el.sweeps.forward_link, el.sweeps.end_solve
 
     @wp.func(module=MOD)
     def chain_factor(c0: S, dcoef: S, kel: S, cc: S, lx: S, ly: S, gam: S, om: wp.array2d(dtype=S),
@@ -254,10 +258,11 @@ def _separate(ctx, el, *, drag, flow, torques):
         of the links beyond, so that one scalar pivot per link remains; d lam comes from a 2x2
         Schur complement.  dcoef = 1: exact Newton Jacobian at (theta, omega, lam) (needs fx, fy
         from ``drag``); dcoef = 0, kel = 0, c0 = 1: the rate system [R, -G^T; G, 0].  Stores 15
-        numbers per link in cf[:, k] and the 2x2 complement in cf[15, 0:4].  No pivoting: the
-        pivots are those of the (SPD at small steps) drag + elastic part; False on a zero pivot.
+        numbers per link in cf[:, k] and the 2x2 complement in cf[CPL, 0:4] (``layout.GlobalFactors``).
+        No pivoting: the pivots are those of the (SPD at small steps) drag + elastic part; False on a
+        zero pivot.
         Free ends: no lam (dQ_N = 0) and dW_1 = B dx_1 with B = c0 I - dcoef G; the complement
-        stored is dQ_0 = (Phi_0 B) dx_1 (total force), and B goes to cf[15, 4:8].  Flow: node
+        stored is dQ_0 = (Phi_0 B) dx_1 (total force), and B goes to cf[CPL, 4:8].  Flow: node
         velocities are relative to u = G x (w_k and the local terms gain the G terms)."""
         vx = u1x
         vy = u1y
@@ -287,7 +292,8 @@ def _separate(ctx, el, *, drag, flow, torques):
 
     @wp.func(module=MOD)
     def chain_solve(cf: wp.array3d(dtype=S), x: wp.array2d(dtype=S), r: int):
-        """x <- step matrix^-1 x with the factors of ``chain_factor`` (O(N), two sweeps)."""
+        """x <- step matrix^-1 x with the factors of ``chain_factor`` (O(N), the two sweeps of
+        ``sweeps``)."""
         phx = S(0.0)
         phy = S(0.0)
         ps = S(0.0)
@@ -295,36 +301,26 @@ def _separate(ctx, el, *, drag, flow, torques):
         gy = S(0.0)
         for j in range(n):
             k = n - 1 - j
-            ps = (x[k, r] - cf[14, k, r] * ps + cf[12, k, r] * phx + cf[13, k, r] * phy) * cf[0, k, r]
-            phx = phx + cf[4, k, r] * ps
-            phy = phy + cf[5, k, r] * ps
-            gx = gx + cf[6, k, r] * ps
-            gy = gy + cf[7, k, r] * ps
+            ps, phx, phy, gx, gy = back_link(ps, phx, phy, gx, gy, x[k, r], cf[F.KU, k, r], cf[F.TX, k, r],
+                                             cf[F.TY, k, r], cf[F.IDD, k, r], cf[F.UX, k, r], cf[F.UY, k, r],
+                                             cf[F.GVX, k, r], cf[F.GVY, k, r])
             x[k, r] = ps
-        c00 = cf[15, 0, r]
-        c01 = cf[15, 1, r]
-        c10 = cf[15, 2, r]
-        c11 = cf[15, 3, r]
         bx = x[n, r] - gx
         by = x[n + 1, r] - gy
         if wp.static(FREE):            # rows n, n+1: total-force balance, unknown dx_1
             bx = x[n, r] - phx
             by = x[n + 1, r] - phy
-        det = c00 * c11 - c01 * c10
-        dlx = (c11 * bx - c01 * by) / det
-        dly = (c00 * by - c10 * bx) / det
+        dlx, dly = end_solve(cf[F.CPL, 0, r], cf[F.CPL, 1, r], cf[F.CPL, 2, r], cf[F.CPL, 3, r], bx, by)
         dvx = S(0.0)
         dvy = S(0.0)
         if wp.static(FREE):
-            dvx = cf[15, 4, r] * dlx + cf[15, 5, r] * dly
-            dvy = cf[15, 6, r] * dlx + cf[15, 7, r] * dly
+            dvx = cf[F.CPL, 4, r] * dlx + cf[F.CPL, 5, r] * dly
+            dvy = cf[F.CPL, 6, r] * dlx + cf[F.CPL, 7, r] * dly
         ep = S(0.0)
         for k in range(n):
-            e = cf[1, k, r] * dvx + cf[2, k, r] * dvy + cf[3, k, r] * ep + x[k, r] \
-                + cf[8, k, r] * dlx + cf[9, k, r] * dly
+            e, dvx, dvy = forward_link(dvx, dvy, ep, x[k, r], cf[F.S0, k, r], cf[F.S1, k, r], cf[F.S2, k, r],
+                                       cf[F.Q0, k, r], cf[F.Q1, k, r], dlx, dly, cf[F.WX, k, r], cf[F.WY, k, r])
             x[k, r] = e
-            dvx = dvx + cf[10, k, r] * e
-            dvy = dvy + cf[11, k, r] * e
             ep = e
         x[n, r] = dlx
         x[n + 1, r] = dly
@@ -332,30 +328,46 @@ def _separate(ctx, el, *, drag, flow, torques):
     return SimpleNamespace(chain_factor=chain_factor, chain_solve=chain_solve)
 
 
-def _fused(ctx, el, *, drag, flow, torques):
-    """The fused Newton iteration of the driven chain (the paper's physics): ``fused_link`` (one
-    link's residual and drag) and ``newton_sweep`` (a Newton iteration in three passes)."""
+def _fused(ctx, el, *, drag, torques):
+    """The fused Newton iteration of the driven chain (the paper's physics): ``link_residual`` (one
+    link's drag and residual), ``fused_link`` (the same from theta_k), ``tip_link`` (one link's part of
+    the tip velocity and the end constraint) and ``newton_sweep`` (a Newton iteration in three
+    passes)."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
-    MOD, FREE, FLOW, tiny = ctx.module, ctx.sw.free, ctx.sw.flow, ctx.tiny
-    rel_tn, link_flow, fused_segment = flow.rel_tn, flow.link_jacobian, drag.fused_segment
-    stiffness, coupling, torque_fused = torques.stiffness, torques.coupling, torques.torque_fused
+    MOD, tiny = ctx.module, ctx.tiny
+    fused_segment, coupling, torque_fused = drag.fused_segment, torques.coupling, torques.torque_fused
+    chain_start, eliminate_link, chain_finish = el.chain_start, el.eliminate_link, el.chain_finish
+    back_link, forward_link, end_solve = el.sweeps.back_link, el.sweeps.forward_link, el.sweeps.end_solve
 
-    Chain, chain_start, eliminate, link_weights = el.Chain, el.chain_start, el.eliminate, el.link_weights
-    eliminate_link, chain_finish = el.eliminate_link, el.chain_finish
+    @wp.func(module=MOD, inline=True)
+    def link_residual(k: int, tk: S, tprev: S, tnext: S, vx: S, vy: S, w: S, c: S, sv: S, qx: S, qy: S, cc: S,
+                      gam: S):
+        """Link k of the fused sweeps' backward passes (``newton_sweep``, ``rate_sweep``, the on-chip
+        kernel): from the velocity (vx, vy) of node k+1, the link's rate w = omega_k and tangent
+        (c, sv) = (cos, sin) theta_k and the force (qx, qy) carried across node k+1: returns (node-k
+        velocity, its (t, n) components, the drag force of link k and the Newton right-hand side
+        x_k = -(drag moment + torques)_k)."""
+        vx2, vy2, vt, vn, fx, fy, m = fused_segment(vx, vy, w, c, sv, gam)
+        eg = torque_fused(k, tk, tprev, tnext, cc)
+        return vx2, vy2, vt, vn, fx, fy, m + h * (-sv * qx + c * qy) - eg
 
     @wp.func(module=MOD, inline=True)
     def fused_link(k: int, tk: S, tprev: S, tnext: S, bk: S, q: S, sv: S, c0: S, vx: S, vy: S, qx: S, qy: S,
                    cc: S, gam: S):
-        """Link k of the fused sweeps' backward pass (``newton_sweep``, ``onchip.newton_onchip``): from
-        the velocity (vx, vy) of node k+1 and the force (qx, qy) carried across it, with q = sin(theta_k / 2),
-        sv = sin theta_k: returns (cos theta_k, omega_k, node-k velocity, its (t, n) components, the
-        drag force of link k and the Newton right-hand side x_k = -(drag moment + torques)_k)."""
+        """``link_residual`` at the iterate (``newton_sweep``, ``onchip.newton_onchip``), with q =
+        sin(theta_k / 2), sv = sin theta_k and omega_k = c0 theta_k + bk: returns (cos theta_k,
+        omega_k) and link_residual's values."""
         c = one - two * q * q
         w = c0 * tk + bk
-        vx2, vy2, vt, vn, fx, fy, m = fused_segment(vx, vy, w, c, sv, gam)
-        eg = torque_fused(k, tk, tprev, tnext, cc)
-        xk = m + h * (-sv * qx + c * qy) - eg
+        vx2, vy2, vt, vn, fx, fy, xk = link_residual(k, tk, tprev, tnext, vx, vy, w, c, sv, qx, qy, cc, gam)
         return c, w, vx2, vy2, vt, vn, fx, fy, xk
+
+    @wp.func(module=MOD, inline=True)
+    def tip_link(acc: V4, w: S, q: S, sv: S):
+        """Link k's part of the fused sweeps' first pass, from its rate w = omega_k, q = sin(theta_k / 2)
+        and sv = sin theta_k: acc = (tip velocity, sum of 1 - cos theta, sum of sin theta), accumulated
+        from the proximal end's velocity (the end constraint's sums, in units of h)."""
+        return V4(acc[0] - h * w * sv, acc[1] + h * w * (one - two * q * q), acc[2] + two * q * q, acc[3] + sv)
 
     @wp.func(module=MOD)
     def newton_sweep(refactor: bool, c0: S, cc: S, lx: S, ly: S, gam: S, u1x: S, tgx: S, tgy: S,
@@ -363,26 +375,21 @@ def _fused(ctx, el, *, drag, flow, torques):
                      x: wp.array2d(dtype=S), r: int):
         """One Newton iteration of the driven chain in three passes over the links (the paper's
         physics: no flow, noise or free ends), theta updated in place.  Forward: the tip velocity
-        and the end-to-end constraint.  Backward: node velocities rebuilt from the tip
+        and the end-to-end constraint (``tip_link``).  Backward: node velocities rebuilt from the tip
         (V_k = V_{k+1} - h omega_k n_k), drag, residual of link k, and (refactor) the link's
-        elimination (``eliminate_link``), consumed at once by the back substitution, so that neither
-        the residual nor the drag forces are stored.  Forward: the update.  The same matrix and
-        residual as drag + chain_factor + chain_solve, summed in another order.
+        elimination (``eliminate_link``), consumed at once by the backward sweep, so that neither
+        the residual nor the drag forces are stored.  Forward: the forward sweep and the update.
+        The same matrix and residual as drag + chain_factor + chain_solve, summed in another order.
         Returns (max |d theta|, max |theta|, sum of the corrections, lam + d lam, ok)."""
         kh = one / h
-        vx = u1x
-        vy = S(0.0)
-        sx = S(0.0)
-        sy = S(0.0)
+        acc = V4(u1x, zero, zero, zero)
         for i in range(n):             # half-angle forms: two transcendentals per link and pass
             t = th[i, r]
             q = wp.sin(half * t)
             sv = two * q * wp.cos(half * t)
-            w = c0 * t + bvec[i, r]
-            vx = vx - h * w * sv
-            vy = vy + h * w * (one - two * q * q)
-            sx = sx + two * q * q
-            sy = sy + sv
+            acc = tip_link(acc, c0 * t + bvec[i, r], q, sv)
+        vx = acc[0]
+        vy = acc[1]
         gf = V4(zero, zero, zero, zero)
         st = chain_start()
         qx = lx
@@ -406,17 +413,12 @@ def _fused(ctx, el, *, drag, flow, torques):
             kl, ku = coupling(k, kh)
             if refactor:
                 st = eliminate_link(st, k, c, sv, w, vt, vn, qx, qy, c0, one, kh, cc, gam, gf, cf, r)
-                ps = (xk - ku * ps - h * sv * phx + h * c * phy) * st.idd
-                phx = phx + st.ux * ps
-                phy = phy + st.uy * ps
-                gx = gx + st.gvx * ps
-                gy = gy + st.gvy * ps
+                ps, phx, phy, gx, gy = back_link(ps, phx, phy, gx, gy, xk, ku, c, sv, st.idd, st.ux, st.uy,
+                                                 st.gvx, st.gvy)
             else:
-                ps = (xk - ku * ps + cf[12, k, r] * phx + cf[13, k, r] * phy) * cf[0, k, r]
-                phx = phx + cf[4, k, r] * ps
-                phy = phy + cf[5, k, r] * ps
-                gx = gx + cf[6, k, r] * ps
-                gy = gy + cf[7, k, r] * ps
+                ps, phx, phy, gx, gy = back_link(ps, phx, phy, gx, gy, xk, ku, cf[F.TX, k, r], cf[F.TY, k, r],
+                                                 cf[F.IDD, k, r], cf[F.UX, k, r], cf[F.UY, k, r], cf[F.GVX, k, r],
+                                                 cf[F.GVY, k, r])
             x[k, r] = ps
             qx = qx + fx
             qy = qy + fy
@@ -425,15 +427,9 @@ def _fused(ctx, el, *, drag, flow, torques):
         ok = bool(True)
         if refactor:
             ok = chain_finish(st, c0, one, gf, cf, r)
-        c00 = cf[15, 0, r]
-        c01 = cf[15, 1, r]
-        c10 = cf[15, 2, r]
-        c11 = cf[15, 3, r]
-        bx = h * sx - tgx - gx
-        by = -(h * sy - tgy) - gy
-        det = c00 * c11 - c01 * c10
-        dlx = (c11 * bx - c01 * by) / det
-        dly = (c00 * by - c10 * bx) / det
+        bx = h * acc[2] - tgx - gx
+        by = -(h * acc[3] - tgy) - gy
+        dlx, dly = end_solve(cf[F.CPL, 0, r], cf[F.CPL, 1, r], cf[F.CPL, 2, r], cf[F.CPL, 3, r], bx, by)
         dvx = S(0.0)
         dvy = S(0.0)
         ep = S(0.0)
@@ -441,10 +437,8 @@ def _fused(ctx, el, *, drag, flow, torques):
         tmax = S(tiny)
         dsum = S(0.0)           # NaN-propagating (wp.max drops a NaN operand)
         for k in range(n):
-            e = cf[1, k, r] * dvx + cf[2, k, r] * dvy + cf[3, k, r] * ep + x[k, r] \
-                + cf[8, k, r] * dlx + cf[9, k, r] * dly
-            dvx = dvx + cf[10, k, r] * e
-            dvy = dvy + cf[11, k, r] * e
+            e, dvx, dvy = forward_link(dvx, dvy, ep, x[k, r], cf[F.S0, k, r], cf[F.S1, k, r], cf[F.S2, k, r],
+                                       cf[F.Q0, k, r], cf[F.Q1, k, r], dlx, dly, cf[F.WX, k, r], cf[F.WY, k, r])
             ep = e
             tn = th[k, r] + e
             th[k, r] = tn
@@ -453,22 +447,19 @@ def _fused(ctx, el, *, drag, flow, torques):
             dsum = dsum + e
         return dmax, tmax, dsum + dlx + dly, V2(lx + dlx, ly + dly), ok
 
-    return SimpleNamespace(fused_link=fused_link, newton_sweep=newton_sweep)
-
+    return SimpleNamespace(link_residual=link_residual, fused_link=fused_link, tip_link=tip_link,
+                           newton_sweep=newton_sweep)
 
 
 def make_solver(ctx, *, drag, flow, torques, forces=()):
     """drag, flow: term namespaces; torques: the composed joint torques (``newton.make_torques``);
     forces: the effect terms (local ones only enter the residual, not this matrix)."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
-    MOD, FREE, FLOW, tiny = ctx.module, ctx.sw.free, ctx.sw.flow, ctx.tiny
-    rel_tn, link_flow, fused_segment = flow.rel_tn, flow.link_jacobian, drag.fused_segment
-    stiffness, coupling, torque_fused = torques.stiffness, torques.coupling, torques.torque_fused
-
-    el = _elimination(ctx, drag=drag, flow=flow, torques=torques)
-    sp = _separate(ctx, el, drag=drag, flow=flow, torques=torques)
-    fu = _fused(ctx, el, drag=drag, flow=flow, torques=torques)
-    rate_sweep = make_rate_sweep(ctx, el, drag=drag, flow=flow, torques=torques)
+    MOD = ctx.module
+    el = _elimination(ctx, flow=flow, torques=torques)
+    sp = _separate(ctx, el, flow=flow)
+    fu = _fused(ctx, el, drag=drag, torques=torques)
+    rate_sweep = make_rate_sweep(ctx, el, fu, drag=drag)
     chain_factor, chain_solve = sp.chain_factor, sp.chain_solve
 
     @wp.func(module=MOD, inline=True)
@@ -499,5 +490,5 @@ def make_solver(ctx, *, drag, flow, torques, forces=()):
 
     return SimpleNamespace(name="chain", factor_rates=chain_rates, factor_step=chain_step, solve=chain_apply,
                            Chain=el.Chain, chain_start=el.chain_start, eliminate=el.eliminate,
-                           link_weights=el.link_weights, fused_link=fu.fused_link, newton_sweep=fu.newton_sweep,
-                           rate_sweep=rate_sweep)
+                           link_weights=el.link_weights, sweeps=el.sweeps, fused_link=fu.fused_link,
+                           tip_link=fu.tip_link, newton_sweep=fu.newton_sweep, rate_sweep=rate_sweep)

@@ -3,10 +3,11 @@ in on-chip (shared) memory for all the steps of a launch (``storage="shared"``),
 
 ``onchip_bytes`` / ``onchip_block`` size the scratch; ``make_onchip(ctx, chain, drive, torques)``
 returns the stepping kernel ``advance`` (same arguments as ``newton.advance``; launch with
-block_dim = ``block``).  It uses the chain solver's elimination (``chain.eliminate``) and link
-(``chain.fused_link``) unchanged: the same matrix and residual as the fused chain.  Its Newton
-predictor is the scheme's (``grid.cpred`` through ``grid.order`` points): the extra points of
-``schemes.predictor`` and their retry are the global kernels' (``newton.advance``).
+block_dim = ``block``).  It uses the chain solver's elimination (``chain.eliminate``), link
+(``chain.fused_link``, ``chain.tip_link``) and sweeps (``sweeps``) unchanged: the same matrix,
+residual and solve as the fused chain.  Its Newton predictor is the scheme's (``grid.cpred``
+through ``grid.order`` points): the extra points of ``schemes.predictor`` and their retry are the
+global kernels' (``newton.advance``).
 """
 from types import SimpleNamespace
 
@@ -15,20 +16,18 @@ import warp as wp
 from ..params import HISTORY, packs
 from ..newton import (STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_start,
                       newton_tally_carried)
+from .layout import OnchipFactors as O
 
 # What the kernel keeps where (one layout, measured the fastest on an H100 against seven others,
 # docs/performance.md "Kernel variants"): theta, the BDF history part b and the trig cache (the
 # half-angle sine and cosine of each link) in global memory, theta iterated in its history slot;
-# per link on chip, in float32, the elimination factors idd, s0, s1, q0, q1 and the
-# back-substitution vector x (ONCHIP_FACTORS numbers); wx, wy are recomputed in the update pass
-# from the trig cache, s2 = kh idd and ku = -kh are not stored, the 2x2 complement stays in
-# registers.  The scratch is per thread in dynamic shared memory, run (lane) index fastest.  Warp's
-# tile element assignment ends in a __syncthreads, so the scratch is reached through the native
+# per link on chip, in float32, the numbers of ``layout.OnchipFactors`` (ONCHIP_FACTORS of them).
+# The scratch is per thread in dynamic shared memory, run (lane) index fastest.  Warp's tile
+# element assignment ends in a __syncthreads, so the scratch is reached through the native
 # accessors below on the kernel's dynamic shared memory, which an unused shared tile of the same
 # size makes Warp reserve; on the CPU device (one run at a time, serial) the accessors use a static
 # buffer instead.
-ONCHIP_FACTORS = 6
-IDD, S0, S1, Q0, Q1, XV = range(ONCHIP_FACTORS)      # the components of a link on chip
+ONCHIP_FACTORS = O.ROWS
 ONCHIP_SMEM_MAX = 227 * 1024          # opt-in shared memory per block on H100/H200 (sm_90)
 ONCHIP_BLOCKS = (256, 224, 192, 160, 128, 96, 64, 32)          # block sizes tried, largest first
 _CPU_WORDS = 1 << 16                  # CPU buffer per accessor (elements): N up to ~10000
@@ -136,11 +135,13 @@ def _iteration(ctx, chain, torques, block: int, solve):
     runs per CUDA block; ``solve`` as in ``make_onchip``."""
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
     MOD, tiny, precision = ctx.module, ctx.tiny, ctx.precision
-    fused_link = chain.fused_link
+    fused_link, tip_link = chain.fused_link, chain.tip_link
     lin_ctx, lin_chain, lin_torques = solve if solve is not None else (ctx, chain, torques)
     chain_start, eliminate, coupling = lin_chain.chain_start, lin_chain.eliminate, lin_torques.coupling
     link_weights = lin_chain.link_weights
-    L, VL4, hl, zl, onel = lin_ctx.S, lin_ctx.V4, lin_ctx.h, lin_ctx.zero, lin_ctx.one   # linear-algebra type
+    back_link, forward_link, end_solve = lin_chain.sweeps.back_link, lin_chain.sweeps.forward_link, \
+        lin_chain.sweeps.end_solve
+    L, VL4, zl, onel = lin_ctx.S, lin_ctx.V4, lin_ctx.zero, lin_ctx.one   # the linear algebra's type
     F = wp.float32                         # the on-chip factors
     SINCOS = sincos_f64 if precision == "float64" else sincos_f32
     B = block
@@ -174,12 +175,13 @@ def _iteration(ctx, chain, torques, block: int, solve):
     def fwd_link(t: S, q: S, ch: S, bk: S, c0: S, acc: V4, cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S),
                  k: int, r: int):
         """Link k's terms of the tip velocity and the constraint sums at angle t (the first pass
-        of ``newton_sweep``) with q = sin(t / 2), ch = cos(t / 2), which the trig cache keeps (cq, csv)."""
+        of ``newton_sweep``: ``chain.tip_link``) with q = sin(t / 2), ch = cos(t / 2), which the trig
+        cache keeps (cq, csv)."""
         sv = two * q * ch
         w = c0 * t + bk
         cq[k, r] = q
         csv[k, r] = ch
-        return V4(acc[0] - h * w * sv, acc[1] + h * w * (one - two * q * q), acc[2] + two * q * q, acc[3] + sv)
+        return tip_link(acc, w, q, sv)
 
     @wp.func(module=MOD)
     def backward_loads(cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), k: int, r: int):
@@ -201,10 +203,10 @@ def _iteration(ctx, chain, torques, block: int, solve):
                       r: int, sums: V4, cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S)):
         """The backward pass of ``newton_sweep`` on chip: link by link from the distal end, the
         residual (``chain.fused_link``), the elimination (``chain.eliminate``; its factors into the
-        scratch) and the back substitution x.  sums = (tip velocity, constraint sums) at theta, from
-        the predictor or the previous update pass; cq, csv the trig cache.  The linear algebra runs
-        in L (the state precision, or float32 with ``solve``).  Returns (the elimination's end
-        state, gx, gy)."""
+        scratch) and the backward sweep (``sweeps.back_link``; psi into the scratch).  sums = (tip
+        velocity, constraint sums) at theta, from the predictor or the previous update pass; cq, csv
+        the trig cache.  The linear algebra runs in L (the state precision, or float32 with
+        ``solve``).  Returns (the elimination's end state, gx, gy)."""
         khl = L(one / h)
         vx = sums[0]
         vy = sums[1]
@@ -252,17 +254,14 @@ def _iteration(ctx, chain, torques, block: int, solve):
                 cl = L(c)
                 svl = L(sv)
                 st = eliminate(st, k, cl, svl, L(w), L(vt), L(vn), L(qx), L(qy), c0l, onel, khl, ccl, gaml, gf)
-                fset(IDD, k, st.idd)
-                fset(S0, k, st.s0)
-                fset(S1, k, st.s1)
-                fset(Q0, k, st.q0)
-                fset(Q1, k, st.q1)
-                ps = (L(xk) - ku * ps - hl * svl * phx + hl * cl * phy) * st.idd
-                phx = phx + st.ux * ps
-                phy = phy + st.uy * ps
-                gx = gx + st.gvx * ps
-                gy = gy + st.gvy * ps
-                fset(XV, k, ps)
+                fset(O.IDD, k, st.idd)
+                fset(O.S0, k, st.s0)
+                fset(O.S1, k, st.s1)
+                fset(O.Q0, k, st.q0)
+                fset(O.Q1, k, st.q1)
+                ps, phx, phy, gx, gy = back_link(ps, phx, phy, gx, gy, L(xk), ku, cl, svl, st.idd, st.ux, st.uy,
+                                                 st.gvx, st.gvy)
+                fset(O.XV, k, ps)
                 qx = qx + fx
                 qy = qy + fy
                 tnext = tk
@@ -274,9 +273,10 @@ def _iteration(ctx, chain, torques, block: int, solve):
     def update_pass(c0: S, u1x: S, dlx: L, dly: L, th: wp.array2d(dtype=S), bv: wp.array2d(dtype=S), r: int,
                     cq: wp.array2d(dtype=S), csv: wp.array2d(dtype=S)):
         """The forward pass of ``newton_sweep`` on chip: link by link from the proximal end, the
-        correction of theta from the stored factors and (dlx, dly), theta updated in place, its trig
-        cache turned and the next iteration's sums accumulated.  Returns (max |d theta|, max |theta|,
-        sum of the corrections, sums)."""
+        correction of theta from the stored factors and (dlx, dly) (the forward sweep,
+        ``sweeps.forward_link``), theta updated in place, its trig cache turned and the next
+        iteration's sums accumulated.  Returns (max |d theta|, max |theta|, sum of the corrections,
+        sums)."""
         khl = L(one / h)
         c0l = L(c0)
         dvx = L(0.0)
@@ -293,21 +293,21 @@ def _iteration(ctx, chain, torques, block: int, solve):
         while k0 < n:
             for u in range(UNROLL):
                 k = k0 + u
-                idd = fget(IDD, k)
+                idd = fget(O.IDD, k)
                 s2 = L(0.0)
                 if k > 0:
                     s2 = khl * idd
                 told = tn1
                 bk = bn1
-                xl = fget(XV, k)
+                xl = fget(O.XV, k)
                 qk = qn1                               # link k's cached sin, cos of told / 2
                 chk = chn1
                 cl = L(one - two * qk * qk)                         # link k's tangent at told
                 svl = L(two * qk * chk)
                 wl = L(c0 * told + bk)
                 wxk, wyk = link_weights(cl, svl, wl, c0l, onel)       # eliminate's wx, wy
-                q0 = fget(Q0, k)
-                q1 = fget(Q1, k)
+                q0 = fget(O.Q0, k)
+                q1 = fget(O.Q1, k)
                 # unconditional (clamped: the ones past link n-1 are not used; one name at a time:
                 # the tuple form a, b = c, d inside this loop gave wrong iterates with one link per
                 # trip, Warp 1.19.0, CPU device)
@@ -316,9 +316,8 @@ def _iteration(ctx, chain, torques, block: int, solve):
                 qn1 = qn2
                 chn1 = chn2
                 tn2, bn2, qn2, chn2 = update_loads(th, bv, cq, csv, wp.min(k + 2, n - 1), r)
-                el = fget(S0, k) * dvx + fget(S1, k) * dvy + s2 * ep + xl + q0 * dlx + q1 * dly
-                dvx = dvx + wxk * el
-                dvy = dvy + wyk * el
+                el, dvx, dvy = forward_link(dvx, dvy, ep, xl, fget(O.S0, k), fget(O.S1, k), s2, q0, q1, dlx, dly,
+                                            wxk, wyk)
                 ep = el
                 e = S(el)
                 tn = told + e
@@ -341,9 +340,7 @@ def _iteration(ctx, chain, torques, block: int, solve):
         ok = st.ok == 1 and st.c00 * st.c11 - st.c01 * st.c10 != zl
         bx = L(h * sums[2] - tgx) - gx               # the end-constraint residual in the state precision
         by = L(-(h * sums[3] - tgy)) - gy
-        det = st.c00 * st.c11 - st.c01 * st.c10
-        dlx = (st.c11 * bx - st.c01 * by) / det
-        dly = (st.c00 * by - st.c10 * bx) / det
+        dlx, dly = end_solve(st.c00, st.c01, st.c10, st.c11, bx, by)
         dmax, tmax, dsum, acc = update_pass(c0, u1x, dlx, dly, th, bv, r, cq, csv)
         dlxs = S(dlx)
         dlys = S(dly)
