@@ -133,13 +133,11 @@ def build(n: int, precision: str = "float64", reuse_jacobian: bool = True, close
     effect_terms = _effect_terms(ctx, on)
     torques = make_torques(ctx, [make_elasticity(ctx)] + [t for role, t in effect_terms.values() if role == "torque"])
     forces_t = [t for role, t in effect_terms.values() if role == "force"]
-    if fused and any(hasattr(t, "total") for t in forces_t):    # the fused sweeps have no total-force hook
-        raise ValueError(f"effects {[t.name for t in forces_t if hasattr(t, 'total')]} have a total force, which "
-                         "the fused chain sweep does not take: their registry entries need fusable=False")
+    if fused and forces_t:           # the fused sweeps take the joint torques only, no force term or its hooks
+        raise ValueError(f"effects {[t.name for t in forces_t]} add generalised forces, which the fused chain "
+                         "sweep does not take: their registry entries need fusable=False")
     sol = SOLVERS[solver].make_solver(ctx, drag=drag, flow=flow_t, torques=torques, forces=forces_t)
-    by_term = {t.name: t for _, t in effect_terms.values()}
-    kn = make_newton(ctx, drag=drag, drive=drive, torques=torques, forces=forces_t, solver=sol,
-                     thermal=by_term.get("thermal"), contact=by_term.get("contact"))
+    kn = make_newton(ctx, drag=drag, drive=drive, torques=torques, forces=forces_t, solver=sol)
 
     class Kernels:
         pass

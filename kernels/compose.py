@@ -7,6 +7,9 @@ is that of calling the terms one after the other.  ``None`` for an empty chain.
 """
 import warp as wp
 
+from .params import packs
+from .status import STATUS_OK
+
 
 def _named(fn, name, module):
     fn.__qualname__ = name            # Warp keys a function by its qualified name within a module
@@ -114,6 +117,47 @@ def fold_total(ctx, fns, name):
             else:
                 def g_(cpar: wp.array(dtype=S)):
                     return prev(cpar) + f(cpar)
+            return g_
+        prev = _named(level(), f"{name}_{i}", ctx.module)
+    return prev
+
+
+def fold_start(ctx, fns, name):
+    """(eff, seed, s, dt, gm, hist, slot, dtq, r) -> f_1(...) + ... + f_m(...): the effects' step-start
+    hooks (forces drawn once per step on the angles hist[slot], e.g. thermal.py's Brownian forces into
+    its scratch dtq), each returning its total force on the filament (V2), summed."""
+    S, prev = ctx.S, None
+    Effects, A2, A3 = packs(ctx.precision).Effects, wp.array2d(dtype=S), wp.array3d(dtype=S)
+    for i, f in enumerate(fns):
+        def level(f=f, prev=prev):
+            if prev is None:
+                def g_(eff: Effects, seed: int, s: int, dt: S, gm: S, hist: A3, slot: int, dtq: A2, r: int):
+                    return f(eff, seed, s, dt, gm, hist, slot, dtq, r)
+            else:
+                def g_(eff: Effects, seed: int, s: int, dt: S, gm: S, hist: A3, slot: int, dtq: A2, r: int):
+                    return prev(eff, seed, s, dt, gm, hist, slot, dtq, r) + f(eff, seed, s, dt, gm, hist, slot, dtq, r)
+            return g_
+        prev = _named(level(), f"{name}_{i}", ctx.module)
+    return prev
+
+
+def fold_check(ctx, fns, name):
+    """(th, cs, sn, ctc, cpar, r) -> the first of f_1(...), ..., f_m(...) that is not STATUS_OK (else
+    STATUS_OK): the effects' checks of a converged step (cs, sn: its cos, sin), e.g. contact.py's
+    crossing; a status other than STATUS_OK stops the run with it."""
+    S, prev = ctx.S, None
+    A2, A3, A1 = wp.array2d(dtype=S), wp.array3d(dtype=S), wp.array(dtype=S)
+    for i, f in enumerate(fns):
+        def level(f=f, prev=prev):
+            if prev is None:
+                def g_(th: A2, cs: A2, sn: A2, ctc: A3, cpar: A1, r: int):
+                    return f(th, cs, sn, ctc, cpar, r)
+            else:
+                def g_(th: A2, cs: A2, sn: A2, ctc: A3, cpar: A1, r: int):
+                    code = prev(th, cs, sn, ctc, cpar, r)
+                    if code == STATUS_OK:
+                        code = f(th, cs, sn, ctc, cpar, r)
+                    return code
             return g_
         prev = _named(level(), f"{name}_{i}", ctx.module)
     return prev

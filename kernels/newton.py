@@ -9,8 +9,9 @@ Per run, the unknowns of one implicit step are theta (N) and the distal contact 
 with omega = c0 theta + b the multistep (BDF) derivative, R the generalised drag matrix (SPD),
 G = d(x_{N+1} - x_1)/d theta = h n_k and g the end constraint (``terms.drive``).  The residual is
 composed from the terms (``terms/``, chained by ``compose.py``): the joint torques grad E (elasticity,
-clamp) and the generalised forces of the effects (thermal, contact); the Jacobian and its solve come
-from one solver (``solvers/``) behind one interface: ``factor_rates``, ``factor_step``, ``solve``.
+clamp) and the generalised forces of the effects, with their hooks at a step's start and on its
+converged state (``scope.step_scope``); the Jacobian and its solve come from one solver
+(``solvers/``) behind one interface: ``factor_rates``, ``factor_step``, ``solve``.
 Time in the step tables is rescaled, t = t_final * tau.  Arrays are [component, run].
 """
 from types import SimpleNamespace
@@ -147,15 +148,14 @@ def make_torques(ctx, terms):
 
 def _passes(sc, trig):
     """``newton_passes``: one Newton iteration in separate passes (every solver and effect)."""
-    S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, \
-        CROSSED, PROT, FORCES, FREE, FLOW, THERMAL, CONTACT, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, \
-        Scratch, Effects, Newton, drag_f, torque, constraint, targets, proximal_x, at_record, factor_rates, \
-        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, TOTAL, interior_crossing, PREP, RATE_RES, \
-        STEP_RES, ctx = unpack(sc)
+    S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, PROT, \
+        FORCES, FREE, FLOW, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, Scratch, Effects, Newton, drag_f, \
+        torque, constraint, targets, proximal_x, at_record, factor_rates, factor_step, solve, newton_sweep, \
+        RATE_SWEEP, START, TOTAL, CHECK, PREP, RATE_RES, STEP_RES, ctx = unpack(sc)
 
     @wp.func(module=MOD)
     def newton_passes(refactor: bool, c0: S, ccr: S, lx: S, ly: S, gm: S, u1s: S, tx: S, ty: S, px: S, py: S,
-                      bxs: S, bys: S, srx: S, sry: S, gf: V4, th: wp.array2d(dtype=S), bvec: wp.array2d(dtype=S),
+                      bxs: S, bys: S, stx: S, sty: S, gf: V4, th: wp.array2d(dtype=S), bvec: wp.array2d(dtype=S),
                       om: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
                       fx: wp.array2d(dtype=S), fy: wp.array2d(dtype=S), tq: wp.array2d(dtype=S),
                       dfx: wp.array2d(dtype=S), dfy: wp.array2d(dtype=S), dtq: wp.array2d(dtype=S),
@@ -164,7 +164,8 @@ def _passes(sc, trig):
         """One Newton iteration in separate passes (every solver and effect; ``chain.newton_sweep`` is
         the fused form of the chain's): trig, drag, residual, constraint, (refactor) the Jacobian and its
         factors, the solve, theta updated in place; the force (or free-end) correction is left in
-        x[n:n+2].  Returns (max |correction|, max |theta|, sum of the corrections, ok)."""
+        x[n:n+2]; (stx, sty): the total force of the effects' step-start hooks (``START``), which the
+        free-end rows subtract.  Returns (max |correction|, max |theta|, sum of the corrections, ok)."""
         trig(th, cs, sn, r)
         for i in range(n):
             om[i, r] = c0 * th[i, r] + bvec[i, r]
@@ -181,8 +182,8 @@ def _passes(sc, trig):
             if wp.static(STEP_RES is not None):
                 x[i, r] = STEP_RES(x[i, r], i, cs, sn, dtq, ctc, cpar, r)
         if wp.static(FREE):
-            x[n, r] = -(fsum[0] + srx)    # total force on the filament vanishes
-            x[n + 1, r] = -(fsum[1] + sry)
+            x[n, r] = -(fsum[0] + stx)    # total force on the filament vanishes
+            x[n + 1, r] = -(fsum[1] + sty)
             if wp.static(TOTAL is not None):      # the effects' total force (e.g. body.py's f L)
                 ft = TOTAL(cpar)
                 x[n, r] = x[n, r] - ft[0]
@@ -216,11 +217,10 @@ def _passes(sc, trig):
 def _advance(sc, rt, newton_passes):
     """The ``advance`` kernel: steps step_begin..step_end of every run (predictor, Newton iteration
     with the solver's fused sweep or ``newton_passes``, the acceptance test, the history rings)."""
-    S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, \
-        CROSSED, PROT, FORCES, FREE, FLOW, THERMAL, CONTACT, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, \
-        Scratch, Effects, Newton, drag_f, torque, constraint, targets, proximal_x, at_record, factor_rates, \
-        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, TOTAL, interior_crossing, PREP, RATE_RES, \
-        STEP_RES, ctx = unpack(sc)
+    S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, PROT, \
+        FORCES, FREE, FLOW, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, Scratch, Effects, Newton, drag_f, \
+        torque, constraint, targets, proximal_x, at_record, factor_rates, factor_step, solve, newton_sweep, \
+        RATE_SWEEP, START, TOTAL, CHECK, PREP, RATE_RES, STEP_RES, ctx = unpack(sc)
     trig = rt.trig
 
     @wp.kernel(module="unique", module_options=UNIQUE)
@@ -269,7 +269,6 @@ def _advance(sc, rt, newton_passes):
         piv = scr.piv
         ctc = scr.ctc
         flw = eff.flw
-        kt = eff.kt
         cpar = eff.cpar
         max_newton = nwt.max_newton
         newton_rtol = nwt.rtol
@@ -287,19 +286,19 @@ def _advance(sc, rt, newton_passes):
         py = S(0.0)
         bxs = S(0.0)
         bys = S(0.0)
-        srx = S(0.0)
-        sry = S(0.0)
+        stx = S(0.0)
+        sty = S(0.0)
         rold = one                 # newton_test "carried": the last measured first rate (d2 / d1) and its d1
         dold = zero
         for s in range(step_begin, step_end):
             k = order[s]
             kp = npred[s]                 # predictor points (>= k)
             c0 = cder[s, 0] / T
-            if wp.static(THERMAL):             # Brownian forces of this step into dtq (thermal.py)
+            if wp.static(START is not None):   # the effects' forces of this step (their start hooks)
                 dt = T * (tau[s + 1] - tau[s])
-                sr = brownian(rseed[r], s, dt, kt, gm, hist, s % H, dtq, r)
-                srx = sr[0]
-                sry = sr[1]
+                sr = START(eff, rseed[r], s, dt, gm, hist, s % H, dtq, r)
+                stx = sr[0]
+                sty = sr[1]
             # Newton from the predictor through kp points; where that fails with kp > k, once more
             # from the one through k points (a closer start where the motion is smooth, the robust one
             # where it is not: docs/performance.md)
@@ -357,7 +356,7 @@ def _advance(sc, rt, newton_passes):
                         ly = lam2[1]
                     else:
                         dmax, tmax, dsum, ok = newton_passes(refactor, c0, ccr, lx, ly, gm, u1s, tx, ty, px, py, bxs,
-                                                             bys, srx, sry, gf, th, bvec, om, cs, sn, fx, fy, tq, dfx,
+                                                             bys, stx, sty, gf, th, bvec, om, cs, sn, fx, fy, tq, dfx,
                                                              dfy, dtq, res, x, jac, piv, ctc, cpar, r)
                         if wp.static(FREE):
                             px = px + x[n, r]
@@ -390,10 +389,11 @@ def _advance(sc, rt, newton_passes):
             if fail == NEWTON:
                 status[r] = fail
                 return
-            if wp.static(CONTACT):
+            if wp.static(CHECK is not None):   # the effects' checks of the converged step
                 trig(th, cs, sn, r)
-                if interior_crossing(th, cs, sn, ctc, r):
-                    status[r] = CROSSED
+                code = CHECK(th, cs, sn, ctc, cpar, r)
+                if code != OK:
+                    status[r] = code
                     return
             slot = (s + 1) % H
             for i in range(n):
@@ -407,13 +407,12 @@ def _advance(sc, rt, newton_passes):
     return advance
 
 
-def make_newton(ctx, *, drag, drive, torques, forces, solver, thermal=None, contact=None):
+def make_newton(ctx, *, drag, drive, torques, forces, solver):
     """The kernels of a variant (``init``, ``advance``, ``record``; arguments: the structs of
     ``params.packs``).  The arguments as ``scope.step_scope``'s."""
     from .records import make_rates, make_record_kernels
 
-    sc = step_scope(ctx, drag=drag, drive=drive, torques=torques, forces=forces, solver=solver, thermal=thermal,
-                    contact=contact)
+    sc = step_scope(ctx, drag=drag, drive=drive, torques=torques, forces=forces, solver=solver)
     rt = make_rates(sc)
     newton_passes = _passes(sc, rt.trig)
     advance = _advance(sc, rt, newton_passes)

@@ -14,11 +14,10 @@ from .scope import unpack
 
 def make_rates(sc):
     """``trig``, ``rate_solve`` and ``end_forces`` of a variant's scope (``scope.step_scope``)."""
-    S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, \
-        CROSSED, PROT, FORCES, FREE, FLOW, THERMAL, CONTACT, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, \
-        Scratch, Effects, Newton, drag_f, torque, constraint, targets, proximal_x, at_record, factor_rates, \
-        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, TOTAL, interior_crossing, PREP, RATE_RES, \
-        STEP_RES, ctx = unpack(sc)
+    S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, PROT, \
+        FORCES, FREE, FLOW, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, Scratch, Effects, Newton, drag_f, \
+        torque, constraint, targets, proximal_x, at_record, factor_rates, factor_step, solve, newton_sweep, \
+        RATE_SWEEP, START, TOTAL, CHECK, PREP, RATE_RES, STEP_RES, ctx = unpack(sc)
 
     @wp.func(module=MOD)
     def trig(th: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), r: int):
@@ -109,12 +108,11 @@ def make_rates(sc):
 
 def make_record_kernels(sc, rt):
     """The ``init`` and ``record`` kernels of a variant's scope; rt: ``make_rates``."""
-    S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, \
-        CROSSED, PROT, FORCES, FREE, FLOW, THERMAL, CONTACT, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, \
-        Scratch, Effects, Newton, drag_f, torque, constraint, targets, proximal_x, at_record, factor_rates, \
-        factor_step, solve, newton_sweep, RATE_SWEEP, brownian, TOTAL, interior_crossing, PREP, RATE_RES, \
-        STEP_RES, ctx = unpack(sc)
-    trig, end_forces = rt.trig, rt.end_forces
+    S, V2, V4, n, h, half, third, zero, one, two, MOD, sw, tiny, M, H, OK, NEWTON, NONFINITE, SINGULAR, PROT, \
+        FORCES, FREE, FLOW, REUSE, FUSED, UNIQUE, pk, Grid, Runs, State, Scratch, Effects, Newton, drag_f, \
+        torque, constraint, targets, proximal_x, at_record, factor_rates, factor_step, solve, newton_sweep, \
+        RATE_SWEEP, START, TOTAL, CHECK, PREP, RATE_RES, STEP_RES, ctx = unpack(sc)
+    end_forces = rt.end_forces
 
     @wp.kernel(module="unique", module_options=UNIQUE)
     def init(grid: Grid, runs: Runs, state: State, scr: Scratch, eff: Effects):

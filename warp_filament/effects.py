@@ -15,9 +15,11 @@ fused chain sweep takes it, and how its parameters are packed for the kernels (`
   ``scene._validate_3d``);
 - ``param`` (``Param``): its ``options.Physics`` field (the engine keyword), how a Scene maps to it
   (``api.simulate_kwargs``, ``kernel_switches``) and its engine-side check (``engine_args``);
-- kernel hooks in its term module: ``residual``, ``jacobian`` (dense), ``prepare``, and ``total(cpar)``,
+- kernel hooks in its term module: ``residual``, ``jacobian`` (dense), ``prepare``, ``total(cpar)``,
   its total force, which ``kernels/newton.py`` and ``records.py`` subtract wherever a total force
-  enters (free-end rows, the rate solve's end forces), compiled in only where a term has one.
+  enters (free-end rows, the rate solve's end forces), ``start``, forces drawn at the start of each
+  step (thermal noise), and ``check``, a status for each converged step (steric contact's
+  crossing); each is composed by ``kernels/compose.py`` and compiled in only where a term has one.
 
 ``scene.Scene`` and ``options.Physics`` are frozen dataclasses built from this registry when the
 package is imported.  Adding an effect: one term module and one entry here (``tests/test_registry.py``

@@ -6,11 +6,14 @@ links, so it needs the dense solver (registry: ``warp_filament.effects``).
 
 ``make_contact(ctx)`` gives ``prepare`` (node positions into ctc[0:2], dU/dtheta into ctc[4];
 ctc: (5, N+1, runs)), the residual term ``residual`` (subtracts dU/dtheta_k), the dense Jacobian
-term ``jacobian`` (adds the Hessian of U) and the step check ``interior_crossing``.
+term ``jacobian`` (adds the Hessian of U), ``interior_crossing`` and the converged step's check
+``check`` (STATUS_CROSSED where two interior segments cross).
 """
 from types import SimpleNamespace
 
 import warp as wp
+
+from ..status import STATUS_CROSSED, STATUS_OK
 
 
 def make_contact(ctx):
@@ -187,10 +190,22 @@ def make_contact(ctx):
         return hit
 
     @wp.func(module=MOD, inline=True)
+    def contact_check(th: wp.array2d(dtype=S), cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S),
+                      ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S), r: int):
+        """The check of a converged step at theta (cs, sn: its cos, sin): STATUS_CROSSED where two
+        interior segments cross (``interior_crossing``; the repulsion was too weak for the step),
+        else STATUS_OK."""
+        code = int(STATUS_OK)
+        if interior_crossing(th, cs, sn, ctc, r):
+            code = STATUS_CROSSED
+        return code
+
+    @wp.func(module=MOD, inline=True)
     def contact_residual(xi: S, i: int, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), dtq: wp.array2d(dtype=S),
                          ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S), r: int):
         """Newton right-hand side of link i minus dU/dtheta_i (from ``prepare``)."""
         return xi - ctc[4, i, r]
 
     return SimpleNamespace(name="contact", prepare=contact_gradient, residual=contact_residual,
-                           jacobian=add_contact_hessian, interior_crossing=interior_crossing, in_rates=True)
+                           jacobian=add_contact_hessian, interior_crossing=interior_crossing, check=contact_check,
+                           in_rates=True)

@@ -4,16 +4,20 @@ F = sqrt(2 kT h / dt) (sqrt(gam) xi_1 t + xi_2 n), moment about its first node
 sqrt(2 kT / dt) h^1.5 (xi_2 / 2 + xi_3 / sqrt 12); kT in units of E_b / L, dt in tau.
 
 ``make_thermal(ctx)`` gives ``draw`` (the generalised Brownian torques into dtq (N, runs), returns
-the total force) and the residual term ``residual`` (adds them).
+the total force), the step-start hook ``start`` (``draw`` with kT from Effects.kt) and the residual
+term ``residual`` (adds them).
 """
 from types import SimpleNamespace
 
 import warp as wp
 
+from ..params import packs
+
 
 def make_thermal(ctx):
     S, V2, V4, n, h, half, third, zero, one, two = ctx.consts()
     MOD, isq12 = ctx.module, ctx.isq12
+    Effects = packs(ctx.precision).Effects
 
     @wp.func(module=MOD)
     def draw(seed: int, s: int, dt: S, kt: S, gm: S, hist: wp.array3d(dtype=S), slot0: int,
@@ -39,9 +43,16 @@ def make_thermal(ctx):
         return V2(srx, sry)
 
     @wp.func(module=MOD, inline=True)
+    def thermal_start(eff: Effects, seed: int, s: int, dt: S, gm: S, hist: wp.array3d(dtype=S), slot0: int,
+                      dtq: wp.array2d(dtype=S), r: int):
+        """The step-start hook: ``draw`` at the batch's kT (eff.kt)."""
+        return draw(seed, s, dt, eff.kt, gm, hist, slot0, dtq, r)
+
+    @wp.func(module=MOD, inline=True)
     def thermal_residual(xi: S, i: int, cs: wp.array2d(dtype=S), sn: wp.array2d(dtype=S), dtq: wp.array2d(dtype=S),
                          ctc: wp.array3d(dtype=S), cpar: wp.array(dtype=S), r: int):
         """Newton right-hand side of link i plus its Brownian torque."""
         return xi + dtq[i, r]
 
-    return SimpleNamespace(name="thermal", draw=draw, residual=thermal_residual, in_rates=False)
+    return SimpleNamespace(name="thermal", draw=draw, start=thermal_start, residual=thermal_residual,
+                           in_rates=False)
