@@ -15,10 +15,10 @@ part to the next one.  The step matrix is then solved by
 - the forward sweep, link by link from the proximal end (``forward_link``): e_k = s0 dV_x + s1 dV_y
   + s2 e_{k-1} + psi_k + q0 d lam_x + q1 d lam_y, then dV += (wx, wy) e_k.
 
-Each routine takes a link's numbers as values: where they are kept (the global factor array of
-``chain.py``, the on-chip float32 scratch of ``onchip.py``, recomputed from a trig cache) is the
-caller's layout, and the precision is that of the ``Ctx`` the routines are built for (the on-chip
-kernel's float32 linear algebra takes the float32 chain's).  ``make_sweeps(ctx, coupled=False)``
+Each routine takes a link's numbers as values: where they are kept (the global factor array,
+``layout.GlobalFactors``; the on-chip float32 scratch, ``layout.OnchipFactors``; recomputed from a
+trig cache) is the caller's layout, and the precision is that of the ``Ctx`` the routines are built
+for (the on-chip kernel's float32 linear algebra takes the float32 chain's).  ``make_sweeps(ctx, coupled=False)``
 builds them for the rate system, which has no elastic coupling (ku = s2 = 0: those terms dropped).
 """
 from types import SimpleNamespace
