@@ -284,9 +284,10 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
                     storage_after=after["k"].storage, solve_precision_after=after["k"].solve_precision)
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
-    q, f, st, nmax = (np.concatenate([p[i] for p in parts]) for i in range(4))
+    q, f, st, nmax = parts[0][:4] if len(parts) == 1 else (np.concatenate([p[i] for p in parts]) for i in range(4))
     settle_q = q[:, settle_slot].copy()
-    q, f = q[:, user_slots], f[:, user_slots]
+    if not np.array_equal(user_slots, np.arange(len(rec))):     # the settle state is no user record
+        q, f = q[:, user_slots], f[:, user_slots]
     tau = grid[user]
     info["settle_tau"] = float(grid[rec[settle_slot]])
     return BatchResult(tau=tau, t=b.per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
@@ -430,9 +431,18 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
             do_record(j, rec[j])
         wp.synchronize_device(device)
         wall = time.perf_counter() - t_start
-        q = np.empty((runs, len(rec), M))
-        f = np.empty((runs, len(rec), 4))
-        for d, slots in phases:
-            q[:, slots] = d["q_out"].numpy()[:, slots]
-            f[:, slots] = d["f_out"].numpy()[:, slots]
-        return q, f, cur["status"].numpy(), cur["iters"].numpy(), wall
+        return (*_records_to_host(phases, runs, len(rec), M), cur["status"].numpy(), cur["iters"].numpy(), wall)
+
+
+def _records_to_host(phases, runs: int, n_rec: int, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """(q (runs, n_rec, m), forces (runs, n_rec, 4)) as float64 host arrays from the record arrays of
+    each precision phase [(arrays, slots it filled)]: one phase filled every slot, so its arrays come
+    over as they are (one copy from the device, none on the CPU, where the view keeps them alive)."""
+    if len(phases) == 1:
+        d = phases[0][0]
+        return tuple(np.asarray(d[key].numpy(), dtype=np.float64) for key in ("q_out", "f_out"))
+    q, f = np.empty((runs, n_rec, m)), np.empty((runs, n_rec, 4))
+    for d, slots in phases:
+        q[:, slots] = d["q_out"].numpy()[:, slots]
+        f[:, slots] = d["f_out"].numpy()[:, slots]
+    return q, f
