@@ -35,7 +35,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__, batches, options, provenance, validate
+from . import batches, merge, options, validate
 from .atomic import clean_stale, writing
 from .api import noise_seeds, run_params, simulate_kwargs
 from .options import RunParams
@@ -259,14 +259,6 @@ def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
     return pi, ri, r
 
 
-def record_arrays(r) -> dict:
-    """Name -> per-run record array (runs, n_times, ...) of a batch result: 2D /q (N+2) and /forces
-    (4); 3D /quaternions (N, 4), /nodes (N+1, 3), /frames_d1 (N, 3) and /forces (6)."""
-    if hasattr(r, "q"):
-        return {"q": r.q, "forces": r.forces}
-    return {"quaternions": r.p, "nodes": r.nodes, "frames_d1": r.d1, "forces": r.forces}
-
-
 def batch_records(sweep: Sweep) -> int | None:
     """Records a batch file keeps: all (None) with output.keep = "all"; with "final" the last one
     (the merged store keeps it; the classes need the settle state too, which a batch file holds
@@ -278,28 +270,31 @@ def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None,
     """One batch file: /point, /run (n,), /tau (every record's grid time), /q (n, times, N+2),
     /forces (n, times, 4) of the last ``records`` records (None: all), /settle_q (n, N+2) (3D:
     /settle_nodes (n, N+1, 3)) the state at the settle time (attribute 'tau', ``classify.SETTLE_TAU``),
-    /status, /newton_max (n,),
+    /status, /newton_max (n,) (``merge.content``),
     each with its checksum, written to a temporary name unique to this process (two processes that
     compute the same batch, a rerun after a presumed-dead worker, cannot mix their bytes), fsynced
     and renamed to f (``atomic.writing``).  Node positions are not kept here: the merge
     computes them from /q (``store.record_nodes``).  proof: the attributes that tie the file to its
     sweep and batch (``batches.proof``; a file without them is not trusted by a resume)."""
-    from .store import add_checksums, write_settle
+    return write_content(f, merge.content(pi, ri, r, records), digest, proof=proof)
 
-    keep = slice(None) if records is None else slice(-records, None)
+
+def write_content(f: Path, c: dict, digest: str, *, proof: dict | None = None) -> Path:
+    """Write the batch file ``f`` of the batch content ``c`` (``merge.content``; ``_write_batch``)."""
+    from .store import SETTLE_DATASETS, add_checksums
+
+    a = c["attrs"]
     f.parent.mkdir(parents=True, exist_ok=True)
     with writing(f, fault="batch", clean=False) as tmp:        # a name unique to this process
         with h5py.File(tmp, "w") as h:
-            h["point"], h["run"] = pi, ri
-            h["tau"] = r.tau
-            for name, v in record_arrays(r).items():
-                h[name] = v[:, keep]
-            write_settle(h, r)
-            h["status"] = r.status
-            h["newton_max"] = r.newton_max
-            h.attrs.update({"sweep_digest": digest, "device": r.device, "wall_s": r.wall_s,
-                            "steps_total": r.info["steps_total"], "host": socket.gethostname(),
-                            "pid": os.getpid(), "device_name": provenance.device_name(r.device), **(proof or {})})
+            for name, v in c.items():
+                if name != "attrs":
+                    h[name] = v
+                if name in SETTLE_DATASETS:
+                    h[name].attrs["tau"] = a["settle_tau"]
+            h.attrs.update({"sweep_digest": digest, "device": a["device"], "wall_s": a["wall_s"],
+                            "steps_total": a["steps_total"], "host": socket.gethostname(),
+                            "pid": os.getpid(), "device_name": a["device_name"], **(proof or {})})
             add_checksums(h)
     return f
 
@@ -324,45 +319,60 @@ def run_sweep(sweep: Sweep, out_dir, *, device: str | None = None, stream=None) 
     Checked first (``preflight_sweep``).  On resume every batch file already there is verified
     (``store.verify``: it opens, and each dataset matches its checksum); a damaged one is reported by
     name on ``stream``, removed and computed again; leftover temporary files are removed.  Batches
-    run one after another (``compute_batch``); a helper thread writes batch i while batch i+1 runs
-    (one write in flight).  ``cluster.run_sweep_distributed`` runs them on Dask workers."""
+    run one after another (``compute_batch``); while the device computes batch i+1, helper threads
+    write batch i's file and merge it into DIR/sweep.h5 (``merge.Merged``; one batch's host work in
+    flight), which is written under a temporary name and renamed once every batch is in it.
+    ``cluster.run_sweep_distributed`` runs the batches on Dask workers."""
     stream = sys.stderr if stream is None else stream
     out = Path(out_dir)
     preflight_sweep(sweep, out, device=device)
     (out / "batches").mkdir(parents=True, exist_ok=True)
     clean_stale(out / "batches")                  # of dead processes only: a live batch's file is kept
     clean_stale(out, "sweep.h5.")
-    plan = list(_batches(sweep))
-    fs = _sweep_plan(sweep)[0]
-    total_runs = len(sweep.points) * sweep.runs_per_point
-    done_runs = 0
-    todo = []
-    for b, pi, ri in plan:
-        f = batch_path(out, b)
-        if f.exists() and _batch_ok(f, sweep, stream, b):
-            done_runs += len(pi)
-        else:
-            todo.append((b, pi, ri, f))
-    t0 = time.perf_counter()
-    new_runs = 0
-    with ThreadPoolExecutor(max_workers=1) as writer:
-        pending = None
-        for b, pi, ri, f in todo:
+    done = {b for b, _, _ in _batches(sweep)
+            if batch_path(out, b).exists() and _batch_ok(batch_path(out, b), sweep, stream, b)}
+    final = out / "sweep.h5"
+    with writing(final, fault="assemble") as tmp, h5py.File(tmp, "w") as h:
+        merged = merge.Merged(sweep, h)
+        _run_batches(sweep, out, merged, done, device, stream)
+        merged.finish(_sweep_plan(sweep)[0])
+    return final
+
+
+def _run_batches(sweep: Sweep, out: Path, merged, done: set, device, stream) -> None:
+    """Compute the batches not in ``done`` in order; each one's file (``_write_batch``) and merge
+    (``merged.add``) run in two helper threads while the device computes the next batch, and are
+    waited for before the next batch's are started (an error of either is raised here); the batch
+    files of ``done`` are merged in their turn.  One progress line per computed batch."""
+    total = len(sweep.points) * sweep.runs_per_point
+    done_runs = sum(len(pi) for b, pi, _ in _batches(sweep) if b in done)
+    new_runs, t0 = 0, time.perf_counter()
+    writer, merger = ThreadPoolExecutor(1, "batch-writer"), ThreadPoolExecutor(1, "batch-merger")
+    pending = []
+    try:
+        for b, pi, ri in _batches(sweep):
+            if b in done:
+                pending.append(merger.submit(lambda b=b: merged.add(b, merge.read(batch_path(out, b)))))
+                continue
             pi, ri, r = compute_batch(sweep, b, device=device)
-            if pending is not None:
-                pending.result()                                   # the previous batch is on disk
-            pending = writer.submit(_write_batch, f, pi, ri, r, sweep.digest, records=batch_records(sweep),
-                                    proof=batches.proof(sweep, b))
+            for fu in pending:
+                fu.result()                       # the previous batch is on disk and merged
+            pending = [writer.submit(_write_batch, batch_path(out, b), pi, ri, r, sweep.digest,
+                                     records=batch_records(sweep), proof=batches.proof(sweep, b)),
+                       merger.submit(merged.add, b, merge.content(pi, ri, r, batch_records(sweep)))]
             new_runs += len(pi)
             done_runs += len(pi)
-            el = time.perf_counter() - t0
-            rate = new_runs / el
-            left = (total_runs - done_runs) / rate if rate > 0 else float("nan")
-            stream.write(f"  {done_runs}/{total_runs} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left\n")
+            rate = new_runs / (time.perf_counter() - t0)
+            left = (total - done_runs) / rate if rate > 0 else float("nan")
+            stream.write(f"  {done_runs}/{total} runs  {rate:8.1f} runs/s  ~{left:7.1f} s left\n")
             stream.flush()
-        if pending is not None:
-            pending.result()
-    return assemble(sweep, out, fs)
+        for fu in pending:
+            fu.result()
+    finally:
+        for fu in pending:
+            fu.cancel()
+        writer.shutdown(wait=True)
+        merger.shutdown(wait=True)
 
 
 def _batch_ok(f: Path, sweep: Sweep, stream, b: int) -> bool:
@@ -379,112 +389,21 @@ def _batch_ok(f: Path, sweep: Sweep, stream, b: int) -> bool:
     return False
 
 
-CHUNK_BYTES = 4 << 20      # target size of one HDF5 chunk of the merged store's record datasets
-
-
 def assemble(sweep: Sweep, out: Path, first_step: float) -> Path:
-    """Merge the batch files into DIR/sweep.h5, streamed: batch by batch into chunked datasets
-    (/q (P, R, n_times, N+2), /nodes (P, R, n_times, N+1, 2), /forces (P, R, n_times, 4), /status, /newton_max, /class and
-    /features/* (P, R)), each batch classified on its own (``store.class_datasets``: from the
-    batch's settle state and final record), so that the client holds one batch at a time whatever the
-    sweep's size; /settle_q (P, R, N+2) (3D: /settle_nodes (P, R, N+1, 3)) the settle states
-    (attribute 'tau').  output.keep = "final" keeps the last record only (the classes need no
-    other).  Self-describing (``store.describe``): dimension
-    scales point (with the sweep axes as /coords/<axis>), run, tau, component, node,
-    node_component; units; the scene as
-    JSON in the 'scene_json' attribute.  Written to a temporary name,
-    checksummed per dataset (block by block), fsynced and renamed."""
-    import warp as wp
-
-    from .classify import CLASS_CODES
-    from .engine import STATUS_MESSAGES
-    from .store import StreamedChecksum, add_checksums, class_datasets, describe, record_nodes
-
-    pts = sweep.points
-    P, R, n = len(pts), sweep.runs_per_point, sweep.scene.n_segments
-    uniform = np.linspace(0.0, 1.0, sweep.scene.output_times)     # output.times records, stored as these
-    with h5py.File(batch_path(out, 0), "r") as h:                  # grid times of every record (log ones too)
-        tau = h["tau"][()] if "tau" in h else uniform.copy()
-    tau[np.searchsorted(tau, uniform - 1e-12)] = uniform
-    held = len(tau) if batch_records(sweep) is None else batch_records(sweep)   # records in a batch file
-    tau_b = tau[-held:]
-    keep = slice(None) if sweep.scene.output_keep == "all" else slice(-1, None)   # output.keep
-    nt = len(tau_b[keep])
-    contact = sweep.scene.contact
-    devices, names = set(), {}
+    """Merge the batch files of the folder ``out`` into DIR/sweep.h5 (``merge.Merged``), streamed:
+    batch by batch into chunked datasets (/q (P, R, n_times, N+2), /nodes (P, R, n_times, N+1, 2),
+    /forces (P, R, n_times, 4), /status, /newton_max, /class and /features/* (P, R)), each batch
+    classified on its own (``store.class_datasets``: from the batch's settle state and final record),
+    so that the client holds one batch at a time whatever the sweep's size; /settle_q (P, R, N+2)
+    (3D: /settle_nodes (P, R, N+1, 3)) the settle states (attribute 'tau').  output.keep = "final"
+    keeps the last record only (the classes need no other).  Self-describing (``store.describe``):
+    dimension scales point (with the sweep axes as /coords/<axis>), run, tau, component, node,
+    node_component; units; the scene as JSON in the 'scene_json' attribute.  Written to a temporary
+    name, checksummed per dataset (as written), fsynced and renamed."""
     final = out / "sweep.h5"
     with writing(final, fault="assemble") as tmp, h5py.File(tmp, "w") as h:
-        h["points"] = pts
-        h["points"].attrs["axes"] = json.dumps(sweep.names)
-        for k, v in sweep.axes.items():
-            h[f"axes/{k}"] = v
-        for j, k in enumerate(sweep.names):                          # each axis as a coordinate of point
-            h[f"coords/{k}"] = pts[:, j]
-        h["tau"] = tau_b[keep]
-
-        def records(name, *width):
-            per_run = nt * math.prod(width) * 8
-            rows = int(min(R, max(1, CHUNK_BYTES // per_run)))
-            return h.create_dataset(name, (P, R, nt, *width), dtype=np.float64, chunks=(1, rows, nt, *width),
-                                    fillvalue=np.nan)      # no compression: gzip saved 20 % at 1/10 the speed
-        three = sweep.scene.dimension == 3
-        widths = ({"quaternions": (n, 4), "nodes": (n + 1, 3), "frames_d1": (n, 3), "forces": (6,)} if three
-                  else {"q": (n + 2,), "forces": (4,), "nodes": (n + 1, 2)})
-        dsets = {name: records(name, *w) for name, w in widths.items()}
-        settle_name, settle_width = ("settle_nodes", (n + 1, 3)) if three else ("settle_q", (n + 2,))
-        settle = h.create_dataset(settle_name, (P, R, *settle_width), dtype=np.float64, fillvalue=np.nan,
-                                  chunks=(1, int(min(R, max(1, CHUNK_BYTES // (math.prod(settle_width) * 8)))),
-                                          *settle_width))               # the settle states (P, R, ...)
-        dsets[settle_name] = settle
-        first = "quaternions" if three else "q"
-        ds = h.create_dataset("status", (P, R), dtype=np.int32, fillvalue=-1)
-        dn = h.create_dataset("newton_max", (P, R), dtype=np.int32, fillvalue=0)
-        targets = {**dsets, "status": ds, "newton_max": dn}                 # name -> dataset; features join below
-        sums = {name: StreamedChecksum(d) for name, d in targets.items()}
+        merged = merge.Merged(sweep, h)
         for b, _, _ in _batches(sweep):
-            with h5py.File(batch_path(out, b), "r") as hb:
-                if hb[first].shape[1] != held:
-                    raise SceneError(f"batch {b} has {hb[first].shape[1]} records, {held} expected: "
-                                     "batch files of different versions; use another --out")
-                pi, ri = hb["point"][()], hb["run"][()]
-                rec = {name: hb[name][()] for name in widths if name in hb}
-                if settle_name not in hb:
-                    raise SceneError(f"batch {b} has no /{settle_name}: a batch file of an older version; "
-                                     "run the sweep again (its resume computes such batches anew)")
-                sq, settle_tau = hb[settle_name][()], float(hb[settle_name].attrs["tau"])
-                st, nw = hb["status"][()], hb["newton_max"][()]
-                devices.add(str(hb.attrs["device"]))
-                names[str(hb.attrs["device"])] = str(hb.attrs.get("device_name", hb.attrs["device"]))
-            if three:                                                # 3D batches carry their nodes
-                feats = class_datasets(tau_b, None, st, None, rec["nodes"], d1=rec["frames_d1"], settle_tau=settle_tau,
-                                       settle_nodes=sq)
-            else:
-                feats = class_datasets(tau_b, rec["q"], st, contact, None, settle_q=sq, settle_tau=settle_tau)
-                rec["nodes"] = record_nodes(rec["q"][:, keep])          # 2D batches: from the kept /q (keep twice is a no-op)
-            rec = {name: v[:, keep] for name, v in rec.items()}
-            rec[settle_name] = sq
-            settle.attrs["tau"] = settle_tau
-            for key, v in feats.items():
-                if key not in targets:                       # class and features, (P, R) each
-                    targets[key] = h.create_dataset(key, (P, R), dtype=np.asarray(v).dtype)
-                    sums[key] = StreamedChecksum(targets[key])
-            for p in np.unique(pi):                  # a batch is a contiguous range of (point, run)
-                sel = np.nonzero(pi == p)[0]
-                r0, r1 = int(ri[sel[0]]), int(ri[sel[-1]]) + 1
-                parts = {**{name: rec[name][sel] for name in dsets}, "status": st[sel], "newton_max": nw[sel],
-                         **{key: np.asarray(v)[sel] for key, v in feats.items()}}
-                for name, v in parts.items():       # written in C order: hashed as written (no read back)
-                    targets[name][p, r0:r1] = v
-                    sums[name].add(p * R + r0, v)
-        if three:
-            from .engine3d import STATUS_MESSAGES3D as STATUS_MESSAGES
-        ds.attrs["codes"] = json.dumps(STATUS_MESSAGES)
-        h["class"].attrs["codes"] = json.dumps(CLASS_CODES)
-        h.attrs.update({"sweep_digest": sweep.digest, "definition": json.dumps(sweep.definition, default=str),
-                        "warp_filament_version": __version__, "warp_version": wp.config.version,
-                        "devices": json.dumps(sorted(devices)), "first_step": first_step,
-                        "runs_per_point": R, "scene_json": json.dumps(sweep.scene.to_dict())})
-        provenance.write(h, names)
-        describe(h, ("point", "run"), n)
-        add_checksums(h, {name: c.digest() for name, c in sums.items()})
+            merged.add(b, merge.read(batch_path(out, b)))
+        merged.finish(first_step)
     return final
