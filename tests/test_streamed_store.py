@@ -1,4 +1,5 @@
 """The merged sweep store is streamed: the client's peak memory does not grow with the sweep."""
+import io
 import tracemalloc
 from types import SimpleNamespace
 
@@ -76,3 +77,41 @@ def test_records_are_hashed_as_written_not_read_back(tmp_path, monkeypatch):
         for name in ("q", "nodes", "forces", "status", "newton_max", "class"):
             assert h[name].attrs["sha256"] == real(h[name]), name
     assert verify(path) is None
+
+
+def test_merge_does_not_depend_on_block_size_threads_or_source(tmp_path, monkeypatch):
+    """The merged store is the same bits whether its batches are classified in blocks of 7 runs by
+    3 threads or in blocks of 1024 by one, and whether a run_sweep merges them from memory or
+    ``assemble`` from the batch files; a point's records fill whole chunks, as few as CHUNK_BYTES
+    allows."""
+    import shutil
+
+    from warp_filament import merge
+    from warp_filament.store import compare
+    from warp_filament.sweep import run_sweep
+
+    sw = synthetic_sweep(tmp_path, 250, batch=300)          # 1000 runs, 4 batches straddling points
+    monkeypatch.setattr(merge, "CHUNK_BYTES", 240 * 100)     # 100 runs of /q (3 records x 10) a chunk
+    monkeypatch.setattr(merge, "WORKERS", 1)
+    monkeypatch.setattr(merge, "BLOCK_RUNS", 1024)
+    shutil.copy(assemble(sw, tmp_path, 1e-18), tmp_path / "one.h5")
+    monkeypatch.setattr(merge, "WORKERS", 3)
+    monkeypatch.setattr(merge, "BLOCK_RUNS", 7)
+    assert compare(assemble(sw, tmp_path, 1e-18), tmp_path / "one.h5") == []
+    with h5py.File(tmp_path / "one.h5") as h:
+        rows, most = h["q"].chunks[1], 100
+        k = -(-250 // rows)                                    # chunks a point's 250 runs fill
+        assert rows <= most and k == -(-250 // most) and rows * k - 250 < k, rows   # 3, evenly filled
+
+    real = sweep_from_dict({"filament": {"n_segments": 6}, "initial": {"seed": 3},
+                            "integrator": {"uniform_steps": 200, "growth_m": 8}, "output": {"times": 5},
+                            "sweep": {"runs_per_point": 3, "batch_runs": 4, "axes": {"bu": [40.0, 50.0, 60.0]}}})
+    out = tmp_path / "real"
+    shutil.copy(run_sweep(real, out, device="cpu", stream=io.StringIO()), tmp_path / "mem.h5")
+    assert compare(assemble(real, out, real_first_step(real)), tmp_path / "mem.h5") == []
+
+
+def real_first_step(sw):
+    from warp_filament.sweep import _sweep_plan
+
+    return _sweep_plan(sw)[0]

@@ -14,6 +14,9 @@ from __future__ import annotations
 
 import json
 import math
+import os
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 
 import h5py
 import numpy as np
@@ -22,6 +25,8 @@ from . import __version__, provenance
 from .scene import SceneError
 
 CHUNK_BYTES = 4 << 20      # target size of one HDF5 chunk of the merged store's record datasets
+BLOCK_RUNS = 1024          # runs classified together (each run's features depend on that run alone)
+WORKERS = max(1, min(8, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
 
 
 def record_arrays(r) -> dict:
@@ -80,6 +85,37 @@ def store_tau(sweep, tau) -> np.ndarray:
     return tau[-held:]
 
 
+def _blocks(pi: np.ndarray, size: int) -> list[tuple[int, int]]:
+    """Row ranges [lo, hi) of a batch with point indices ``pi`` (n,), of at most ``size`` runs
+    each, cut at point boundaries (a point of more than ``size`` runs in pieces of ``size``)."""
+    edges = [*np.flatnonzero(np.r_[True, pi[1:] != pi[:-1]]).tolist(), len(pi)]
+    out, lo = [], 0
+    for a, b in zip(edges[:-1], edges[1:]):
+        if b - lo > size and a > lo:              # the point does not fit in the open block
+            out.append((lo, a))
+            lo = a
+        while b - lo > size:
+            out.append((lo, lo + size))
+            lo += size
+    if lo < len(pi):
+        out.append((lo, len(pi)))
+    return out
+
+
+def _pieces(pi, ri, R: int, lo: int, hi: int) -> list[tuple[int, int]]:
+    """Row ranges [i, j) of rows lo:hi written at once: runs of whole points (run 0 to R - 1 of
+    consecutive points), or the part of one point that the rows hold."""
+    cuts = [*(lo + np.flatnonzero(np.r_[True, pi[lo + 1:hi] != pi[lo:hi - 1]])).tolist(), hi]
+    out = []
+    for i, j in zip(cuts[:-1], cuts[1:]):
+        whole = ri[i] == 0 and j - i == R
+        if whole and out and out[-1][2]:
+            out[-1] = (out[-1][0], j, True)       # joins the whole points before it
+        else:
+            out.append((i, j, whole))
+    return [(i, j) for i, j, _ in out]
+
+
 class Merged:
     """The merged store being written into the open h5py file ``h``: batches in batch order
     (``add``), then ``finish``.  Datasets are made at the first batch (its 'tau' sets the records)."""
@@ -110,7 +146,8 @@ class Merged:
         h["tau"] = tau_b[self.keep]
 
         def chunked(name, lead, width):
-            rows = int(min(R, max(1, CHUNK_BYTES // (math.prod(lead + width) * 8))))
+            most = max(1, CHUNK_BYTES // (math.prod(lead + width) * 8))     # runs in CHUNK_BYTES
+            rows = -(-R // -(-R // most))        # a point's runs split evenly: a point's write fills whole chunks
             return h.create_dataset(name, (P, R, *lead, *width), dtype=np.float64, fillvalue=np.nan,
                                     chunks=(1, rows, *lead, *width))   # no compression: gzip saved 20 % at 1/10 the speed
         self.widths = ({"quaternions": (n, 4), "nodes": (n + 1, 3), "frames_d1": (n, 3), "forces": (6,)} if self.three
@@ -122,9 +159,10 @@ class Merged:
         self.sums = {name: StreamedChecksum(d) for name, d in self.targets.items()}
 
     def add(self, b: int, c: dict) -> None:
-        """Merge batch ``b`` (``content``): its classes and features, records, settle states, status."""
-        from .store import class_datasets
-
+        """Merge batch ``b`` (``content``): its classes and features, records, settle states, status.
+        Blocks of BLOCK_RUNS runs are classified (and their 2D nodes computed) by WORKERS threads,
+        at most WORKERS + 1 blocks ahead of the writes; the writes go in C order, each part hashed
+        by one more thread in the same order."""
         if self.targets is None:
             self._create(store_tau(self.sweep, c.get("tau")))
         if c[self.first].shape[1] != self.held:
@@ -136,18 +174,29 @@ class Merged:
         a = c["attrs"]
         self.devices.add(a["device"])
         self.names[a["device"]] = a["device_name"]
-        st, sq = c["status"], c[self.settle_name]
-        if self.three:                                           # 3D batches carry their nodes
-            feats = class_datasets(self.tau_b, None, st, None, c["nodes"], d1=c["frames_d1"],
-                                   settle_tau=a["settle_tau"], settle_nodes=sq)
-        else:
-            feats = class_datasets(self.tau_b, c["q"], st, self.sweep.scene.contact, None, settle_q=sq,
-                                   settle_tau=a["settle_tau"])
         self.targets[self.settle_name].attrs["tau"] = a["settle_tau"]
-        for key, v in feats.items():
-            if key not in self.targets:                          # class and features, (P, R) each
-                self._feature(key, np.asarray(v).dtype)
-        self._write(c, feats)
+        blocks = _blocks(c["point"], BLOCK_RUNS)
+        with ThreadPoolExecutor(WORKERS, "merge-classify") as pool, ThreadPoolExecutor(1, "merge-hash") as hasher:
+            ahead, hashed = deque(), []
+            for k, (lo, hi) in enumerate(blocks):
+                while len(ahead) < WORKERS + 1 and k + len(ahead) < len(blocks):
+                    ahead.append(pool.submit(self._derived, c, *blocks[k + len(ahead)]))
+                self._write(c, lo, hi, *ahead.popleft().result(), hasher, hashed)
+            for fu in hashed:
+                fu.result()
+
+    def _derived(self, c: dict, lo: int, hi: int) -> tuple[dict, np.ndarray | None]:
+        """(classes and features (``store.class_datasets``), 2D nodes of the kept records
+        (``store.record_nodes``; None in 3D)) of the runs lo:hi of batch content ``c``."""
+        from .store import class_datasets, record_nodes
+
+        a, st, sq = c["attrs"], c["status"][lo:hi], c[self.settle_name][lo:hi]
+        if self.three:                                           # 3D batches carry their nodes
+            return class_datasets(self.tau_b, None, st, None, c["nodes"][lo:hi], d1=c["frames_d1"][lo:hi],
+                                  settle_tau=a["settle_tau"], settle_nodes=sq), None
+        feats = class_datasets(self.tau_b, c["q"][lo:hi], st, self.sweep.scene.contact, None, settle_q=sq,
+                               settle_tau=a["settle_tau"])
+        return feats, record_nodes(c["q"][lo:hi, self.keep])
 
     def _feature(self, key: str, dtype) -> None:
         from .store import StreamedChecksum
@@ -156,26 +205,29 @@ class Merged:
         self.targets[key] = self.h.create_dataset(key, (len(sw.points), sw.runs_per_point), dtype=dtype)
         self.sums[key] = StreamedChecksum(self.targets[key])
 
-    def _write(self, c: dict, feats: dict) -> None:
-        """Write a batch's runs point by point (a batch is a contiguous range of (point, run)), in C
-        order, each part hashed as written; 2D nodes computed here from the kept /q of the point."""
-        from .store import record_nodes
-
+    def _write(self, c: dict, lo: int, hi: int, feats: dict, nodes, hasher, hashed: list) -> None:
+        """Write the runs lo:hi of a batch (a batch is a contiguous range of (point, run)) in C order:
+        consecutive whole points in one write, a part of a point in one; each part's hash is queued
+        on ``hasher`` (futures appended to ``hashed``)."""
+        for key, v in feats.items():
+            if key not in self.targets:                          # class and features, (P, R) each
+                self._feature(key, np.asarray(v).dtype)
         pi, ri, R = c["point"], c["run"], self.sweep.runs_per_point
         stored = [name for name in self.widths if name in c]
-        starts = np.flatnonzero(np.r_[True, pi[1:] != pi[:-1]])
-        for lo, hi in zip(starts, np.r_[starts[1:], len(pi)]):
-            p, r0 = int(pi[lo]), int(ri[lo])
-            r1 = r0 + (hi - lo)
-            parts = {name: c[name][lo:hi, self.keep] for name in stored}
-            if not self.three:
-                parts["nodes"] = record_nodes(parts["q"])
-            parts[self.settle_name] = c[self.settle_name][lo:hi]
-            parts.update(status=c["status"][lo:hi], newton_max=c["newton_max"][lo:hi],
-                         **{key: np.asarray(v)[lo:hi] for key, v in feats.items()})
+        for i, j in _pieces(pi, ri, R, lo, hi):
+            p, r0, whole = int(pi[i]), int(ri[i]), ri[i] == 0 and (j - i) % R == 0
+            parts = {name: c[name][i:j, self.keep] for name in stored}
+            if nodes is not None:
+                parts["nodes"] = nodes[i - lo:j - lo]
+            parts[self.settle_name] = c[self.settle_name][i:j]
+            parts.update(status=c["status"][i:j], newton_max=c["newton_max"][i:j],
+                         **{key: np.asarray(v)[i - lo:j - lo] for key, v in feats.items()})
             for name, v in parts.items():
-                self.targets[name][p, r0:r1] = v
-                self.sums[name].add(p * R + r0, v)
+                if whole:                                        # points p .. p + k - 1, all their runs
+                    self.targets[name][p:p + (j - i) // R] = v.reshape((j - i) // R, R, *v.shape[1:])
+                else:
+                    self.targets[name][p, r0:r0 + (j - i)] = v
+                hashed.append(hasher.submit(self.sums[name].add, p * R + r0, v))
 
     def finish(self, first_step: float) -> None:
         """Codes, root attributes (definition, versions, devices, first step), provenance, dimension
