@@ -93,8 +93,13 @@ def checksum(data) -> str:
         for x in arr.reshape(-1):
             h.update((x if isinstance(x, bytes) else str(x).encode()) + b"\0")
     else:
-        h.update(np.ascontiguousarray(arr).tobytes())
+        h.update(_raw(arr))
     return h.hexdigest()
+
+
+def _raw(arr: np.ndarray) -> np.ndarray:
+    """The bytes of ``arr`` in C order as a flat uint8 array (a view, no copy, of a contiguous one)."""
+    return np.ascontiguousarray(arr).reshape(-1).view(np.uint8)
 
 
 class StreamedChecksum:
@@ -113,7 +118,7 @@ class StreamedChecksum:
         if not self.ok or start != self.next:
             self.ok = False
             return
-        self.h.update(arr.tobytes())
+        self.h.update(_raw(arr))
         self.next = start + arr.shape[0]
 
     def digest(self) -> str | None:

@@ -281,21 +281,25 @@ def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None,
 
 def write_content(f: Path, c: dict, digest: str, *, proof: dict | None = None) -> Path:
     """Write the batch file ``f`` of the batch content ``c`` (``merge.content``; ``_write_batch``)."""
-    from .store import SETTLE_DATASETS, add_checksums
+    from .store import SETTLE_DATASETS, add_checksums, checksum
 
-    a = c["attrs"]
+    a, sums = c["attrs"], {}
     f.parent.mkdir(parents=True, exist_ok=True)
     with writing(f, fault="batch", clean=False) as tmp:        # a name unique to this process
         with h5py.File(tmp, "w") as h:
             for name, v in c.items():
-                if name != "attrs":
-                    h[name] = v
+                if name == "attrs":
+                    continue
+                v = np.asarray(v)
+                h[name] = v
+                if h[name].dtype == v.dtype and h[name].shape == v.shape:
+                    sums[name] = checksum(v)                   # of what was written, not read back
                 if name in SETTLE_DATASETS:
                     h[name].attrs["tau"] = a["settle_tau"]
             h.attrs.update({"sweep_digest": digest, "device": a["device"], "wall_s": a["wall_s"],
                             "steps_total": a["steps_total"], "host": socket.gethostname(),
                             "pid": os.getpid(), "device_name": a["device_name"], **(proof or {})})
-            add_checksums(h)
+            add_checksums(h, sums)
     return f
 
 
