@@ -16,8 +16,10 @@ mixture of smooth arches and curls with 0..many self-crossings and 1 % NaN runs.
 ``host``: the whole host path of a full-size sweep file (default sweeps/paper_fig6_right_full.toml,
 220 000 runs, its grid of ~6000 steps, with output.times set to ``--times``) with the kernels
 replaced by a stub that builds the grid, the BDF tables and the record steps as ``engine.simulate``
-does and returns synthetic records (``synthetic``): scene building, noise, tables, batch writes,
-merging and classification at Fig. 6 scale, without a GPU.  The stub's records cost is listed.
+does and returns synthetic records (``synthetic``, drawn once per batch shape, their cost listed
+and taken out of ``host_s``), after waiting ``--device-s`` seconds per batch as the device's kernels
+would (0.2 s per 20 000-run batch on an H200): scene building, noise, tables, batch writes, merging
+and classification at Fig. 6 scale, and how much of it hides behind the device, without a GPU.
 ``digest``: sha256 of /q, /forces, /status, /class and every /features/* of a small fixed sweep
 (48 runs, N = 10, 2 batches): run it before and after a change and compare the JSON.
 
@@ -43,7 +45,7 @@ import numpy as np
 
 # (label, module file suffix, function name): cumulative time of these functions, main thread
 STAGES = [
-    ("run_sweep (total)", "warp_filament/sweep.py", "run_sweep"),
+    ("run_sweep (total, main thread)", "warp_filament/sweep.py", "run_sweep"),
     ("validated Scene per point/run (Sweep.point_scene)", "warp_filament/sweep.py", "point_scene"),
     ("  scene validation (scene.validate)", "warp_filament/scene.py", "validate"),
     ("initial noise (scene.noise)", "warp_filament/scene.py", "noise"),
@@ -54,16 +56,35 @@ STAGES = [
     ("  grid (grid.make_grid)", "warp_filament/grid.py", "make_grid"),
     ("  BDF tables (schemes.tables)", "warp_filament/schemes.py", "tables"),
     ("  kernels incl. copy back (engine._run_batch)", "warp_filament/engine.py", "_run_batch"),
-    ("assemble merged store (sweep.assemble)", "warp_filament/sweep.py", "assemble"),
+    ("assemble merged store from the batch files (sweep.assemble)", "warp_filament/sweep.py", "assemble"),
+    ("merge one batch into the store (merge.Merged.add, helper thread)", "warp_filament/merge.py", "add"),
     ("  classification (classify.classify)", "warp_filament/classify.py", "classify"),
     ("    crossing counts (classify.self_crossings)", "warp_filament/classify.py", "self_crossings"),
-    ("h5py dataset writes (Group.__setitem__)", "h5py/_hl/group.py", "__setitem__"),
-    ("wait for the writer thread (Future.result)", "concurrent/futures/_base.py", "result"),
+    ("  2D node positions (store.record_nodes)", "warp_filament/store.py", "record_nodes"),
+    ("  record writes (h5py Dataset.__setitem__)", "h5py/_hl/dataset.py", "__setitem__"),
+    ("  sha256 of what is written (hashlib update)", "~", "<method 'update' of '_hashlib.HASH' objects>"),
+    ("batch file (sweep._write_batch, helper thread)", "warp_filament/sweep.py", "_write_batch"),
+    ("  fsync", "~", "<built-in method posix.fsync>"),
+    ("store description and checksums (store.add_checksums)", "warp_filament/store.py", "add_checksums"),
+    ("main thread waits for a helper (Future.result)", "concurrent/futures/_base.py", "result"),
 ]
+THREAD_PROFILES: list = []     # cProfile.Profile of each call run in a helper thread (``in_thread_profiled``)
 
 
-def stage_times(prof: cProfile.Profile) -> dict:
-    st = pstats.Stats(prof, stream=io.StringIO())
+def in_thread_profiled(fn):
+    """``fn`` run under a profiler of its own (collected in THREAD_PROFILES), so that work done in a
+    helper thread shows in the stage times (cProfile sees only the thread that enabled it)."""
+    def run(*args, **kw):
+        prof = cProfile.Profile()
+        THREAD_PROFILES.append(prof)
+        return prof.runcall(fn, *args, **kw)
+    return run
+
+
+def stage_times(prof: cProfile.Profile, *more: cProfile.Profile) -> dict:
+    """{label: {calls, cum_s}} of STAGES over the profiles (main thread + helper threads: CPU-side
+    seconds per stage, which may overlap in wall time)."""
+    st = pstats.Stats(prof, *more, stream=io.StringIO())
     out = {}
     for label, suffix, name in STAGES:
         calls, cum = 0, 0.0
@@ -159,6 +180,7 @@ def cmd_host(a) -> dict:
 
     d = tomllib.loads(open(a.sweep_file).read())
     d.setdefault("output", {})["times"] = a.times
+    cache = {}
 
     def stub_simulate(theta0, x1, params, *, numerics, save, **kw):
         runs, n = theta0.shape
@@ -167,8 +189,10 @@ def cmd_host(a) -> dict:
         grid = make_grid(nm.steps, nm.first_step, m, save.times)
         schemes.tables(nm.scheme, grid)
         rec = record_steps(grid, save.times, save.log_times)
-        bu = np.broadcast_to(np.asarray(params.bu, dtype=float), (runs,))
-        q = synthetic(runs, n, len(rec), seed=int(1e6 * float(np.sum(bu[:3]))) % 2**32)
+        if (runs, n, len(rec)) not in cache:             # drawn once: the stub's own cost stays apart
+            cache[runs, n, len(rec)] = synthetic(runs, n, len(rec))
+        q = cache[runs, n, len(rec)]
+        time.sleep(a.device_s)                           # the device's time for the batch
         tau = grid[rec]
         t_final = np.broadcast_to(np.asarray(params.t_final, dtype=float), (runs,))
         return BatchResult(tau=tau, t=t_final[:, None] * tau, q=q, forces=np.zeros(q.shape[:2] + (4,)),
@@ -177,6 +201,12 @@ def cmd_host(a) -> dict:
                            settle_q=q[:, -2].copy(), settle_tau=SETTLE_TAU)   # the settle state the engine records
 
     S.simulate = stub_simulate
+    S._write_batch = in_thread_profiled(S._write_batch)
+    if hasattr(S, "merge"):                          # the helper threads of this version's merge
+        from warp_filament import store
+        S.merge.Merged.add = in_thread_profiled(S.merge.Merged.add)
+        S.merge.Merged._derived = in_thread_profiled(S.merge.Merged._derived)
+        store.StreamedChecksum.add = in_thread_profiled(store.StreamedChecksum.add)
     with tempfile.TemporaryDirectory(dir=a.tmp) as tmp:
         t0, c0 = time.perf_counter(), time.process_time()
         prof = cProfile.Profile()
@@ -187,8 +217,10 @@ def cmd_host(a) -> dict:
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     if a.pstats:
         prof.dump_stats(a.pstats)
+    st = stage_times(prof, *THREAD_PROFILES)
     return {"what": "host", "sweep_file": a.sweep_file, "runs": len(sw.points) * sw.runs_per_point,
-            "times": a.times, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3), "stages": stage_times(prof)}
+            "times": a.times, "device_s": a.device_s, "wall_s": round(wall, 3), "cpu_s": round(cpu, 3),
+            "host_s": round(wall - st["  synthetic records (host mode)"]["cum_s"], 3), "stages": st}
 
 
 DIGEST_SWEEP = """
@@ -260,6 +292,8 @@ def main(argv=None):
     p.add_argument("--compare", default=None, help="digest: a previous digest JSON; exit 1 if any dataset differs")
     p.add_argument("--sweep-file", default="sweeps/paper_fig6_right_full.toml", help="host: the sweep file")
     p.add_argument("--tmp", default=None, help="host: folder for the temporary sweep output")
+    p.add_argument("--device-s", type=float, default=0.0,
+                   help="host: seconds the stub waits per batch, as the device's kernels would (default 0)")
     a = p.parse_args(argv)
     if a.runs is None:
         a.runs = 220000 if a.what == "classify" else 1
