@@ -143,6 +143,25 @@ def test_simulate_reports_the_variant_that_ran():
         simulate(th, x1, p, kernel=Kernel(variant="shared"), **kw)
 
 
+@pytest.mark.parametrize("times, precision", [(11, "float64"), (51, "float64"), (11, "mixed")])
+def test_keep_final_brings_back_the_last_record_and_the_settle_state_bit_for_bit(times, precision):
+    """SaveAt(keep="final"): the last record (q, forces, tau, t) and the settle state are those of
+    keep="all" bit for bit (times = 11: the settle time 0.98 is no user record; 51: it is one; mixed:
+    two precision phases); an unknown keep is refused naming the key."""
+    th, x1 = _state()
+    p = RunParams(10.0, t_final=0.09)
+    kw = dict(numerics=Numerics(steps=50, growth_m=4, precision=precision), device="cpu")
+    full = simulate(th, x1, p, save=SaveAt(times=times), **kw)
+    last = simulate(th, x1, p, save=SaveAt(times=times, keep="final"), **kw)
+    assert full.q.shape[1] == times and last.q.shape[1] == 1 and last.tau.tolist() == [1.0]
+    for name in ("q", "forces", "t"):
+        np.testing.assert_array_equal(getattr(last, name), getattr(full, name)[:, -1:], err_msg=name)
+    np.testing.assert_array_equal(last.settle_q, full.settle_q)
+    assert last.settle_tau == full.settle_tau
+    with pytest.raises(SceneError, match="output.keep"):
+        simulate(th, x1, p, save=SaveAt(times=times, keep="last"), **kw)
+
+
 def test_uniform_steps_is_the_key_and_old_files_still_read(tmp_path):
     """integrator.uniform_steps names what the grid takes (uniform steps; the geometric start adds its
     own); an older file's integrator.steps is read as it with a warning, both at once is refused, and

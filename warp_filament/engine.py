@@ -34,7 +34,8 @@ STATUS_MESSAGES = {
 
 @dataclass
 class BatchResult:
-    """Records of one batch.  Shapes: t (n_times,) in tau units times t_final per run,
+    """Records of one batch (with ``SaveAt(keep="final")`` the last one only, n_times = 1).
+    Shapes: tau (n_times,) record times in tau units, t (runs, n_times) = t_final tau per run,
     q (runs, n_times, N+2) = (x_1, y_1, theta_1, alpha_2..alpha_N), forces (runs, n_times, 4) =
     (f_0x, f_0y, f_Nx, f_Ny), status (runs,) codes, newton_max (runs,) worst Newton count;
     settle_q (runs, N+2): the state at the settle time settle_tau (``classify.SETTLE_TAU``, a grid
@@ -228,6 +229,9 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
     cpx, npred = schemes.predictor(nm.scheme, grid, nm.predictor_extra)
     user = record_steps(grid, sv.times, sv.log_times)
     rec, settle_slot, user_slots = with_settle_step(grid, user)
+    if sv.keep == "final":                 # every record is taken on the device; two come back
+        user, user_slots = user[-1:], user_slots[-1:]
+    back = np.arange(len(rec)) if sv.keep == "all" else np.union1d(user_slots, [settle_slot])
 
     def kernels(prec, solve32=False):
         """The kernels of this batch in precision ``prec`` (``variants.choose``) and their name."""
@@ -259,7 +263,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
             rtol_after = RTOL["float32"] if nm.mixed_newton_rtol is None else nm.mixed_newton_rtol
         after = dict(k=k_after, step=sw, newton_rtol=rtol_after, block_dim=int(k_after.block or kn.block_dim or 256))
     block_dim = k.block or kn.block_dim or 256
-    tables = dict(grid=grid, cder=cder, cpred=cpred, cpx=cpx, order=order, npred=npred, rec=rec,
+    tables = dict(grid=grid, cder=cder, cpred=cpred, cpx=cpx, order=order, npred=npred, rec=rec, back=back,
                   dsp=drive.displacement(ph.protocol, ph.protocol_time, grid),
                   spd=drive.speed(ph.protocol, ph.protocol_time, grid),
                   effects=effects.pack(**ph.__dict__), block_dim=int(block_dim), max_newton=nm.max_newton,
@@ -285,9 +289,10 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
     if len(parts) > 1:
         info.update(sub_batches=len(parts), runs_per_sub_batch=fit)
     q, f, st, nmax = parts[0][:4] if len(parts) == 1 else (np.concatenate([p[i] for p in parts]) for i in range(4))
-    settle_q = q[:, settle_slot].copy()
-    if not np.array_equal(user_slots, np.arange(len(rec))):     # the settle state is no user record
-        q, f = q[:, user_slots], f[:, user_slots]
+    settle_q = q[:, int(np.searchsorted(back, settle_slot))].copy()     # q holds the records ``back``
+    sel = np.searchsorted(back, user_slots)
+    if not np.array_equal(sel, np.arange(q.shape[1])):      # the settle state is no user record
+        q, f = q[:, sel], f[:, sel]
     tau = grid[user]
     info["settle_tau"] = float(grid[rec[settle_slot]])
     return BatchResult(tau=tau, t=b.per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
@@ -431,18 +436,25 @@ def _run_batch(k, device, precision, solver, tb, theta0, x1, per_run, noise_seed
             do_record(j, rec[j])
         wp.synchronize_device(device)
         wall = time.perf_counter() - t_start
-        return (*_records_to_host(phases, runs, len(rec), M), cur["status"].numpy(), cur["iters"].numpy(), wall)
+        return (*_records_to_host(phases, runs, tb["back"], M), cur["status"].numpy(), cur["iters"].numpy(), wall)
 
 
-def _records_to_host(phases, runs: int, n_rec: int, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """(q (runs, n_rec, m), forces (runs, n_rec, 4)) as float64 host arrays from the record arrays of
-    each precision phase [(arrays, slots it filled)]: one phase filled every slot, so its arrays come
-    over as they are (one copy from the device, none on the CPU, where the view keeps them alive)."""
-    if len(phases) == 1:
-        d = phases[0][0]
+def _records_to_host(phases, runs: int, back: np.ndarray, m: int) -> tuple[np.ndarray, np.ndarray]:
+    """(q (runs, len(back), m), forces (runs, len(back), 4)): the record slots ``back`` (sorted) as
+    float64 host arrays, from the record arrays of each precision phase [(arrays, slots it filled)].
+    One phase that filled every slot, all wanted: its arrays come over as they are (one copy from
+    the device; none on the CPU, where the view keeps them alive); else slot by slot."""
+    d = phases[0][0]
+    if len(phases) == 1 and len(back) == d["q_out"].shape[1]:
         return tuple(np.asarray(d[key].numpy(), dtype=np.float64) for key in ("q_out", "f_out"))
-    q, f = np.empty((runs, n_rec, m)), np.empty((runs, n_rec, 4))
+    q, f = np.empty((runs, len(back), m)), np.empty((runs, len(back), 4))
     for d, slots in phases:
-        q[:, slots] = d["q_out"].numpy()[:, slots]
-        f[:, slots] = d["f_out"].numpy()[:, slots]
+        if len(back) == d["q_out"].shape[1]:
+            q[:, slots] = d["q_out"].numpy()[:, slots]
+            f[:, slots] = d["f_out"].numpy()[:, slots]
+            continue
+        for k, j in enumerate(back):
+            if int(j) in slots:                  # a gather on the device, one record to the host
+                q[:, k] = d["q_out"][:, int(j)].numpy()
+                f[:, k] = d["f_out"][:, int(j)].numpy()
     return q, f

@@ -14,8 +14,8 @@ from .drive import PROTOCOLS
 from .effects import SOLVERS, switches
 from .effects import params as effect_params
 from .schemes import PREDICTOR_EXTRA, SCHEMES, max_predictor_extra
-from .validate import (ENDS, MAX_SEGMENTS, NEWTON_TESTS, PRECISIONS, SCHEME_NAMES, SceneError, choice, effect_rules,
-                       first_step_floor_rule, flag, grid_rules, integer, number, reach_rule)
+from .validate import (ENDS, KEEP, MAX_SEGMENTS, NEWTON_TESTS, PRECISIONS, SCHEME_NAMES, SceneError, choice,
+                       effect_rules, first_step_floor_rule, flag, grid_rules, integer, number, reach_rule)
 
 
 def array(key: str, value, shape: tuple, *, dtype=np.float64) -> np.ndarray:
@@ -114,7 +114,8 @@ def simulate_args(theta0, x1, params, numerics, physics, save, kernel):
     if ph.clamp_on is None:                  # the clamp is compiled in where any run has C != 0
         ph = ph.__class__(**{**ph.__dict__, "clamp_on": bool(np.any(p["clamp"] != 0.0))})
     nm = _numerics_args(numerics, save, ph, kt=ph.kt)
-    sv = save.__class__(times=nm.pop("times"), log_times=nm.pop("log_times"), forces=flag("output.forces", save.forces))
+    sv = save.__class__(times=nm.pop("times"), log_times=nm.pop("log_times"), forces=flag("output.forces", save.forces),
+                        keep=choice("output.keep", save.keep, KEEP))
     nm = numerics.__class__(**nm)
     effect_rules(scheme=nm.scheme, solver=nm.solver, on=switches(**{**ph.__dict__, "clamp_on": False,
                                                                    "forces": sv.forces}))
