@@ -4,7 +4,7 @@ shapes, and a digest of the merged store (to show that a code change leaves resu
     python benchmarks/sweep_host.py sweep [--points-bu 40 --points-a 50 --runs 1 --batch 250 ...] [--json F]
     python benchmarks/sweep_host.py classify [--runs 220000 --n 30 --times 11] [--json F]
     python benchmarks/sweep_host.py host [--sweep-file sweeps/paper_fig6_right_full.toml --times 11] [--json F]
-    python benchmarks/sweep_host.py digest --out DIR [--json F] [--compare REF.json]     # small sweep; sha256 of every dataset
+    python benchmarks/sweep_host.py digest --out DIR [--keep final] [--json F] [--compare REF.json]   # sha256 of every dataset
 
 ``sweep``: a sweep of points-bu x points-a points (Bu log 0.5..1e4, a lin 0..1), ``--runs`` runs per
 point, N = ``--n``, a short grid (``--steps`` uniform steps, first step ``--first-step``, growth_m
@@ -21,7 +21,8 @@ and taken out of ``host_s``), after waiting ``--device-s`` seconds per batch as 
 would (0.2 s per 20 000-run batch on an H200): scene building, noise, tables, batch writes, merging
 and classification at Fig. 6 scale, and how much of it hides behind the device, without a GPU.
 ``digest``: sha256 of /q, /forces, /status, /class and every /features/* of a small fixed sweep
-(48 runs, N = 10, 2 batches): run it before and after a change and compare the JSON.
+(48 runs, N = 10, 2 batches; ``--keep final``: with output.keep = "final"): run it before and
+after a change and compare the JSON.
 
 Run it from the repository root (it imports the checkout's warp_filament); WARP_CACHE_PATH sets
 Warp's kernel cache.
@@ -263,9 +264,11 @@ def cmd_digest(a) -> dict:
 
     from warp_filament.sweep import run_sweep, sweep_from_dict
 
-    sw = sweep_from_dict(tomllib.loads(DIGEST_SWEEP))
+    d = tomllib.loads(DIGEST_SWEEP)
+    d["output"]["keep"] = a.keep
+    sw = sweep_from_dict(d)
     path = run_sweep(sw, a.out, device=a.device, stream=io.StringIO())
-    res = {"what": "digest", "store": str(path), "datasets": store_digest(path)}
+    res = {"what": "digest", "keep": a.keep, "store": str(path), "datasets": store_digest(path)}
     if a.compare:
         ref = json.load(open(a.compare))["datasets"]
         res["differ"] = sorted(k for k in set(ref) | set(res["datasets"]) if ref.get(k) != res["datasets"].get(k))
@@ -289,6 +292,7 @@ def main(argv=None):
     p.add_argument("--out", default=None, help="digest: sweep folder")
     p.add_argument("--pstats", default=None, help="sweep: write the cProfile stats here")
     p.add_argument("--json", default=None, help="also write the result here")
+    p.add_argument("--keep", default="all", choices=("all", "final"), help="digest: the sweep's output.keep")
     p.add_argument("--compare", default=None, help="digest: a previous digest JSON; exit 1 if any dataset differs")
     p.add_argument("--sweep-file", default="sweeps/paper_fig6_right_full.toml", help="host: the sweep file")
     p.add_argument("--tmp", default=None, help="host: folder for the temporary sweep output")

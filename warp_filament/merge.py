@@ -39,7 +39,7 @@ def record_arrays(r) -> dict:
 
 def content(pi, ri, r, records: int | None = None) -> dict:
     """What the batch file of result ``r`` holds, as arrays (no copies): 'point', 'run' (n,), 'tau'
-    (every record's grid time), the record arrays (``record_arrays``) of the last ``records`` records
+    (the grid times of r's records), the record arrays (``record_arrays``) of the last ``records`` records
     (None: all), the settle state ('settle_q' (n, N+2), 3D 'settle_nodes' (n, N+1, 3)), 'status',
     'newton_max' (n,); 'attrs': settle_tau, device, device_name, wall_s (s), steps_total."""
     from .store import SETTLE_DATASETS
@@ -74,13 +74,16 @@ def read(path) -> dict:
 
 def store_tau(sweep, tau) -> np.ndarray:
     """The record times of the merged store's batch records (the last records a batch file holds:
-    ``sweep.batch_records``), from a batch's 'tau' (every record's grid time): the uniform records
-    of ``output.times`` stored as exactly linspace(0, 1, times)."""
+    ``sweep.batch_records``), from a batch's 'tau' (the grid times of its records; every record's in
+    files of earlier versions): the uniform records of ``output.times`` stored as exactly
+    linspace(0, 1, times)."""
     from .sweep import batch_records
 
     uniform = np.linspace(0.0, 1.0, sweep.scene.output_times)
     tau = np.array(tau if tau is not None else uniform, dtype=np.float64)
-    tau[np.searchsorted(tau, uniform - 1e-12)] = uniform
+    at = np.minimum(np.searchsorted(tau, uniform - 1e-12), len(tau) - 1)
+    on = np.abs(tau[at] - uniform) <= 1e-9               # the records of the file among the uniform ones
+    tau[at[on]] = uniform[on]
     held = len(tau) if batch_records(sweep) is None else batch_records(sweep)
     return tau[-held:]
 

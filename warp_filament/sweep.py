@@ -240,7 +240,8 @@ def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
     engine3d.BatchResult3D for a 3D scene).
     Per-run parameters come from the point table of ``_sweep_plan`` by indexing, the noise of the
     batch's distinct run indices (run j: the scene's noise of run j); the engine call is
-    ``api.simulate_kwargs`` of the point scene (the same as ``api.run``)."""
+    ``api.simulate_kwargs`` of the point scene (the same as ``api.run``), 2D with output.keep as
+    ``SaveAt.keep`` (with "final" only the last record and the settle state come to the host)."""
     pi, ri = _batch_pairs(sweep, b)
     _, params, kwargs = _sweep_plan(sweep)
     base = sweep.scene
@@ -255,7 +256,7 @@ def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
         return pi, ri, r
     theta0 = np.cumsum(noise(base, runs), axis=1)[inv]
     r = simulate(theta0, np.zeros((len(pi), 2)), params=RunParams(*params[pi].T, seeds=noise_seeds(base, runs)[inv]),
-                 **options.split(**kwargs), device=device)
+                 **options.split(**kwargs, keep=base.output_keep), device=device)    # "final": what the files keep
     return pi, ri, r
 
 
@@ -267,8 +268,8 @@ def batch_records(sweep: Sweep) -> int | None:
 
 
 def _write_batch(f: Path, pi, ri, r, digest: str, *, records: int | None = None, proof: dict | None = None) -> Path:
-    """One batch file: /point, /run (n,), /tau (every record's grid time), /q (n, times, N+2),
-    /forces (n, times, 4) of the last ``records`` records (None: all), /settle_q (n, N+2) (3D:
+    """One batch file: /point, /run (n,), /tau (the grid times of the result's records), /q (n,
+    times, N+2), /forces (n, times, 4) of the last ``records`` records (None: all), /settle_q (n, N+2) (3D:
     /settle_nodes (n, N+1, 3)) the state at the settle time (attribute 'tau', ``classify.SETTLE_TAU``),
     /status, /newton_max (n,) (``merge.content``),
     each with its checksum, written to a temporary name unique to this process (two processes that
