@@ -32,7 +32,7 @@ n_segments = 10
 [initial]
 seed = 2
 [integrator]
-uniform_steps = 1200
+uniform_steps = 4800
 growth_m = 8
 [output]
 times = 3
