@@ -194,12 +194,14 @@ def cmd_host(a) -> dict:
             cache[runs, n, len(rec)] = synthetic(runs, n, len(rec))
         q = cache[runs, n, len(rec)]
         time.sleep(a.device_s)                           # the device's time for the batch
-        tau = grid[rec]
+        tau, settle_q = grid[rec], q[:, -2].copy()       # the settle state the engine records
+        if getattr(save, "keep", "all") == "final":       # what the engine brings back then
+            q, tau = q[:, -1:], tau[-1:]
         t_final = np.broadcast_to(np.asarray(params.t_final, dtype=float), (runs,))
         return BatchResult(tau=tau, t=t_final[:, None] * tau, q=q, forces=np.zeros(q.shape[:2] + (4,)),
                            status=np.zeros(runs, dtype=np.int32), newton_max=np.full(runs, 3, dtype=np.int32),
                            grid=grid, wall_s=0.0, device="stub", info={"steps_total": len(grid) - 1},
-                           settle_q=q[:, -2].copy(), settle_tau=SETTLE_TAU)   # the settle state the engine records
+                           settle_q=settle_q, settle_tau=SETTLE_TAU)
 
     S.simulate = stub_simulate
     S._write_batch = in_thread_profiled(S._write_batch)

@@ -235,6 +235,22 @@ def _batch_pairs(sweep: Sweep, b: int) -> tuple[np.ndarray, np.ndarray]:
     return flat // sweep.runs_per_point, flat % sweep.runs_per_point
 
 
+_STARTS: dict = {}
+
+
+def _starts(sweep: Sweep, runs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(segment angles (len(runs), N) at t = 0, Brownian seeds (len(runs),)) of the run indices
+    ``runs`` (``scene.noise``, ``api.noise_seeds``): the same for every point, so kept for the next
+    batch (batches of whole points draw the same run indices)."""
+    key = (sweep.digest, runs.tobytes())
+    hit = _STARTS.get(key)
+    if hit is None:                        # one entry: the last batch's (safe for threads of one worker)
+        hit = (np.cumsum(noise(sweep.scene, runs), axis=1), noise_seeds(sweep.scene, runs))
+        _STARTS.clear()
+        _STARTS[key] = hit
+    return hit
+
+
 def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
     """Integrate batch ``b``: returns (point index (n,), run index (n,), engine.BatchResult, or
     engine3d.BatchResult3D for a 3D scene).
@@ -254,8 +270,8 @@ def compute_batch(sweep: Sweep, b: int, *, device: str | None = None):
         r = simulate3d(p0[inv], np.zeros((len(pi), 3)), RunParams(*params[pi].T), **options.split(**kwargs),
                        device=device)
         return pi, ri, r
-    theta0 = np.cumsum(noise(base, runs), axis=1)[inv]
-    r = simulate(theta0, np.zeros((len(pi), 2)), params=RunParams(*params[pi].T, seeds=noise_seeds(base, runs)[inv]),
+    theta0, seeds = _starts(sweep, runs)
+    r = simulate(theta0[inv], np.zeros((len(pi), 2)), params=RunParams(*params[pi].T, seeds=seeds[inv]),
                  **options.split(**kwargs, keep=base.output_keep), device=device)    # "final": what the files keep
     return pi, ri, r
 
