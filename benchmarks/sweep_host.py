@@ -232,7 +232,7 @@ n_segments = 10
 [initial]
 seed = 3
 [integrator]
-steps = 400
+uniform_steps = 400
 growth_m = 8
 [output]
 times = 3

@@ -12,8 +12,9 @@ A sweep file is a scene file (see ``scene``) plus a ``[sweep]`` table:
 Run j of every point starts from the same noise stream default_rng([seed, j]) as run j of the
 scene (common random numbers across points).  Every batch is written to its own file
 ``DIR/batches/batch_NNNNN.h5`` (temporary name, then renamed), so a killed sweep loses at most
-the batch in flight and resumes where it stopped; ``DIR/sweep.h5`` is assembled (atomically)
-from the batch files once all are there.  The sweep's definition is hashed into every file and a
+the batch in flight and resumes where it stopped; ``DIR/sweep.h5`` is merged batch by batch
+(``merge``: from memory while the device computes the next batch, from the batch files on a resume)
+under a temporary name, renamed once every batch is in it.  The sweep's definition is hashed into every file and a
 resume with a different definition is refused; each batch file also records its batch index and
 range of runs, and a resume recomputes one that does not prove it is that batch (``batches``).
 """
