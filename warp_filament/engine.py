@@ -227,11 +227,7 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
     grid = run_grid(nm.steps, first_step, m, sv.times)
     cder, cpred, order = schemes.tables(nm.scheme, grid)
     cpx, npred = schemes.predictor(nm.scheme, grid, nm.predictor_extra)
-    user = record_steps(grid, sv.times, sv.log_times)
-    rec, settle_slot, user_slots = with_settle_step(grid, user)
-    if sv.keep == "final":                 # every record is taken on the device; two come back
-        user, user_slots = user[-1:], user_slots[-1:]
-    back = np.arange(len(rec)) if sv.keep == "all" else np.union1d(user_slots, [settle_slot])
+    user, rec, settle_slot, user_slots, back = record_plan(grid, sv)
 
     def kernels(prec, solve32=False):
         """The kernels of this batch in precision ``prec`` (``variants.choose``) and their name."""
@@ -298,6 +294,19 @@ def simulate(theta0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics:
     return BatchResult(tau=tau, t=b.per_run["t_final"][:, None] * tau[None, :], q=q, forces=f, status=st,
                        newton_max=nmax, grid=grid, wall_s=sum(p[4] for p in parts), device=device, info=info,
                        settle_q=settle_q, settle_tau=float(grid[rec[settle_slot]]))
+
+
+def record_plan(grid: np.ndarray, save: SaveAt) -> tuple:
+    """(the user's record grid indices, every recorded grid index (``with_settle_step``), the settle
+    state's slot, the user records' slots, the slots that come back to the host): every record is
+    taken on the device; with ``save.keep = "final"`` the last user record and the settle state
+    come back."""
+    user = record_steps(grid, save.times, save.log_times)
+    rec, settle_slot, user_slots = with_settle_step(grid, user)
+    if save.keep == "final":
+        user, user_slots = user[-1:], user_slots[-1:]
+    back = np.arange(len(rec)) if save.keep == "all" else np.union1d(user_slots, [settle_slot])
+    return user, rec, settle_slot, user_slots, back
 
 
 def with_settle_step(grid: np.ndarray, user: np.ndarray, settle_tau: float = SETTLE_TAU):
