@@ -8,7 +8,7 @@ import warp as wp
 from .newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally
 from .params import HISTORY
 
-STATUS_FOLDED = 5     # (rod3d.STATUS_FOLDED) Newton failed with a joint folded past 1.8 pi
+STATUS_FOLDED = 5     # Newton failed with a joint rotation folded past 1.8 pi (links wound back on themselves)
 
 
 def make_linear(c, terms, sc_t, use32: bool):

@@ -1,15 +1,20 @@
 """Test kernels of a 3D variant (``rod3d.build(..., probe=True)``): the residual and the dense
 matrix at one state, and every term's value and Jacobian blocks at given inputs (flat arrays), so
 that tests can check each block against finite differences of its term."""
+import itertools
+
 import warp as wp
 
 # probe_terms: offsets of the inputs and outputs (flat float arrays)
 TERM_INPUTS = {"t": 0, "w": 3, "v": 6, "gm": 9, "zeta": 10, "c0": 11, "chart": 12, "qa": 13, "qb": 17,
                "prev": 21, "tr": 24, "q0": 25, "cc": 29}
-TERM_OUTPUTS = {"f": (0, 3), "tq": (3, 3), "CF": (6, 9), "CT": (15, 9), "B": (24, 9), "AF": (33, 9),
-                "AT": (42, 9), "m": (51, 3), "phw": (54, 3), "E0": (57, 9), "Em": (66, 9), "clamp": (75, 3),
-                "clamp_block": (78, 9), "twist_row": (87, 3)}
-N_INPUTS, N_OUTPUTS = 30, 90
+_SIZES = {"f": 3, "tq": 3, "CF": 9, "CT": 9, "B": 9, "AF": 9, "AT": 9, "m": 3, "phw": 3, "E0": 9, "Em": 9,
+          "clamp": 3, "clamp_block": 9, "twist_row": 3}
+_ENDS = dict(zip(_SIZES, itertools.accumulate(_SIZES.values())))
+TERM_OUTPUTS = {key: (_ENDS[key] - m, m) for key, m in _SIZES.items()}      # name -> (offset, size)
+N_INPUTS, N_OUTPUTS = 30, sum(_SIZES.values())
+IN = TERM_INPUTS
+OUT = {key: off for key, (off, _) in TERM_OUTPUTS.items()}
 
 
 def make_probes(c, pk, terms):
@@ -53,37 +58,37 @@ def make_probes(c, pk, terms):
     @wp.kernel(module=MOD)
     def probe_terms(inp: wp.array(dtype=S), out: wp.array(dtype=S)):
         """Every term at the inputs of TERM_INPUTS, into the outputs of TERM_OUTPUTS (matrices row-major)."""
-        t = vec_at(inp, 0)
-        w = vec_at(inp, 3)
-        v = vec_at(inp, 6)
-        gm = inp[9]
-        zeta = inp[10]
-        c0 = inp[11]
-        chart = inp[12] != S(0.0)
-        qa = quat_at(inp, 13)
-        qb = quat_at(inp, 17)
-        prev = vec_at(inp, 21)
-        tr = inp[24]
-        q0 = quat_at(inp, 25)
-        cc = inp[29]
+        t = vec_at(inp, wp.static(IN["t"]))
+        w = vec_at(inp, wp.static(IN["w"]))
+        v = vec_at(inp, wp.static(IN["v"]))
+        gm = inp[wp.static(IN["gm"])]
+        zeta = inp[wp.static(IN["zeta"])]
+        c0 = inp[wp.static(IN["c0"])]
+        chart = inp[wp.static(IN["chart"])] != S(0.0)
+        qa = quat_at(inp, wp.static(IN["qa"]))
+        qb = quat_at(inp, wp.static(IN["qb"]))
+        prev = vec_at(inp, wp.static(IN["prev"]))
+        tr = inp[wp.static(IN["tr"])]
+        q0 = quat_at(inp, wp.static(IN["q0"]))
+        cc = inp[wp.static(IN["cc"])]
         f, tq = load(t, w, v, gm, zeta)
-        put_vec(out, 0, f)
-        put_vec(out, 3, tq)
+        put_vec(out, wp.static(OUT["f"]), f)
+        put_vec(out, wp.static(OUT["tq"]), tq)
         CF, CT, B = own_blocks(chart, t, w, v, gm, zeta, c0)
-        put_mat(out, 6, CF)
-        put_mat(out, 15, CT)
-        put_mat(out, 24, B)
+        put_mat(out, wp.static(OUT["CF"]), CF)
+        put_mat(out, wp.static(OUT["CT"]), CT)
+        put_mat(out, wp.static(OUT["B"]), B)
         AF, AT = velocity_blocks(t, gm)
-        put_mat(out, 33, AF)
-        put_mat(out, 42, AT)
+        put_mat(out, wp.static(OUT["AF"]), AF)
+        put_mat(out, wp.static(OUT["AT"]), AT)
         m, phw = joint_moment(qa, qb, prev, tr)
-        put_vec(out, 51, m)
-        put_vec(out, 54, phw)
+        put_vec(out, wp.static(OUT["m"]), m)
+        put_vec(out, wp.static(OUT["phw"]), phw)
         E0, Em = joint_blocks(tangent(qa), phw, tr)
-        put_mat(out, 57, E0)
-        put_mat(out, 66, Em)
-        put_vec(out, 75, clamp_torque(q0, cc))
-        put_mat(out, 78, clamp_block(q0, cc))
-        put_vec(out, 87, twist_row(chart, t, w, c0))
+        put_mat(out, wp.static(OUT["E0"]), E0)
+        put_mat(out, wp.static(OUT["Em"]), Em)
+        put_vec(out, wp.static(OUT["clamp"]), clamp_torque(q0, cc))
+        put_mat(out, wp.static(OUT["clamp_block"]), clamp_block(q0, cc))
+        put_vec(out, wp.static(OUT["twist_row"]), twist_row(chart, t, w, c0))
 
     return probe, probe_terms

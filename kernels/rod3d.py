@@ -24,6 +24,7 @@ import warp as wp
 
 from .builder import variant_module as builder_variant_module
 from .params import HISTORY, fill  # noqa: F401  (the 3D engine's names)
+from .newton3d import STATUS_FOLDED, make_kernels  # noqa: F401  (STATUS_FOLDED: the engine's name)
 from .params3d import packs3d
 from .rotations import make_rotations
 from .solvers.chain3d import make_chain3d
@@ -36,7 +37,6 @@ wp.set_module_options({"enable_backward": False})
 
 TWIST_BCS = ("free", "held")
 SOLVERS = ("chain", "dense")      # O(N) 3x3-block elimination along the chain; dense LU (the reference)
-STATUS_FOLDED = 5     # Newton failed with a joint rotation folded past 1.8 pi (links wound back on themselves)
 REFINE32 = 2          # refinement passes of the rate solve with float32 factors (each gains ~7 digits)
 
 
@@ -298,7 +298,6 @@ def build(n: int, precision: str = "float64", clamp: bool = False, held: bool = 
     terms.chain32 = make_chain3d(c, drag, elastic, ends, wp.float32, "f32").solve if solve32 else None
     terms.matrix = make_matrix(c, rot) if solver == "dense" or probe else None
     terms.lu = make_lu(c.S, c.M, mod, c.zero, c.one) if solver == "dense" else None
-    from .newton3d import make_kernels
     k = make_kernels(c, pk, terms, probe)
     k.scalar, k.vec3, k.vec4, k.mat33, k.unknowns, k.n, k.solver = c.S, c.V3, c.V4, c.M33, c.M, n, solver
     k.held, k.moment, k.clamp, k.forces, k.solve32, k.packs = held, moment, clamp, forces, solve32, pk

@@ -118,7 +118,13 @@ def _row(r, dim, name, solver, runs, n, precision, s32):
     return row
 
 
-def scratch_gib(runs, n, solver, precision):
+def scratch_gib(runs, n, solver, precision, dim=2, steps=200):
+    """Device memory (GiB) of a bench batch: 2D a bound on the scratch, 3D ``engine3d.bytes_per_run3d``
+    (the records and the float32 factors included)."""
+    if dim == 3:
+        from .engine3d import bytes_per_run3d
+        return runs * bytes_per_run3d(n, max(2, steps // 100 + 1) + 1, precision, SOLVERS[solver][0],
+                                      solve32=precision == "float64") / 2**30
     per = (16 * max(n, 4) if solver != "dense" else (n + 2) ** 2) + 30 * (n + 2)
     return runs * per * (4 if precision == "float32" else 8) / 2**30
 
@@ -165,7 +171,7 @@ def main(argv=None):
             start = None
             for runs, bd, test, pex, s32 in itertools.product(args.runs, args.block_dim, args.newton_test,
                                                               args.predictor_extra, args.solve32):
-                if scratch_gib(runs, n, solver, args.precision) * (3 if dim == 3 else 1) > args.max_gib:
+                if scratch_gib(runs, n, solver, args.precision, dim, args.steps) > args.max_gib:
                     print(json.dumps(dict(solver=solver, n=n, runs=runs, skipped="scratch > --max-gib")))
                     continue
                 if start is None:

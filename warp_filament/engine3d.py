@@ -157,8 +157,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
     steps, first_step, n_times, log_times = b.steps, b.first_step, b.n_times, b.log_times
     max_newton, newton_rtol, newton_keep, clamp_on = b.max_newton, b.newton_rtol, b.newton_keep, b.clamp_on
     forces, reuse_jacobian, chunk_steps, run_fastest = b.forces, b.reuse_jacobian, b.chunk_steps, b.run_fastest
-    solve32 = SOLVE32_DEFAULT if b.solve32 is None else b.solve32
-    solve32 = solve32 and solver == "chain" and precision == "float64"
+    solve32 = b.solve32 if b.solve32 is not None else SOLVE32_DEFAULT and solver == "chain" and precision == "float64"
     block_dim = 256 if b.block_dim is None else b.block_dim
     max_bytes = b.max_bytes
     moment = bool(np.any(per["end_moment"] != 0.0))
@@ -168,7 +167,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
     device = pick_device(device)
     check_memory(runs, n, record_count(n_times, log_times) + 1, steps, precision=precision, solver=solver,
                  device=device, device_budget=memory_budget(device) if max_bytes is None else None, dimension=3,
-                 held=held)
+                 held=held, solve32=solve32)
     if newton_rtol is None:
         newton_rtol = 1e-10 if precision == "float64" else 1e-5
     if first_step is None:

@@ -249,12 +249,13 @@ def _gb(b) -> str:
 def check_memory(runs: int, n: int, n_records: int, steps: int, *, precision: str = "float64",
                  solver: str = "chain", contact: bool = False, device: str | None = "cpu",
                  device_budget: int | None = None, runs_key: str = "ensemble.runs",
-                 host_budget: int | None = None, dimension: int = 2, held: bool = False) -> None:
+                 host_budget: int | None = None, dimension: int = 2, held: bool = False,
+                 solve32: bool = False) -> None:
     """Refuse a batch whose records do not fit 80 % of the available host memory, or whose single
     run (plus the grid tables) does not fit the device budget (a larger batch is split into
     sub-batches by the engine).  The message says how many runs would fit.  dimension 3: the host
     estimate of ``host_bytes`` and the device bytes of ``engine3d.bytes_per_run3d`` (held: twist_bc
-    'held', which keeps per-link end moments)."""
+    'held', which keeps per-link end moments; solve32: the float32 factors besides)."""
     if host_budget is None:
         host_budget = int(0.8 * available_host_memory())
     need = host_bytes(runs, n, n_records, steps, dimension)
@@ -281,7 +282,7 @@ def check_memory(runs: int, n: int, n_records: int, steps: int, *, precision: st
     if dimension == 3:
         from .engine3d import bytes_per_run3d
 
-        one = bytes_per_run3d(n, n_records, precision, "dense" if solver == "dense" else "chain", held)
+        one = bytes_per_run3d(n, n_records, precision, "dense" if solver == "dense" else "chain", held, solve32)
     else:
         from .engine import bytes_per_run
 

@@ -87,10 +87,12 @@ def make_chain3d(c, drag, elastic, ends, F, tag: str) -> SimpleNamespace:
             av = S1 + AT + Hk * S2
             au = S1 * Bk + U1 + CT - fh * wp.skew(VF(sfn[k, r])) * Tl + Hk * (S2 * Bk + U2)
             az = W1 + Hk * W2
-            az0 = w0v + Hk * w20
-            azn = wnv + Hk * w2n
             ac = wc + Hk * wc2
-            if wp.static(HELD):
+            az0 = zv
+            azn = zv
+            if wp.static(HELD):                    # the columns of (mu_0, mu_N)
+                az0 = w0v + Hk * w20
+                azn = wnv + Hk * w2n
                 if k == 0:
                     az0 = az0 + tf                 # the reaction mu_0 t_0 acts on link 1 only
             D = au + E0
@@ -100,29 +102,29 @@ def make_chain3d(c, drag, elastic, ends, F, tag: str) -> SimpleNamespace:
             Kv = -(Di * av)
             Km = -(Di * Em)
             Kz = -(Di * az)
-            Kz0 = -(Di * az0)
-            Kzn = -(Di * azn)
             Kc = -(Di * (rk + ac))
             kv[k, r] = Kv
             km[k, r] = Km
             kl[k, r] = Kz
             kc[k, r] = Kc
-            if wp.static(HELD):
-                k0[k, r] = Kz0
-                kn[k, r] = Kzn
             bv_ = S2 + AF
             bu_ = S2 * Bk + U2 + CF
+            if wp.static(HELD):
+                Kz0 = -(Di * az0)
+                Kzn = -(Di * azn)
+                k0[k, r] = Kz0
+                kn[k, r] = Kzn
+                w0v = az0 + au * Kz0
+                wnv = azn + au * Kzn
+                w20 = w20 + bu_ * Kz0
+                w2n = w2n + bu_ * Kzn
             S1 = av + au * Kv
             U1 = au * Km
             W1 = az + au * Kz
-            w0v = az0 + au * Kz0
-            wnv = azn + au * Kzn
             wc = ac + au * Kc
             S2n = bv_ + bu_ * Kv
             U2 = bu_ * Km
             W2 = W2 + bu_ * Kz
-            w20 = w20 + bu_ * Kz0
-            w2n = w2n + bu_ * Kzn
             wc2 = wc2 + bu_ * Kc
             S2 = S2n
         # forward: u_k = Uz z + uc (stored over Kv, Kc); the end rows accumulate
@@ -161,10 +163,10 @@ def make_chain3d(c, drag, elastic, ends, F, tag: str) -> SimpleNamespace:
                 uzn = Kv * vzn + Km * mzn + kn[k, r]
             G = fh * (sg * wp.skew(tf))           # rows: d(shortening), d(h t_y), d(h t_z) per unknown
             gz = gz + G * uz
-            gz0 = gz0 + G * uz0
-            gzn = gzn + G * uzn
             gc = gc + G * uc
             if wp.static(HELD):
+                gz0 = gz0 + G * uz0
+                gzn = gzn + G * uzn
                 if k == 0 or k == n - 1:
                     hr = VF(twist_row(chart, t, om[k, r], c0))
                     if k == 0:
@@ -179,16 +181,16 @@ def make_chain3d(c, drag, elastic, ends, F, tag: str) -> SimpleNamespace:
                         hnc = wp.dot(hr, uc)
             Bk = MF(velocity_change(chart, t, om[k, r], c0))
             vz = vz + Bk * uz
-            vz0 = vz0 + Bk * uz0
-            vzn = vzn + Bk * uzn
             vc = vc + Bk * uc
             mz = uz
-            mz0 = uz0
-            mzn = uzn
             mc = uc
             kv[k, r] = uz
             kc[k, r] = uc
             if wp.static(HELD):
+                vz0 = vz0 + Bk * uz0
+                vzn = vzn + Bk * uzn
+                mz0 = uz0
+                mzn = uzn
                 k0[k, r] = uz0
                 kn[k, r] = uzn
         # the P x P system for z, Gaussian elimination with partial pivoting
