@@ -357,3 +357,17 @@ def test_simulate3d_takes_the_typed_options_of_2d():
     assert typed.status[0] == 0
     for key in ("t", "p", "nodes", "forces", "newton_max", "settle_nodes"):
         np.testing.assert_array_equal(getattr(typed, key), getattr(flat, key))
+
+
+def test_keep_final_gives_the_last_record_and_the_settle_state_bit_for_bit():
+    """SaveAt(keep="final") in 3D: only the last record comes back, equal bit for bit to the last of
+    keep="all", with the same settle state (the classes' inputs)."""
+    p0, _ = gaussian_start(n=8, seed=2)
+    kw = dict(steps=60, growth_m=8, n_times=5, device="cpu")
+    a = sim3d(p0, np.zeros((1, 3)), 10.0, 0.2, 1.0, 0.5, 0.05, **kw)
+    f = sim3d(p0, np.zeros((1, 3)), 10.0, 0.2, 1.0, 0.5, 0.05, keep="final", **kw)
+    assert a.nodes.shape[1] == 5 and f.nodes.shape[1] == 1
+    for key in ("p", "nodes", "d1", "forces"):
+        np.testing.assert_array_equal(getattr(f, key)[:, 0], getattr(a, key)[:, -1])
+    np.testing.assert_array_equal(f.settle_nodes, a.settle_nodes)
+    np.testing.assert_array_equal(f.tau, a.tau[-1:])

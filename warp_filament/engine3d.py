@@ -16,7 +16,7 @@ import warp as wp
 
 from . import schemes
 from .engine import (AOT_ARCH_ENV, STATUS_MESSAGES, auto_first_step, compile_aot, memory_budget, pick_device,
-                     record_steps, sub_progress, with_settle_step)
+                     record_plan, sub_progress)
 from .grid import run_grid
 from .kernels import rod3d as K3
 from .engine_args import simulate3d_args
@@ -178,8 +178,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
     m = b.growth_m
     grid = run_grid(steps, first_step, m, n_times)
     cder, cpred, order = schemes.tables(scheme, grid)
-    user = record_steps(grid, n_times, log_times)
-    rec, settle_slot, user_slots = with_settle_step(grid, user)      # the settle state besides the records
+    user, rec, settle_slot, user_slots, _ = record_plan(grid, SaveAt(times=n_times, log_times=log_times, keep=b.keep))
     # solve32: the float64 elimination through the singular start, float32 from tau = mixed_switch on
     switch = int(np.searchsorted(grid, b.mixed_switch, side="left")) if solve32 else len(grid)
     budget = memory_budget(device) if max_bytes is None else int(max_bytes)

@@ -322,7 +322,7 @@ def simulate3d_args(p0, x1, params, numerics, physics, save, kernel, rod, device
         max_newton=integer("integrator.max_newton", nm.max_newton, lo=1, hi=1000), newton_rtol=newton_rtol,
         newton_keep=number("simulate3d: newton_keep", nm.newton_keep, lo=0.0, hi=1.0),
         clamp_on=None if clamp_on is None else flag("simulate3d: clamp_on", clamp_on),
-        forces=flag("output.forces", save.forces),
+        forces=flag("output.forces", save.forces), keep=choice("output.keep", save.keep, KEEP),
         reuse_jacobian=flag("simulate3d: reuse_jacobian", nm.reuse_jacobian),
         chunk_steps=integer("simulate3d: chunk_steps", kn.chunk_steps, lo=1),
         solve32=_solve32_3d(kn.solve32, solver, precision),

@@ -80,7 +80,7 @@ class SaveAt:
     """What is recorded: ``times`` records uniformly spaced in tau (0 and t_final included),
     ``log_times`` extra ones spaced in log time over the singular start, ``forces`` the end forces;
     ``keep`` which records come back to the host: "all", or "final" (the last one; less copying,
-    the same numbers; 2D engine only)."""
+    the same numbers)."""
     times: int = 11
     log_times: int = 0
     forces: bool = True
