@@ -52,7 +52,8 @@ def variant_module(**variant):
     return builder_variant_module(family=__name__, options={"max_unroll": 1}, **variant)
 
 
-def context(n: int, precision: str, module, *, clamp: bool, held: bool, moment: bool) -> SimpleNamespace:
+def context(n: int, precision: str, module, *, clamp: bool, held: bool, moment: bool, solver: str, forces: bool,
+            reuse: bool) -> SimpleNamespace:
     """The compile-time constants of a variant: types, h = 1/n, numbers made in Python in the state's
     type (a literal expression inside a kernel function is taken as float32 by Warp's code generator:
     measured, 2 pi written in a func put a 4.6e-7 torque error on a joint continued past pi), switches."""
@@ -62,7 +63,8 @@ def context(n: int, precision: str, module, *, clamp: bool, held: bool, moment: 
         S=S, V3=V3, V4=V4, M33=M33, MOD=module, n=n, M=unknowns(n, held), NF=3 * n, h=S(1.0 / n),
         zero=S(0.0), half=S(0.5), one=S(1.0), two=S(2.0), third=S(1.0 / 3.0), sixth=S(1.0 / 6.0),
         twelfth=S(1.0 / 12.0), half_pi=S(0.5 * math.pi), two_pi=S(2.0 * math.pi), fold_pi=S(1.8 * math.pi),
-        tiny=S(1e-300) if precision == "float64" else S(1e-30), clamp=clamp, held=held, moment=moment)
+        tiny=S(1e-300) if precision == "float64" else S(1e-30), clamp=clamp, held=held, moment=moment,
+        precision=precision, solver=solver, forces=forces, reuse=reuse)
 
 
 def make_residual(c, rot, drag, elastic, ends):
@@ -286,8 +288,8 @@ def build(n: int, precision: str = "float64", clamp: bool = False, held: bool = 
         raise ValueError("solve32 needs the chain solver and a float64 state")
     mod = variant_module(n=n, precision=precision, clamp=clamp, held=held, moment=moment, forces=forces,
                          reuse_jacobian=reuse_jacobian, probe=probe, solver=solver, solve32=solve32)
-    c = context(n, precision, mod, clamp=clamp, held=held, moment=moment)
-    c.precision, c.solver, c.forces, c.reuse = precision, solver, forces, reuse_jacobian
+    c = context(n, precision, mod, clamp=clamp, held=held, moment=moment, solver=solver, forces=forces,
+                reuse=reuse_jacobian)
     pk = packs3d(precision)
     rot = make_rotations(c)
     drag = make_drag(c, rot)
