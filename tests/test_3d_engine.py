@@ -371,3 +371,22 @@ def test_keep_final_gives_the_last_record_and_the_settle_state_bit_for_bit():
         np.testing.assert_array_equal(getattr(f, key)[:, 0], getattr(a, key)[:, -1])
     np.testing.assert_array_equal(f.settle_nodes, a.settle_nodes)
     np.testing.assert_array_equal(f.tau, a.tau[-1:])
+
+
+@pytest.mark.parametrize("twist_bc, tol", [("free", 1e-12), ("held", 1e-11)])
+def test_solve32_matches_float64(twist_bc, tol):
+    """Kernel(solve32=True): the float32 elimination under the float64 residual (float64 through the
+    singular start and in the rate solve) gives the float64 engine's nodes and forces within ``tol``
+    (measured 1.5e-14 L / 2.7e-13 L), N = 30, 8 runs from the paper's noise, Bu 300, a 0.3, C 1."""
+    rng = np.random.default_rng(0)
+    n, runs = 30, 8
+    p0 = start_quaternions(rng.normal(0, 1e-7, (runs, n)), rng.normal(0, 1e-7, (runs, n)))
+    kw = dict(steps=2000, n_times=11, device="cpu", twist_bc=twist_bc)
+    a = sim3d(p0, np.zeros((runs, 3)), 300.0, 0.3, 1.0, 0.5, 0.003, solve32=False, **kw)
+    b = sim3d(p0, np.zeros((runs, 3)), 300.0, 0.3, 1.0, 0.5, 0.003, solve32=True, **kw)
+    assert np.all(a.status == 0) and np.all(b.status == 0)
+    assert a.info["solve32"] is False and b.info["solve32"] is True
+    d = np.abs(a.nodes - b.nodes).max()
+    assert 0 < d < tol, d                                  # not the same kernel, the same solution
+    fa, fb = a.forces[:, 1:], b.forces[:, 1:]
+    assert np.abs(fa - fb).max() < 100 * tol * np.abs(fa).max()
