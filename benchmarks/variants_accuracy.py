@@ -6,6 +6,12 @@ of the chain with the update test on every accuracy scene.  Feeds docs/performan
 variants", the accuracy column).
 
     python benchmarks/variants_accuracy.py [--device cpu] [--variants default onchip ...] [--json out.json]
+    python benchmarks/variants_accuracy.py --dimension 3 [--device cpu] [--json out.json]
+
+With ``--dimension 3``: 24 3D scenes (Bu in {10, 100, 1000} x a in {0, 0.5} x C in {0, 1} x twist
+free / held, N = 30, one run of the paper's noise in and out of the plane, the 3D scene defaults)
+against the float64 chain with the update test; variants: the default (carried test), ``solve32``
+(float32 elimination) with either test.
 
 On the CPU device the on-chip kernel runs with its static buffer, one run at a time.  The
 reference is the unfused chain with the update test and the Newton predictor through order points
@@ -34,15 +40,53 @@ VARIANTS = {"default": dict(variant="onchip", newton_test=None),
             "onchip-update": dict(variant="onchip", newton_test="update"),
             "global": dict(variant="global", newton_test=None),
             "carried": dict(newton_test="carried")}
+BUS3, AS3, CS3, TWIST3 = (10.0, 100.0, 1000.0), (0.0, 0.5), (0.0, 1.0), ("free", "held")
+VARIANTS3 = {"default": dict(newton_test=None, solve32=False), "solve32": dict(newton_test=None, solve32=True),
+             "solve32-update": dict(newton_test="update", solve32=True)}
+
+
+def three_d(device: str, names) -> list:
+    """The 3D rows: per scene the largest node difference over all records against the update test."""
+    from warp_filament.api import _params3d
+    from warp_filament.engine3d import simulate3d
+    from warp_filament.scene import initial_states3d
+
+    rows = []
+    print("| Bu | a | C | twist | " + " | ".join(names) + " |")
+    print("|---|---|---|---|" + "---|" * len(names))
+    for bu, asym, c, tb in itertools.product(BUS3, AS3, CS3, TWIST3):
+        sc = Scene(bu=bu, a=asym, clamp=c or None, runs=1, dimension=3, twist_bc=tb)
+        p0, x1 = initial_states3d(sc)
+
+        def go(**extra):
+            return simulate3d(p0, x1, RunParams(*run_params(sc)), **options.split(**{**_params3d(sc), **extra}),
+                              device=device)
+        ref = go(newton_test="update", solve32=False)
+        row = dict(bu=bu, a=asym, c=c, twist_bc=tb, newton_ref=int(ref.newton_max[0]), status_ref=int(ref.status[0]),
+                   variants={})
+        for name in names:
+            r = go(**VARIANTS3[name])
+            row["variants"][name] = dict(max_node_diff=float(np.abs(r.nodes[0] - ref.nodes[0]).max()),
+                                         newton_max=int(r.newton_max[0]), status=int(r.status[0]),
+                                         wall_s=r.wall_s, ref_wall_s=ref.wall_s)
+        rows.append(row)
+        print(f"| {bu:g} | {asym:g} | {c:g} | {tb} | " + " | ".join(
+            f"{v['max_node_diff']:.1e} ({v['newton_max']})" for v in row["variants"].values()) + " |", flush=True)
+    return rows
 
 
 def main():
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--device", default="cpu")
-    p.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
+    p.add_argument("--variants", nargs="+", default=None, choices=list(VARIANTS) + list(VARIANTS3))
+    p.add_argument("--dimension", type=int, default=2, choices=(2, 3))
     p.add_argument("--json", default=None)
     a = p.parse_args()
     wp.config.quiet = True
+    if a.variants is None:
+        a.variants = list(VARIANTS if a.dimension == 2 else VARIANTS3)
+    if a.dimension == 3:
+        return _report(a, three_d(a.device, a.variants))
     rows = []
     print("| Bu | a | C | " + " | ".join(a.variants) + " |")
     print("|---|---|---|" + "---|" * len(a.variants))
@@ -64,11 +108,16 @@ def main():
         rows.append(row)
         print(f"| {bu:g} | {asym:g} | {c:g} | " + " | ".join(
             f"{v['max_node_diff']:.1e} ({v['newton_max']})" for v in row["variants"].values()) + " |", flush=True)
+    return _report(a, rows)
+
+
+def _report(a, rows):
+    """The worst difference per variant printed, and the JSON written."""
     worst = {name: max(r["variants"][name]["max_node_diff"] for r in rows) for name in a.variants}
     print("worst:", json.dumps(worst))
     if a.json:
         with open(a.json, "w") as f:
-            json.dump(dict(device=a.device, note="max node difference over all records against the chain "
+            json.dump(dict(device=a.device, dimension=a.dimension, note="max node difference over all records against the chain "
                            "(units of L); Newton max in brackets", rows=rows, worst=worst), f, indent=1)
 
 

@@ -5,31 +5,32 @@ from types import SimpleNamespace
 
 import warp as wp
 
-from .newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally
+from .newton import STATUS_NEWTON, STATUS_NONFINITE, STATUS_OK, STATUS_SINGULAR, newton_tally_carried
 from .params import HISTORY
 
 STATUS_FOLDED = 5     # Newton failed with a joint rotation folded past 1.8 pi (links wound back on themselves)
 
 
 def make_linear(c, terms, sc_t, use32: bool):
-    """``linear(chart, c0, mu0, mun, cc, gm, zeta, tr, pq, sc, r, refactor)``: sc.x <- the solution
-    of J x = -sc.res with the variant's solver (chain: always factored, in float32 with ``use32``;
-    dense: factored when ``refactor``, else the kept LU factors).  Returns False on a zero pivot."""
-    S, V4, M, MOD = c.S, c.V4, c.M, c.MOD
+    """``linear(chart, c0, lam, mu0, mun, cc, em, gm, zeta, tr, pq, sc, r, refactor)``: sc.x <- the
+    solution of J x = -sc.res with the variant's solver (chain: always factored, in float32 with
+    ``use32``; fused, from the rows it computes itself at (lam, mu, em); dense: factored when
+    ``refactor``, else the kept LU factors).  Returns False on a zero pivot."""
+    S, V3, V4, M, MOD = c.S, c.V3, c.V4, c.M, c.MOD
     CHAIN = c.solver == "chain"
     chain = terms.chain32 if use32 else terms.chain
     matrix, lu = terms.matrix, terms.lu
     lu_factor, lu_solve = lu if lu is not None else (None, None)
     USE32 = use32
 
-    def linear(chart: bool, c0: S, mu0: S, mun: S, cc: S, gm: S, zeta: S, tr: S, pq: wp.array2d(dtype=V4),
-               sc: sc_t, r: int, refactor: bool):
+    def linear(chart: bool, c0: S, lam: V3, mu0: S, mun: S, cc: S, em: S, gm: S, zeta: S, tr: S,
+               pq: wp.array2d(dtype=V4), sc: sc_t, r: int, refactor: bool):
         ok = bool(True)
         if wp.static(CHAIN and USE32):
-            ok = chain(chart, c0, mu0, mun, cc, gm, zeta, tr, pq, sc.om, sc.tg, sc.vel, sc.sfn, sc.phw, sc.res,
+            ok = chain(chart, c0, lam, mu0, mun, cc, em, gm, zeta, tr, pq, sc.psp, sc.om, sc.tg, sc.vel, sc.res,
                        sc.x, sc.kv32, sc.km32, sc.kl32, sc.kc32, sc.k032, sc.kn32, r)
         elif wp.static(CHAIN):
-            ok = chain(chart, c0, mu0, mun, cc, gm, zeta, tr, pq, sc.om, sc.tg, sc.vel, sc.sfn, sc.phw, sc.res,
+            ok = chain(chart, c0, lam, mu0, mun, cc, em, gm, zeta, tr, pq, sc.psp, sc.om, sc.tg, sc.vel, sc.res,
                        sc.x, sc.kv, sc.km, sc.kl, sc.kc, sc.k0, sc.kn, r)
         else:
             if refactor:
@@ -60,7 +61,7 @@ def make_rate_solve(c, terms, linear, sc_t):
             sc.om[i, r] = zv
         tgt = V3(two * bu, zero, zero)
         residual(False, zero, u1, zv, zero, zero, cc, em, gm, zeta, tr, tgt, pq, hist, 0, sc, r)
-        ok = linear(False, one, zero, zero, cc, gm, zeta, tr, pq, sc, r, True)
+        ok = linear(False, one, zv, zero, zero, cc, em, gm, zeta, tr, pq, sc, r, True)
         okf = zero
         fn = zv
         f0 = zv
@@ -150,6 +151,8 @@ def make_advance(c, pk, terms, linear, predict, update, name: str):
         STATUS_FOLDED
     Grid3, Runs3, State3, Scratch3, Newton = pk.Grid3, pk.Runs3, pk.State3, pk.Scratch3, pk.Newton
     residual, accept_psi = terms.residual, terms.elastic.accept_psi
+    forward_pass, end_rows = terms.rows.forward_pass, terms.rows.end_rows
+    CHAIN = c.solver == "chain"
 
     def advance(step_begin: int, step_end: int, grid: Grid3, runs: Runs3, state: State3, sc: Scratch3,
                 nw: Newton):
@@ -167,6 +170,8 @@ def make_advance(c, pk, terms, linear, predict, update, name: str):
         gm = runs.gam[r]
         zr = runs.zeta[r]
         trr = runs.tr[r]
+        rold = one                   # the carried first rate of the Newton test (``newton_tally_carried``)
+        dold = zero
         for s in range(step_begin, step_end):
             k = grid.order[s]
             c0 = grid.cder[s, 0] / T
@@ -179,15 +184,20 @@ def make_advance(c, pk, terms, linear, predict, update, name: str):
             rate = S(1.0)
             while it < nw.max_newton and not converged:
                 refactor = it == 0 or rate > nw.keep or not wp.static(REUSE)
-                residual(True, c0, u1, lam, mu[0], mu[1], ccr, emr, gm, zr, trr, tgt, pq, state.hist, s % H, sc, r)
-                if not linear(True, c0, mu[0], mu[1], ccr, gm, zr, trr, pq, sc, r, refactor):
+                if wp.static(CHAIN):           # the torque rows are computed inside the chain's sweep
+                    v, gsum = forward_pass(True, c0, u1, pq, state.hist, s % H, sc, r)
+                    end_rows(True, u1, tgt, v, gsum, sc, r)
+                else:
+                    residual(True, c0, u1, lam, mu[0], mu[1], ccr, emr, gm, zr, trr, tgt, pq, state.hist, s % H, sc, r)
+                if not linear(True, c0, lam, mu[0], mu[1], ccr, emr, gm, zr, trr, pq, sc, r, refactor):
                     state.status[r] = SINGULAR
                     return
                 dmax, tmax, dsum = update(pq, sc, r)
                 lam = lam + V3(sc.x[NF, r], sc.x[NF + 1, r], sc.x[NF + 2, r])
                 if wp.static(HELD):
                     mu = mu + V3(sc.x[NF + 3, r], sc.x[NF + 4, r], zero)
-                it, rate, dprev, converged = newton_tally(it, dmax, dprev, rate, tmax, nw.rtol, S(tiny), 0, one, one)
+                it, rate, dprev, converged, rold, dold = newton_tally_carried(
+                    it, dmax, dprev, rate, tmax, nw.rtol, S(tiny), nw.rate_test, rold, dold, one)
                 if not wp.isfinite(dsum) or not wp.isfinite(lam[0] + lam[1] + lam[2]):
                     state.status[r] = NONFINITE
                     return

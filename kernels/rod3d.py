@@ -67,8 +67,11 @@ def context(n: int, precision: str, module, *, clamp: bool, held: bool, moment: 
         precision=precision, solver=solver, forces=forces, reuse=reuse)
 
 
-def make_residual(c, rot, drag, elastic, ends):
-    """``residual``: the Newton residual (chart) or the rate system's residual at the omega given."""
+def make_residual(c, rot, drag, elastic, ends) -> SimpleNamespace:
+    """The Newton residual (chart) or the rate system's residual at the omega given, in three parts
+    that the fused chain solve (``solvers.chain3d``) also composes: ``forward_pass`` (tangents,
+    angular and node velocities, the end-position sums), ``link_row`` (one torque row T_k, from the
+    tip down) and ``end_rows``; and ``residual``, the three in order with every intermediate stored."""
     S, V3, V4, n, h, NF = c.S, c.V3, c.V4, c.n, c.h, c.NF
     zero, two, MOD, CLAMP, HELD = c.zero, c.two, c.MOD, c.clamp, c.held
     qlog, qmul, qconj, tangent, jl_apply = rot.qlog, rot.qmul, rot.qconj, rot.tangent, rot.jl_apply
@@ -77,14 +80,10 @@ def make_residual(c, rot, drag, elastic, ends):
     sc_t = packs3d(c.precision).Scratch3
 
     @wp.func(module=MOD)
-    def residual(chart: bool, c0: S, u1: S, lam: V3, mu0: S, mun: S, cc: S, em: S, gm: S, zeta: S, tr: S,
-                 tgt: V3, pq: wp.array2d(dtype=V4), hist: wp.array3d(dtype=V4), slot: int, sc: sc_t, r: int):
-        """sc.res <- residuals (T_k) (3N), end rows (3) [, held rows (2)].  chart: omega from the BDF
-        chart (Newton) and the end-position rows; else omega as given in sc.om (rate system) and the
-        end rows as velocity residuals (shortening rate - tgt[0], end velocity y, z).  Also leaves
-        tangents, node velocities, the suffix force sums sfn[k] = sum_{i>k} F_i + f_N, levers
-        lev[k] = x_{N+1} - x_k, and the joints' world rotations phw[k] = P_{k-1} psi_k.  Returns
-        sum_i F_i (the drag on the filament)."""
+    def forward_pass(chart: bool, c0: S, u1: S, pq: wp.array2d(dtype=V4), hist: wp.array3d(dtype=V4), slot: int,
+                     sc: sc_t, r: int):
+        """sc.tg <- tangents, sc.om <- omega from the BDF chart (chart; else as given), sc.vel <- node
+        velocities (N+1); returns (the distal node's velocity, the sums (shortening / h, t_y, t_z))."""
         gx = zero
         gy = zero
         gz = zero
@@ -102,33 +101,34 @@ def make_residual(c, rot, drag, elastic, ends):
             gy = gy + t[1]
             gz = gz + t[2]
         sc.vel[n, r] = v
-        sf = lam
-        st = distal_couple(em, mun, sc.tg[n - 1, r])
-        lv = V3(zero, zero, zero)
-        for jj in range(n):
-            k = n - 1 - jj
-            t = sc.tg[k, r]
-            f, tq = load(t, sc.om[k, r], sc.vel[k, r], gm, zeta)
-            sc.sfn[k, r] = sf
-            st = st + tq + h * wp.cross(t, sf)
-            sf = sf + f
-            lv = lv + h * t
-            sc.lev[k, r] = lv
-            row = st
-            if k >= 1:
-                m, phw = joint_moment(pq[k - 1, r], pq[k, r], sc.psp[k, r], tr)
-                row = row - m
-                sc.phw[k, r] = phw
-            else:
-                if wp.static(CLAMP):
-                    row = row + clamp_torque(pq[0, r], cc)
-                row = row + proximal_couple(em, mu0, t)
-            for cmp in range(3):
-                sc.res[3 * k + cmp, r] = row[cmp]
+        return v, V3(gx, gy, gz)
+
+    @wp.func(module=MOD)
+    def link_row(k: int, t: V3, w: V3, vk: V3, sf: V3, st: V3, mu0: S, cc: S, em: S, gm: S, zeta: S, tr: S,
+                 pq: wp.array2d(dtype=V4), psp: wp.array2d(dtype=V3), r: int):
+        """Torque row k from the tip down: sf = f_N + sum_{i>k} F_i and st the torque of links k+1..N
+        about x_{k+1} (start: f_N and the distal couple); returns (T_k, sf + F_k, the torque about
+        x_k, phw_k = P_{k-1} psi_k (k >= 1; else zero))."""
+        f, tq = load(t, w, vk, gm, zeta)
+        st = st + tq + h * wp.cross(t, sf)
+        row = st
+        phw = V3(zero, zero, zero)
+        if k >= 1:
+            m, phw = joint_moment(pq[k - 1, r], pq[k, r], psp[k, r], tr)
+            row = row - m
+        else:
+            if wp.static(CLAMP):
+                row = row + clamp_torque(pq[0, r], cc)
+            row = row + proximal_couple(em, mu0, t)
+        return row, sf + f, st, phw
+
+    @wp.func(module=MOD)
+    def end_rows(chart: bool, u1: S, tgt: V3, v: V3, g: V3, sc: sc_t, r: int):
+        """sc.res[3N:] <- the end rows (chart: end position; else end velocity) [, the held rows]."""
         if chart:
-            sc.res[NF, r] = h * gx - tgt[0]
-            sc.res[NF + 1, r] = h * gy - tgt[1]
-            sc.res[NF + 2, r] = h * gz - tgt[2]
+            sc.res[NF, r] = h * g[0] - tgt[0]
+            sc.res[NF + 1, r] = h * g[1] - tgt[1]
+            sc.res[NF + 2, r] = h * g[2] - tgt[2]
         else:
             sc.res[NF, r] = -(v[0] - u1) - tgt[0]          # shortening rate - 2 Bu (tgt[0] = 2 Bu)
             sc.res[NF + 1, r] = v[1]
@@ -136,9 +136,37 @@ def make_residual(c, rot, drag, elastic, ends):
         if wp.static(HELD):
             sc.res[NF + 3, r] = wp.dot(sc.om[0, r], sc.tg[0, r])
             sc.res[NF + 4, r] = wp.dot(sc.om[n - 1, r], sc.tg[n - 1, r])
+
+    @wp.func(module=MOD)
+    def residual(chart: bool, c0: S, u1: S, lam: V3, mu0: S, mun: S, cc: S, em: S, gm: S, zeta: S, tr: S,
+                 tgt: V3, pq: wp.array2d(dtype=V4), hist: wp.array3d(dtype=V4), slot: int, sc: sc_t, r: int):
+        """sc.res <- residuals (T_k) (3N), end rows (3) [, held rows (2)].  chart: omega from the BDF
+        chart (Newton) and the end-position rows; else omega as given in sc.om (rate system) and the
+        end rows as velocity residuals (shortening rate - tgt[0], end velocity y, z).  Also leaves
+        tangents, node velocities, the suffix force sums sfn[k] = sum_{i>k} F_i + f_N, levers
+        lev[k] = x_{N+1} - x_k, and the joints' world rotations phw[k] = P_{k-1} psi_k.  Returns
+        sum_i F_i (the drag on the filament)."""
+        v, g = forward_pass(chart, c0, u1, pq, hist, slot, sc, r)
+        sf = lam
+        st = distal_couple(em, mun, sc.tg[n - 1, r])
+        lv = V3(zero, zero, zero)
+        for jj in range(n):
+            k = n - 1 - jj
+            t = sc.tg[k, r]
+            sc.sfn[k, r] = sf
+            row, sf, st, phw = link_row(k, t, sc.om[k, r], sc.vel[k, r], sf, st, mu0, cc, em, gm, zeta, tr, pq,
+                                        sc.psp, r)
+            lv = lv + h * t
+            sc.lev[k, r] = lv
+            if k >= 1:
+                sc.phw[k, r] = phw
+            for cmp in range(3):
+                sc.res[3 * k + cmp, r] = row[cmp]
+        end_rows(chart, u1, tgt, v, g, sc, r)
         return sf - lam
 
-    return residual
+    return SimpleNamespace(residual=residual, forward_pass=forward_pass, link_row=link_row, end_rows=end_rows,
+                           distal_couple=distal_couple)
 
 
 def make_matrix(c, rot):
@@ -295,9 +323,10 @@ def build(n: int, precision: str = "float64", clamp: bool = False, held: bool = 
     drag = make_drag(c, rot)
     elastic = make_elastic(c, rot)
     ends = make_ends(c, drag)
-    terms = SimpleNamespace(rot=rot, drag=drag, elastic=elastic, ends=ends, residual=make_residual(c, rot, drag, elastic, ends))
-    terms.chain = make_chain3d(c, drag, elastic, ends, c.S, "s").solve if solver == "chain" else None
-    terms.chain32 = make_chain3d(c, drag, elastic, ends, wp.float32, "f32").solve if solve32 else None
+    rows = make_residual(c, rot, drag, elastic, ends)
+    terms = SimpleNamespace(rot=rot, drag=drag, elastic=elastic, ends=ends, rows=rows, residual=rows.residual)
+    terms.chain = make_chain3d(c, drag, elastic, ends, rows, c.S, "s").solve if solver == "chain" else None
+    terms.chain32 = make_chain3d(c, drag, elastic, ends, rows, wp.float32, "f32").solve if solve32 else None
     terms.matrix = make_matrix(c, rot) if solver == "dense" or probe else None
     terms.lu = make_lu(c.S, c.M, mod, c.zero, c.one) if solver == "dense" else None
     k = make_kernels(c, pk, terms, probe)

@@ -85,7 +85,7 @@ BAD = [
     # a start so nearly straight that the automatic first step would overflow the scheme tables
     (dict(p0=_p0(var=1e-180)), "simulate3d: p0 .*automatic one.*below"),
     # the fields of the typed options that only the 2D engine reads
-    (dict(newton_test="update"), "simulate3d: numerics.newton_test is not an option of the 3D engine"),
+    (dict(newton_test="fast"), "integrator.newton_test must be one of"),
     (dict(predictor_extra=1), "simulate3d: numerics.predictor_extra is not an option of the 3D engine"),
     (dict(kt=1e-3), "simulate3d: physics.kt is not an option of the 3D engine"),
     (dict(protocol="ramp", protocol_time=0.5), "simulate3d: physics.protocol is not an option"),

@@ -120,13 +120,14 @@ def test_end_positions_follow_the_drive_and_links_stay_rigid():
     frames (d1 . t = 0)."""
     bu = 10.0
     p0, _ = gaussian_start(N, seed=4)
-    r = sim3d(p0, np.zeros((1, 3)), bu, 0.3, 1.0, 0.5, 0.9 / bu, steps=500, growth_m=16, n_times=51,
-                   device="cpu", twist_ratio=0.7)
-    assert r.status[0] == 0
-    x = r.nodes[0]
-    e2e = x[:, -1] - x[:, 0]
-    want = e2e[0] + np.outer(r.t[0], [-2 * bu, 0, 0])
-    assert np.abs(e2e - want).max() < 2e-13
+    kw = dict(steps=500, growth_m=16, n_times=51, device="cpu", twist_ratio=0.7)
+    for test, tol in (("update", 2e-13), (None, 2e-12)):      # the default (carried) accepts one correction earlier
+        r = sim3d(p0, np.zeros((1, 3)), bu, 0.3, 1.0, 0.5, 0.9 / bu, newton_test=test, **kw)
+        assert r.status[0] == 0
+        x = r.nodes[0]
+        e2e = x[:, -1] - x[:, 0]
+        want = e2e[0] + np.outer(r.t[0], [-2 * bu, 0, 0])
+        assert np.abs(e2e - want).max() < tol, (test, np.abs(e2e - want).max())
     seg = np.linalg.norm(np.diff(x, axis=1), axis=-1)
     np.testing.assert_allclose(seg, 1.0 / N, rtol=1e-13)
     t = np.diff(x, axis=1) * N
@@ -353,7 +354,7 @@ def test_simulate3d_takes_the_typed_options_of_2d():
                        physics=Physics(clamp_on=True), save=SaveAt(times=5), kernel=Kernel(chunk_steps=7),
                        rod=Rod(twist_ratio=0.7), device="cpu")
     flat = sim3d(p0, np.zeros((1, 3)), 10.0, 0.3, 1.0, 0.5, 0.09, steps=200, growth_m=16, n_times=5, twist_ratio=0.7,
-                 device="cpu")
+                 chunk_steps=7, device="cpu")        # the carried Newton test starts afresh at every launch
     assert typed.status[0] == 0
     for key in ("t", "p", "nodes", "forces", "newton_max", "settle_nodes"):
         np.testing.assert_array_equal(getattr(typed, key), getattr(flat, key))
@@ -377,11 +378,13 @@ def test_keep_final_gives_the_last_record_and_the_settle_state_bit_for_bit():
 def test_solve32_matches_float64(twist_bc, tol):
     """Kernel(solve32=True): the float32 elimination under the float64 residual (float64 through the
     singular start and in the rate solve) gives the float64 engine's nodes and forces within ``tol``
-    (measured 1.5e-14 L / 2.7e-13 L), N = 30, 8 runs from the paper's noise, Bu 300, a 0.3, C 1."""
+    (measured 1.5e-14 L / 2.7e-13 L), N = 30, 8 runs from the paper's noise, Bu 300, a 0.3, C 1,
+    with the update test (the carried test's acceptance moves iterates by more: 8e-11 L here, within
+    its own rule, ``test_carried_newton_test_matches_update``)."""
     rng = np.random.default_rng(0)
     n, runs = 30, 8
     p0 = start_quaternions(rng.normal(0, 1e-7, (runs, n)), rng.normal(0, 1e-7, (runs, n)))
-    kw = dict(steps=2000, n_times=11, device="cpu", twist_bc=twist_bc)
+    kw = dict(steps=2000, n_times=11, device="cpu", twist_bc=twist_bc, newton_test="update")
     a = sim3d(p0, np.zeros((runs, 3)), 300.0, 0.3, 1.0, 0.5, 0.003, solve32=False, **kw)
     b = sim3d(p0, np.zeros((runs, 3)), 300.0, 0.3, 1.0, 0.5, 0.003, solve32=True, **kw)
     assert np.all(a.status == 0) and np.all(b.status == 0)
@@ -390,3 +393,21 @@ def test_solve32_matches_float64(twist_bc, tol):
     assert 0 < d < tol, d                                  # not the same kernel, the same solution
     fa, fb = a.forces[:, 1:], b.forces[:, 1:]
     assert np.abs(fa - fb).max() < 100 * tol * np.abs(fa).max()
+
+
+@pytest.mark.parametrize("twist_bc", ["free", "held"])
+def test_carried_newton_test_matches_update(twist_bc):
+    """The default Newton test ("carried": accept on the contraction rate carried from the previous
+    step) against the update test (accept on the last correction): the same nodes within 1e-9 L
+    (the 2D rule for a test that changes iterates), fewer iterations in all, N = 30, 8 paper-noise
+    runs, Bu 300, a 0.3, C 1."""
+    rng = np.random.default_rng(1)
+    n, runs = 30, 8
+    p0 = start_quaternions(rng.normal(0, 1e-7, (runs, n)), rng.normal(0, 1e-7, (runs, n)))
+    kw = dict(steps=2000, n_times=11, device="cpu", twist_bc=twist_bc)
+    u = sim3d(p0, np.zeros((runs, 3)), 300.0, 0.3, 1.0, 0.5, 0.003, newton_test="update", **kw)
+    c = sim3d(p0, np.zeros((runs, 3)), 300.0, 0.3, 1.0, 0.5, 0.003, **kw)
+    assert c.info["newton_test"] == "carried" and u.info["newton_test"] == "update"
+    assert np.all(u.status == 0) and np.all(c.status == 0)
+    d = np.abs(u.nodes - c.nodes).max()
+    assert 0 < d < 1e-9, d

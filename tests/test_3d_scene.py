@@ -25,13 +25,19 @@ def test_3d_keys_need_dimension_3():
     (dict(solver="dense"), "integrator.solver"), (dict(protocol="ramp", protocol_time=0.1), "drive.protocol"),
     (dict(kt=1e-3, scheme="bdf1"), r"\[thermal\]"), (dict(contact_strength=1.0), r"\[contact\]"),
     (dict(shear=1.0), r"\[flow\]"), (dict(precision="mixed"), "integrator.precision"),
-    (dict(newton_test="rate"), "integrator.newton_test"), (dict(newton_test="carried"), "integrator.newton_test"),
+    (dict(newton_test="fast"), "integrator.newton_test"),
     (dict(twist_ratio=0.0), "twist_ratio"), (dict(spin_drag=-1.0), "spin_drag"),
     (dict(twist_bc="clamped"), "twist_bc"), (dict(twist_bc="held", end_moment=1.0), "end_moment"),
     (dict(noise_variance_z=-1.0), "noise_variance_z")])
 def test_3d_scene_refuses_what_it_lacks(kw, key):
     with pytest.raises(SceneError, match=key):
         Scene(bu=1.0, dimension=3, **kw)
+
+
+def test_3d_scene_takes_the_newton_tests():
+    """integrator.newton_test: the 2D names, the 2D default (None: "carried" for the chain)."""
+    for test in ("update", "rate", "carried"):
+        assert Scene(bu=1.0, dimension=3, newton_test=test).newton_test == test
 
 
 def test_toml_keys_and_planar_start():

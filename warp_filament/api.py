@@ -86,7 +86,8 @@ def _params3d(scene: Scene, fs: float | None = None, steps: int | None = None) -
     return dict(**rod, scheme=scene.scheme, steps=scene.n_steps if steps is None else steps,
                 first_step=first_step(scene) if fs is None else fs, growth_m=scene.growth_m,
                 times=scene.output_times, log_times=scene.output_log_times, precision=scene.precision,
-                max_newton=scene.max_newton, clamp_on=scene.clamp is not None, forces=scene.output_forces)
+                max_newton=scene.max_newton, newton_test=scene.newton_test, clamp_on=scene.clamp is not None,
+                forces=scene.output_forces)
 
 
 def run(scene: Scene, *, device: str | None = None, progress: bool = False, states=None,

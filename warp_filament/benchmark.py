@@ -23,7 +23,9 @@ state, lifted to quaternions with out-of-plane noise 1e-6 per joint, on the same
 in one process.  ``--solve32 auto on off`` (each a row): the chain's Newton linear algebra in float32
 under the float64 residual (``Kernel.solve32``; auto: the engine's choice).  ``--check-cpu K`` runs
 the first K runs of each CUDA batch again on the CPU device and adds the largest difference of the
-recorded states (2D: q, 3D: nodes, in L and rad) as ``max_diff_vs_cpu``.
+recorded states (2D: q, 3D: nodes, in L and rad) as ``max_diff_vs_cpu``; where the CPU device cannot
+compile (a GPU node with Warp's CPU compiler left out), the row keeps what the check needs and
+``warp-filament bench --finish-check JSON`` completes it on any CPU machine.
 """
 from __future__ import annotations
 
@@ -91,7 +93,7 @@ def _run(dim, solver, n, x0, x1, *, steps, precision, test, pex, bd, s32, dev, w
     tf = 0.09 if warm else 0.02
     fs = 1e-3 if warm else 0.5 / steps
     nm = Numerics(steps=steps, growth_m=2, first_step=fs, precision=precision, solver=kind,
-                  **({} if dim == 3 else dict(newton_test=test, predictor_extra=pex)))
+                  newton_test=test, **({} if dim == 3 else dict(predictor_extra=pex)))
     sv = SaveAt(times=2 if warm else max(2, steps // 100 + 1))
     if dim == 3:
         from .engine3d import simulate3d
@@ -114,7 +116,7 @@ def _row(r, dim, name, solver, runs, n, precision, s32):
                    predictor_extra=r.info["predictor_extra"])
     else:
         row.update(variant="3d", solve32_used=r.info["solve32"], block_dim=r.info["block_dim"],
-                   newton_test=None, predictor_extra=None)
+                   newton_test=r.info["newton_test"], predictor_extra=None)
     return row
 
 
@@ -150,9 +152,13 @@ def main(argv=None):
     p.add_argument("--solve32", nargs="+", default=["auto"], choices=list(SOLVE32),
                    help="float32 Newton linear algebra under the float64 residual, each a row (default: the engine's)")
     p.add_argument("--check-cpu", type=int, default=0, help="rerun the first K runs of a CUDA batch on the CPU")
+    p.add_argument("--finish-check", default=None, metavar="JSON",
+                   help="run the CPU half of a --check-cpu made where the CPU device could not compile")
     p.add_argument("--max-gib", type=float, default=24.0)
     p.add_argument("--json", default=None)
     args = p.parse_args(argv)
+    if args.finish_check:
+        return finish_check(args.finish_check)
     if args.json:                     # checked before the measurements, not after
         from .validate import output_file
         output_file(args.json, overwrite=True, what="--json")
@@ -184,11 +190,13 @@ def main(argv=None):
                 row["wall_s"] = time.perf_counter() - t0
                 if args.check_cpu and wp.get_device(dev).is_cuda:
                     kk = min(args.check_cpu, runs)
-                    c = _run(dim, solver, n, x0[:kk], x1[:kk], steps=args.steps, precision=args.precision, test=test,
-                             pex=pex, bd=0, s32=s32, dev="cpu")
-                    a, b = (r.nodes, c.nodes) if dim == 3 else (r.q, c.q)
-                    row.update(check_cpu_runs=kk, max_diff_vs_cpu=float(np.nanmax(np.abs(a[:kk] - b))),
-                               failed_cpu=int(np.count_nonzero(c.status)))
+                    job = dict(runs=kk, batch=runs, steps=args.steps, test=test, pex=pex,
+                               start=[start[0].tolist(), start[1].tolist()],
+                               cuda=(r.nodes if dim == 3 else r.q)[:kk].tolist())
+                    if wp.is_cpu_available():
+                        row.update(_cpu_check(row, job))
+                    else:                     # no CPU compiler here: ``--finish-check`` on any CPU machine
+                        row["check_cpu_pending"] = job
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     for solver in args.solver:
@@ -203,6 +211,34 @@ def main(argv=None):
     if args.json:
         with open(args.json, "w") as f:
             json.dump(rows, f, indent=1)
+    return 0
+
+
+def _cpu_check(row: dict, job: dict) -> dict:
+    """The CPU half of ``--check-cpu``: the first job["runs"] runs of the row's batch (rebuilt from
+    the buckled start the CUDA run used) on the CPU device, against the CUDA records job["cuda"]."""
+    dim, kk = row["dimension"], job["runs"]
+    x0, x1 = _lift(dim, (np.asarray(job["start"][0]), np.asarray(job["start"][1])), job["batch"])
+    c = _run(dim, row["solver"], row["n"], x0[:kk], x1[:kk], steps=job["steps"], precision=row["precision"],
+             test=job["test"], pex=job["pex"], bd=0, s32=row["solve32"], dev="cpu")
+    b = c.nodes if dim == 3 else c.q
+    return dict(check_cpu_runs=kk, max_diff_vs_cpu=float(np.nanmax(np.abs(np.asarray(job["cuda"]) - b))),
+                failed_cpu=int(np.count_nonzero(c.status)))
+
+
+def finish_check(path: str) -> int:
+    """``--finish-check JSON``: every row of a bench JSON that holds ``check_cpu_pending`` gets its
+    CPU half (``_cpu_check``) and ``max_diff_vs_cpu``; the file is rewritten."""
+    wp.config.quiet = True
+    with open(path) as f:
+        rows = json.load(f)
+    for row in rows:
+        job = row.pop("check_cpu_pending", None)
+        if job is not None:
+            row.update(_cpu_check(row, job))
+            print(json.dumps({k: row[k] for k in ("dimension", "solver", "runs", "solve32", "max_diff_vs_cpu")}))
+    with open(path, "w") as f:
+        json.dump(rows, f, indent=1)
     return 0
 
 

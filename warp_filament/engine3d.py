@@ -21,7 +21,7 @@ from .grid import run_grid
 from .kernels import rod3d as K3
 from .engine_args import simulate3d_args
 from .options import DEFAULT_SPIN_DRAG, Kernel, Numerics, Physics, Rod, RunParams, SaveAt
-from .validate import check_memory, first_step_floor_rule, record_count
+from .validate import NEWTON_TESTS, check_memory, first_step_floor_rule, record_count
 
 __all__ = ["BatchResult3D", "simulate3d", "start_quaternions", "STATUS_MESSAGES3D", "DEFAULT_SPIN_DRAG"]
 
@@ -139,7 +139,8 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
     run's data contiguously); the numbers do not depend on it (tests run the CUDA order on the CPU);
     max_bytes: device memory the batch may use (default 80 % of the free memory,
     ``engine.memory_budget``); a larger batch runs as consecutive sub-batches on the same grid (the
-    same numbers: runs are independent).  The 2D-only fields (effects, Newton tests, kernel variants)
+    same numbers: runs are independent).  newton_test: the 2D names and default (``engine_args.default_newton_test``).
+    The 2D-only fields (effects, the predictor's extra points, kernel variants)
     must keep their defaults.  Every argument is checked first, with the scene's keys in the messages
     (``engine_args.simulate3d_args``: SceneError naming the field), and the batch's host and device
     memory (``validate.check_memory``, dimension 3) before anything is allocated.  Returns a
@@ -249,7 +250,7 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
                          x1=arr(x1, dtype=V3))
         state_s, scratch_s, out_s = K3.fill(pk.State3, **st), K3.fill(pk.Scratch3, **sc), K3.fill(pk.Records3, **out)
         newton_s = K3.fill(pk.Newton, max_newton=int(max_newton), rtol=float(newton_rtol), keep=float(newton_keep),
-                           rate_test=0)
+                           rate_test=NEWTON_TESTS.index(b.newton_test))
         t0 = time.perf_counter()
         wp.launch(k.init, dim=runs, inputs=[runs_s, state_s, scratch_s])
 
@@ -285,6 +286,6 @@ def simulate3d(p0: np.ndarray, x1: np.ndarray, params: RunParams, *, numerics: N
     info = {"dimension": 3, "steps_total": len(grid) - 1, "scheme": scheme, "precision": precision,
             "solver": solver, "twist_bc": twist_bc, "first_step": first_step, "growth_m": m,
             "newton_rtol": newton_rtol, "unknowns": M, "settle_tau": float(grid[rec[settle_slot]]),
-            "solve32": bool(solve32), "block_dim": int(block_dim)}
+            "solve32": bool(solve32), "block_dim": int(block_dim), "newton_test": b.newton_test}
     return BatchResult3D(tau=tau, t=per["t_final"][:, None] * tau[None, :], grid=grid, wall_s=wall,
                          device=device, info=info, settle_tau=float(grid[rec[settle_slot]]), **out)

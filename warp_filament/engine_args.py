@@ -252,7 +252,8 @@ def simulate3d_args(p0, x1, params, numerics, physics, save, kernel, rod, device
     Bu t_final max D < 1 (``RunParams``), twist_ratio > 0, spin_drag > 0, end_moment finite (free
     twist only) (``Rod``)} as (runs,) float64; the names (twist_bc, solver, precision
     float64/float32, scheme), the grid (``grid_rules``, a given first step above ``table_floor``),
-    max_newton in [1, 1000], newton_rtol in (0, 1], newton_keep in [0, 1], the flags, chunk_steps
+    max_newton in [1, 1000], newton_rtol in (0, 1], newton_keep in [0, 1], newton_test (the 2D
+    rule, ``default_newton_test``), the flags, chunk_steps
     >= 1, max_bytes, device and progress.  The option objects' fields that the 3D engine has no use
     for (2D effects, Newton tests, kernel variants, noise seeds) must keep their defaults."""
     from types import SimpleNamespace
@@ -321,6 +322,8 @@ def simulate3d_args(p0, x1, params, numerics, physics, save, kernel, rod, device
         steps=steps, first_step=first_step, growth_m=m, n_times=n_times, log_times=log_times,
         max_newton=integer("integrator.max_newton", nm.max_newton, lo=1, hi=1000), newton_rtol=newton_rtol,
         newton_keep=number("simulate3d: newton_keep", nm.newton_keep, lo=0.0, hi=1.0),
+        newton_test=choice("integrator.newton_test",
+                           default_newton_test(solver) if nm.newton_test is None else nm.newton_test, NEWTON_TESTS),
         clamp_on=None if clamp_on is None else flag("simulate3d: clamp_on", clamp_on),
         forces=flag("output.forces", save.forces), keep=choice("output.keep", save.keep, KEEP),
         reuse_jacobian=flag("simulate3d: reuse_jacobian", nm.reuse_jacobian),
@@ -346,7 +349,7 @@ def _solve32_3d(value, solver: str, precision: str):
 
 
 # the fields of the option objects that the 3D engine does not read (they must keep their defaults)
-_NOT3D_NUMERICS = ("newton_test", "predictor_extra", "mixed_newton_rtol")
+_NOT3D_NUMERICS = ("predictor_extra", "mixed_newton_rtol")
 _NOT3D_PHYSICS = ("protocol", "protocol_time", "ends") + tuple(p.name for p in effect_params())
 _NOT3D_KERNEL = ("variant", "closed_jacobian")
 

@@ -303,7 +303,6 @@ def _validate_3d(s: Scene) -> dict:
              *((f"[{e.table}]", e.scene_on(s), e.three_d) for e in EFFECTS if e.three_d),
              ("initial.file", s.initial_file is not None, "3D starts from noise"),
              ("integrator.precision", s.precision == "mixed", "3D runs in float64 or float32"),
-             ("integrator.newton_test", s.newton_test not in (None, "update"), "3D accepts on the last correction"),
              ("integrator.predictor_extra", s.predictor_extra is not None, "3D extrapolates through order points")]
     for key, bad, why in rules:
         if bad:

@@ -7,8 +7,10 @@ z = (f_N[, mu_0, mu_N]).  A backward sweep writes each link's unknown as
 u_k = Kv dv_k + Km u_{k-1} + Kz z + Kc (dv_k: the velocity change of node k) while carrying the
 sub-filament sums dST_k, dSF_k in the same form; a forward sweep writes u_k = Uz_k z + uc_k and
 accumulates the end rows as a P x P system for z (Gaussian elimination with partial pivoting); a last
-forward sweep evaluates u_k.  The elimination runs in the factor type F (the state's type, or
-float32 under a float64 residual: ``solve32``); its inputs are the residual's arrays, its factors
+forward sweep evaluates u_k.  The backward sweep computes each torque row as it eliminates it, so
+that a Newton iteration reads its state twice (the residual's forward pass, this sweep) instead of
+storing and reloading the rows.  The elimination runs in the factor type F (the state's type, or
+float32 under a float64 residual: ``solve32``); its inputs are the forward pass's arrays, its factors
 are stored in kv (Kv, then Uz), km, kl, kc (Kc, then uc) and, with held twist, k0, kn (Scratch3's
 factors of that type).
 """
@@ -17,9 +19,12 @@ from types import SimpleNamespace
 import warp as wp
 
 
-def make_chain3d(c, drag, elastic, ends, F, tag: str) -> SimpleNamespace:
+def make_chain3d(c, drag, elastic, ends, rows, F, tag: str) -> SimpleNamespace:
     """``solve`` in the factor type F (wp.float64 or wp.float32), named ``chain3d_solve_<tag>`` in
-    the variant's module.  drag, elastic, ends: the term namespaces (``terms3d``)."""
+    the variant's module.  drag, elastic, ends: the term namespaces (``terms3d``); rows: the
+    residual's parts (``rod3d.make_residual``): the backward sweep computes each torque row where it
+    eliminates it (``link_row``), so that it runs after ``forward_pass`` and ``end_rows`` alone (the
+    residual's torque rows, sfn and phw are not read)."""
     S, V3, V4, MOD, n = c.S, c.V3, c.V4, c.MOD, c.n
     HELD, CLAMP = c.held, c.clamp
     NF = 3 * n
@@ -30,15 +35,16 @@ def make_chain3d(c, drag, elastic, ends, F, tag: str) -> SimpleNamespace:
     fz, f1, fh = F(0.0), F(1.0), F(1.0 / n)
     own_blocks, velocity_blocks, velocity_change = drag.own_blocks, drag.velocity_blocks, drag.velocity_change
     joint_blocks, clamp_block, twist_row = elastic.joint_blocks, elastic.clamp_block, ends.twist_row
+    link_row, distal_couple = rows.link_row, ends.distal_couple
 
-    def solve(chart: bool, c0: S, mu0: S, mun: S, cc: S, gm: S, zeta: S, tr: S, pq: wp.array2d(dtype=V4),
-              om: wp.array2d(dtype=V3), tg: wp.array2d(dtype=V3), vel: wp.array2d(dtype=V3),
-              sfn: wp.array2d(dtype=V3), phw: wp.array2d(dtype=V3), res: wp.array2d(dtype=S),
-              x: wp.array2d(dtype=S), kv: wp.array2d(dtype=MF), km: wp.array2d(dtype=MF),
-              kl: wp.array2d(dtype=MF), kc: wp.array2d(dtype=VF), k0: wp.array2d(dtype=VF),
-              kn: wp.array2d(dtype=VF), r: int):
-        """x <- the solution of (the linearisation of ``residual``) x = -res (at the residual's
-        state: tg, om, vel, sfn, phw, res as ``rod3d.residual`` left them).  False on a zero pivot."""
+    def solve(chart: bool, c0: S, lam: V3, mu0: S, mun: S, cc: S, em: S, gm: S, zeta: S, tr: S,
+              pq: wp.array2d(dtype=V4), psp: wp.array2d(dtype=V3), om: wp.array2d(dtype=V3),
+              tg: wp.array2d(dtype=V3), vel: wp.array2d(dtype=V3), res: wp.array2d(dtype=S), x: wp.array2d(dtype=S),
+              kv: wp.array2d(dtype=MF), km: wp.array2d(dtype=MF), kl: wp.array2d(dtype=MF),
+              kc: wp.array2d(dtype=VF), k0: wp.array2d(dtype=VF), kn: wp.array2d(dtype=VF), r: int):
+        """x <- the solution of (the linearisation of ``residual``) x = -res at the state that
+        ``forward_pass`` and ``end_rows`` left in tg, om, vel and the end rows of res; the torque rows
+        computed here from lam (f_N), mu, em, the clamp and psp.  False on a zero pivot."""
         I3 = wp.identity(n=3, dtype=F)
         Z3 = MF()
         zv = VF(fz, fz, fz)
@@ -60,10 +66,16 @@ def make_chain3d(c, drag, elastic, ends, F, tag: str) -> SimpleNamespace:
             if chart:
                 U1 = -F(mun) * wp.skew(VF(tg[n - 1, r]))
         ok = bool(True)
+        sf = lam                             # the rows' running sums (``link_row``)
+        st = distal_couple(em, mun, tg[n - 1, r])
         for jj in range(n):
             k = n - 1 - jj
             t = tg[k, r]
-            CF_, CT_, B_ = own_blocks(chart, t, om[k, r], vel[k, r], gm, zeta, c0)
+            wk = om[k, r]
+            vk = vel[k, r]
+            sfk = sf
+            row, sf, st, phk = link_row(k, t, wk, vk, sf, st, mu0, cc, em, gm, zeta, tr, pq, psp, r)
+            CF_, CT_, B_ = own_blocks(chart, t, wk, vk, gm, zeta, c0)
             AF_, AT_ = velocity_blocks(t, gm)
             CF, CT, Bk, AF, AT = MF(CF_), MF(CT_), MF(B_), MF(AF_), MF(AT_)
             tf = VF(t)
@@ -75,7 +87,7 @@ def make_chain3d(c, drag, elastic, ends, F, tag: str) -> SimpleNamespace:
             Em = Z3
             if chart:
                 if k >= 1:
-                    e0, em_ = joint_blocks(tg[k - 1, r], phw[k, r], tr)
+                    e0, em_ = joint_blocks(tg[k - 1, r], phk, tr)
                     E0 = MF(e0)
                     Em = MF(em_)
                 else:
@@ -83,9 +95,9 @@ def make_chain3d(c, drag, elastic, ends, F, tag: str) -> SimpleNamespace:
                         E0 = MF(clamp_block(pq[0, r], cc))
                     if wp.static(HELD):
                         E0 = E0 + F(mu0) * Tl
-            rk = VF(F(res[3 * k, r]), F(res[3 * k + 1, r]), F(res[3 * k + 2, r]))
+            rk = VF(F(row[0]), F(row[1]), F(row[2]))
             av = S1 + AT + Hk * S2
-            au = S1 * Bk + U1 + CT - fh * wp.skew(VF(sfn[k, r])) * Tl + Hk * (S2 * Bk + U2)
+            au = S1 * Bk + U1 + CT - fh * wp.skew(VF(sfk)) * Tl + Hk * (S2 * Bk + U2)
             az = W1 + Hk * W2
             ac = wc + Hk * wc2
             az0 = zv
