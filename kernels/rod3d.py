@@ -175,13 +175,20 @@ def make_matrix(c, rot):
     S, V3, V4, n, h, NF, M = c.S, c.V3, c.V4, c.n, c.h, c.NF, c.M
     zero, half, one, third, MOD, CLAMP, HELD = c.zero, c.half, c.one, c.third, c.MOD, c.clamp, c.held
     qlog, qrot, qconj, jlinv_apply, jrinv_apply = rot.qlog, rot.qrot, rot.qconj, rot.jlinv_apply, rot.jrinv_apply
+    jinv_coef, jinv_dcoef = rot.jinv_coef, rot.jinv_dcoef
     sc_t = packs3d(c.precision).Scratch3
 
     @wp.func(module=MOD)
-    def kbody(q: V4, v: V3, tr: S):
-        """P K' P^T v: the stiffness diag(twist_ratio, 1, 1) of the P-body axes (t, d1, d2), world."""
-        b = qrot(qconj(q), v)
-        return qrot(q, V3(tr * b[0], b[1], b[2]))
+    def dmoment(psi: V3, d: V3, tr: S):
+        """Body-axes change of J_r^{-1}(psi) K psi (h times the joint moment) along d psi = d, K =
+        diag(tr, 1, 1): J_r^{-1} K d + d x v / 2 + c (d x (psi x v) + psi x (d x v)) + (c'/|psi|)
+        (psi . d) psi x (psi x v), v = K psi."""
+        v = V3(tr * psi[0], psi[1], psi[2])
+        pv = wp.cross(psi, v)
+        th = wp.length(psi)
+        return jrinv_apply(psi, V3(tr * d[0], d[1], d[2])) + half * wp.cross(d, v) \
+            + jinv_coef(th) * (wp.cross(d, pv) + wp.cross(psi, wp.cross(d, v))) \
+            + jinv_dcoef(th) * wp.dot(psi, d) * wp.cross(psi, pv)
 
     @wp.func(module=MOD)
     def unit(cmp: int):
@@ -272,14 +279,16 @@ def make_matrix(c, rot):
             for a in range(3):
                 jac[a, NF + 3, r] = sc.tg[0, r][a]
         if chart:
-            # joint moments: d(-m_k) = -(1/h) A (J_l^{-1} dphi_k - J_r^{-1} dphi_{k-1}), A = P K' P^T
+            # joint moments m_k = (1/h) P_{k-1} J_r^{-1}(psi) K psi: a rotation e of link k moves psi
+            # by J_l^{-1}(psi) P_{k-1}^T e; one of link k-1 moves it by minus that and turns the frame
             for k in range(1, n):
                 qa = pq[k - 1, r]
-                ph = sc.phw[k, r]
+                psi = qrot(qconj(qa), sc.phw[k, r])
+                g = qrot(qa, jrinv_apply(psi, V3(tr * psi[0], psi[1], psi[2])))
                 for cmp in range(3):
                     e = unit(cmp)
-                    a1 = kbody(qa, jlinv_apply(ph, e), tr) / h
-                    a0 = kbody(qa, jrinv_apply(ph, e), tr) / h
+                    a1 = qrot(qa, dmoment(psi, jlinv_apply(psi, qrot(qconj(qa), e)), tr)) / h
+                    a0 = a1 + wp.cross(g, e) / h
                     for a in range(3):
                         jac[3 * k + a, 3 * k + cmp, r] = jac[3 * k + a, 3 * k + cmp, r] - a1[a]
                         jac[3 * k + a, 3 * (k - 1) + cmp, r] = jac[3 * k + a, 3 * (k - 1) + cmp, r] + a0[a]

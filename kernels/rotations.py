@@ -95,6 +95,18 @@ def make_rotations(c) -> SimpleNamespace:
         return cf
 
     @wp.func(module=MOD)
+    def jinv_dcoef(th: S):
+        """c'(th) / th for c = ``jinv_coef``: -2/th^4 + csc^2(th/2) / (4 th^2) + cot(th/2) / (2 th^3);
+        its Taylor series below th = 1/2 (five terms: relative error below 1e-8 there)."""
+        t2 = th * th
+        cf = S(1.0 / 360.0) + t2 * (S(1.0 / 7560.0) + t2 * (S(1.0 / 201600.0) + t2 * (S(1.0 / 5987520.0)
+                                                                                       + t2 * S(691.0 / 130767436800.0))))
+        if th > half:
+            sh = wp.sin(half * th)
+            cf = -two / (t2 * t2) + one / (S(4.0) * t2 * sh * sh) + wp.cos(half * th) / (two * t2 * th * sh)
+        return cf
+
+    @wp.func(module=MOD)
     def jlinv_apply(x: V3, v: V3):
         cr = wp.cross(x, v)
         return v - half * cr + jinv_coef(wp.length(x)) * wp.cross(x, cr)
@@ -114,4 +126,4 @@ def make_rotations(c) -> SimpleNamespace:
 
     return SimpleNamespace(qmul=qmul, qconj=qconj, qrot=qrot, tangent=tangent, director1=director1, qexp=qexp,
                            qlog=qlog, qnormalize=qnormalize, jl_apply=jl_apply, jinv_coef=jinv_coef,
-                           jlinv_apply=jlinv_apply, jrinv_apply=jrinv_apply, jinv_pair=jinv_pair)
+                           jinv_dcoef=jinv_dcoef, jlinv_apply=jlinv_apply, jrinv_apply=jrinv_apply, jinv_pair=jinv_pair)

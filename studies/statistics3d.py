@@ -5,8 +5,9 @@ the plane, its grid and records) at the given Bu values, R runs each, in one bat
     python studies/statistics3d.py [--bu 10 800 1200 1800 2800 3000] [--runs 500] [--T 0.9 0.98]
         [--device cuda] [--json docs/statistics3d.json]
 
-Variants: ``float64`` (the reference), ``solve32`` (the chain's Newton elimination in float32
-under the float64 residual, ``Kernel.solve32``), ``float32`` (the whole state in float32).  For each
+Variants: ``float64`` (the reference: the defaults in float64), ``solve32`` (the chain's Newton
+elimination in float32 under the float64 residual, ``Kernel.solve32``), ``float32`` (the whole state
+in float32), ``update`` (float64 with the update Newton test instead of the default carried one).  For each
 variant and Bu: the class counts (``results.class_arrays``: the store's 3D classes), the runs whose
 class differs from the float64 run of the same noise, the unsettled fraction and the flagged runs;
 for each final time T (t_final = T / Bu) the same.  Feeds docs/results.md ("3D statistics").
@@ -27,7 +28,8 @@ from warp_filament.results import class_arrays
 from warp_filament.scene import initial_states3d
 from warp_filament.sweep import _batch_pairs, _sweep_plan, sweep_from_dict
 
-VARIANTS = {"float64": dict(solve32=False), "solve32": dict(solve32=True), "float32": dict(precision="float32")}
+VARIANTS = {"float64": dict(solve32=False), "solve32": dict(solve32=True), "float32": dict(precision="float32"),
+            "update": dict(solve32=False, newton_test="update")}
 
 
 def run_variant(sw, extra, T, device):

@@ -57,17 +57,18 @@ def probe(k, chart, c0, p, pref, bv, lam, mu, prm, tgt):
     return res.numpy()[:, 0], jac.numpy()[:, :, 0]
 
 
-def test_newton_matrix_is_the_residual_jacobian():
-    """At the chart's centre (xi = 0) and twist_ratio 1 the Newton matrix is the exact Jacobian of the
-    residual: central differences over world rotations of each link, f_N and the held moments
-    (clamp and held twist compiled in)."""
+@pytest.mark.parametrize("tr", [1.0, 0.7])
+def test_newton_matrix_is_the_residual_jacobian(tr):
+    """At the chart's centre (xi = 0) the Newton matrix is the exact Jacobian of the residual, for
+    equal and unequal bend and twist stiffness: central differences over world rotations of each
+    link, f_N and the held moments (clamp and held twist compiled in)."""
     n = 5
     k = K3.build(n, "float64", clamp=True, held=True, probe=True)
     rng = np.random.default_rng(0)
     p = R3.initial_quaternions(rng.normal(0, .5, n), rng.normal(0, .5, n))
     p = R3.qmul(R3.qexp(rng.normal(0, .3, n)[:, None] * R3.frames(p)[0]), p)
     bv = rng.normal(0, 1, (n, 3))
-    prm = R3.Params(bu=3.0, clamp=2.0, gamma=0.6, spin_drag=0.05, twist_ratio=1.0)
+    prm = R3.Params(bu=3.0, clamp=2.0, gamma=0.6, spin_drag=0.05, twist_ratio=tr)
     lam, mu, tgt = np.array([5., 1., -2.]), np.array([0.3, -0.4]), np.array([0.1, 0.02, 0.03])
 
     def run(pp, ll, mm):
@@ -263,8 +264,8 @@ def test_chain_solver_matches_dense_lu(twist_bc, var):
     round-off, from the singular start through buckling (clamp, twist_ratio 0.7, asymmetry)."""
     n = 12
     p0, _ = gaussian_start(n=n, seed=3, var=var)
-    kw = dict(steps=300, growth_m=16, n_times=5, device="cpu", newton_rtol=1e-12, clamp_on=True, twist_ratio=0.7,
-              spin_drag=1e-2, twist_bc=twist_bc, reuse_jacobian=False)
+    kw = dict(steps=300, growth_m=16, n_times=5, device="cpu", newton_rtol=1e-12, newton_test="update", clamp_on=True,
+              twist_ratio=0.7, spin_drag=1e-2, twist_bc=twist_bc, reuse_jacobian=False)
     d = sim3d(p0, np.zeros((1, 3)), 50.0, 0.3, 1.0, 0.6, 0.018, solver="dense", **kw)
     c = sim3d(p0, np.zeros((1, 3)), 50.0, 0.3, 1.0, 0.6, 0.018, solver="chain", **kw)
     assert d.status[0] == 0 and c.status[0] == 0

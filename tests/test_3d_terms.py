@@ -77,13 +77,11 @@ def test_drag_blocks_are_the_derivatives_of_the_drag(kernels, chart):
     assert np.abs(o["CF"]).max() > 0 and np.abs(o["CT"]).max() > 0      # the blocks are not trivially zero
 
 
-@pytest.mark.parametrize("tr, tol", [(1.0, 1e-7), (0.7, 0.6), (1.4, 0.6)])
+@pytest.mark.parametrize("tr, tol", [(1.0, 1e-7), (0.7, 1e-7), (1.4, 1e-7), (0.3, 1e-7)])
 def test_joint_blocks_are_the_derivatives_of_the_joint_moment(kernels, tr, tol):
     """E0 (rotating link k) and Em (rotating link k-1) against differences of -m_k at a joint bent
-    past pi/2 (the continued branch kept: prev is the joint itself): exact for equal bend and twist
-    stiffness; with twist_ratio != 1 the blocks are the Newton matrix's approximation (the stiffness
-    A = P K P^T put in front of the tr = 1 derivative), within ``tol`` of the largest entry at this
-    strongly bent joint (measured 0.50 / 0.45 for tr = 0.7 / 1.4; Newton converges on it, linearly)."""
+    past pi/2 (the continued branch kept: prev is the joint itself), for equal and unequal bend and
+    twist stiffness (the derivative of J_r^{-1}(psi) K psi and the turn of link k-1's frame)."""
     rng = np.random.default_rng(2)
     d = base(rng, tr=tr)
     o0 = terms(kernels, **d)

@@ -15,6 +15,7 @@ def make_elastic(c, rot) -> SimpleNamespace:
     h, one, half_pi, two_pi = c.h, c.one, c.half_pi, c.two_pi
     qmul, qconj, qlog, qrot, jrinv_apply, jinv_pair = rot.qmul, rot.qconj, rot.qlog, rot.qrot, rot.jrinv_apply, \
         rot.jinv_pair
+    jinv_coef, jinv_dcoef, half = rot.jinv_coef, rot.jinv_dcoef, c.half
 
     @wp.func(module=MOD)
     def joint_psi(qa: V4, qb: V4, prev: V3):
@@ -46,11 +47,21 @@ def make_elastic(c, rot) -> SimpleNamespace:
 
     @wp.func(module=MOD)
     def joint_blocks(ta: V3, phw: V3, tr: S):
-        """(E0, Em): d(-m_k) per unit of dphi_k and of dphi_{k-1}: -(1/h) A J_l^{-1}(phw) and
-        (1/h) A J_r^{-1}(phw), A = I + (tr - 1) t_a t_a^T."""
+        """(E0, Em): d(-m_k) per unit of dphi_k and of dphi_{k-1}, world axes, with p = phw, A =
+        I + (tr - 1) t_a t_a^T, v = A p (= P_a K psi), g = J_r^{-1}(p) v (= h m) and W = d g / d p:
+        W = J_r^{-1}(p) A - [v]/2 - c ([p x v] + [p][v]) + (c' / |p|) (p x (p x v)) p^T ([.]: the
+        cross-product matrix, c = ``jinv_coef``); E0 = -(1/h) W J_l^{-1}(p), Em = (1/h) (W J_l^{-1}(p)
+        + [g]) (the second term: the rotation of link k-1's frame).  tr = 1: W = I, (-(1/h) J_l^{-1},
+        (1/h) J_r^{-1})."""
         A = wp.identity(n=3, dtype=S) + (tr - one) * wp.outer(ta, ta)
         jl, jr = jinv_pair(phw)
-        return -(A * jl) / h, (A * jr) / h
+        v = A * phw
+        pv = wp.cross(phw, v)
+        th = wp.length(phw)
+        W = jr * A - half * wp.skew(v) - jinv_coef(th) * (wp.skew(pv) + wp.skew(phw) * wp.skew(v)) \
+            + jinv_dcoef(th) * wp.outer(wp.cross(phw, pv), phw)
+        WJ = W * jl
+        return -WJ / h, (WJ + wp.skew(jr * v)) / h
 
     @wp.func(module=MOD)
     def clamp_torque(q0: V4, cc: S):
