@@ -25,7 +25,11 @@ from .validate import NEWTON_TESTS, check_memory, first_step_floor_rule, record_
 
 __all__ = ["BatchResult3D", "simulate3d", "start_quaternions", "STATUS_MESSAGES3D", "DEFAULT_SPIN_DRAG"]
 
-SOLVE32_DEFAULT = False      # Kernel.solve32 None: the chain's elimination in the state's precision
+# Kernel.solve32 None: the chain's elimination in the state's precision.  The float32 elimination
+# changes no class of 4000 statistics runs, but under the default (carried) Newton test it moves one of
+# the 24 3D accuracy scenes by 1.1e-9 L, over the 1e-9 L rule a default variant keeps
+# (docs/performance.md, "3D filaments against 2D"); it stays an option.
+SOLVE32_DEFAULT = False
 
 STATUS_MESSAGES3D = {**STATUS_MESSAGES, K3.STATUS_FOLDED: (
     "Newton did not converge with a joint folded past 1.8 pi (two links wound back on each other: the "
