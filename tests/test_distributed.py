@@ -102,6 +102,7 @@ def test_two_workers_give_the_single_process_store_bit_for_bit(tmp_path, referen
     assert p.returncode == 0, p.stderr
     assert "local Dask cluster: 2 CPU workers" in p.stderr and "dashboard:" in p.stderr
     assert "32/32 runs" in p.stderr and "runs/s" in p.stderr and "Traceback" not in p.stderr
+    assert "CUDA driver" not in p.stderr            # the workers' Warp is as quiet as the client's
     assert len(batch_files(out)) == N_BATCHES
     with h5py.File(out / "batches" / "batch_00000.h5") as f:
         assert f.attrs["device"] == "cpu"

@@ -204,11 +204,11 @@ def batch_task(definition: dict, digest: str, b: int, out_dir: str, device: str 
     already there); returns {'batch', 'runs', 'path', 'host', 'device'}.  Any failure is raised as a
     SceneError with one line naming the batch, the worker host and the cause."""
     import h5py
-    import warp as wp
 
+    from . import quiet
     from .sweep import batch_path, run_batch
 
-    wp.config.log_level = wp.LOG_WARNING        # one banner per worker process would bury the progress line
+    quiet.init()            # no banner or no-driver warning per worker process: they would bury the progress line
     dev = device or os.environ.get(DEVICE_ENV) or None
     try:
         sweep = _sweep_of(definition, digest)
