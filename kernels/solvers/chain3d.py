@@ -30,8 +30,8 @@ def make_chain3d(c, drag, elastic, ends, rows, F, tag: str) -> SimpleNamespace:
     NF = 3 * n
     P = 5 if HELD else 3
     VF, MF = (wp.vec3d, wp.mat33d) if F == wp.float64 else (wp.vec3f, wp.mat33f)
-    MP = wp.types.matrix(shape=(5, 5), dtype=F)
-    VP = wp.types.vector(length=5, dtype=F)
+    MP = wp.types.matrix(shape=(P, P), dtype=F)
+    VP = wp.types.vector(length=P, dtype=F)
     fz, f1, fh = F(0.0), F(1.0), F(1.0 / n)
     own_blocks, velocity_blocks, velocity_change = drag.own_blocks, drag.velocity_blocks, drag.velocity_change
     joint_blocks, clamp_block, twist_row = elastic.joint_blocks, elastic.clamp_block, ends.twist_row
@@ -211,8 +211,9 @@ def make_chain3d(c, drag, elastic, ends, rows, F, tag: str) -> SimpleNamespace:
         for i in range(3):
             for j in range(3):
                 A[i, j] = gz[i, j]
-            A[i, 3] = gz0[i]
-            A[i, 4] = gzn[i]
+            if wp.static(HELD):
+                A[i, 3] = gz0[i]
+                A[i, 4] = gzn[i]
             bb[i] = -F(res[NF + i, r]) - gc[i]
         if wp.static(HELD):
             for j in range(3):
