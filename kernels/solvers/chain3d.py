@@ -73,8 +73,9 @@ def make_chain3d(c, drag, elastic, ends, rows, F, tag: str) -> SimpleNamespace:
             t = tg[k, r]
             wk = om[k, r]
             vk = vel[k, r]
-            sfk = sf
+            sfk = VF(sf)
             row, sf, st, phk = link_row(k, t, wk, vk, sf, st, mu0, cc, em, gm, zeta, tr, pq, psp, r)
+            rk = VF(F(row[0]), F(row[1]), F(row[2]))
             CF_, CT_, B_ = own_blocks(chart, t, wk, vk, gm, zeta, c0)
             AF_, AT_ = velocity_blocks(t, gm)
             CF, CT, Bk, AF, AT = MF(CF_), MF(CT_), MF(B_), MF(AF_), MF(AT_)
@@ -95,9 +96,8 @@ def make_chain3d(c, drag, elastic, ends, rows, F, tag: str) -> SimpleNamespace:
                         E0 = MF(clamp_block(pq[0, r], cc))
                     if wp.static(HELD):
                         E0 = E0 + F(mu0) * Tl
-            rk = VF(F(row[0]), F(row[1]), F(row[2]))
             av = S1 + AT + Hk * S2
-            au = S1 * Bk + U1 + CT - fh * wp.skew(VF(sfk)) * Tl + Hk * (S2 * Bk + U2)
+            au = S1 * Bk + U1 + CT - fh * wp.skew(sfk) * Tl + Hk * (S2 * Bk + U2)
             az = W1 + Hk * W2
             ac = wc + Hk * wc2
             az0 = zv
