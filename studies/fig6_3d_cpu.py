@@ -6,7 +6,7 @@ the node cloud over the largest: 0 = planar), the final |f_0x|, and the mean |tw
 final shape from d1 (twist computed here crudely as the angle between d1 transported by the minimal
 rotation from link to link and the next link's d1, per unit length).
 
-    python studies/fig6_3d_cpu.py --bu 1 3 10 100 --runs 12 --out-dir /tmp/fig6_3d --json docs/fig6_3d_cpu_summary.json
+    python studies/fig6_3d_cpu.py --bu 1 3 10 100 --runs 12 --out-dir out/fig6_3d --json docs/fig6_3d_cpu_summary.json
 Writes docs/fig6_3d_cpu_summary.json; no docs page cites it (docs/results.md, "The 3D counterpart
 of Fig. 6 left", comes from studies/fig6_3d.py).
 """
@@ -77,7 +77,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--bu", type=float, nargs="+", default=[1.0, 3.0, 10.0, 100.0])
     ap.add_argument("--runs", type=int, default=12)
-    ap.add_argument("--out-dir", default="/tmp/fig6_3d")
+    ap.add_argument("--out-dir", default="out/fig6_3d")
     ap.add_argument("--json", default=None)
     ap.add_argument("--png", default=None, help="figure: final planarity and twist density per run against Bu")
     ap.add_argument("--plot-only", action="store_true", help="draw --png from the stores already in --out-dir")
