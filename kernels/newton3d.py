@@ -12,20 +12,28 @@ STATUS_FOLDED = 5     # Newton failed with a joint rotation folded past 1.8 pi (
 
 
 def make_linear(c, terms, sc_t, use32: bool):
-    """``linear(chart, c0, lam, mu0, mun, cc, em, gm, zeta, tr, pq, sc, r, refactor)``: sc.x <- the
-    solution of J x = -sc.res with the variant's solver (chain: always factored, in float32 with
-    ``use32``; fused, from the rows it computes itself at (lam, mu, em); dense: factored when
-    ``refactor``, else the kept LU factors).  Returns False on a zero pivot."""
+    """``linear(chart, c0, u1, lam, mu0, mun, cc, em, gm, zeta, tr, tgt, pq, hist, slot, sc, r, refactor)``:
+    the residual at the state (``rod3d.make_residual``: the arguments of ``residual``) and sc.x <- the
+    solution of J x = -sc.res with the variant's solver.  Chain: the forward pass and the end rows only
+    (the elimination sweep computes each torque row itself), always factored, in float32 with
+    ``use32``; dense: the whole residual, factored when ``refactor``, else the kept LU factors.
+    Returns False on a zero pivot."""
     S, V3, V4, M, MOD = c.S, c.V3, c.V4, c.M, c.MOD
     CHAIN = c.solver == "chain"
     chain = terms.chain32 if use32 else terms.chain
     matrix, lu = terms.matrix, terms.lu
     lu_factor, lu_solve = lu if lu is not None else (None, None)
+    residual, forward_pass, end_rows = terms.residual, terms.rows.forward_pass, terms.rows.end_rows
     USE32 = use32
 
-    def linear(chart: bool, c0: S, lam: V3, mu0: S, mun: S, cc: S, em: S, gm: S, zeta: S, tr: S,
-               pq: wp.array2d(dtype=V4), sc: sc_t, r: int, refactor: bool):
+    def linear(chart: bool, c0: S, u1: S, lam: V3, mu0: S, mun: S, cc: S, em: S, gm: S, zeta: S, tr: S, tgt: V3,
+               pq: wp.array2d(dtype=V4), hist: wp.array3d(dtype=V4), slot: int, sc: sc_t, r: int, refactor: bool):
         ok = bool(True)
+        if wp.static(CHAIN):
+            v, g = forward_pass(chart, c0, u1, pq, hist, slot, sc, r)
+            end_rows(chart, u1, tgt, v, g, sc, r)
+        else:
+            residual(chart, c0, u1, lam, mu0, mun, cc, em, gm, zeta, tr, tgt, pq, hist, slot, sc, r)
         if wp.static(CHAIN and USE32):
             ok = chain(chart, c0, lam, mu0, mun, cc, em, gm, zeta, tr, pq, sc.psp, sc.om, sc.tg, sc.vel, sc.res,
                        sc.x, sc.kv32, sc.km32, sc.kl32, sc.kc32, sc.k032, sc.kn32, r)
@@ -60,8 +68,7 @@ def make_rate_solve(c, terms, linear, sc_t):
         for i in range(n):
             sc.om[i, r] = zv
         tgt = V3(two * bu, zero, zero)
-        residual(False, zero, u1, zv, zero, zero, cc, em, gm, zeta, tr, tgt, pq, hist, 0, sc, r)
-        ok = linear(False, one, zv, zero, zero, cc, em, gm, zeta, tr, pq, sc, r, True)
+        ok = linear(False, zero, u1, zv, zero, zero, cc, em, gm, zeta, tr, tgt, pq, hist, 0, sc, r, True)
         okf = zero
         fn = zv
         f0 = zv
@@ -150,9 +157,7 @@ def make_advance(c, pk, terms, linear, predict, update, name: str):
     OK, NEWTON, NONFINITE, SINGULAR, FOLDED = STATUS_OK, STATUS_NEWTON, STATUS_NONFINITE, STATUS_SINGULAR, \
         STATUS_FOLDED
     Grid3, Runs3, State3, Scratch3, Newton = pk.Grid3, pk.Runs3, pk.State3, pk.Scratch3, pk.Newton
-    residual, accept_psi = terms.residual, terms.elastic.accept_psi
-    forward_pass, end_rows = terms.rows.forward_pass, terms.rows.end_rows
-    CHAIN = c.solver == "chain"
+    accept_psi = terms.elastic.accept_psi
 
     def advance(step_begin: int, step_end: int, grid: Grid3, runs: Runs3, state: State3, sc: Scratch3,
                 nw: Newton):
@@ -184,12 +189,8 @@ def make_advance(c, pk, terms, linear, predict, update, name: str):
             rate = S(1.0)
             while it < nw.max_newton and not converged:
                 refactor = it == 0 or rate > nw.keep or not wp.static(REUSE)
-                if wp.static(CHAIN):           # the torque rows are computed inside the chain's sweep
-                    v, gsum = forward_pass(True, c0, u1, pq, state.hist, s % H, sc, r)
-                    end_rows(True, u1, tgt, v, gsum, sc, r)
-                else:
-                    residual(True, c0, u1, lam, mu[0], mu[1], ccr, emr, gm, zr, trr, tgt, pq, state.hist, s % H, sc, r)
-                if not linear(True, c0, lam, mu[0], mu[1], ccr, emr, gm, zr, trr, pq, sc, r, refactor):
+                if not linear(True, c0, u1, lam, mu[0], mu[1], ccr, emr, gm, zr, trr, tgt, pq, state.hist, s % H, sc, r,
+                              refactor):
                     state.status[r] = SINGULAR
                     return
                 dmax, tmax, dsum = update(pq, sc, r)

@@ -165,8 +165,7 @@ def make_residual(c, rot, drag, elastic, ends) -> SimpleNamespace:
         end_rows(chart, u1, tgt, v, g, sc, r)
         return sf - lam
 
-    return SimpleNamespace(residual=residual, forward_pass=forward_pass, link_row=link_row, end_rows=end_rows,
-                           distal_couple=distal_couple)
+    return SimpleNamespace(residual=residual, forward_pass=forward_pass, link_row=link_row, end_rows=end_rows)
 
 
 def make_matrix(c, rot):

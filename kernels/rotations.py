@@ -117,13 +117,19 @@ def make_rotations(c) -> SimpleNamespace:
         return v + half * cr + jinv_coef(wp.length(x)) * wp.cross(x, cr)
 
     @wp.func(module=MOD)
-    def jinv_pair(x: V3):
-        """(J_l^{-1}(x), J_r^{-1}(x)) as matrices: I -+ x^/2 + c(|x|) x^^2 (one coefficient for both)."""
+    def jinv_pair_c(x: V3, cf: S):
+        """``jinv_pair`` with its coefficient cf = jinv_coef(|x|) given (a caller that needs it too)."""
         sk = wp.skew(x)
-        sq = jinv_coef(wp.length(x)) * (sk * sk)
+        sq = cf * (sk * sk)
         eye = wp.identity(n=3, dtype=S)
         return eye - half * sk + sq, eye + half * sk + sq
 
+    @wp.func(module=MOD)
+    def jinv_pair(x: V3):
+        """(J_l^{-1}(x), J_r^{-1}(x)) as matrices: I -+ x^/2 + c(|x|) x^^2 (one coefficient for both)."""
+        return jinv_pair_c(x, jinv_coef(wp.length(x)))
+
     return SimpleNamespace(qmul=qmul, qconj=qconj, qrot=qrot, tangent=tangent, director1=director1, qexp=qexp,
                            qlog=qlog, qnormalize=qnormalize, jl_apply=jl_apply, jinv_coef=jinv_coef,
-                           jinv_dcoef=jinv_dcoef, jlinv_apply=jlinv_apply, jrinv_apply=jrinv_apply, jinv_pair=jinv_pair)
+                           jinv_dcoef=jinv_dcoef, jlinv_apply=jlinv_apply, jrinv_apply=jrinv_apply, jinv_pair=jinv_pair,
+                           jinv_pair_c=jinv_pair_c)

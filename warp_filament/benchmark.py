@@ -190,13 +190,13 @@ def main(argv=None):
                 row["wall_s"] = time.perf_counter() - t0
                 if args.check_cpu and wp.get_device(dev).is_cuda:
                     kk = min(args.check_cpu, runs)
-                    job = dict(runs=kk, batch=runs, steps=args.steps, test=test, pex=pex,
-                               start=[start[0].tolist(), start[1].tolist()],
-                               cuda=(r.nodes if dim == 3 else r.q)[:kk].tolist())
+                    job = dict(runs=kk, batch=runs, steps=args.steps, test=test, pex=pex, start=list(start),
+                               cuda=(r.nodes if dim == 3 else r.q)[:kk])
                     if wp.is_cpu_available():
                         row.update(_cpu_check(row, job))
                     else:                     # no CPU compiler here: ``--finish-check`` on any CPU machine
-                        row["check_cpu_pending"] = job
+                        row["check_cpu_pending"] = {**job, "start": [np.asarray(x).tolist() for x in start],
+                                                    "cuda": job["cuda"].tolist()}
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     for solver in args.solver:

@@ -179,18 +179,13 @@ def make_chain3d(c, drag, elastic, ends, rows, F, tag: str) -> SimpleNamespace:
             if wp.static(HELD):
                 gz0 = gz0 + G * uz0
                 gzn = gzn + G * uzn
-                if k == 0 or k == n - 1:
+                if k == 0 or k == n - 1:           # the held row of this end link over (z, mu_0, mu_N, 1)
                     hr = VF(twist_row(chart, t, om[k, r], c0))
+                    hz, hm0, hmn, hc = wp.transpose(uz) * hr, wp.dot(hr, uz0), wp.dot(hr, uzn), wp.dot(hr, uc)
                     if k == 0:
-                        hz0 = wp.transpose(uz) * hr
-                        h00 = wp.dot(hr, uz0)
-                        h0n = wp.dot(hr, uzn)
-                        h0c = wp.dot(hr, uc)
+                        hz0, h00, h0n, h0c = hz, hm0, hmn, hc
                     if k == n - 1:
-                        hzn = wp.transpose(uz) * hr
-                        hn0 = wp.dot(hr, uz0)
-                        hnn = wp.dot(hr, uzn)
-                        hnc = wp.dot(hr, uc)
+                        hzn, hn0, hnn, hnc = hz, hm0, hmn, hc
             Bk = MF(velocity_change(chart, t, om[k, r], c0))
             vz = vz + Bk * uz
             vc = vc + Bk * uc

@@ -15,7 +15,7 @@ def make_elastic(c, rot) -> SimpleNamespace:
     h, one, half_pi, two_pi = c.h, c.one, c.half_pi, c.two_pi
     qmul, qconj, qlog, qrot, jrinv_apply, jinv_pair = rot.qmul, rot.qconj, rot.qlog, rot.qrot, rot.jrinv_apply, \
         rot.jinv_pair
-    jinv_coef, jinv_dcoef, half = rot.jinv_coef, rot.jinv_dcoef, c.half
+    jinv_coef, jinv_dcoef, jinv_pair_c, half = rot.jinv_coef, rot.jinv_dcoef, rot.jinv_pair_c, c.half
 
     @wp.func(module=MOD)
     def joint_psi(qa: V4, qb: V4, prev: V3):
@@ -54,11 +54,12 @@ def make_elastic(c, rot) -> SimpleNamespace:
         + [g]) (the second term: the rotation of link k-1's frame).  tr = 1: W = I, (-(1/h) J_l^{-1},
         (1/h) J_r^{-1})."""
         A = wp.identity(n=3, dtype=S) + (tr - one) * wp.outer(ta, ta)
-        jl, jr = jinv_pair(phw)
+        th = wp.length(phw)
+        cf = jinv_coef(th)
+        jl, jr = jinv_pair_c(phw, cf)
         v = A * phw
         pv = wp.cross(phw, v)
-        th = wp.length(phw)
-        W = jr * A - half * wp.skew(v) - jinv_coef(th) * (wp.skew(pv) + wp.skew(phw) * wp.skew(v)) \
+        W = jr * A - half * wp.skew(v) - cf * (wp.skew(pv) + wp.skew(phw) * wp.skew(v)) \
             + jinv_dcoef(th) * wp.outer(wp.cross(phw, pv), phw)
         WJ = W * jl
         return -WJ / h, (WJ + wp.skew(jr * v)) / h
