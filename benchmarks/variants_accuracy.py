@@ -6,7 +6,7 @@ of the chain with the update test on every accuracy scene.  Feeds docs/performan
 variants", the accuracy column).
 
     python benchmarks/variants_accuracy.py [--device cpu] [--variants default onchip ...] [--json out.json]
-    python benchmarks/variants_accuracy.py --dimension 3 [--device cpu] [--json out.json]
+    python benchmarks/variants_accuracy.py --dimension 3 [--twist-ratio 0.7] [--device cpu] [--json out.json]
 
 With ``--dimension 3``: 24 3D scenes (Bu in {10, 100, 1000} x a in {0, 0.5} x C in {0, 1} x twist
 free / held, N = 30, one run of the paper's noise in and out of the plane, the 3D scene defaults)
@@ -45,7 +45,7 @@ VARIANTS3 = {"default": dict(newton_test=None, solve32=False), "solve32": dict(n
              "solve32-update": dict(newton_test="update", solve32=True)}
 
 
-def three_d(device: str, names) -> list:
+def three_d(device: str, names, twist_ratio: float = 1.0) -> list:
     """The 3D rows: per scene the largest node difference over all records against the update test."""
     from warp_filament.api import _params3d
     from warp_filament.engine3d import simulate3d
@@ -55,7 +55,7 @@ def three_d(device: str, names) -> list:
     print("| Bu | a | C | twist | " + " | ".join(names) + " |")
     print("|---|---|---|---|" + "---|" * len(names))
     for bu, asym, c, tb in itertools.product(BUS3, AS3, CS3, TWIST3):
-        sc = Scene(bu=bu, a=asym, clamp=c or None, runs=1, dimension=3, twist_bc=tb)
+        sc = Scene(bu=bu, a=asym, clamp=c or None, runs=1, dimension=3, twist_bc=tb, twist_ratio=twist_ratio)
         p0, x1 = initial_states3d(sc)
 
         def go(**extra):
@@ -80,13 +80,14 @@ def main():
     p.add_argument("--device", default="cpu")
     p.add_argument("--variants", nargs="+", default=None, choices=list(VARIANTS) + list(VARIANTS3))
     p.add_argument("--dimension", type=int, default=2, choices=(2, 3))
+    p.add_argument("--twist-ratio", type=float, default=1.0, help="3D: filament.twist_ratio of every scene")
     p.add_argument("--json", default=None)
     a = p.parse_args()
     wp.config.quiet = True
     if a.variants is None:
         a.variants = list(VARIANTS if a.dimension == 2 else VARIANTS3)
     if a.dimension == 3:
-        return _report(a, three_d(a.device, a.variants))
+        return _report(a, three_d(a.device, a.variants, a.twist_ratio))
     rows = []
     print("| Bu | a | C | " + " | ".join(a.variants) + " |")
     print("|---|---|---|" + "---|" * len(a.variants))
@@ -117,7 +118,7 @@ def _report(a, rows):
     print("worst:", json.dumps(worst))
     if a.json:
         with open(a.json, "w") as f:
-            json.dump(dict(device=a.device, dimension=a.dimension, note="max node difference over all records against the chain "
+            json.dump(dict(device=a.device, dimension=a.dimension, twist_ratio=a.twist_ratio, note="max node difference over all records against the chain "
                            "(units of L); Newton max in brackets", rows=rows, worst=worst), f, indent=1)
 
 

@@ -3,7 +3,7 @@ another version's checkout (it calls only ``engine.simulate`` and ``engine3d.sim
 older versions have too), and one stepping launch for a profiler.
 
     PYTHONPATH=OTHER_CHECKOUT python tools/bench3d_versions.py --runs 32 --steps 200 [--device cpu]
-    PYTHONPATH=.              python tools/bench3d_versions.py --runs 32 --steps 200 [--solve32 1]
+    PYTHONPATH=.              python tools/bench3d_versions.py --runs 32 --steps 200 [--solve32 1] [--twist-ratio 0.7]
     ncu --profile-from-start off --kernel-name regex:advance --launch-count 1 --section SpeedOfLight ... \\
         python tools/bench3d_versions.py --runs 100000 --profile
 
@@ -21,7 +21,7 @@ import warp as wp
 
 from warp_filament.engine import simulate
 from warp_filament.engine3d import simulate3d, start_quaternions
-from warp_filament.options import Kernel, Numerics, RunParams, SaveAt
+from warp_filament.options import Kernel, Numerics, Rod, RunParams, SaveAt
 
 
 def main(argv=None):
@@ -32,6 +32,7 @@ def main(argv=None):
     ap.add_argument("--precision", default="float64")
     ap.add_argument("--device", default=None)
     ap.add_argument("--solve32", type=int, default=-1, help="0 / 1: Kernel.solve32 (versions that have it); -1: default")
+    ap.add_argument("--twist-ratio", type=float, default=1.0, help="Rod.twist_ratio of the 3D runs")
     ap.add_argument("--profile", action="store_true")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
@@ -54,7 +55,7 @@ def main(argv=None):
         return simulate3d(p0[:runs], x1[:runs], RunParams(10.0, t_final=0.02),
                           numerics=Numerics(steps=steps, growth_m=2, first_step=0.5 / steps, precision=a.precision),
                           save=SaveAt(times=max(2, steps // 100 + 1)), kernel=Kernel(chunk_steps=chunk, **kern),
-                          device=dev)
+                          rod=Rod(twist_ratio=a.twist_ratio), device=dev)
 
     go(8, 20)                                   # compile / load
     if a.profile:
@@ -68,7 +69,8 @@ def main(argv=None):
     rr = go(a.runs, a.steps)
     steps = rr.info["steps_total"]
     row = dict(device=wp.get_device(dev).name, dimension=3, n=n, runs=a.runs, precision=a.precision, steps=steps,
-               solve32=a.solve32, kernel_s=rr.wall_s, filament_steps_per_s=a.runs * steps / rr.wall_s,
+               solve32=a.solve32, twist_ratio=a.twist_ratio, kernel_s=rr.wall_s,
+               filament_steps_per_s=a.runs * steps / rr.wall_s,
                newton_max=int(rr.newton_max.max()), failed=int(np.count_nonzero(rr.status)))
     print(json.dumps(row), flush=True)
     if a.json:
